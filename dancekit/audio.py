@@ -1,0 +1,73 @@
+"""Audio loading: wav, flac, ogg and mp3 to mono float32."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import AudioError, require_file
+
+DEFAULT_SAMPLE_RATE = 22050
+SILENCE_RMS = 1e-4  # below this RMS (full scale 1.0) a file counts as silent
+
+
+@dataclass(frozen=True, eq=False)
+class Audio:
+    """Mono audio.
+
+    Parameters
+    ----------
+    samples : ndarray, (N,) float32, full scale +-1
+    sample_rate : int, Hz
+    path : Path or None
+    """
+
+    samples: np.ndarray
+    sample_rate: int
+    path: Path | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def duration(self) -> float:
+        """Seconds."""
+        return len(self.samples) / self.sample_rate
+
+    def slice_seconds(self, start: float, stop: float) -> "Audio":
+        a = max(0, int(round(start * self.sample_rate)))
+        b = min(len(self.samples), int(round(stop * self.sample_rate)))
+        return Audio(self.samples[a:b], self.sample_rate, self.path, self.info)
+
+
+def load_audio(path, sample_rate: int = DEFAULT_SAMPLE_RATE, allow_silent: bool = False) -> Audio:
+    """Read an audio file as mono float32 resampled to ``sample_rate`` Hz.
+
+    Raises :class:`AudioError` for unreadable, empty or silent files.
+    """
+    import soundfile as sf
+
+    p = require_file(path, "audio file")
+    if p.is_dir():
+        raise AudioError(f"{p}: is a folder, not an audio file")
+    try:
+        data, sr = sf.read(str(p), dtype="float32", always_2d=True)
+    except Exception as e:  # soundfile raises LibsndfileError / RuntimeError
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise AudioError(
+            f"{p}: not readable as audio ({msg}); give a wav, flac, ogg or mp3 file"
+        ) from None
+    if data.shape[0] == 0:
+        raise AudioError(f"{p}: audio file holds no samples (zero length); give a file with music")
+    mono = data.mean(axis=1)
+    if not np.all(np.isfinite(mono)):
+        raise AudioError(f"{p}: audio contains NaN or infinite samples")
+    if sr != sample_rate:
+        import librosa
+
+        mono = librosa.resample(mono, orig_sr=sr, target_sr=sample_rate, res_type="soxr_hq")
+    mono = np.ascontiguousarray(mono, dtype=np.float32)
+    rms = float(np.sqrt(np.mean(mono.astype(np.float64) ** 2)))
+    if rms < SILENCE_RMS and not allow_silent:
+        raise AudioError(f"{p}: audio is silent (RMS {rms:.2e}); give a file with music")
+    return Audio(mono, int(sample_rate), p, {"source_sample_rate": int(sr), "channels": int(data.shape[1]),
+                                            "rms": rms})

@@ -1,0 +1,139 @@
+"""Unit quaternions as numpy arrays, scalar last: ``(..., 4)`` = (x, y, z, w).
+
+The same order as glTF and :class:`scipy.spatial.transform.Rotation`, so
+arrays pass to either without reordering. All functions broadcast over
+leading axes.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    """Scale quaternions ``(..., 4)`` to unit length."""
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    return q / np.where(n == 0, 1.0, n)
+
+
+def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def conjugate(q: np.ndarray) -> np.ndarray:
+    """Inverse of unit quaternions ``(..., 4)``."""
+    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``."""
+    u = q[..., :3]
+    w = q[..., 3:4]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def from_two_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Shortest-arc rotation taking direction ``a (..., 3)`` to ``b (..., 3)``."""
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    c = np.cross(a, b)
+    q = np.concatenate([c, 1.0 + d], axis=-1)
+    # Opposite vectors: rotate by pi about any axis orthogonal to a.
+    opposite = (1.0 + d[..., 0]) < 1e-9
+    if np.any(opposite):
+        ortho = np.cross(a[opposite], np.array([1.0, 0.0, 0.0]))
+        weak = np.linalg.norm(ortho, axis=-1) < 1e-6
+        ortho[weak] = np.cross(a[opposite][weak], np.array([0.0, 1.0, 0.0]))
+        q[opposite] = np.concatenate([ortho, np.zeros(ortho.shape[:-1] + (1,))], axis=-1)
+    return normalize(q)
+
+
+def from_matrix(m: np.ndarray) -> np.ndarray:
+    """Quaternions ``(..., 4)`` from rotation matrices ``(..., 3, 3)``."""
+    shape = m.shape[:-2]
+    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
+    return q.reshape(shape + (4,))
+
+
+def to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` from quaternions ``(..., 4)``."""
+    shape = q.shape[:-1]
+    return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(shape + (3, 3))
+
+
+def from_euler(order: str, angles_radians: np.ndarray) -> np.ndarray:
+    """Quaternions from intrinsic Euler angles ``(..., 3)`` applied in ``order``.
+
+    ``order`` is e.g. ``"ZXY"``: the rotation is Rz @ Rx @ Ry as BVH means it
+    (the first named axis is outermost).
+    """
+    shape = angles_radians.shape[:-1]
+    q = Rotation.from_euler(order.upper(), angles_radians.reshape(-1, 3)).as_quat()
+    return q.reshape(shape + (4,))
+
+
+def to_euler(order: str, q: np.ndarray) -> np.ndarray:
+    """Intrinsic Euler angles ``(..., 3)`` radians in ``order`` (see from_euler)."""
+    shape = q.shape[:-1]
+    return Rotation.from_quat(q.reshape(-1, 4)).as_euler(order.upper()).reshape(shape + (3,))
+
+
+def make_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Flip signs along ``axis`` so consecutive quaternions have dot >= 0."""
+    q = np.moveaxis(np.array(q, dtype=float), axis, 0)
+    dots = np.sum(q[1:] * q[:-1], axis=-1)
+    flips = np.cumprod(np.where(dots < 0, -1.0, 1.0), axis=0)
+    q[1:] *= flips[..., None]
+    return np.moveaxis(q, 0, axis)
+
+
+def angle(q: np.ndarray) -> np.ndarray:
+    """Rotation angle in radians, in [0, pi], of quaternions ``(..., 4)``."""
+    w = np.clip(np.abs(q[..., 3]), 0.0, 1.0)
+    return 2.0 * np.arccos(w)
+
+
+def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Spherical interpolation from ``a`` to ``b`` by ``t`` (broadcast)."""
+    t = np.asarray(t, dtype=float)[..., None]
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    s = np.sin(theta)
+    near = s < 1e-6
+    s_safe = np.where(near, 1.0, s)
+    wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / s_safe)
+    wb = np.where(near, t, np.sin(t * theta) / s_safe)
+    return normalize(wa * a + wb * b)
+
+
+def yaw_of(q: np.ndarray) -> np.ndarray:
+    """Heading angle about +Y in radians of orientations ``(..., 4)``.
+
+    Measured as the angle of the rotated +Z axis projected on the XZ plane.
+    """
+    fwd = apply(q, np.array([0.0, 0.0, 1.0]))
+    return np.arctan2(fwd[..., 0], fwd[..., 2])
+
+
+def about_y(yaw_radians: np.ndarray) -> np.ndarray:
+    """Quaternions ``(..., 4)`` rotating by ``yaw_radians`` about +Y."""
+    h = 0.5 * np.asarray(yaw_radians, dtype=float)
+    z = np.zeros_like(h)
+    return np.stack([z, np.sin(h), z, np.cos(h)], axis=-1)

@@ -1,0 +1,1 @@
+"""Built-in dancekit plugins, registered through the `dancekit` entry-point group."""
