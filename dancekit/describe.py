@@ -1,0 +1,65 @@
+"""What `dancekit inspect` reports about a motion or audio file."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import require_file
+from .take import AUDIO_SUFFIXES, read_takes
+
+
+def describe_audio(path) -> dict:
+    """Duration (s), sample rate (Hz), tempo estimate (BPM) and beat count."""
+    from .audio import load_audio
+    from .beat import track_beats
+
+    audio = load_audio(path)
+    beats = track_beats(audio.samples, audio.sample_rate, name=str(path))
+    return {
+        "kind": "audio", "path": str(path), "duration_s": round(audio.duration, 3),
+        "sample_rate_hz": audio.info["source_sample_rate"], "channels": audio.info["channels"],
+        "tempo_bpm": round(float(beats.tempo_bpm), 2), "beats": int(len(beats.times)),
+        "beats_per_bar": beats.beats_per_bar,
+    }
+
+
+def describe_motion(path, importer: str | None = None, **options) -> dict:
+    """fps, frames, duration, joints, rig mapping and reconstruction error."""
+    takes = read_takes(path, importer, with_audio=False, **options) if Path(path).is_dir() else \
+        read_takes(path, importer, **options)
+    out = []
+    for take in takes:
+        m = take.motion
+        d = {
+            "name": take.name, "fps": m.fps, "frames": m.n_frames, "duration_s": round(m.duration, 3),
+            "joints": m.skeleton.n_joints, "canonical": m.skeleton.is_canonical,
+        }
+        rep = take.report
+        if "nominal_fps" in rep:
+            d["fps_nominal"] = rep["nominal_fps"]
+        if "source_joints" in rep:
+            d["source_joints"] = len(rep["source_joints"])
+            d["source_joint_names"] = list(rep["source_joints"])
+        if "source_points" in rep:
+            d["source_points"] = rep["source_points"]
+        if "mapping" in rep:
+            d["mapping"] = rep["mapping"]
+        if "reconstruction" in rep:
+            r = rep["reconstruction"]
+            d["reconstruction_error"] = {k: r[k] for k in ("mean_error_m", "p99_error_m", "max_error_m",
+                                                           "bone_length_jitter_mean_m",
+                                                           "bone_length_jitter_p99_m") if k in r}
+            d["sides_swapped"] = r.get("sides_swapped")
+        if "units" in rep:
+            d["units"] = rep["units"]
+        out.append(d)
+    result = {"kind": "motion", "path": str(path), "takes": out}
+    if len(out) == 1:
+        result.update(out[0])
+    return result
+
+
+def describe(path, importer: str | None = None, **options) -> dict:
+    p = require_file(path, "file or folder")
+    if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES and importer is None:
+        return describe_audio(p)
+    return describe_motion(p, importer, **options)

@@ -1,0 +1,265 @@
+"""Genre packs: a folder with ``pack.json`` and .npz arrays, loaded safely.
+
+Loading a pack never executes code from it: arrays are read with
+``allow_pickle=False``, the learner is rebuilt from JSON parameters and
+arrays by the learner plugin named in the manifest, the manifest is
+validated against ``schemas/pack.schema.json``, and every file's size and
+sha256 must match the manifest.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import PackError, PackIntegrityError
+
+FORMAT = "dancekit-pack"
+FORMAT_VERSION = 1
+MANIFEST = "pack.json"
+REPO = Path(__file__).resolve().parent.parent
+SCHEMAS = REPO / "schemas"
+ARRAY_FILES = ("library.npz", "features.npz", "graph.npz", "model.npz")
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def load_schema(name: str) -> dict:
+    return json.loads((SCHEMAS / name).read_text())
+
+
+@dataclass
+class GenrePack:
+    """A loaded genre pack.
+
+    Attributes
+    ----------
+    manifest : dict, the validated pack.json
+    library : dict of arrays (take motions, segment table)
+    features : dict of arrays (motion features of segments, normalisers)
+    graph : dict of arrays (transition costs, kept nodes and edges)
+    model : the learner, rebuilt from JSON + arrays
+    path : Path or None
+    """
+
+    manifest: dict
+    library: dict
+    features: dict
+    graph: dict
+    model: object = None
+    path: Path | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.manifest["name"]
+
+    @property
+    def genre(self) -> str:
+        return self.manifest["genre"]
+
+    @property
+    def selected(self) -> np.ndarray:
+        return np.asarray(self.manifest["selected_coefficients"], dtype=np.int64)
+
+    @property
+    def n_segments(self) -> int:
+        return int(len(self.graph["nodes"]))
+
+
+def _validate_manifest(manifest: dict, where: str):
+    import jsonschema
+
+    try:
+        jsonschema.validate(manifest, load_schema("pack.schema.json"))
+    except jsonschema.ValidationError as e:
+        loc = "/".join(str(p) for p in e.absolute_path) or "(top)"
+        raise PackError(f"{where}: manifest is invalid at {loc}: {e.message}; rebuild the pack "
+                        "with `dancekit build-pack`") from None
+
+
+def write_pack(out_dir, manifest: dict, arrays: dict[str, dict[str, np.ndarray]], model_json: dict) -> Path:
+    """Write a pack atomically: into a temporary sibling folder, then rename.
+
+    Parameters
+    ----------
+    out_dir : folder to create (replaced if it holds a pack)
+    manifest : pack.json content without the ``files`` table
+    arrays : file name (one of ``ARRAY_FILES``) -> dict of arrays
+    model_json : the learner's JSON parameters (model.json)
+    """
+    out = Path(out_dir)
+    if out.exists() and not (out / MANIFEST).exists() and any(out.iterdir()):
+        raise PackError(f"{out}: exists and is not a pack; choose an empty or new --out folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        files = {}
+        for name, arrs in arrays.items():
+            if name not in ARRAY_FILES:
+                raise ValueError(f"unexpected pack file {name}")
+            for k, v in arrs.items():
+                if np.asarray(v).dtype == object:
+                    raise ValueError(f"array {name}:{k} has dtype object; packs hold no pickles")
+            np.savez_compressed(tmp / name, **arrs)
+        (tmp / "model.json").write_text(json.dumps(model_json, indent=1, sort_keys=True))
+        for f in sorted(p for p in tmp.iterdir()):
+            files[f.name] = {"sha256": sha256_of(f), "bytes": f.stat().st_size}
+        manifest = dict(manifest, files=files, format=FORMAT, format_version=FORMAT_VERSION,
+                        dancekit_version=__version__)
+        _validate_manifest(manifest, str(out))
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def _read_npz(path: Path) -> dict:
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head[:1] == b"\x80":
+        raise PackError(f"{path}: is a Python pickle; packs never hold pickles and this one is "
+                        "refused without loading it. Rebuild the pack with `dancekit build-pack`")
+    if head != b"PK\x03\x04":
+        raise PackIntegrityError(f"{path}: is not an .npz archive; rebuild the pack")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except ValueError as e:
+        raise PackError(f"{path}: holds object arrays (pickled data), refused ({e}); rebuild the pack") from None
+    except Exception as e:
+        raise PackIntegrityError(f"{path}: unreadable ({type(e).__name__}: {e}); rebuild the pack") from None
+
+
+def read_manifest(pack_dir) -> dict:
+    d = Path(pack_dir)
+    mpath = d / MANIFEST
+    if not mpath.exists():
+        raise PackError(f"{d}: no {MANIFEST}; this folder is not a genre pack")
+    try:
+        manifest = json.loads(mpath.read_text())
+    except ValueError as e:
+        raise PackIntegrityError(f"{mpath}: not valid JSON ({e}); the pack is truncated or altered, "
+                                 "rebuild it") from None
+    _validate_manifest(manifest, str(mpath))
+    if manifest["format_version"] > FORMAT_VERSION:
+        raise PackError(f"{d}: pack format {manifest['format_version']} is newer than this dancekit "
+                        f"reads ({FORMAT_VERSION}); upgrade dancekit")
+    return manifest
+
+
+def verify_files(pack_dir, manifest: dict):
+    """Raise :class:`PackIntegrityError` unless every file matches its checksum."""
+    d = Path(pack_dir)
+    for name, meta in manifest["files"].items():
+        f = d / name
+        if Path(name).name != name:
+            raise PackIntegrityError(f"{d}: manifest names a file outside the pack ({name!r})")
+        if not f.exists():
+            raise PackIntegrityError(f"{f}: missing from the pack; reinstall or rebuild it")
+        size = f.stat().st_size
+        if size != meta["bytes"]:
+            raise PackIntegrityError(f"{f}: is {size} bytes, the manifest says {meta['bytes']} "
+                                     "(truncated or altered); reinstall or rebuild the pack")
+        if sha256_of(f) != meta["sha256"]:
+            raise PackIntegrityError(f"{f}: sha256 checksum does not match the manifest (altered); "
+                                     "reinstall or rebuild the pack")
+    for needed in ARRAY_FILES + ("model.json",):
+        if needed not in manifest["files"]:
+            raise PackIntegrityError(f"{d}: manifest lists no {needed}; rebuild the pack")
+
+
+def load_pack(name_or_dir, with_model: bool = True) -> GenrePack:
+    """Find, verify and load a pack by name or folder."""
+    d = find_pack(name_or_dir)
+    manifest = read_manifest(d)
+    verify_files(d, manifest)
+    arrays = {n: _read_npz(d / n) for n in ARRAY_FILES}
+    pack = GenrePack(manifest, arrays["library.npz"], arrays["features.npz"], arrays["graph.npz"], path=d)
+    if with_model:
+        from .plugins import host
+
+        try:
+            model_json = json.loads((d / "model.json").read_text())
+        except ValueError as e:
+            raise PackIntegrityError(f"{d / 'model.json'}: not valid JSON ({e})") from None
+        learner_cls = host().get("learner", manifest["learner"]["name"])
+        pack.model = learner_cls.from_state(model_json, arrays["model.npz"])
+    return pack
+
+
+# -- discovery -------------------------------------------------------------
+def user_pack_dir() -> Path:
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "dancekit" / "packs"
+
+
+def pack_search_path() -> list[Path]:
+    """Folders searched for packs, in order: DANCEKIT_PACKS, per-user, genres/, plugins."""
+    dirs = [Path(p) for p in os.environ.get("DANCEKIT_PACKS", "").split(os.pathsep) if p]
+    dirs += [user_pack_dir(), REPO / "genres"]
+    try:
+        from .plugins import host
+
+        dirs += host().pack_dirs()
+    except Exception:  # a broken plugin must not hide the other packs
+        pass
+    return dirs
+
+
+def list_packs() -> list[dict]:
+    """Every pack found on the search path (first of a name wins)."""
+    seen, out = set(), []
+    for base in pack_search_path():
+        if not base.is_dir():
+            continue
+        for d in sorted(base.iterdir()):
+            if not (d / MANIFEST).exists():
+                continue
+            try:
+                m = read_manifest(d)
+                entry = {"name": m["name"], "genre": m["genre"], "path": str(d),
+                         "segments": m["graph"]["nodes"], "takes": len(m["takes"]),
+                         "learner": m["learner"]["name"]}
+            except PackError as e:
+                entry = {"name": d.name, "path": str(d), "error": str(e)}
+            entry["shadowed"] = entry["name"] in seen
+            seen.add(entry["name"])
+            out.append(entry)
+    return out
+
+
+def find_pack(name_or_dir) -> Path:
+    p = Path(name_or_dir)
+    if (p / MANIFEST).exists():
+        return p
+    if p.exists() and p.is_dir() and os.sep in str(name_or_dir):
+        raise PackError(f"{p}: no {MANIFEST}; this folder is not a genre pack")
+    for base in pack_search_path():
+        cand = base / str(name_or_dir)
+        if (cand / MANIFEST).exists():
+            return cand
+    known = sorted({e["name"] for e in list_packs()})
+    raise PackError(f"unknown pack {str(name_or_dir)!r}; known packs: {', '.join(known) or 'none'}. "
+                    "Give a pack folder, set DANCEKIT_PACKS, or build one with `dancekit build-pack`")
