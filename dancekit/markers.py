@@ -1,0 +1,201 @@
+"""Beat markers: the object a rhythm game reads beside (or inside) a clip.
+
+The markers object is plain JSON (see ``schemas/beat-markers.schema.json``).
+Exporters store it as ``animations[0].extras.dancekit`` of a glTF clip and
+as ``<clip>.beats.json`` beside it. Times are seconds on the clip's timeline;
+clip time 0 is audio time ``audio.offset``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+import dancekit
+
+from .errors import DancekitError, require_file
+
+MARKERS_VERSION = 1
+
+
+class MarkersError(DancekitError):
+    """A beat-markers object that breaks the schema or contradicts itself."""
+
+
+def schema_path() -> Path:
+    """Path of ``schemas/beat-markers.schema.json``."""
+    return Path(dancekit.__file__).parent.parent / "schemas" / "beat-markers.schema.json"
+
+
+@lru_cache(maxsize=1)
+def _schema() -> dict:
+    p = schema_path()
+    if not p.exists():
+        raise MarkersError(f"beat-markers schema {p} is missing; reinstall dancekit from its source tree")
+    return json.loads(p.read_text())
+
+
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _downbeat_indices(downbeats, beat_times: np.ndarray, beats_per_bar: int | None) -> np.ndarray:
+    B = len(beat_times)
+    if downbeats is None:
+        if beats_per_bar:
+            return np.arange(0, B, int(beats_per_bar))
+        return np.zeros(0, dtype=int)
+    d = np.asarray(downbeats)
+    if d.dtype == bool:
+        if d.shape != (B,):
+            raise MarkersError(f"downbeat mask has shape {d.shape}, expected ({B},); give one flag per beat")
+        return np.flatnonzero(d)
+    if np.issubdtype(d.dtype, np.integer):
+        idx = np.unique(d.astype(int))
+    else:  # times in seconds: snap to the nearest beat
+        if B == 0:
+            raise MarkersError("downbeat times given but there are no beats")
+        d = d.astype(float)
+        pos = np.clip(np.searchsorted(beat_times, d), 1, max(B - 1, 1))
+        left = beat_times[np.maximum(pos - 1, 0)]
+        right = beat_times[np.minimum(pos, B - 1)]
+        idx = np.unique(np.where(np.abs(d - left) <= np.abs(right - d), pos - 1, pos).clip(0, B - 1))
+    if idx.size and (idx[0] < 0 or idx[-1] >= B):
+        raise MarkersError(f"downbeat indices must lie in 0..{B - 1}, got {idx.min()}..{idx.max()}")
+    return idx
+
+
+def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
+                  beats_per_bar: int | None = None, strength=None, segments=None,
+                  audio_path=None, audio_offset: float = 0.0, fps: float = 30) -> dict:
+    """The beat-markers object of a clip.
+
+    Parameters
+    ----------
+    beat_times : array_like, (B,), seconds
+        Beat onsets on the clip timeline, strictly increasing, >= 0.
+    downbeats : array_like or None
+        First beats of bars: a boolean mask (B,), integer indices into
+        ``beat_times``, or float times in seconds (snapped to the nearest
+        beat). None: every ``beats_per_bar``-th beat from the first when the
+        metre is known, else no downbeats.
+    tempo_bpm : float or None
+        Tempo in beats per minute; None derives it from the median beat
+        interval (null with fewer than two beats).
+    beats_per_bar : int or None
+        Metre numerator; when given the object carries ``time_signature``
+        ``{beats_per_bar, beat_unit: 4}``.
+    strength : array_like, (B,), or None
+        Non-negative accent per beat, scaled so its maximum is 1; None gives 1
+        for every beat.
+    segments : sequence of dict or None
+        Source pieces in clip order: ``start``, ``end`` (clip seconds),
+        ``take`` (str) and optionally ``take_start``, ``take_end`` (seconds in
+        the take), ``section`` (str), ``mirrored`` (bool).
+    audio_path : path or None
+        The music file; its name and sha256 are recorded.
+    audio_offset : float, seconds
+        Audio time at clip time 0.
+    fps : float
+        Frame rate of the clip (``beat_frames = round(beat_times * fps)``).
+
+    Returns
+    -------
+    dict
+        Valid against ``schemas/beat-markers.schema.json`` (checked).
+    """
+    t = np.asarray(beat_times, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(t)):
+        raise MarkersError("beat times contain NaN or infinity")
+    if t.size and (t[0] < 0 or np.any(np.diff(t) <= 0)):
+        raise MarkersError("beat times must be >= 0 and strictly increasing; sort them and drop duplicates")
+    if not (np.isfinite(fps) and fps > 0):
+        raise MarkersError(f"fps must be positive, got {fps}")
+    if tempo_bpm is None and t.size >= 2:
+        tempo_bpm = 60.0 / float(np.median(np.diff(t)))
+    if strength is None:
+        s = np.ones_like(t)
+    else:
+        s = np.asarray(strength, dtype=float).reshape(-1)
+        if s.shape != t.shape:
+            raise MarkersError(f"beat strength has {s.size} values for {t.size} beats; give one per beat")
+        if np.any(s < 0) or not np.all(np.isfinite(s)):
+            raise MarkersError("beat strength must be finite and non-negative")
+        s = s / s.max() if s.size and s.max() > 0 else s
+    obj = {
+        "version": MARKERS_VERSION,
+        "fps": float(fps),
+        "bpm": None if tempo_bpm is None else float(tempo_bpm),
+        "beat_times": t.tolist(),
+        "beat_frames": np.rint(t * fps).astype(int).tolist(),
+        "downbeat_indices": _downbeat_indices(downbeats, t, beats_per_bar).tolist(),
+        "beat_strength": s.tolist(),
+        "segments": [_segment(seg) for seg in (segments or [])],
+    }
+    if beats_per_bar:
+        obj["time_signature"] = {"beats_per_bar": int(beats_per_bar), "beat_unit": 4}
+    if audio_path is not None:
+        p = require_file(audio_path, "audio file")
+        obj["audio"] = {"file": p.name, "offset": float(audio_offset), "sha256": file_sha256(p)}
+    validate_markers(obj)
+    return obj
+
+
+def _segment(seg: dict) -> dict:
+    out = {}
+    for key, value in dict(seg).items():
+        if key in ("take", "section"):
+            out[key] = str(value)
+        elif key == "mirrored":
+            out[key] = bool(value)
+        elif isinstance(value, (int, float, np.number)):
+            out[key] = float(value)
+        else:
+            out[key] = value  # left for the schema to judge
+    return out
+
+
+def validate_markers(obj: dict) -> dict:
+    """Check a markers object against the schema and its own consistency.
+
+    Raises
+    ------
+    MarkersError
+        Naming the first problem (its JSON path) and what the schema expects.
+
+    Returns
+    -------
+    dict
+        ``obj`` unchanged, for chaining.
+    """
+    import jsonschema
+
+    validator = jsonschema.Draft202012Validator(_schema())
+    errors = sorted(validator.iter_errors(obj), key=lambda e: list(e.absolute_path))
+    if errors:
+        e = errors[0]
+        where = "/".join(str(p) for p in e.absolute_path) or "(top level)"
+        raise MarkersError(f"beat markers invalid at {where}: {e.message}"
+                           f" ({len(errors)} problem(s); see schemas/beat-markers.schema.json)")
+    t = np.asarray(obj["beat_times"], dtype=float)
+    B = t.size
+    if np.any(np.diff(t) <= 0):
+        raise MarkersError("beat markers invalid: beat_times must be strictly increasing")
+    for key in ("beat_frames", "beat_strength"):
+        if len(obj[key]) != B:
+            raise MarkersError(f"beat markers invalid: {key} has {len(obj[key])} entries for {B} beats")
+    d = np.asarray(obj["downbeat_indices"], dtype=int)
+    if d.size and (np.any(np.diff(d) <= 0) or d[-1] >= B):
+        raise MarkersError(f"beat markers invalid: downbeat_indices must increase and stay below {B}")
+    for i, seg in enumerate(obj["segments"]):
+        if seg["end"] <= seg["start"]:
+            raise MarkersError(f"beat markers invalid: segment {i} ends ({seg['end']}) before it starts ({seg['start']})")
+    return obj
