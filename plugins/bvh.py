@@ -63,6 +63,7 @@ _AXIS = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np
 
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 EXPORT_ROTATION_ORDER = "ZXY"
+HEAD_TIP_M = 0.1  # metres above the head joint, in its rest frame, when the file has no head tip
 END_SITE = " End Site"  # suffix of an End Site's name: "lFoot End Site" (cannot clash with a joint)
 
 REQUIRED_POINTS = (
@@ -468,7 +469,7 @@ def bvh_local_transforms(bvh: BvhFile, scale: float = 1.0) -> tuple[np.ndarray, 
     return trans, quats
 
 
-def bvh_forward_kinematics(bvh: BvhFile, scale: float = 1.0) -> np.ndarray:
+def bvh_forward_kinematics(bvh: BvhFile, scale: float = 1.0, return_rotations: bool = False):
     """World positions of every joint and End Site.
 
     Parameters
@@ -476,10 +477,13 @@ def bvh_forward_kinematics(bvh: BvhFile, scale: float = 1.0) -> np.ndarray:
     bvh : BvhFile
     scale : float
         Metres per file unit.
+    return_rotations : bool
+        Also return the world orientations.
 
     Returns
     -------
-    ndarray, (F, N, 3), metres (file units x ``scale``)
+    positions : ndarray, (F, N, 3), metres (file units x ``scale``)
+    global_rotations : ndarray, (F, N, 4), only with ``return_rotations``
     """
     trans, quats = bvh_local_transforms(bvh, scale)
     F, N = quats.shape[:2]
@@ -491,7 +495,7 @@ def bvh_forward_kinematics(bvh: BvhFile, scale: float = 1.0) -> np.ndarray:
         p = bvh.parents[j]
         glob[:, j] = rot.multiply(glob[:, p], quats[:, j])
         pos[:, j] = pos[:, p] + rot.apply(glob[:, p], trans[:, j])
-    return pos
+    return (pos, glob) if return_rotations else pos
 
 
 def detect_unit_scale(bvh: BvhFile) -> tuple[str, float]:
@@ -647,7 +651,7 @@ class BvhImporter(Importer):
         src_fps = bvh.fps
         p = Path(bvh.path)
         source = {"file": str(p), "importer": "bvh", "format": "bvh", "units": unit}
-        positions = bvh_forward_kinematics(bvh, scale)
+        positions, world_rot = bvh_forward_kinematics(bvh, scale, return_rotations=True)
         rest = bvh.rest_positions() * scale
         report: dict = {
             "format": "bvh",
@@ -682,6 +686,12 @@ class BvhImporter(Importer):
             points = {t: positions[:, idx[s]] for t, s in targets.items()
                       if t in REQUIRED_POINTS or t in OPTIONAL_POINTS}
             aux = {t: positions[:, idx[s]] for t, s in targets.items() if t in AUX_POINTS}
+            if "HeadTip" not in aux:
+                # The head's own up axis (+Y of its rest frame, 0.1 m) fixes the head's
+                # orientation; the neck-to-head line alone tilts it by the head's nod.
+                h = idx[targets["Head"]]
+                aux["HeadTip"] = positions[:, h] + rot.apply(world_rot[:, h], np.array([0.0, HEAD_TIP_M, 0.0]))
+                report["derived_aux"] = ["HeadTip"]
             from dancekit.retarget import motion_from_points
             motion, rec = motion_from_points(points, src_fps, aux=aux, source=source)
             report["reconstruction"] = rec
