@@ -1,0 +1,199 @@
+"""Per-take analysis for training: beats, sync, pairs, windows and raw features.
+
+The expensive part of building a pack is per take and does not depend on
+the other takes, so each take's analysis is cached on disk (``.npz``, no
+pickles) under ``DANCEKIT_CACHE`` (default ``~/.cache/dancekit``), keyed by
+the source files' sizes and modification times, the dancekit version and the
+analysis parameters.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .feature.motion import feature_joint_indices, motion_features
+from .feature.music import music_features
+from .motion import Motion
+from .skeleton import Skeleton
+from .take import Take, read_takes
+
+PACK_FPS = 30.0
+ANALYSIS_VERSION = 1
+
+
+@dataclass
+class TakeAnalysis:
+    """One take, analysed.
+
+    Attributes
+    ----------
+    name, genre, source : str
+    motion : Motion at ``PACK_FPS`` on the canonical rig
+    segment_frames : (P, 2) float, start/end motion frames of each segment
+    music_raw : (P, 6, 38) float32 or None for motion-only takes
+    motion_raw : (P, 6, 132) float32
+    beat_times : (B,) seconds of music (or motion-rhythm beats for motion-only)
+    info : dict (tempo, sync, beats per bar, reconstruction error, ...)
+    """
+
+    name: str
+    genre: str | None
+    source: str
+    motion: Motion
+    segment_frames: np.ndarray
+    motion_raw: np.ndarray
+    music_raw: np.ndarray | None
+    beat_times: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def has_music(self) -> bool:
+        return self.music_raw is not None
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("DANCEKIT_CACHE", Path.home() / ".cache" / "dancekit")) / "takes"
+
+
+def _source_key(path: Path, params: dict) -> str:
+    h = hashlib.sha256()
+    files = sorted(path.rglob("*")) if path.is_dir() else [path]
+    for f in files:
+        if f.is_file():
+            st = f.stat()
+            h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns};".encode())
+    h.update(json.dumps(dict(params, v=__version__, a=ANALYSIS_VERSION), sort_keys=True).encode())
+    return h.hexdigest()[:24]
+
+
+
+
+def rhythm_beats(positions: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
+    """Beat times (s) of motion without music, from the motion's own rhythm.
+
+    The dominant period of the kinetic envelope sets a grid; its phase is the
+    one whose grid points fall on the lowest kinetic energy (dancers slow at
+    beats), and each grid point then snaps to the nearest local minimum within
+    a quarter period.
+    """
+    from .sync import kinetic_envelope, motion_periods
+
+    env = kinetic_envelope(positions, fps)
+    periods = np.atleast_1d(motion_periods(positions, fps))
+    period = float(next((p for p in periods if 0.33 <= p <= 1.2), periods[0]))
+    step = period * fps
+    phases = np.arange(0, step, 0.5)
+    grid = lambda ph: np.arange(ph, len(env) - 1, step)  # noqa: E731
+    best = min(phases, key=lambda ph: env[np.rint(grid(ph)).astype(int)].mean())
+    frames = []
+    r = max(1, int(step / 4))
+    for g in grid(best):
+        a, b = max(0, int(g) - r), min(len(env), int(g) + r + 1)
+        frames.append(a + int(np.argmin(env[a:b])))
+    frames = np.unique(frames)
+    return frames / fps, 60.0 / period
+
+
+def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS) -> TakeAnalysis:
+    """Beats, sync, pairs, windows and raw features of one take."""
+    from .beat import onset_envelope, track_beats
+    from .pairs import motion_frames_for, pairs_from_beats, windows
+    from .sync import estimate_sync, kinetic_envelope, motion_periods
+
+    motion = take.motion.resampled(fps) if abs(take.motion.fps - fps) > 1e-6 else take.motion
+    pos = motion.positions
+    jidx = feature_joint_indices(motion.skeleton.names)
+    info = {"reconstruction": take.report.get("reconstruction")}
+    if take.audio is None:
+        beat_times, tempo = rhythm_beats(pos, fps)
+        seg = np.stack([beat_times[:-1], beat_times[1:]], axis=1) * fps
+        info.update(tempo_bpm=float(tempo), beats=int(len(beat_times)), sync=None)
+        motion_raw = motion_features(pos, fps, jidx, windows(seg))
+        return TakeAnalysis(take.name, take.genre, str(take.motion.source.get("file", take.name)), motion,
+                            seg, motion_raw, None, beat_times, info)
+    audio = take.audio
+    env, rate = onset_envelope(audio.samples, audio.sample_rate)
+    kin = kinetic_envelope(pos, fps)
+    sync = estimate_sync(kin, fps, env, rate, initial_offset=take.time_offset)
+    periods = motion_periods(pos, fps)
+    beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
+                        name=str(audio.path))
+    take.time_offset, take.time_scale = float(sync.offset), float(sync.scale)
+    span = (take.music_time(0.0), take.music_time((motion.n_frames - 1) / fps))
+    inside = (beats.times >= span[0]) & (beats.times <= span[1])
+    bt = beats.times[inside]
+    down = None
+    if beats.downbeats is not None and len(beats.downbeats):
+        idx = np.flatnonzero(inside)
+        down = np.searchsorted(idx, np.intersect1d(beats.downbeats, idx))
+    bounds = pairs_from_beats(bt, unit=unit, downbeats=down, beats_per_bar=beats.beats_per_bar)
+    seg = motion_frames_for(bounds, take.time_offset, take.time_scale, fps)
+    ok = (seg[:, 0] >= 0) & (seg[:, 1] <= motion.n_frames - 1) & (seg[:, 1] - seg[:, 0] >= 3)
+    bounds, seg = bounds[ok], seg[ok]
+    music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
+    motion_raw = motion_features(pos, fps, jidx, windows(seg))
+    info.update(tempo_bpm=float(beats.tempo_bpm), beats=int(len(bt)), beats_per_bar=beats.beats_per_bar,
+                sync={"scale": float(sync.scale), "offset_s": float(sync.offset),
+                      "score": float(sync.score), "score_identity": float(sync.score_identity)})
+    return TakeAnalysis(take.name, take.genre, str(audio.path.parent if audio.path else take.name), motion,
+                        seg, motion_raw, music_raw, bt, info)
+
+
+def _save(path: Path, a: TakeAnalysis):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+    arrays = dict(a.motion.to_npz_dict(), segment_frames=a.segment_frames, motion_raw=a.motion_raw,
+                  beat_times=a.beat_times,
+                  meta=np.array(json.dumps({"name": a.name, "genre": a.genre, "source": a.source,
+                                            "info": a.info})))
+    if a.music_raw is not None:
+        arrays["music_raw"] = a.music_raw
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def _load(path: Path) -> TakeAnalysis:
+    with np.load(path, allow_pickle=False) as z:
+        d = {k: z[k] for k in z.files}
+    meta = json.loads(str(d["meta"]))
+    return TakeAnalysis(meta["name"], meta["genre"], meta["source"], Motion.from_npz_dict(d),
+                        d["segment_frames"], d["motion_raw"], d.get("music_raw"), d["beat_times"], meta["info"])
+
+
+def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
+                 use_cache: bool = True) -> list[TakeAnalysis]:
+    """Import ``path`` and analyse each of its takes, through the cache."""
+    path = Path(path)
+    key = _source_key(path, {"unit": unit, "fps": fps})
+    cached = cache_dir() / f"{path.name}-{key}.npz"
+    if use_cache and cached.exists():
+        try:
+            a = _load(cached)
+            a.genre = genre or a.genre
+            return [a]
+        except Exception:  # a stale or broken cache entry is recomputed
+            cached.unlink(missing_ok=True)
+    takes = read_takes(path)
+    out = []
+    for take in takes:
+        if genre:
+            take.genre = genre
+        a = analyse_take(take, unit=unit, fps=fps)
+        out.append(a)
+    if use_cache and len(out) == 1:
+        _save(cached, out[0])
+    return out
+
+
+def pack_skeleton(analyses: list[TakeAnalysis]) -> Skeleton:
+    """One skeleton for the library: the median of the takes' bone offsets."""
+    offsets = np.median(np.stack([a.motion.skeleton.offsets for a in analyses]), axis=0)
+    return analyses[0].motion.skeleton.with_offsets(offsets)
+
+
