@@ -1,0 +1,656 @@
+"""The choreography dynamic programme (paper sections 5.2-5.3).
+
+For music segments ``j = 0..n-1`` choose motion segments ``u_j`` in
+``0..w-1`` minimising (eq. 3)::
+
+    F(u) = sum_j R[j, u_j] + lam * sum_{j>=1} T[u_{j-1}, u_j]
+
+exactly. ``R (n, w)`` is the rating (lower is better), ``T (w, w)`` the
+transition cost from motion segment ``a`` to ``b`` (``np.inf`` = no edge).
+
+:func:`solve` fixes the division segments (5.3.1) and the user's pins, cuts
+the music into parts between fixed points, solves the parts in a thread pool
+with a :class:`~dancekit.plugins.Solver` and stitches the path. A part with
+both ends fixed is solved by the two-way DP (5.3.2, eqs. 4-8): a forward
+pass from the start and a backward pass from the end that meet at ``tau``;
+a part with one end or no end fixed by the one-way Viterbi DP.
+
+Arithmetic, shared by every solver so that paths agree bit for bit
+------------------------------------------------------------------
+* The weighted costs ``L = float32(lam) * T`` are computed once, in float32,
+  by :meth:`Transitions.weighted` (forbidden edges stay ``inf`` even for
+  ``lam = 0``). Kernels never multiply, so no fused multiply-add can change a
+  rounding.
+* The accumulated cost ``H`` is float32. One relaxation step is
+  ``H'[b] = (min_a H[a] + L[a, b]) + R[k, b]``: one float32 add per edge, a
+  strict ``<`` scan over sources in ascending order (the lowest source index
+  wins a tie, as ``np.argmin``) and one float32 add of the rating.
+* Back-pointers are int32; for a state no finite path reaches they are
+  unspecified (never followed).
+* The objective returned by :func:`solve` is recomputed from ``R`` and ``T``
+  in float64 by :func:`objective`; the solvers' float32 DP values agree with
+  it to float32 rounding.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .errors import ArgumentError, DancekitError, SynthesisError
+
+DEFAULT_LAMBDA = 0.6
+DEFAULT_GAP = 0.86
+
+__all__ = [
+    "Transitions", "SolveResult", "divisions", "solve", "objective", "brute_force",
+    "solve_chain_with", "forward_pass_numpy", "DEFAULT_LAMBDA", "DEFAULT_GAP",
+]
+
+
+# -- transitions -----------------------------------------------------------------
+class Transitions:
+    """Transition costs between motion segments, dense or sparse.
+
+    Build with :meth:`dense`, :meth:`sparse` or :meth:`from_dense`.
+
+    Dense storage: ``matrix (w, w)`` float32, C-contiguous, indexed
+    ``[source, target]``. The forward relaxation of every solver runs its
+    inner loop over *targets* for a fixed source (``H[a] + matrix[a, b0:b1]``,
+    one work-item per target on OpenCL, whose neighbours read neighbouring
+    addresses), so rows are read contiguously. The backward pass uses
+    :meth:`reversed`, which holds the transposed copy, C-contiguous too.
+
+    Sparse storage: the in-edges of each target, CSR: ``in_indptr (w+1,)``
+    int64, ``in_sources (E,)`` int32 ascending within each target, and
+    ``in_costs (E,)`` float32. Only finite edges are kept.
+    """
+
+    def __init__(self, w: int, matrix=None, in_indptr=None, in_sources=None, in_costs=None):
+        self.w = int(w)
+        self.matrix = matrix
+        self.in_indptr = in_indptr
+        self.in_sources = in_sources
+        self.in_costs = in_costs
+        self._weighted: dict = {}
+        self._reversed: Transitions | None = None
+        #: solver-owned caches (e.g. device buffers), keyed by the solver
+        self.solver_cache: dict = {}
+
+    # construction
+    @classmethod
+    def dense(cls, T) -> "Transitions":
+        """Dense transitions from ``T (w, w)`` (``inf`` = forbidden edge)."""
+        T = np.asarray(T)
+        if T.ndim != 2 or T.shape[0] != T.shape[1] or T.shape[0] == 0:
+            raise ArgumentError(f"transition matrix must be square (w, w) with w >= 1, got shape {T.shape}")
+        T = np.ascontiguousarray(T, dtype=np.float32)
+        _check_costs(T, "transition matrix")
+        return cls(T.shape[0], matrix=T)
+
+    @classmethod
+    def sparse(cls, sources, targets, costs, w: int) -> "Transitions":
+        """Sparse transitions from edge lists ``sources, targets, costs (E,)``.
+
+        ``inf`` costs are dropped (no edge); a duplicated edge is an error.
+        """
+        w = int(w)
+        if w < 1:
+            raise ArgumentError(f"number of motion segments w must be >= 1, got {w}")
+        src = np.asarray(sources).astype(np.int64, copy=False).ravel()
+        dst = np.asarray(targets).astype(np.int64, copy=False).ravel()
+        c = np.asarray(costs, dtype=np.float32).ravel()
+        if not (src.shape == dst.shape == c.shape):
+            raise ArgumentError(f"sources, targets and costs must have the same length, got "
+                                f"{src.shape[0]}, {dst.shape[0]}, {c.shape[0]}")
+        if src.size and (src.min() < 0 or src.max() >= w or dst.min() < 0 or dst.max() >= w):
+            raise ArgumentError(f"edge endpoints must lie in [0, {w}); fix the edge list")
+        _check_costs(c, "edge costs")
+        keep = np.isfinite(c)
+        src, dst, c = src[keep], dst[keep], c[keep]
+        key = dst * w + src
+        order = np.argsort(key, kind="stable")
+        key, src, dst, c = key[order], src[order], dst[order], c[order]
+        if key.size > 1 and np.any(key[1:] == key[:-1]):
+            i = int(np.flatnonzero(key[1:] == key[:-1])[0])
+            raise ArgumentError(f"edge {src[i]} -> {dst[i]} is given twice; keep one cost per edge")
+        indptr = np.zeros(w + 1, dtype=np.int64)
+        np.cumsum(np.bincount(dst, minlength=w), out=indptr[1:])
+        return cls(w, in_indptr=indptr, in_sources=src.astype(np.int32),
+                   in_costs=np.ascontiguousarray(c, dtype=np.float32))
+
+    @classmethod
+    def from_dense(cls, T, keep=None) -> "Transitions":
+        """Sparse transitions holding the edges of ``T`` where ``keep (w, w)`` bool.
+
+        By default every finite edge is kept.
+        """
+        Tm = cls.dense(T).matrix
+        mask = np.isfinite(Tm) if keep is None else (np.asarray(keep, dtype=bool) & np.isfinite(Tm))
+        if mask.shape != Tm.shape:
+            raise ArgumentError(f"keep mask must have shape {Tm.shape}, got {mask.shape}")
+        a, b = np.nonzero(mask)
+        return cls.sparse(a, b, Tm[a, b], Tm.shape[0])
+
+    # properties
+    @property
+    def is_sparse(self) -> bool:
+        return self.matrix is None
+
+    @property
+    def n_edges(self) -> int:
+        """Number of finite (allowed) edges."""
+        if self.is_sparse:
+            return int(self.in_sources.shape[0])
+        return int(np.count_nonzero(np.isfinite(self.matrix)))
+
+    def __repr__(self) -> str:
+        kind = "sparse" if self.is_sparse else "dense"
+        return f"Transitions({kind}, w={self.w}, n_edges={self.n_edges})"
+
+    def cost(self, a, b) -> np.ndarray:
+        """Cost of the edges ``a -> b`` (broadcast int arrays); ``inf`` where absent."""
+        a = np.asarray(a, dtype=np.int64)
+        b = np.asarray(b, dtype=np.int64)
+        if not self.is_sparse:
+            return self.matrix[a, b]
+        a, b = np.broadcast_arrays(a, b)
+        key = b * self.w + a
+        keys = self._in_keys()
+        pos = np.searchsorted(keys, key)
+        pos_c = np.minimum(pos, max(keys.size - 1, 0))
+        found = (pos < keys.size) & (keys[pos_c] == key) if keys.size else np.zeros(key.shape, bool)
+        out = np.full(key.shape, np.inf, dtype=np.float32)
+        out[found] = self.in_costs[pos_c[found]]
+        return out
+
+    def _in_keys(self) -> np.ndarray:
+        if "_keys" not in self.solver_cache:
+            tgt = np.repeat(np.arange(self.w, dtype=np.int64), np.diff(self.in_indptr))
+            self.solver_cache["_keys"] = tgt * self.w + self.in_sources
+        return self.solver_cache["_keys"]
+
+    def to_dense(self) -> np.ndarray:
+        """The ``(w, w)`` float32 matrix ``[source, target]``, ``inf`` where no edge."""
+        if not self.is_sparse:
+            return self.matrix
+        T = np.full((self.w, self.w), np.inf, dtype=np.float32)
+        tgt = np.repeat(np.arange(self.w), np.diff(self.in_indptr))
+        T[self.in_sources, tgt] = self.in_costs
+        return T
+
+    def weighted(self, lam: float) -> "Transitions":
+        """The same graph with costs ``float32(lam) * T`` (``inf`` kept), cached."""
+        key = float(np.float32(lam))
+        got = self._weighted.get(key)
+        if got is None:
+            lam32 = np.float32(lam)
+            if self.is_sparse:
+                got = Transitions(self.w, in_indptr=self.in_indptr, in_sources=self.in_sources,
+                                  in_costs=np.multiply(self.in_costs, lam32, dtype=np.float32))
+            else:
+                with np.errstate(invalid="ignore"):
+                    L = np.multiply(self.matrix, lam32, dtype=np.float32)
+                L[np.isinf(self.matrix)] = np.inf  # 0 * inf must stay forbidden
+                got = Transitions(self.w, matrix=L)
+            self._weighted[key] = got
+        return got
+
+    def reversed(self) -> "Transitions":
+        """The graph with every edge turned round (``T.T``), cached."""
+        if self._reversed is None:
+            if self.is_sparse:
+                tgt = np.repeat(np.arange(self.w, dtype=np.int64), np.diff(self.in_indptr))
+                r = Transitions.sparse(tgt, self.in_sources, self.in_costs, self.w)
+            else:
+                r = Transitions(self.w, matrix=np.ascontiguousarray(self.matrix.T))
+            r._reversed = self
+            self._reversed = r
+        return self._reversed
+
+
+def _check_costs(c: np.ndarray, what: str) -> None:
+    if np.isnan(c).any():
+        raise ArgumentError(f"{what} contains NaN; use np.inf for a forbidden transition")
+    if np.isneginf(c).any():
+        raise ArgumentError(f"{what} contains -inf; costs must be finite or +inf (forbidden)")
+
+
+def as_transitions(transitions) -> Transitions:
+    """A :class:`Transitions` from itself or a dense ``(w, w)`` array."""
+    if isinstance(transitions, Transitions):
+        return transitions
+    return Transitions.dense(transitions)
+
+
+# -- objective, divisions, brute force --------------------------------------------
+def objective(R, transitions, lam: float, path) -> float:
+    """Eq. 3 for ``path (n,)``, in float64: ``sum R[j, u_j] + lam sum T[u_{j-1}, u_j]``.
+
+    A forbidden transition makes it ``inf`` (also for ``lam = 0``).
+    """
+    R = np.asarray(R)
+    tr = as_transitions(transitions)
+    path = np.asarray(path, dtype=np.int64)
+    rating = R[np.arange(path.shape[0]), path].astype(np.float64).sum()
+    t = tr.cost(path[:-1], path[1:]).astype(np.float64)
+    if np.isinf(t).any():
+        return float("inf")
+    return float(rating + float(lam) * t.sum())
+
+
+def divisions(R, g: float = DEFAULT_GAP) -> list[int]:
+    """Division segments (5.3.1): music segments with one clearly best motion.
+
+    Parameters
+    ----------
+    R : ndarray (n, w)
+        Rating, lower is better.
+    g : float
+        A music segment ``j`` is a division segment when its second-best rating
+        exceeds its best by more than ``g`` (``second - best > g``).
+
+    Returns
+    -------
+    list of int
+        Ascending ``j``; each is to be fixed to ``argmin R[j]``.
+    """
+    R = np.asarray(R, dtype=np.float32)
+    if R.ndim != 2 or R.shape[1] < 2:
+        return []
+    two = np.partition(R, 1, axis=1)[:, :2]
+    with np.errstate(invalid="ignore"):
+        gap = two[:, 1].astype(np.float64) - two[:, 0].astype(np.float64)
+    return [int(j) for j in np.flatnonzero(gap > g)]
+
+
+def brute_force(R, T, lam: float = DEFAULT_LAMBDA, pins: dict | None = None):
+    """Exhaustive minimum of eq. 3 over all ``w**n`` paths (tests only).
+
+    Returns ``(path (n,) int64, cost float)``; ``(None, inf)`` when no path is
+    feasible. Costs are float64.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    n, w = R.shape
+    Td = as_transitions(T).to_dense().astype(np.float64)
+    if w ** n > 5_000_000:
+        raise ArgumentError(f"brute force over {w}**{n} paths is too large")
+    paths = np.array(list(itertools.product(range(w), repeat=n)), dtype=np.int64).reshape(-1, n)
+    cost = R[np.arange(n), paths].sum(axis=1)
+    if n > 1:
+        t = Td[paths[:, :-1], paths[:, 1:]]
+        tsum = np.where(np.isinf(t), np.inf, float(lam) * np.where(np.isinf(t), 0.0, t)).sum(axis=1)
+        cost = cost + tsum
+    for j, u in (pins or {}).items():
+        cost = np.where(paths[:, j] == u, cost, np.inf)
+    k = int(np.argmin(cost))
+    if not np.isfinite(cost[k]):
+        return None, float("inf")
+    return paths[k], float(cost[k])
+
+
+# -- the chain driver shared by all solvers ---------------------------------------
+ForwardPass = Callable[[np.ndarray, Transitions, np.ndarray], "tuple[np.ndarray, np.ndarray]"]
+
+
+def forward_pass_numpy(H0: np.ndarray, weighted: Transitions, R_steps: np.ndarray):
+    """Reference forward relaxation, numpy, vectorised over ``w`` per step.
+
+    Parameters
+    ----------
+    H0 : ndarray (w,) float32
+        Accumulated cost before the first step (``inf`` = unreachable).
+    weighted : Transitions
+        ``transitions.weighted(lam)``.
+    R_steps : ndarray (m, w) float32
+        The rating added at each step.
+
+    Returns
+    -------
+    H : ndarray (w,) float32
+        ``H_k[b] = min_a(H_{k-1}[a] + L[a, b]) + R_steps[k-1, b]`` after ``m`` steps.
+    back : ndarray (m, w) int32
+        ``back[k, b]`` = the minimising ``a`` of step ``k`` (lowest on ties).
+    """
+    m, w = R_steps.shape
+    H = np.asarray(H0, dtype=np.float32).copy()
+    back = np.zeros((m, w), dtype=np.int32)
+    cols = np.arange(w)
+    if not weighted.is_sparse:
+        L = weighted.matrix
+        for k in range(m):
+            M = H[:, None] + L  # (source a, target b)
+            a = M.argmin(axis=0)
+            back[k] = a
+            H = M[a, cols] + R_steps[k]
+        return H, back
+    indptr, src, c = weighted.in_indptr, weighted.in_sources, weighted.in_costs
+    counts = np.diff(indptr)
+    nonempty = np.flatnonzero(counts)
+    starts = indptr[:-1][nonempty]
+    seg = np.repeat(np.arange(w), counts)
+    big = np.int32(np.iinfo(np.int32).max)
+    for k in range(m):
+        Hn = np.full(w, np.inf, dtype=np.float32)
+        a = np.zeros(w, dtype=np.int32)
+        if src.size:
+            vals = H[src] + c
+            mins = np.minimum.reduceat(vals, starts)
+            Hn[nonempty] = mins
+            cand = np.where(vals == Hn[seg], src, big)
+            a[nonempty] = np.minimum.reduceat(cand, starts)
+            a[a == big] = 0
+        back[k] = a
+        H = Hn + R_steps[k]
+    return H, back
+
+
+def _backtrack(back: np.ndarray, last: int) -> np.ndarray:
+    """States ``s_0..s_m`` from back-pointers ``back (m, w)`` and ``s_m = last``."""
+    m = back.shape[0]
+    states = np.empty(m + 1, dtype=np.int64)
+    states[m] = last
+    for k in range(m - 1, -1, -1):
+        states[k] = back[k, states[k + 1]]
+    return states
+
+
+def _masked(row: np.ndarray, fixed: int | None) -> np.ndarray:
+    h = np.array(row, dtype=np.float32)
+    if fixed is not None:
+        keep = h[fixed]
+        h[:] = np.inf
+        h[fixed] = keep
+    return h
+
+
+def solve_chain_with(forward_pass: ForwardPass, R, transitions, lam: float,
+                     start: int | None = None, end: int | None = None, concurrent: bool = False):
+    """Solve one part with a solver's forward relaxation.
+
+    Both ends fixed: the two-way DP (eqs. 4-8). The forward pass ``H_F`` runs
+    from ``start`` over segments ``0..tau``; the backward pass runs from
+    ``end`` over ``n-1..tau+1`` on the reversed graph and one more step
+    without rating gives ``H_B(tau, u)`` = the cheapest completion after
+    ``u`` at ``tau`` (``R[tau]`` is counted once, in ``H_F``); ``F_min =
+    min_u H_F(tau, u) + H_B(tau, u)``. Any ``tau`` gives the same optimum;
+    dancekit meets in the middle, ``tau = (n-1) // 2``, so the two passes
+    (run concurrently when ``concurrent``) do half the steps each.
+
+    Otherwise the one-way Viterbi DP, from the start (or from the end on the
+    reversed graph when only the end is fixed).
+
+    Returns ``(path (n,) int64, cost float)``; raises :class:`SynthesisError`
+    when no finite path exists.
+    """
+    R = np.ascontiguousarray(R, dtype=np.float32)
+    n, w = R.shape
+    tr = as_transitions(transitions)
+    L = tr.weighted(lam)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), 0.0
+    if start is None and end is not None:
+        path, cost = solve_chain_with(forward_pass, R[::-1], tr.reversed(), lam, start=end)
+        return path[::-1].copy(), cost
+    if end is None or n == 1:
+        H0 = _masked(R[0], start)
+        if n == 1 and end is not None:
+            H0 = _masked(H0, end)
+        H, back = forward_pass(H0, L, R[1:])
+        last = int(np.argmin(H))
+        cost = float(H[last])
+        if not np.isfinite(cost):
+            raise SynthesisError(_no_path(n, start, end))
+        return _backtrack(back, last), cost
+
+    tau = (n - 1) // 2
+    HF0 = _masked(R[0], start)
+    RF = R[1:tau + 1]
+    C0 = _masked(R[n - 1], end)
+    RB = np.concatenate([R[tau + 1:n - 1][::-1], np.zeros((1, w), np.float32)])
+    LB = tr.reversed().weighted(lam)
+    if concurrent:
+        with ThreadPoolExecutor(2) as ex:
+            fut_f = ex.submit(forward_pass, HF0, L, RF)
+            HB, back_b = forward_pass(C0, LB, RB)
+            HF, back_f = fut_f.result()
+    else:
+        HF, back_f = forward_pass(HF0, L, RF)
+        HB, back_b = forward_pass(C0, LB, RB)
+    total = HF + HB
+    u_tau = int(np.argmin(total))
+    cost = float(total[u_tau])
+    if not np.isfinite(cost):
+        raise SynthesisError(_no_path(n, start, end))
+    path = np.empty(n, dtype=np.int64)
+    path[:tau + 1] = _backtrack(back_f, u_tau)
+    # back_b[k] maps a state at segment n-2-k to its successor at n-1-k
+    path[tau:] = _backtrack(back_b, u_tau)[::-1]
+    return path, cost
+
+
+def _no_path(n, start, end) -> str:
+    ends = []
+    if start is not None:
+        ends.append(f"starting at motion segment {start}")
+    if end is not None:
+        ends.append(f"ending at motion segment {end}")
+    how = " and ".join(ends) or "at all"
+    return (f"no feasible motion path of {n} segments {how}: the transition graph has no such path "
+            f"of allowed edges; move or remove the pin, or allow more transitions")
+
+
+# -- the whole problem --------------------------------------------------------------
+@dataclass
+class SolveResult:
+    """The optimal motion-segment path for a piece of music.
+
+    Attributes
+    ----------
+    path : ndarray (n,) int64
+        Motion segment of each music segment.
+    cost : float
+        Eq. 3 of ``path``, recomputed in float64 by :func:`objective`.
+    parts : list of tuple (j0, j1, kind)
+        The solved parts, inclusive music-segment ranges; ``kind`` is
+        ``"two-way"``, ``"one-way"`` or ``"fixed"``.
+    fixed : dict int -> int
+        Every fixed music segment (pins and division segments) -> motion segment.
+    timings : dict str -> float
+        Seconds: ``"divisions"``, ``"dp"``, ``"total"``.
+    """
+
+    path: np.ndarray
+    cost: float
+    parts: list = field(default_factory=list)
+    fixed: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+
+def _get_solver(solver):
+    if hasattr(solver, "solve_chain"):
+        return solver
+    if isinstance(solver, str):
+        from .plugins import host
+
+        return host().get("solver", solver)
+    raise ArgumentError(f"solver must be a solver name or a Solver object, got {type(solver).__name__}")
+
+
+def _check_inputs(R, tr: Transitions, lam, pins):
+    R = np.asarray(R)
+    if R.ndim != 2 or R.shape[0] == 0 or R.shape[1] == 0:
+        raise ArgumentError(f"score matrix R must have shape (n, w) with n, w >= 1, got {R.shape}")
+    if not np.issubdtype(R.dtype, np.number):
+        raise ArgumentError(f"score matrix R must be numeric, got dtype {R.dtype}")
+    R = np.ascontiguousarray(R, dtype=np.float32)
+    if np.isnan(R).any():
+        j = int(np.flatnonzero(np.isnan(R).any(axis=1))[0])
+        raise ArgumentError(f"score matrix R has NaN (first in music segment {j}); rate every pair")
+    if np.isneginf(R).any():
+        raise ArgumentError("score matrix R has -inf; scores must be finite (or +inf = never)")
+    n, w = R.shape
+    if tr.w != w:
+        raise ArgumentError(f"R has {w} motion segments but the transitions have {tr.w}; "
+                            f"use the score matrix and motion graph of the same pack")
+    try:
+        lam_f = float(lam)
+    except (TypeError, ValueError):
+        raise ArgumentError(f"lambda must be a number, got {lam!r}") from None
+    if not np.isfinite(lam_f) or lam_f < 0:
+        raise ArgumentError(f"lambda must be finite and >= 0, got {lam!r}")
+    clean = {}
+    for j, u in (pins or {}).items():
+        try:
+            jj, uu = int(j), int(u)
+        except (TypeError, ValueError):
+            raise ArgumentError(f"pin {j!r} -> {u!r}: music and motion segments are integers") from None
+        if jj != j or uu != u:
+            raise ArgumentError(f"pin {j!r} -> {u!r}: music and motion segments are integers")
+        if not 0 <= jj < n:
+            raise ArgumentError(f"pin at music segment {jj} is out of range: the music has segments 0..{n - 1}")
+        if not 0 <= uu < w:
+            raise ArgumentError(f"pin of music segment {jj} to motion segment {uu} is out of range: "
+                                f"the library has motion segments 0..{w - 1}")
+        if not np.isfinite(R[jj, uu]):
+            raise SynthesisError(f"pin of music segment {jj} to motion segment {uu} has no feasible path: "
+                                 f"its score is infinite; pin another motion segment")
+        clean[jj] = uu
+    js = np.array(sorted(clean), dtype=np.int64)
+    if js.size > 1:
+        adj = np.flatnonzero(np.diff(js) == 1)
+        if adj.size:
+            a = np.array([clean[int(j)] for j in js[adj]])
+            b = np.array([clean[int(j)] for j in js[adj + 1]])
+            bad = np.flatnonzero(~np.isfinite(tr.cost(a, b)))
+            if bad.size:
+                j = int(js[adj[bad[0]]])
+                raise ArgumentError(f"contradictory pins: music segments {j} and {j + 1} are pinned to motion "
+                                    f"segments {clean[j]} and {clean[j + 1]}, but the transition "
+                                    f"{clean[j]} -> {clean[j + 1]} is forbidden; remove one of the pins")
+    return R, lam_f, clean
+
+
+def _fixed_points(R, tr: Transitions, pins: dict, g):
+    """Pins plus the division segments that do not contradict a neighbour."""
+    fixed = dict(pins)
+    if g is None:
+        return fixed
+    best = np.argmin(R, axis=1)
+    for j in divisions(R, g):
+        if j in fixed:
+            continue
+        u = int(best[j])
+        ok = True
+        for nb, forward in ((j - 1, True), (j + 1, False)):
+            if nb in fixed:
+                c = tr.cost(fixed[nb], u) if forward else tr.cost(u, fixed[nb])
+                ok &= bool(np.isfinite(c))
+        if ok:
+            fixed[j] = u
+    return fixed
+
+
+def _parts(n: int, fixed: dict) -> list[tuple[int, int, int | None, int | None]]:
+    """Inclusive ranges ``(j0, j1, start, end)`` between the fixed points."""
+    F = sorted(fixed)
+    if not F:
+        return [(0, n - 1, None, None)]
+    out = []
+    if F[0] > 0:
+        out.append((0, F[0], None, fixed[F[0]]))
+    for a, b in zip(F[:-1], F[1:]):
+        out.append((a, b, fixed[a], fixed[b]))
+    if F[-1] < n - 1:
+        out.append((F[-1], n - 1, fixed[F[-1]], None))
+    if len(F) == 1 and n == 1:
+        out.append((0, 0, fixed[0], fixed[0]))
+    return out
+
+
+def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | None = None,
+          solver="cpu", g: float | None = DEFAULT_GAP, jobs: int | None = None) -> SolveResult:
+    """Minimise eq. 3 exactly, with pins and division segments.
+
+    Parameters
+    ----------
+    R : ndarray (n, w)
+        Rating of music segment ``j`` danced with motion segment ``u`` (lower
+        is better; +inf = never).
+    transitions : Transitions or ndarray (w, w)
+        Transition costs ``T[a, b]`` (``inf`` = forbidden).
+    lam : float
+        Weight of the transition costs, >= 0.
+    pins : dict int -> int, optional
+        User-specified points: music segment -> motion segment.
+    solver : str or Solver
+        A solver plugin name (``"numpy"``, ``"cpu"``, ``"opencl"``) or object.
+    g : float or None
+        Division-segment gap (5.3.1); None fixes no division segments. Fixing
+        them is the paper's heuristic: the result is optimal given them.
+    jobs : int, optional
+        Threads for solving parts in parallel (default: CPU count).
+
+    Returns
+    -------
+    SolveResult
+
+    Raises
+    ------
+    ArgumentError
+        Bad shapes, NaN scores, negative lambda, out-of-range or contradictory pins.
+    SynthesisError
+        No feasible path (e.g. a pin the transition graph cannot reach).
+    """
+    t0 = time.perf_counter()
+    tr = as_transitions(transitions)
+    R, lam, pins = _check_inputs(R, tr, lam, pins)
+    solver = _get_solver(solver)
+    n, w = R.shape
+    fixed = _fixed_points(R, tr, pins, g)
+    t1 = time.perf_counter()
+    parts = _parts(n, fixed)
+
+    def run(part):
+        j0, j1, s, e = part
+        if j1 - j0 == 1 and s is not None and e is not None:
+            return np.array([s, e], dtype=np.int64), "fixed"
+        if j0 == j1 and (s is not None or e is not None):
+            return np.array([s if s is not None else e], dtype=np.int64), "fixed"
+        try:
+            p, _ = solver.solve_chain(R[j0:j1 + 1], tr, lam, start=s, end=e)
+        except SynthesisError as err:
+            pinned = [j for j in (j0, j1) if j in fixed]
+            why = ("pins" if all(j in pins for j in pinned) else "division segments; try g=None")
+            raise SynthesisError(f"music segments {j0}..{j1}: {err} (ends fixed by {why})") from None
+        return np.asarray(p, dtype=np.int64), ("two-way" if s is not None and e is not None else "one-way")
+
+    jobs = jobs or os.cpu_count() or 1
+    if jobs > 1 and len(parts) > 1:
+        with ThreadPoolExecutor(min(jobs, len(parts))) as ex:
+            results = list(ex.map(run, parts))
+    else:
+        results = [run(p) for p in parts]
+    t2 = time.perf_counter()
+
+    path = np.empty(n, dtype=np.int64)
+    out_parts = []
+    for (j0, j1, _, _), (p, kind) in zip(parts, results):
+        path[j0:j1 + 1] = p
+        out_parts.append((j0, j1, kind))
+    for j, u in fixed.items():
+        if path[j] != u:  # a solver that ignores a fixed end is broken
+            raise DancekitError(f"solver {getattr(solver, 'name', solver)!r} did not keep music segment {j} "
+                                f"at motion segment {u}")
+    cost = objective(R, tr, lam, path)
+    if not np.isfinite(cost):
+        raise SynthesisError("no feasible motion path: every path uses a forbidden transition or an "
+                             "infinite score; allow more transitions or remove pins")
+    t3 = time.perf_counter()
+    return SolveResult(path=path, cost=cost, parts=out_parts, fixed=dict(sorted(fixed.items())),
+                       timings={"divisions": t1 - t0, "dp": t2 - t1, "total": t3 - t0})

@@ -1,0 +1,285 @@
+"""The choreography DP (dancekit.solve) and its numpy, cpu and opencl solvers."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dancekit.errors import ArgumentError, DancekitError, SynthesisError
+from dancekit.plugins import host
+from dancekit.solve import (Transitions, brute_force, divisions, forward_pass_numpy, objective, solve,
+                            solve_chain_with)
+
+SOLVERS = ["numpy", "cpu", "opencl"]
+
+
+def random_problem(rng, n, w, p_forbidden=0.0):
+    R = rng.random((n, w), dtype=np.float32)
+    T = rng.random((w, w), dtype=np.float32)
+    if p_forbidden:
+        T[rng.random((w, w)) < p_forbidden] = np.inf
+    return R, T
+
+
+def graph(T, sparse):
+    return Transitions.from_dense(T) if sparse else Transitions.dense(T)
+
+
+def loop_objective(R, T, lam, path):
+    total = 0.0
+    for j, u in enumerate(path):
+        total += float(R[j, u])
+        if j:
+            total += lam * float(T[path[j - 1], u])
+    return total
+
+
+def constrained_one_way(R, T, lam, pins):
+    """One-way Viterbi in float64 where a pinned step keeps only its pinned state."""
+    n, w = R.shape
+    Rm = R.astype(np.float64).copy()
+    for j, u in pins.items():
+        keep = Rm[j, u]
+        Rm[j] = np.inf
+        Rm[j, u] = keep
+    L = np.where(np.isinf(T), np.inf, lam * T.astype(np.float64))
+    H = Rm[0].copy()
+    back = np.zeros((n, w), dtype=np.int64)
+    for j in range(1, n):
+        M = H[:, None] + L
+        back[j] = M.argmin(axis=0)
+        H = M.min(axis=0) + Rm[j]
+    path = [int(np.argmin(H))]
+    for j in range(n - 1, 0, -1):
+        path.append(int(back[j, path[-1]]))
+    return np.array(path[::-1]), float(H.min())
+
+
+@pytest.fixture(scope="module", params=SOLVERS)
+def solver(request):
+    s = host().get("solver", request.param)
+    if request.param == "opencl":
+        from dancekit_plugins import solver_opencl
+
+        try:
+            solver_opencl.device()
+        except DancekitError as e:  # a machine without an OpenCL device
+            pytest.skip(str(e))
+    return s
+
+
+# -- against brute force ------------------------------------------------------------
+@pytest.mark.parametrize("sparse", [False, True])
+def test_solvers_match_brute_force(solver, sparse):
+    rng = np.random.default_rng(7)
+    checked = infeasible = 0
+    for trial in range(40):
+        n = int(rng.integers(1, 7))
+        w = int(rng.integers(2, 5))
+        R, T = random_problem(rng, n, w, p_forbidden=0.35)
+        lam = float(rng.choice([0.0, 0.6, 1.7]))
+        pins = {}
+        for _ in range(int(rng.integers(0, 3))):
+            pins[int(rng.integers(0, n))] = int(rng.integers(0, w))
+        bp, bc = brute_force(R, T, lam, pins)
+        tr = graph(T, sparse)
+        if bp is None:
+            with pytest.raises((SynthesisError, ArgumentError)):
+                solve(R, tr, lam, pins=pins, solver=solver, g=None)
+            infeasible += 1
+            continue
+        res = solve(R, tr, lam, pins=pins, solver=solver, g=None)
+        np.testing.assert_array_equal(res.path, bp, err_msg=f"trial {trial}: n={n} w={w} pins={pins}")
+        assert res.cost == pytest.approx(bc, rel=1e-6, abs=1e-6)
+        checked += 1
+    assert checked >= 20 and infeasible >= 1  # both branches were exercised
+
+
+def test_chain_cost_matches_brute_force_with_both_ends(solver):
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 4, 5, 6):
+        R, T = random_problem(rng, n, 4, p_forbidden=0.2)
+        bp, bc = brute_force(R, T, 0.6, {0: 1, n - 1: 2})
+        if bp is None:
+            with pytest.raises(SynthesisError):
+                solver.solve_chain(R, Transitions.dense(T), 0.6, start=1, end=2)
+            continue
+        path, cost = solver.solve_chain(R, Transitions.dense(T), 0.6, start=1, end=2)
+        np.testing.assert_array_equal(path, bp)
+        assert cost == pytest.approx(bc, rel=1e-6)
+
+
+# -- solvers against each other -----------------------------------------------------
+@pytest.mark.parametrize("sparse", [False, True])
+@pytest.mark.parametrize("ends", [(None, None), (5, None), (None, 9), (5, 9)])
+def test_solvers_agree_exactly(sparse, ends):
+    rng = np.random.default_rng(11)
+    R, T = random_problem(rng, 50, 200, p_forbidden=0.9 if sparse else 0.05)
+    tr = graph(T, sparse)
+    ref_path, ref_cost = host().get("solver", "numpy").solve_chain(R, tr, 0.6, *ends)
+    assert ref_cost == pytest.approx(objective(R, T, 0.6, ref_path), rel=1e-6)
+    for name in ("cpu", "opencl"):
+        s = host().get("solver", name)
+        try:
+            path, cost = s.solve_chain(R, tr, 0.6, *ends)
+        except DancekitError as e:
+            if name == "opencl" and "opencl" in str(e).lower():
+                continue
+            raise
+        np.testing.assert_array_equal(path, ref_path, err_msg=name)
+        assert cost == ref_cost  # same float32 operations in the same order
+
+
+def test_dense_and_sparse_agree():
+    rng = np.random.default_rng(5)
+    R, T = random_problem(rng, 40, 120, p_forbidden=0.7)
+    a = solve(R, Transitions.dense(T), solver="cpu", g=None, pins={10: 3})
+    b = solve(R, Transitions.from_dense(T), solver="cpu", g=None, pins={10: 3})
+    np.testing.assert_array_equal(a.path, b.path)
+    assert a.cost == b.cost
+
+
+# -- two-way DP --------------------------------------------------------------------
+@pytest.mark.parametrize("seed", range(4))
+def test_two_way_matches_constrained_one_way(seed):
+    rng = np.random.default_rng(100 + seed)
+    n, w = int(rng.integers(8, 40)), int(rng.integers(5, 60))
+    R, T = random_problem(rng, n, w, p_forbidden=0.1)
+    js = rng.choice(n, size=4, replace=False)
+    pins = {int(j): int(rng.integers(0, w)) for j in js}
+    want_path, want_cost = constrained_one_way(R, T, 0.6, pins)
+    if not np.isfinite(want_cost):
+        with pytest.raises(DancekitError):
+            solve(R, T, 0.6, pins=pins, solver="numpy", g=None)
+        return
+    res = solve(R, T, 0.6, pins=pins, solver="numpy", g=None)
+    assert any(kind == "two-way" for _, _, kind in res.parts)
+    np.testing.assert_array_equal(res.path, want_path)
+    assert res.cost == pytest.approx(want_cost, rel=1e-6)
+    # one part with both ends fixed, straight through the chain driver
+    j0, j1 = min(pins), max(pins)
+    inner = {j - j0: u for j, u in pins.items() if j in (j0, j1)}
+    p2, c2 = constrained_one_way(R[j0:j1 + 1], T, 0.6, inner)
+    p, c = solve_chain_with(forward_pass_numpy, R[j0:j1 + 1], T, 0.6, start=pins[j0], end=pins[j1])
+    if np.isfinite(c2):
+        np.testing.assert_array_equal(p, p2)
+        assert c == pytest.approx(c2, rel=1e-6)
+
+
+def test_parts_in_parallel_same_as_serial():
+    rng = np.random.default_rng(9)
+    R, T = random_problem(rng, 60, 30)
+    pins = {7: 1, 20: 4, 33: 2, 50: 0}
+    a = solve(R, T, pins=pins, solver="cpu", g=None, jobs=1)
+    b = solve(R, T, pins=pins, solver="cpu", g=None, jobs=4)
+    np.testing.assert_array_equal(a.path, b.path)
+    assert a.cost == b.cost
+    assert [p[:2] for p in a.parts] == [(0, 7), (7, 20), (20, 33), (33, 50), (50, 59)]
+    assert all(a.path[j] == u for j, u in pins.items())
+
+
+# -- divisions ----------------------------------------------------------------------
+def test_divisions_on_constructed_scores():
+    rng = np.random.default_rng(2)
+    n, w = 30, 12
+    R = 0.3 + 0.1 * rng.random((n, w), dtype=np.float32)
+    clear = [4, 17, 25]
+    for j in clear:
+        R[j] = 0.95
+        R[j, j % w] = 0.05  # beats the rest by 0.90 > 0.86
+    R[10] = 0.95
+    R[10, 3] = 0.15  # beats the rest by 0.80: not a division at g = 0.86
+    assert divisions(R, 0.86) == clear
+    assert divisions(R, 0.5) == sorted(clear + [10])
+    T = rng.random((w, w), dtype=np.float32)
+    res = solve(R, T, solver="numpy")
+    assert res.fixed == {j: j % w for j in clear}
+    assert all(res.path[j] == j % w for j in clear)
+    assert [p[:2] for p in res.parts] == [(0, 4), (4, 17), (17, 25), (25, 29)]
+    assert solve(R, T, solver="numpy", g=None).fixed == {}
+
+
+# -- bad input ---------------------------------------------------------------------
+def test_bad_inputs_raise():
+    rng = np.random.default_rng(4)
+    R, T = random_problem(rng, 6, 5)
+    with pytest.raises(ArgumentError, match="lambda"):
+        solve(R, T, lam=-0.1, solver="numpy")
+    Rn = R.copy()
+    Rn[2, 3] = np.nan
+    with pytest.raises(ArgumentError, match="NaN"):
+        solve(Rn, T, solver="numpy")
+    with pytest.raises(ArgumentError, match="music segment 6"):
+        solve(R, T, pins={6: 0}, solver="numpy")
+    with pytest.raises(ArgumentError, match="music segment -1"):
+        solve(R, T, pins={-1: 0}, solver="numpy")
+    with pytest.raises(ArgumentError, match="motion segment 5"):
+        solve(R, T, pins={1: 5}, solver="numpy")
+    with pytest.raises(ArgumentError, match="transitions have 4"):
+        solve(R, T[:4, :4], solver="numpy")
+    Tf = T.copy()
+    Tf[1, 2] = np.inf
+    with pytest.raises(ArgumentError, match="contradictory pins"):
+        solve(R, Tf, pins={3: 1, 4: 2}, solver="numpy")
+    # motion segment 0 cannot be entered: a pin on it after the first segment has no path
+    Tz = T.copy()
+    Tz[:, 0] = np.inf
+    with pytest.raises(SynthesisError, match="no feasible"):
+        solve(R, Tz, pins={3: 0}, solver="numpy", g=None)
+    with pytest.raises(SynthesisError, match="no feasible"):
+        solve(R, Transitions.from_dense(Tz), pins={0: 2, 3: 0}, solver="cpu", g=None)
+    Tnan = T.copy()
+    Tnan[0, 0] = np.nan
+    with pytest.raises(ArgumentError, match="NaN"):
+        Transitions.dense(Tnan)
+    with pytest.raises(ArgumentError, match="twice"):
+        Transitions.sparse([0, 0], [1, 1], [0.1, 0.2], 3)
+    with pytest.raises(ArgumentError, match="solver"):
+        solve(R, T, solver=3)
+
+
+def test_opencl_missing_raises_with_install_hint(monkeypatch):
+    from dancekit_plugins import solver_opencl
+
+    monkeypatch.setattr(solver_opencl, "cl", None)
+    monkeypatch.setattr(solver_opencl, "_device", None)
+    R, T = random_problem(np.random.default_rng(0), 4, 3)
+    with pytest.raises(DancekitError, match=r"pip install 'dancekit\[opencl\]'"):
+        solver_opencl.OpenCLSolver().solve_chain(R, Transitions.dense(T), 0.6)
+
+
+# -- objective and transitions ------------------------------------------------------
+def test_objective_is_recomputed_from_scores_and_costs():
+    rng = np.random.default_rng(8)
+    R, T = random_problem(rng, 25, 15, p_forbidden=0.2)
+    res = solve(R, Transitions.from_dense(T), lam=0.8, solver="numpy", g=None, pins={12: 3})
+    assert res.cost == pytest.approx(loop_objective(R, T, 0.8, res.path), rel=1e-12)
+    bad = res.path.copy()
+    a, b = np.argwhere(np.isinf(T))[0]
+    bad[:2] = a, b
+    assert objective(R, T, 0.8, bad) == np.inf
+    assert objective(R, T, 0.0, bad) == np.inf  # forbidden stays forbidden at lam = 0
+
+
+def test_transitions_views():
+    rng = np.random.default_rng(6)
+    _, T = random_problem(rng, 1, 9, p_forbidden=0.4)
+    d, s = Transitions.dense(T), Transitions.from_dense(T)
+    assert not d.is_sparse and s.is_sparse
+    assert d.n_edges == s.n_edges == int(np.isfinite(T).sum())
+    assert d.matrix.flags.c_contiguous and d.reversed().matrix.flags.c_contiguous
+    np.testing.assert_array_equal(d.reversed().matrix, T.T)
+    np.testing.assert_array_equal(s.reversed().to_dense(), T.T)
+    a, b = rng.integers(0, 9, 200), rng.integers(0, 9, 200)
+    np.testing.assert_array_equal(s.cost(a, b), T[a, b])
+    np.testing.assert_array_equal(d.cost(a, b), T[a, b])
+    # in-edges of each target, sources ascending
+    for tgt in range(9):
+        lo, hi = s.in_indptr[tgt], s.in_indptr[tgt + 1]
+        np.testing.assert_array_equal(s.in_sources[lo:hi], np.flatnonzero(np.isfinite(T[:, tgt])))
+    L = d.weighted(0.0).matrix
+    assert np.isinf(L[np.isinf(T)]).all() and (L[np.isfinite(T)] == 0).all()
+
+
+def test_solver_plugins_registered():
+    for name in SOLVERS:
+        assert host().get("solver", name).name == name
