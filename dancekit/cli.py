@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import json
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import List, Optional
 
+import numpy as np
 import typer
 
 from .errors import DancekitError
@@ -72,6 +74,316 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
         if "mapping" in t:
             mapped = {k: v for k, v in t["mapping"].items() if v}
             typer.echo("  mapping: " + ", ".join(f"{k}->{v}" for k, v in mapped.items()))
+
+
+@contextmanager
+def _progress(enabled: bool = True):
+    """A rich progress bar on stderr; yields a callback (stage, done, total)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    if not enabled:
+        yield lambda *a, **k: None
+        return
+    tasks = {}
+    with Progress(TextColumn("{task.description:<16}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TimeElapsedColumn(), console=Console(stderr=True), transient=False) as bar:
+        def update(stage, done=0, total=1):
+            if stage not in tasks:
+                tasks[stage] = bar.add_task(stage, total=total)
+            bar.update(tasks[stage], completed=done, total=total)
+        yield update
+
+
+def expand_takes(paths: list[Path], genre: str | None) -> tuple[list[Path], list[str]]:
+    """Folders of takes become their takes; takes of another genre are skipped."""
+    from .take import find_importer
+
+    out, skipped = [], []
+    for p in paths:
+        try:
+            imp = find_importer(p)
+            candidates = [(p, imp)]
+        except DancekitError:
+            if not p.is_dir():
+                raise
+            candidates = []
+            for child in sorted(p.iterdir()):
+                try:
+                    candidates.append((child, find_importer(child)))
+                except DancekitError:
+                    continue
+            if not candidates:
+                raise
+        for c, imp in candidates:
+            hint = imp.genre_hint(c) if hasattr(imp, "genre_hint") else None
+            if genre and hint and hint != genre:
+                skipped.append(c.name)
+            else:
+                out.append(c)
+    return out, skipped
+
+
+@app.command("build-pack")
+def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or folders of takes."),
+                   genre: str = typer.Option(..., help="Genre of the pack (takes of other genres are skipped)."),
+                   out: Path = typer.Option(..., help="Pack folder to write."),
+                   name: Optional[str] = typer.Option(None, help="Pack name (default: the folder name)."),
+                   learner: str = typer.Option("boosted", help="Learner plugin."),
+                   unit: str = typer.Option("beat", help="Segment unit: beat or bar."),
+                   motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
+                   negatives: float = typer.Option(4.0, help="Negative examples per positive."),
+                   jobs: Optional[int] = typer.Option(None, help="Worker threads."),
+                   seed: int = typer.Option(0, help="Random seed."),
+                   no_cache: bool = typer.Option(False, "--no-cache", help="Recompute per-take analysis."),
+                   as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")):
+    """Learn a genre from captured dance and its music into a genre pack."""
+    from .build import build_pack
+
+    takes, skipped = expand_takes(data, genre)
+    if not takes:
+        raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
+    with _progress() as progress:
+        summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
+                             negative_ratio=negatives, motion_only=tuple(motion_only),
+                             use_cache=not no_cache, progress=progress)
+    summary["skipped_other_genres"] = skipped
+    if as_json:
+        _emit(summary, True)
+        return
+    typer.echo(f"pack {summary['pack']}: {summary['takes']} takes ({summary['music_takes']} with music), "
+               f"{summary['beats']} beats, {summary['pairs']} pairs, {summary['graph_nodes']} graph nodes "
+               f"of {summary['segments']} segments, {summary['graph_edges']} edges")
+    typer.echo("sync per take (scale, offset s):")
+    for k, v in summary["sync"].items():
+        if v:
+            typer.echo(f"  {k:<14} {v['scale']:.4f} {v['offset_s']:+.3f}")
+    typer.echo(f"selected coefficients: {summary['selected_coefficients']}")
+    typer.echo("accuracy (eq. 2, 10-fold CV): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["accuracy"].items()
+                                                        if v is not None))
+    typer.echo("stage timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in summary["timings_s"].items()))
+
+
+@app.command("packs")
+def packs_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
+    """List the genre packs found (DANCEKIT_PACKS, per-user folder, genres/, plugins)."""
+    from .pack import list_packs, pack_search_path
+
+    packs = list_packs()
+    lines = [f"{p['name']:<16} {p.get('genre', '?'):<10} {p.get('segments', '?'):>6} segments  {p['path']}"
+             + ("  (shadowed)" if p.get("shadowed") else "") + (f"  ERROR {p['error']}" if "error" in p else "")
+             for p in packs] or ["no packs found; searched: " + ", ".join(map(str, pack_search_path()))]
+    _emit({"packs": packs, "search_path": [str(p) for p in pack_search_path()]}, as_json, "\n".join(lines))
+
+
+@pack_app.command("info")
+def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
+                  as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
+    """Print a pack's manifest (after checking every file's checksum)."""
+    from .pack import find_pack, read_manifest, verify_files
+
+    d = find_pack(name)
+    manifest = read_manifest(d)
+    verify_files(d, manifest)
+    manifest = dict(manifest, path=str(d))
+    if as_json:
+        _emit(manifest, True)
+        return
+    m = manifest
+    typer.echo(f"{m['name']} ({m['genre']}), format {m['format_version']}, dancekit {m['dancekit_version']}, {d}")
+    typer.echo(f"  unit {m['unit']}, {m['fps']:g} fps, {len(m['takes'])} takes, graph {m['graph']['nodes']} nodes "
+               f"/ {m['graph']['edges']} edges")
+    typer.echo(f"  learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
+    typer.echo("  accuracy: " + ", ".join(f"{k} {v}" for k, v in m["accuracy"].items()))
+    for t in m["takes"]:
+        s = t.get("sync") or {}
+        typer.echo(f"  take {t['name']:<14} {t['genre']:<8} {t['frames']:>6} frames, {t.get('segments', 0):>4} segments"
+                   + (f", sync scale {s['scale']:.4f} offset {s['offset_s']:+.3f} s" if s else ""))
+    files = ", ".join(f"{k} ({v['bytes']} B)" for k, v in m["files"].items())
+    typer.echo(f"  files: {files}")
+
+
+def _markers_for(result, fps: float) -> dict:
+    from .markers import build_markers
+
+    t0 = float(result.bounds[0, 0])
+    keep = (result.beat_times >= t0 - 1e-6) & (result.beat_times <= result.bounds[-1, 1] + 1e-6)
+    idx = np.flatnonzero(keep)
+    down = np.intersect1d(result.downbeats, idx)
+    down = np.searchsorted(idx, down)
+    segs = [{"start": s["start_s"] - t0, "end": s["end_s"] - t0, "take": s["take"],
+             "take_start": s["take_frames"][0] / 30.0, "take_end": s["take_frames"][1] / 30.0}
+            for s in result.segments]
+    return build_markers(result.beat_times[idx] - t0, downbeats=down if len(down) else None,
+                         tempo_bpm=result.tempo_bpm, beats_per_bar=result.beats_per_bar,
+                         strength=result.strength[idx], segments=segs, audio_path=result.audio_path,
+                         audio_offset=t0, fps=fps)
+
+
+def _write_atomic(path: Path, data: bytes):
+    import os
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def export_motion(motion, out_path: Path, fmt: str, markers: dict | None, mesh: bool = True,
+                  root_motion: bool = True) -> Path:
+    from .plugins import host
+
+    if fmt in ("glb", "gltf"):
+        return host().get("exporter", "gltf").write(motion, out_path, markers=markers, mesh=mesh,
+                                                      root_motion=root_motion)
+    if fmt == "npz":
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, **motion.to_npz_dict())
+        _write_atomic(out_path, buf.getvalue())
+        return out_path
+    return host().get("exporter", fmt).write(motion, out_path, markers=markers)
+
+
+FORMATS = ("glb", "gltf", "bvh", "npz")
+
+
+@app.command("synth")
+def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg, mp3)."),
+              pack: str = typer.Option(..., help="Pack name or folder."),
+              out: Path = typer.Option(..., help="Output folder."),
+              solver: str = typer.Option("cpu", help="Solver plugin: cpu, opencl or numpy."),
+              fmt: str = typer.Option("glb", "--format", help="Clip format: glb, gltf, bvh or npz."),
+              fps: float = typer.Option(30.0, help="Output frames per second."),
+              pin: List[str] = typer.Option([], help="TIME=SEGMENT: tie the music moment (s) to a pack segment."),
+              constraints: Optional[Path] = typer.Option(None, help="JSON constraints file (schemas/constraints.schema.json)."),
+              lam: float = typer.Option(0.6, "--lambda", help="Weight of smoothness against music matching."),
+              gap: float = typer.Option(0.86, "--division-gap", help="Division-segment threshold g."),
+              graph: str = typer.Option("dense", help="Transition graph: dense or sparse (kept edges only)."),
+              score_backend: str = typer.Option("numpy", "--score-backend", help="Correlation stage: numpy or opencl."),
+              seed: int = typer.Option(0, help="Random seed (recorded; the optimum is deterministic)."),
+              name: Optional[str] = typer.Option(None, help="Clip name (default: the music file's stem)."),
+              no_mesh: bool = typer.Option(False, "--no-mesh", help="glTF without the proxy body."),
+              as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")):
+    """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json."""
+    import time
+
+    from .pack import load_pack
+    from .synth import load_constraints, synthesise
+
+    if fmt not in FORMATS:
+        raise DancekitError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if out.exists() and not out.is_dir():
+        raise DancekitError(f"{out}: exists and is not a folder; give an output folder")
+    t0 = time.perf_counter()
+    p = load_pack(pack)
+    pins = list(pin)
+    if constraints is not None:
+        pins += load_constraints(constraints)
+    load_s = time.perf_counter() - t0
+    with _progress(not as_json) as progress:
+        result = synthesise(music, p, solver=solver, fps=fps, lam=lam, pins=pins, g=gap,
+                            score_backend=score_backend, graph=graph, progress=lambda s: progress(s, 1, 1))
+    stem = name or music.stem
+    out.mkdir(parents=True, exist_ok=True)
+    markers = _markers_for(result, fps)
+    markers_choreo = dict(markers)
+    t1 = time.perf_counter()
+    clip = export_motion(result.motion, out / f"{stem}.{fmt}", fmt, markers if fmt != "npz" else None,
+                         mesh=not no_mesh)
+    if fmt != "npz":
+        export_motion(result.motion, out / f"{stem}.npz", "npz", None)
+    beats_path = out / f"{stem}.beats.json"
+    beats_doc = dict(markers_choreo)
+    _write_atomic(beats_path, (json.dumps(beats_doc, indent=1) + "\n").encode())
+    choreo_path = out / f"{stem}.choreography.json"
+    report = {"clip": str(clip), "beats": str(beats_path), "choreography": str(choreo_path),
+              "objective": result.cost, "lambda": lam, "solver": solver, "pack": p.name, "seed": seed,
+              "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
+              "timings_s": dict(result.timings, load_pack_s=round(load_s, 4),
+                                write_s=round(time.perf_counter() - t1, 4)),
+              **result.report}
+    choreo = {"report": report, "segments": result.segments}
+    _write_atomic(choreo_path, (json.dumps(choreo, indent=1) + "\n").encode())
+    if as_json:
+        _emit(report, True)
+        return
+    typer.echo(f"wrote {clip} ({report['duration_s']} s, {len(result.segments)} segments, tempo "
+               f"{result.tempo_bpm:.1f} BPM), {beats_path.name}, {choreo_path.name}")
+    typer.echo(f"objective {result.cost:.4f} (lambda {lam}), solver {solver}, parts {report['parts']}")
+    typer.echo("timings (s): " + ", ".join(f"{k[:-2]} {v:.3f}" for k, v in report["timings_s"].items()))
+    sm = report["seams"]
+    if "seam_max_speed_mps" in sm:
+        typer.echo(f"seams: {sm['seams']}, max speed {sm['seam_max_speed_mps']} m/s at seams vs "
+                   f"{sm['inside_max_speed_mps']} inside; max accel {sm['seam_max_accel_mps2']} vs "
+                   f"{sm['inside_max_accel_mps2']} m/s^2")
+
+
+@app.command("export")
+def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from synth, .bvh, or a Tang take folder."),
+               fmt: str = typer.Option("glb", "--format", help="glb, gltf, bvh or npz."),
+               out: Optional[Path] = typer.Option(None, help="Output file (default: beside the input)."),
+               markers: Optional[Path] = typer.Option(None, help="A beats.json to embed."),
+               fps: Optional[float] = typer.Option(None, help="Resample to this fps."),
+               no_mesh: bool = typer.Option(False, "--no-mesh", help="glTF without the proxy body."),
+               in_place: bool = typer.Option(False, "--in-place", help="glTF with the root held at the origin."),
+               as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
+    """Convert a motion to an engine format."""
+    from .errors import require_file
+    from .motion import Motion
+    from .take import read_takes
+
+    if fmt not in FORMATS:
+        raise DancekitError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    src = require_file(motion_path, "motion file")
+    if src.suffix.lower() == ".npz":
+        try:
+            with np.load(src, allow_pickle=False) as z:
+                motion = Motion.from_npz_dict({k: z[k] for k in z.files})
+        except (ValueError, OSError) as e:
+            raise DancekitError(f"{src}: not a dancekit motion .npz ({e})") from None
+    else:
+        opts = {"with_audio": False} if src.is_dir() else {}
+        motion = read_takes(src, **opts)[0].motion
+    if fps:
+        motion = motion.resampled(fps)
+    mk = None
+    if markers is not None:
+        mk = json.loads(require_file(markers, "markers file").read_text())
+    target = out or src.with_suffix(f".{fmt}") if src.is_file() else (out or src.parent / f"{src.name}.{fmt}")
+    if target.resolve() == src.resolve():
+        raise DancekitError(f"{target}: output would overwrite the input; give --out")
+    if fmt in ("glb", "gltf"):
+        from .plugins import host
+
+        path = host().get("exporter", "gltf").write(motion, target, markers=mk, mesh=not no_mesh,
+                                                    root_motion=not in_place)
+    else:
+        path = export_motion(motion, target, fmt, mk)
+    _emit({"written": str(path), "frames": motion.n_frames, "fps": motion.fps}, as_json, f"wrote {path}")
+
+
+@app.command("validate")
+def validate_cmd(file: Path = typer.Argument(..., help="A .glb or .gltf file."),
+                 as_json: bool = typer.Option(False, "--json", help="Print the validator's report as JSON.")):
+    """Run the Khronos glTF-Validator on a clip (needs node and the npm package)."""
+    from .validate import validate_gltf
+
+    report = validate_gltf(file)
+    if as_json:
+        _emit(report, True)
+    else:
+        typer.echo(f"{file}: {report['errors']} errors, {report['warnings']} warnings, {report['infos']} infos")
+        for m in report.get("messages", [])[:20]:
+            typer.echo(f"  {m.get('severity')}: {m.get('code')} {m.get('message')} {m.get('pointer', '')}")
+    if report["errors"]:
+        raise typer.Exit(1)
 
 
 def main(argv: list[str] | None = None) -> int:

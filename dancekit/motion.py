@@ -108,7 +108,8 @@ class Motion:
 
     def resampled(self, fps: float) -> "Motion":
         """The motion at another frame rate (slerp of rotations, linear root)."""
-        return self.sample(np.arange(int(np.floor(self.duration * fps - 1e-9)) or 1) / fps, fps)
+        last = (self.n_frames - 1) / self.fps  # seconds of the last frame
+        return self.sample(np.arange(int(np.floor(last * fps + 1e-9)) + 1) / fps, fps)
 
     def sample(self, times_seconds: np.ndarray, fps: float | None = None) -> "Motion":
         """The motion at arbitrary ``times_seconds (T,)``, clamped to its span."""

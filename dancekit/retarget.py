@@ -178,7 +178,7 @@ def motion_from_points(points: dict, fps: float, aux: dict | None = None, source
         "Chest": ("UpperChest", lambda: 0.33 * _unit(hips_lat) + 0.67 * _unit(sh_lat), _X),
         "UpperChest": ("Neck", lambda: sh_lat, _X),
         "Neck": ("Head", lambda: 0.5 * _unit(sh_lat) + 0.5 * _unit(head_lat), _X),
-        "Head": (None, lambda: head_lat, _X),
+        "Head": ("HeadTip", lambda: head_lat, _X),
     }
     for s in ("Left", "Right"):
         table.update({
@@ -226,7 +226,12 @@ def motion_from_points(points: dict, fps: float, aux: dict | None = None, source
                 rest_aim = rest_dir(names[parents[j]], n)
             else:
                 target_dir = target - recon[n]
-                rest_aim = rest_dir(n, aim) if aim in ri else left_right(n[:4] if n.startswith("Left") else "Right")
+                if aim in ri:
+                    rest_aim = rest_dir(n, aim)
+                elif aim == "HeadTip":
+                    rest_aim = _Y
+                else:  # hand tips continue the arm line
+                    rest_aim = left_right("Left" if n.startswith("Left") else "Right")
         B_obs = _frame(target_dir, np.broadcast_to(twist(), target_dir.shape))
         B_rest = _frame(rest_aim[None], rest_twist[None])[0]
         W[n] = B_obs @ B_rest.T

@@ -148,3 +148,25 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                         "parts": len(result.parts), "music_segments": int(len(bounds)),
                         "library_segments": int(len(nodes)), "solver": solver,
                         "score_mean": float(R.mean())}, audio.path)
+
+
+def load_constraints(path) -> list[tuple[float, int]]:
+    """Pins from a constraints file validated by ``schemas/constraints.schema.json``."""
+    import json
+
+    import jsonschema
+
+    from .errors import require_file
+    from .pack import load_schema
+
+    p = require_file(path, "constraints file")
+    try:
+        doc = json.loads(p.read_text())
+    except ValueError as e:
+        raise ArgumentError(f"{p}: not valid JSON ({e})") from None
+    try:
+        jsonschema.validate(doc, load_schema("constraints.schema.json"))
+    except jsonschema.ValidationError as e:
+        loc = "/".join(str(x) for x in e.absolute_path) or "(top)"
+        raise ArgumentError(f"{p}: invalid constraints at {loc}: {e.message}; see schemas/constraints.schema.json") from None
+    return [(float(x["time"]), int(x["segment"])) for x in doc["pins"]]

@@ -116,6 +116,11 @@ class TangImporter(Importer):
         path = Path(path)
         return path.is_dir() and any((path / f).exists() for f in ("skeletons.json", "config.json"))
 
+    def genre_hint(self, path) -> str | None:
+        """The genre the folder name encodes (``DANCE_W_1`` -> waltz), or None."""
+        parts = Path(path).name.split("_")
+        return GENRES.get(parts[1]) if len(parts) > 2 and parts[0] == "DANCE" else None
+
     def read(self, path, with_audio: bool = True, sample_rate: int = 22050, **options) -> list[Take]:
         folder = require_file(path, "Tang take folder")
         pos, config = read_positions(folder)
@@ -132,7 +137,7 @@ class TangImporter(Importer):
                 raise MotionFormatError(f"{folder}: Tang take folder has no audio.mp3; "
                                         "add it or import with with_audio=False")
             audio = load_audio(audio_path, sample_rate)
-        genre = GENRES.get(folder.name.split("_")[1]) if folder.name.startswith("DANCE_") else None
+        genre = self.genre_hint(folder)
         return [Take(folder.name, motion, audio, genre=genre, time_offset=start,
                      report={"reconstruction": report, "config": config, "nominal_fps": NOMINAL_FPS,
                              "source_points": N_POINTS})]

@@ -1,0 +1,110 @@
+"""Bad input: one clear line naming the file and the problem, non-zero exit."""
+import json
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from dancekit.cli import main
+
+BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Spine
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 10 0
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.033333
+"""
+ROW = "0 90 0 0 0 0 0 0 0\n"
+
+
+def run(capsys, *args):
+    code = main(list(args))
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+def assert_one_line(code, err, *needles):
+    assert code != 0
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("dancekit: error:")
+    assert "Traceback" not in err
+    for n in needles:
+        assert str(n) in err, (n, err)
+
+
+def test_missing_path(capsys, tmp_path):
+    p = tmp_path / "nope.bvh"
+    assert_one_line(*run(capsys, "inspect", str(p)), p, "no such")
+
+
+def test_text_file_given_as_audio(capsys, tmp_path):
+    p = tmp_path / "song.wav"
+    p.write_text("this is not audio\n")
+    assert_one_line(*run(capsys, "inspect", str(p)), p, "not readable as audio")
+
+
+def test_zero_length_audio(capsys, tmp_path):
+    p = tmp_path / "empty.wav"
+    sf.write(p, np.zeros(0, dtype=np.float32), 22050)
+    assert_one_line(*run(capsys, "inspect", str(p)), p, "zero length")
+
+
+def test_silent_audio(capsys, tmp_path):
+    p = tmp_path / "silence.flac"
+    sf.write(p, np.zeros(22050 * 3, dtype=np.float32), 22050)
+    assert_one_line(*run(capsys, "inspect", str(p)), p, "silent")
+
+
+def test_bvh_cut_short(capsys, tmp_path):
+    p = tmp_path / "short.bvh"
+    p.write_text(BVH + ROW * 2)
+    assert_one_line(*run(capsys, "inspect", str(p)), p)
+
+
+def test_bvh_with_nan(capsys, tmp_path):
+    p = tmp_path / "nan.bvh"
+    p.write_text(BVH + ROW + "0 90 0 nan 0 0 0 0 0\n" + ROW)
+    code, err = run(capsys, "inspect", str(p))
+    assert_one_line(code, err, p)
+    assert "nan" in err.lower()
+
+
+def test_bvh_unknown_channel(capsys, tmp_path):
+    p = tmp_path / "chan.bvh"
+    p.write_text(BVH.replace("Zrotation Xrotation Yrotation", "Zrotation Xrotation Wobble") + ROW * 3)
+    assert_one_line(*run(capsys, "inspect", str(p)), p, "Wobble")
+
+
+def test_tang_folder_without_skeletons(capsys, tmp_path):
+    d = tmp_path / "DANCE_W_99"
+    d.mkdir()
+    (d / "config.json").write_text(json.dumps({"start_position": 0, "end_position": 10}))
+    assert_one_line(*run(capsys, "inspect", str(d)), d, "skeletons.json")
+
+
+def test_unknown_file_kind(capsys, tmp_path):
+    p = tmp_path / "notes.txt"
+    p.write_text("hello")
+    assert_one_line(*run(capsys, "inspect", str(p)), p, "no importer")
+
+
+def test_unknown_pack(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("DANCEKIT_PACKS", str(tmp_path))
+    song = tmp_path / "s.wav"
+    t = np.arange(22050 * 4) / 22050
+    sf.write(song, (0.3 * np.sin(2 * np.pi * 220 * t)).astype(np.float32), 22050)
+    code, err = run(capsys, "synth", str(song), "--pack", "no-such-pack", "--out", str(tmp_path / "o"))
+    assert_one_line(code, err, "no-such-pack", "unknown pack")
+    assert not (tmp_path / "o").exists()
