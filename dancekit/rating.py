@@ -1,0 +1,155 @@
+"""Training examples and accuracy of the rating function (paper 4.3, 4.5).
+
+The rating ``S(A, M)`` is a learner's prediction of the matching error of
+music segment ``A`` and motion segment ``M`` from their correlation
+coefficients. Its training examples are the captured pairs (error 0) and
+random same-genre mismatches labelled by motion distance (eq. 1); its
+accuracy is eq. 2, ``1 - mean |S - L|``, under k-fold cross-validation.
+This module is learner-agnostic: learners come from plugins as factories.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from .distance import LABEL_SCALE_M, labels as distance_labels
+from .errors import ArgumentError
+
+
+def training_set(n_pairs: int, pair_genre, dist_fn: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                 negative_ratio: float = 1.0, seed: int = 0, label_scale: float = LABEL_SCALE_M):
+    """Positive and negative (motion, music) examples with their labels.
+
+    Captured pair ``i`` is motion segment ``i`` danced to music segment ``i``.
+
+    - Positives: every pair ``(i, i)``, label 0.
+    - Negatives: ``round(negative_ratio * n_pairs)`` draws of a music segment
+      ``j`` (uniform over pairs whose genre has at least two pairs) and a
+      motion segment ``i != j`` of the same genre (uniform), label
+      ``L = 1 - exp(-Dist_m(M_j, M_i) / label_scale)`` (eq. 1), ``M_j`` being
+      the motion really danced to music ``j``. Draws may repeat.
+
+    Parameters
+    ----------
+    n_pairs : int
+    pair_genre : array_like, (n_pairs,)
+        Genre of each pair (any hashable labels).
+    dist_fn : callable(a (N,) int, b (N,) int) -> (N,) float, metres
+        ``Dist_m`` of motion segments ``a[n]`` and ``b[n]``, e.g. a closure
+        over :func:`dancekit.distance.pair_distances` with ``mirror_indices``.
+    negative_ratio : float
+        Negatives per positive.
+    seed : int
+        The same seed gives the same examples.
+    label_scale : float, metres
+
+    Returns
+    -------
+    motion_idx : ndarray, (N,) int
+    music_idx : ndarray, (N,) int
+    labels : ndarray, (N,) float in [0, 1)
+        Positives first, then negatives.
+    """
+    n = int(n_pairs)
+    genre = np.asarray(pair_genre)
+    if n < 1 or genre.shape != (n,):
+        raise ArgumentError(f"pair_genre must have one genre per pair ({n}), got shape {genre.shape}")
+    if negative_ratio < 0:
+        raise ArgumentError(f"negative_ratio must be >= 0, got {negative_ratio}")
+    rng = np.random.default_rng(seed)
+    pos = np.arange(n)
+    _, g = np.unique(genre, return_inverse=True)
+    g = g.ravel()
+    size = np.bincount(g)
+    by_genre = np.argsort(g, kind="stable")        # pairs grouped by genre
+    start = np.concatenate([[0], np.cumsum(size)[:-1]])
+    rank = np.empty(n, dtype=np.int64)
+    rank[by_genre] = np.arange(n) - start[g[by_genre]]  # position of each pair in its group
+    eligible = np.flatnonzero(size[g] >= 2)
+    n_neg = int(round(negative_ratio * n))
+    if n_neg and eligible.size == 0:
+        raise ArgumentError("no genre has two pairs or more, so there are no same-genre negatives; "
+                            "add takes or set negative_ratio=0")
+    music = eligible[rng.integers(0, eligible.size, n_neg)] if n_neg else np.empty(0, dtype=np.int64)
+    gm = g[music]
+    r = (rng.random(n_neg) * (size[gm] - 1)).astype(np.int64)  # uniform over the other n_g - 1
+    r = np.minimum(r, size[gm] - 2)
+    r = r + (r >= rank[music])                                 # skip music's own motion
+    motion = by_genre[start[gm] + r]
+    if n_neg:
+        dist = np.asarray(dist_fn(music, motion), dtype=float)
+        if dist.shape != (n_neg,) or not np.all(np.isfinite(dist)) or np.any(dist < 0):
+            raise ArgumentError("dist_fn must return one finite non-negative distance per pair")
+        neg_labels = distance_labels(dist, label_scale)
+    else:
+        neg_labels = np.empty(0)
+    return (np.concatenate([pos, motion]).astype(np.int64),
+            np.concatenate([pos, music]).astype(np.int64),
+            np.concatenate([np.zeros(n), neg_labels]))
+
+
+def fold_assignment(n: int, folds: int = 10, seed: int = 0) -> np.ndarray:
+    """Fold number ``(n,)`` of each example: a seeded shuffle cut into ``folds`` near-equal parts."""
+    if folds < 2 or folds > n:
+        raise ArgumentError(f"folds must be between 2 and the number of examples ({n}), got {folds}")
+    f = np.empty(n, dtype=np.int64)
+    f[np.random.default_rng(seed).permutation(n)] = np.arange(n) % folds
+    return f
+
+
+def accuracy(scores, labels) -> float:
+    """Eq. 2: ``1 - mean |S - L|`` with scores clipped to [0, 1] (the labels' range)."""
+    s = np.clip(np.asarray(scores, dtype=float), 0.0, 1.0)
+    return float(1.0 - np.mean(np.abs(s - np.asarray(labels, dtype=float))))
+
+
+def cross_validated_predictions(learner_factory: Callable[[], object], X, y, folds: int = 10,
+                                seed: int = 0, groups=None) -> np.ndarray:
+    """Out-of-fold predictions ``(N,)`` of fresh learners from ``learner_factory()``.
+
+    ``groups (N,)``, when given, keeps examples of a group in one fold (e.g.
+    all examples that share a music segment); folds then split the groups.
+    """
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if X.ndim != 2 or y.shape != (X.shape[0],):
+        raise ArgumentError(f"X must be (N, K) and y (N,), got {X.shape} and {y.shape}")
+    if groups is None:
+        fold = fold_assignment(len(y), folds, seed)
+    else:
+        _, gi = np.unique(np.asarray(groups), return_inverse=True)
+        fold = fold_assignment(int(gi.max()) + 1, folds, seed)[gi.ravel()]
+    pred = np.empty(len(y))
+    for k in range(folds):  # one fit per fold
+        test = fold == k
+        model = learner_factory().fit(X[~test], y[~test])
+        pred[test] = model.predict(X[test])
+    return pred
+
+
+def cross_validated_accuracy(learner_factory: Callable[[], object], X, y, folds: int = 10,
+                             seed: int = 0, groups=None) -> float:
+    """Eq. 2 accuracy of out-of-fold predictions under ``folds``-fold cross-validation.
+
+    All test examples are pooled (``T`` in eq. 2 is the number of examples).
+    Deterministic for a seed if the learners are.
+    """
+    return accuracy(cross_validated_predictions(learner_factory, X, y, folds, seed, groups), y)
+
+
+def accuracy_table(learner_factories: Mapping[str, Callable[[], object]], X, y, folds: int = 10,
+                   seed: int = 0, groups=None) -> dict[str, float]:
+    """Cross-validated eq. 2 accuracy of each learner, on the same folds.
+
+    Parameters
+    ----------
+    learner_factories : mapping name -> factory
+        E.g. the boosted learner's ``base_factories()`` plus ``{"boosted": ...}``.
+
+    Returns
+    -------
+    dict name -> accuracy
+    """
+    return {name: cross_validated_accuracy(f, X, y, folds, seed, groups)
+            for name, f in learner_factories.items()}
