@@ -110,3 +110,20 @@ def test_three_js_plays_the_clip_like_dancekit_fk(served):
     err2_mm = 1000 * np.linalg.norm(got2[:, 1:] - general.sample(times).positions[:, 1:], axis=-1).max()
     print(f"tilted-Root motion, body joints: max error {err2_mm:.4f} mm")
     assert err2_mm < 1.0
+
+
+@pytest.mark.data
+def test_three_js_plays_a_real_capture(served):
+    """CMU salsa BVH (shared data), 30 fps GLB: body joints within 1 mm in three.js."""
+    from tests.datapaths import data_dir
+    from dancekit.plugins import host
+
+    folder, base = served
+    take = host().get("importer", "bvh").read(data_dir("cmu-salsa", "60_01_scaled.bvh"))[0]
+    m = take.motion.slice(0, 600).resampled(30)
+    GltfExporter().write(m, folder / "salsa.glb")
+    times = np.array([0.05, 1.01, 2.22, 3.33, 4.44])
+    got = np.array(sample_in_browser(base, "salsa.glb", times)["positions"])
+    err_mm = 1000 * np.linalg.norm(got[:, 1:] - m.sample(times).positions[:, 1:], axis=-1).max()
+    print(f"\nsalsa capture in three.js: max body-joint error {err_mm:.4f} mm")
+    assert err_mm < 1.0

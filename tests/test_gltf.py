@@ -502,3 +502,26 @@ def test_validator_missing_says_how_to_install(tmp_path, monkeypatch, motion):
     if shutil.which("node") is None:
         with pytest.raises(ValidatorUnavailableError, match="node is not on PATH"):
             validate_gltf(out)
+
+
+# -- real capture -------------------------------------------------------------------
+@pytest.mark.data
+def test_real_capture_exports_clean_and_matches_fk(tmp_path):
+    """CMU salsa BVH (shared data) -> canonical Motion -> 30 fps GLB."""
+    from tests.datapaths import data_dir
+    from dancekit.plugins import host
+
+    bvh = data_dir("cmu-salsa", "60_01_scaled.bvh")
+    take = host().get("importer", "bvh").read(bvh)[0]
+    m = take.motion.slice(0, min(take.motion.n_frames, 600))
+    out = GltfExporter().write(m, tmp_path / "salsa.glb", fps=30, markers=build_markers(
+        np.arange(0.0, 4.5, 60 / 95), tempo_bpm=95, beats_per_bar=4,
+        segments=[{"start": 0.0, "end": 4.9, "take": take.name}], fps=30))
+    r = m.resampled(30)
+    js, blob = read_gltf(out)
+    world = keyframe_world_positions(js, blob)
+    got = np.stack([world[n] for n in r.skeleton.names], axis=1)
+    np.testing.assert_allclose(got[:, 1:], r.positions[:, 1:], atol=5e-5)
+    if shutil.which("node") is not None or os.environ.get("CI", "").lower() == "true":
+        report = validator_or_skip()(out)
+        assert report["errors"] == 0 and report["warnings"] == 0, report["messages"][:5]
