@@ -56,9 +56,13 @@ def test_pure_tone_spectral_centroid_is_its_frequency():
     # an off-bin tone still lands within 2 % (side-lobe leakage)
     f = music_features(sine(1000.0, 3.0), SR, wb)
     np.testing.assert_allclose(f[0, :, MI["spectrum_centroid"]] * SR / 2, 1000.0, rtol=0.02)
-    # a pure tone's spectrum is peaked: low entropy and flatness, high kurtosis
-    assert np.all(f[0, :, MI["spectrum_entropy"]] < 0.5)
-    assert np.all(f[0, :, MI["spectrum_flatness"]] < 0.1)
+    # a pure tone's spectrum is peaked, white noise's flat: entropy, flatness, kurtosis
+    noise = np.random.default_rng(0).standard_normal(3 * SR).astype(np.float32) * 0.1
+    g = music_features(noise, SR, wb)
+    for stat in ("entropy", "flatness"):
+        assert np.all(f[0, :, MI[f"spectrum_{stat}"]] < 0.5 * g[0, :, MI[f"spectrum_{stat}"]])
+    assert np.all(f[0, :, MI["spectrum_kurtosis"]] > 10 * g[0, :, MI["spectrum_kurtosis"]])
+    np.testing.assert_allclose(g[0, :, MI["spectrum_centroid"]], 0.5, atol=0.03)
 
 
 def test_rms_of_known_sine():
@@ -134,7 +138,7 @@ def brute_statistics(y):
     mu = np.sum(p * x)
     sd = np.sqrt(np.sum(p * (x - mu) ** 2))
     kurt = np.sum(p * (x - mu) ** 4) / sd ** 4
-    flat = scipy.stats.gmean(a) / a.mean()
+    flat = scipy.stats.gmean(np.maximum(a, 1e-3 * a.max())) / a.mean()
     ent = scipy.stats.entropy(p) / np.log(L)
     d = y - y.mean()
     s = d > 0
@@ -145,6 +149,7 @@ def brute_statistics(y):
 def test_curve_statistics_match_definitions():
     rng = np.random.default_rng(3)
     y = rng.standard_normal((5, 40))
+    y[0, 7] = 1e-6                          # below the flatness floor
     got = curve_statistics(y)
     ref = np.array([brute_statistics(r) for r in y])
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)

@@ -57,7 +57,9 @@ sign (a mean-crossing rate: most curves are non-negative; values within 1e-7
 of the curve's maximum |y| of the mean count as below it);
 ``centroid`` = sum p x; ``spread`` = sqrt(sum p (x - centroid)^2);
 ``kurtosis`` = sum p (x - centroid)^4 / spread^4 (0 when spread < 1e-6);
-``flatness`` = geometric mean / arithmetic mean of |y| (in [0, 1]);
+``flatness`` = geometric mean of ``max(|y|, 1e-3 max|y|)`` / arithmetic mean
+of |y| (in [0, 1]; the floor keeps empty histogram bins and spectral nulls
+from pinning it to 0);
 ``entropy`` = -sum p ln p / ln L (in [0, 1]; 0 when L = 1).
 
 Silence and constant windows
@@ -99,6 +101,7 @@ _CONTEXT_SECONDS = 3.0
 _FP_MAX_HZ = 10.0
 _LOG_FLOOR = 1e-5
 _SILENT = 1e-10
+_FLAT_FLOOR = 1e-3  # flatness: |y| floored at 1e-3 of the curve's max (60 dB range)
 _BLOCK = 4096  # frames per FFT block (bounds memory)
 
 
@@ -168,9 +171,11 @@ def curve_statistics(y: np.ndarray, lengths: np.ndarray | None = None) -> np.nda
     kurt = np.where(spread >= 1e-6, m4 / np.maximum(var * var, 1e-300), 0.0)
 
     la = np.log(np.maximum(a, 1e-300))
+    lf = np.maximum(la, np.log(np.maximum(_FLAT_FLOOR * scale, 1e-300))[:, None])
     if valid is not None:
         la = np.where(valid, la, 0.0)
-    geo = np.exp(la.sum(axis=1) / nf)
+        lf = np.where(valid, lf, 0.0)
+    geo = np.exp(lf.sum(axis=1) / nf)
     flat = geo / np.where(live, total / nf, 1.0)
     # sum p ln p = (sum a ln a) / S - ln S
     alna = (a * la).sum(axis=1)
