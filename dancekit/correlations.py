@@ -154,7 +154,7 @@ def _selected_standardised(motion_feats, music_feats, selected):
 
 
 def iter_correlations_cross(motion_feats: np.ndarray, music_feats: np.ndarray, selected,
-                            chunk: int = 64) -> Iterator[tuple[slice, np.ndarray]]:
+                            chunk: int = 64) -> Iterator[np.ndarray]:
     """Selected cross coefficients, in chunks of music segments.
 
     Parameters
@@ -168,16 +168,16 @@ def iter_correlations_cross(motion_feats: np.ndarray, music_feats: np.ndarray, s
 
     Yields
     ------
-    rows : slice
-        The music segments of the block.
-    block : np.ndarray, shape (len(rows), W, K), float32
-        ``block[j, w, s] = correlations(motion[w], music[rows][j])[selected[s]]``.
+    block : np.ndarray, shape (n_chunk, W, K), float32
+        Music segments ``i * chunk .. i * chunk + n_chunk - 1`` for the i-th
+        block (``n_chunk = chunk`` except for the last block):
+        ``block[j, w, s] = correlations(motion[w], music[i * chunk + j])[selected[s]]``.
     """
     zm, za = _selected_standardised(motion_feats, music_feats, selected)
     chunk = max(1, int(chunk))
     for s in range(0, za.shape[0], chunk):
         e = min(za.shape[0], s + chunk)
-        yield slice(s, e), np.einsum("jks,wks->jws", za[s:e], zm)
+        yield np.einsum("jks,wks->jws", za[s:e], zm)
 
 
 def correlations_cross_selected(motion_feats: np.ndarray, music_feats: np.ndarray, selected,
@@ -235,7 +235,7 @@ _PROGRAMS: dict = {}
 def _opencl():
     try:
         import pyopencl as cl
-    except ImportError as exc:  # pragma: no cover - depends on the install
+    except ImportError as exc:
         raise DancekitError(
             "the OpenCL correlation path needs pyopencl and an OpenCL device: "
             "pip install 'dancekit[opencl]'") from exc

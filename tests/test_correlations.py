@@ -81,12 +81,9 @@ def test_selected_chunks_equal_the_full_cross_columns():
     m[2, :, 0] = 1.0
     sel = np.array([0, 37, 38, 5015, 2500, 0, 1234])
     full = correlations_cross(m, a)[:, :, sel]
-    seen = np.zeros(11, bool)
-    for rows, block in iter_correlations_cross(m, a, sel, chunk=4):
-        assert block.shape == (rows.stop - rows.start, 9, len(sel)) and block.shape[0] <= 4
-        np.testing.assert_allclose(block, full[rows], atol=1e-6)
-        seen[rows] = True
-    assert seen.all()
+    blocks = list(iter_correlations_cross(m, a, sel, chunk=4))
+    assert [b.shape for b in blocks] == [(4, 9, 7), (4, 9, 7), (3, 9, 7)]
+    np.testing.assert_allclose(np.concatenate(blocks), full, atol=1e-6)
     np.testing.assert_allclose(correlations_cross_selected(m, a, sel, chunk=3), full, atol=1e-6)
     with pytest.raises(ArgumentError):
         next(iter_correlations_cross(m, a, [5016]))
@@ -123,3 +120,14 @@ def test_opencl_equals_numpy():
     np.testing.assert_array_equal(got[:, 3, 0], 0.0)
     # a second call reuses the cached context and program
     np.testing.assert_allclose(correlations_cross_opencl(m[:5], a[:2], sel), ref[:2, :5], atol=1e-5)
+
+
+def test_opencl_missing_says_how_to_install(monkeypatch):
+    import sys
+
+    from dancekit.errors import DancekitError
+
+    monkeypatch.setitem(sys.modules, "pyopencl", None)      # import pyopencl -> ImportError
+    rng = np.random.default_rng(7)
+    with pytest.raises(DancekitError, match=r"pip install 'dancekit\[opencl\]'"):
+        correlations_cross_opencl(random_feats(rng, 2, 132), random_feats(rng, 2, 38), [0, 1])

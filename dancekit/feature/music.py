@@ -53,14 +53,20 @@ Six statistics of a curve ``y_i`` on axis ``x_i`` in [0, 1] (``i`` = 0..L-1)
 --------------------------------------------------------------------------
 With ``p_i = |y_i| / sum |y|`` (the curve as a distribution):
 ``zcr``: fraction of the L-1 neighbour pairs where ``y - mean(y)`` changes
-sign (a mean-crossing rate: most curves are non-negative; values within 1e-7
-of the curve's maximum |y| of the mean count as below it);
+sign (a mean-crossing rate, since most curves are non-negative; a value
+counts as above the mean only when it exceeds it by more than 1e-7 max|y|,
+so rounding noise on a constant curve crosses nothing);
 ``centroid`` = sum p x; ``spread`` = sqrt(sum p (x - centroid)^2);
 ``kurtosis`` = sum p (x - centroid)^4 / spread^4 (0 when spread < 1e-6);
 ``flatness`` = geometric mean of ``max(|y|, 1e-3 max|y|)`` / arithmetic mean
 of |y| (in [0, 1]; the floor keeps empty histogram bins and spectral nulls
 from pinning it to 0);
 ``entropy`` = -sum p ln p / ln L (in [0, 1]; 0 when L = 1).
+
+The paper takes the six statistics "over all frames in a window"; dancekit
+reads that as statistics of the window's curve, with the frequency-domain
+curves averaged over the window's frames first (the envelope is itself the
+sequence over the frames).
 
 Silence and constant windows
 ----------------------------
@@ -270,7 +276,9 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     avg = _averaging_matrix(t0, cnt, T)
 
     # --- sample-domain energy: window RMS and frame RMS envelope ----------
-    c2 = np.concatenate([[0.0], np.cumsum(y.astype(np.float64) ** 2)])
+    c2 = np.empty(y.size + 1)
+    c2[0] = 0.0
+    np.cumsum(np.square(y, dtype=np.float64), out=c2[1:])
     s0 = np.clip(np.round(wb[:, 0] * sr).astype(np.int64), 0, y.size)
     s1 = np.clip(np.round(wb[:, 1] * sr).astype(np.int64), 0, y.size)
     s1 = np.maximum(s1, np.minimum(s0 + 1, y.size))
@@ -282,8 +290,8 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     frame_rms = np.sqrt(np.maximum(c2[hi] - c2[lo], 0.0) / (2 * hop))
 
     # --- STFT, once for the song ------------------------------------------
-    win = (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n_fft) / n_fft)).astype(np.float32)
-    gain = np.float32(2.0 / win.sum())
+    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n_fft) / n_fft)
+    win = (win * (2.0 / win.sum())).astype(np.float32)         # amplitude-calibrated Hann
     pad = n_fft // 2
     yp = np.zeros(y.size + 2 * pad + n_fft, dtype=np.float32)
     yp[pad:pad + y.size] = y
@@ -293,7 +301,6 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     for s in range(0, T, _BLOCK):
         e = min(T, s + _BLOCK)
         mag[s:e] = np.abs(scipy.fft.rfft(frames_all[s:e] * win, axis=1))
-    mag *= gain
     spec_mean = avg @ mag                                     # (M, nb)
     mel_power = (mag * mag) @ _mel_filters(sr, n_fft)         # (T, mels)
     del mag
