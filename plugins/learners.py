@@ -17,6 +17,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.kernel_ridge import KernelRidge
@@ -144,13 +145,16 @@ class BaseRegressor(Learner, RegressorMixin, BaseEstimator):
     kind : str
         A key of :data:`BASE_LEARNERS`.
     random_state : int
+    n_threads : int or None
+        As for :class:`BoostedLearner`.
     """
 
     name = "base"
 
-    def __init__(self, kind: str = "ridge", random_state: int = 0):
+    def __init__(self, kind: str = "ridge", random_state: int = 0, n_threads: int | None = 1):
         self.kind = kind
         self.random_state = random_state
+        self.n_threads = n_threads
 
     def fit(self, X, y):
         if self.kind not in BASE_LEARNERS:
@@ -158,12 +162,14 @@ class BaseRegressor(Learner, RegressorMixin, BaseEstimator):
         X, y = _check_xy(X, y)
         rng = np.random.default_rng(self.random_state)
         order = rng.permutation(len(y))  # a random subsample when capped
-        self.model_ = _fit_base(self.kind, X[order], y[order], int(rng.integers(2**31)))
+        with threadpool_limits(self.n_threads):
+            self.model_ = _fit_base(self.kind, X[order], y[order], int(rng.integers(2**31)))
         self.n_features_in_ = X.shape[1]
         return self
 
     def predict(self, X):
-        return self.model_.predict(_check_xy(X))
+        with threadpool_limits(self.n_threads):
+            return self.model_.predict(_check_xy(X))
 
     def to_state(self):
         return ({"name": self.name, "kind": self.kind, "random_state": int(self.random_state),
@@ -205,6 +211,12 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
     random_state : int
     bases : tuple of str, optional
         The base types to choose from (default: all seven).
+    n_threads : int or None
+        BLAS/OpenMP threads while fitting and predicting (threadpoolctl).
+        Default 1: the matrices are small, and on a busy 2-core machine one
+        thread fitted N = 6000, K = 60 in 17.5 s against 28.7 s with the
+        libraries' default; parallelise over folds or genres instead. None
+        leaves the libraries' setting alone.
 
     Notes
     -----
@@ -216,11 +228,12 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
     name = "boosted"
 
     def __init__(self, n_rounds: int = 8, loss: str = "linear", random_state: int = 0,
-                 bases: tuple[str, ...] | None = None):
+                 bases: tuple[str, ...] | None = None, n_threads: int | None = 1):
         self.n_rounds = n_rounds
         self.loss = loss
         self.random_state = random_state
         self.bases = bases
+        self.n_threads = n_threads
 
     @staticmethod
     def base_factories(random_state: int = 0) -> dict:
@@ -235,6 +248,10 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
         return bases
 
     def fit(self, X, y):
+        with threadpool_limits(self.n_threads):
+            return self._fit(X, y)
+
+    def _fit(self, X, y):
         X, y = _check_xy(X, y)
         if self.loss not in ("linear", "square", "exponential"):
             raise ArgumentError(f"loss must be linear, square or exponential, not {self.loss!r}")
@@ -290,7 +307,8 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
         X = _check_xy(X)
         if X.shape[1] != self.n_features_in_:
             raise ArgumentError(f"X has {X.shape[1]} features, the model was trained on {self.n_features_in_}")
-        preds = np.stack([m.predict(X) for m in self.models_], axis=1)  # (N, T)
+        with threadpool_limits(self.n_threads):
+            preds = np.stack([m.predict(X) for m in self.models_], axis=1)  # (N, T)
         order = np.argsort(preds, axis=1)
         cum = np.cumsum(self.estimator_weights_[order], axis=1)
         pick = np.argmax(cum >= 0.5 * cum[:, -1:], axis=1)
@@ -298,6 +316,7 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
 
     def to_state(self):
         params = {"name": self.name, "n_rounds": int(self.n_rounds), "loss": self.loss,
+                  "n_threads": None if self.n_threads is None else int(self.n_threads),
                   "random_state": int(self.random_state),
                   "bases": None if self.bases is None else list(self.bases),
                   "kinds": list(self.kinds_), "n_features": int(self.n_features_in_)}
@@ -314,7 +333,8 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
         try:
             kinds = list(params["kinds"])
             self = cls(int(params["n_rounds"]), str(params["loss"]), int(params["random_state"]),
-                       None if params.get("bases") is None else tuple(params["bases"]))
+                       None if params.get("bases") is None else tuple(params["bases"]),
+                       params.get("n_threads", 1))
             weights = np.asarray(arrays["estimator_weights"], dtype=np.float64)
             losses = np.asarray(arrays.get("estimator_losses", np.zeros(len(kinds))), dtype=np.float64)
             n_features = int(params["n_features"])

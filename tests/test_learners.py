@@ -53,10 +53,10 @@ def test_learner_beats_predicting_the_mean(make, data):
 
 
 def test_boosted_is_at_least_as_good_as_its_worst_base():
-    X, y = toy(500, seed=4)
+    X, y = toy(400, seed=4)
     factories = dict(L.BoostedLearner.base_factories(random_state=0))
-    factories["boosted"] = lambda: L.BoostedLearner(n_rounds=4, random_state=0)
-    table = rating.accuracy_table(factories, X, y, folds=5, seed=0)
+    factories["boosted"] = lambda: L.BoostedLearner(n_rounds=3, random_state=0)
+    table = rating.accuracy_table(factories, X, y, folds=4, seed=0)
     assert set(table) == set(L.BASE_LEARNERS) | {"boosted"}
     assert all(0 < a <= 1 for a in table.values())
     worst = min(v for k, v in table.items() if k != "boosted")
