@@ -171,7 +171,7 @@ def test_bad_input_is_a_dancekit_error():
         D.pair_distances([np.zeros((3, 2, 3))], [np.zeros((3, 2, 3))], np.array([0]), np.array([1]), 25)
 
 
-def test_labels_of_real_same_genre_pairs_spread(request):
+def test_labels_of_real_same_genre_pairs_spread():
     """On captured waltz, random pairs get labels spread over (0, 1), not all ~1."""
     from tests.datapaths import data_dir
 
