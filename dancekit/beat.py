@@ -1,0 +1,430 @@
+"""Beat tracking: onset envelope, beats, tempo octave and downbeats.
+
+The beat tracker is Ellis' dynamic-programming tracker (the paper's [9],
+``librosa.beat.beat_track``) run on librosa's onset-strength envelope. Two
+things are added on top of it:
+
+* **Tempo octave.** librosa's global tempo estimate is often doubled or halved
+  (or off by 3/2) on ballroom music. :func:`track_beats` scores a set of
+  candidate tempos and hands the winner to the tracker as its tempo (the
+  tracker still places every beat on the music itself). See
+  :func:`choose_tempo` for the rule.
+* **Downbeats.** The bar phase and meter (2, 3 or 4 beats per bar) are read
+  from accent patterns at the beats. See :func:`estimate_downbeats`.
+
+Everything here is a pure function of the samples, so results can be cached
+by a hash of the audio.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import AudioError
+
+#: Tempo range (BPM) preferred when nothing else decides the tempo octave.
+PREFERRED_TEMPO_BPM = (70.0, 180.0)
+#: Ratios to librosa's tempo estimate that are considered as candidates.
+TEMPO_RATIOS = (0.5, 2.0 / 3.0, 0.75, 1.0, 4.0 / 3.0, 1.5, 2.0)
+#: Motion period = k beats, k in 1..4, with these prior weights (dancers'
+#: figures repeat mostly every 2 or 3 beats: cha-cha and rumba feet every
+#: 2 beats, waltz every bar of 3).
+BEATS_PER_MOTION_PERIOD = {1: 0.6, 2: 1.0, 3: 1.0, 4: 0.7}
+#: Motion periods must agree with some candidate at least this much
+#: (0.2 ~ a 9 % mismatch at k = 2 or 3) to decide the tempo octave.
+MIN_MOTION_AGREEMENT = 0.2
+#: Below this pulse clarity (:func:`pulse_clarity`, a signal-to-noise ratio
+#: of the onset autocorrelation) the signal is said to have no pulse. White
+#: noise gives 1.7-5.0, the tang2018 songs 6.2-127.
+MIN_PULSE_CLARITY = 5.5
+#: librosa's onset-strength peak trails a sharp attack by about
+#: ``ONSET_LATENCY_SECONDS + 0.5 * hop_length / sample_rate`` (measured on
+#: click tracks at 22.05 kHz: 24 ms mean lag at hop 512, 19.5 ms at hop 256,
+#: spread +-3 ms after sub-frame peak interpolation); beat times are moved
+#: earlier by it.
+ONSET_LATENCY_SECONDS = 0.013
+#: Leading / trailing beats weaker than this fraction of the median beat
+#: strength are dropped.
+TRIM_FRACTION = 0.2
+#: Mean Welch t statistic an accent pattern must reach to be reported as
+#: downbeats.
+MIN_DOWNBEAT_T = 3.0
+
+
+@dataclass(frozen=True, eq=False)
+class Beats:
+    """Beats of a piece of music.
+
+    Parameters
+    ----------
+    times : ndarray, (B,) seconds, increasing
+    tempo_bpm : float, beats per minute used by the tracker
+    downbeats : ndarray, (D,) int, indices into ``times`` of the first beat
+        of each bar; empty when the bar phase could not be estimated
+    beats_per_bar : int or None, 2, 3 or 4; None with empty ``downbeats``
+    strength : ndarray, (B,) onset strength at each beat, divided by its
+        maximum over the beats so it lies in [0, 1]
+    info : dict
+        Diagnostics: ``tempo_candidates`` (BPM), ``tempo_scores``,
+        ``librosa_tempo_bpm``, ``pulse_clarity``, ``downbeat_t``.
+    """
+
+    times: np.ndarray
+    tempo_bpm: float
+    downbeats: np.ndarray
+    beats_per_bar: int | None
+    strength: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    @property
+    def downbeat_times(self) -> np.ndarray:
+        """(D,) seconds."""
+        return self.times[self.downbeats]
+
+
+def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512):
+    """Onset-strength envelope (``librosa.onset.onset_strength``).
+
+    Parameters
+    ----------
+    samples : ndarray, (N,) mono audio, full scale +-1
+    sample_rate : int, Hz
+    hop_length : int, samples between envelope frames
+
+    Returns
+    -------
+    env : ndarray, (T,) float, onset strength per frame (>= 0)
+    frame_rate : float, Hz; frame ``t`` is at ``t / frame_rate`` seconds
+    """
+    import librosa
+
+    y = np.asarray(samples, dtype=np.float32)
+    env = librosa.onset.onset_strength(y=y, sr=sample_rate, hop_length=hop_length)
+    return env.astype(np.float64), sample_rate / hop_length
+
+
+def onset_autocorrelation(env: np.ndarray) -> np.ndarray:
+    """Normalised autocorrelation of an onset envelope, lag 0 = 1.
+
+    The envelope is high-passed (its 1.5 s moving average removed, at the
+    usual ~43 Hz frame rate ~65 frames) so that slow loudness changes do not
+    count as periodicity.
+
+    Parameters
+    ----------
+    env : ndarray, (T,)
+
+    Returns
+    -------
+    ac : ndarray, (T,), ``ac[l]`` = correlation at lag ``l`` frames
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    x = np.asarray(env, dtype=np.float64)
+    x = x - uniform_filter1d(x, 65, mode="nearest")
+    n = len(x)
+    spec = np.fft.rfft(x, 2 * n)
+    ac = np.fft.irfft(np.abs(spec) ** 2)[:n]
+    if ac[0] <= 0:
+        return np.zeros(n)
+    # unbiased: divide by the number of overlapping frames
+    ac = ac / np.maximum(n - np.arange(n), 1) * n
+    return ac / ac[0]
+
+
+def pulse_clarity(env: np.ndarray, frame_rate: float) -> float:
+    """How clearly an onset envelope pulses, as a signal-to-noise ratio.
+
+    The normalised onset autocorrelation at lag ``l`` of a pulse-less
+    envelope of ``T`` frames scatters around 0 with a standard deviation of
+    about ``1 / sqrt(T - l)``; ``z(l) = ac(l) sqrt(T - l)`` is in units of
+    that noise. A pulse of period ``l`` also shows at ``2l, 3l, 4l``, so the
+    clarity is the best, over periods 0.25-2 s, of
+    ``sum_k z(k l) / sqrt(K)`` over the K <= 4 multiples that leave at least
+    2 s of overlap (each multiple the best of +-1 frame).
+
+    Measured: 0 for silence, 1.7-5.0 for white noise of 5-200 s, 6.2 for
+    the weakest tang2018 song (DANCE_W_14), 25-127 for the other 35,
+    hundreds for a metronome.
+    """
+    ac = onset_autocorrelation(env)
+    n = len(ac)
+    z = ac * np.sqrt(np.maximum(n - np.arange(n), 1))
+    lags = np.arange(max(int(0.25 * frame_rate), 1), int(2.0 * frame_rate) + 1)
+    idx = lags[:, None, None] * np.arange(1, 5)[None, :, None] + np.array([-1, 0, 1])[None, None, :]
+    valid = idx[:, :, 1] < n - 2.0 * frame_rate
+    count = valid.sum(axis=1)
+    if not count.any():
+        return 0.0
+    v = np.where(valid, z[np.clip(idx, 0, n - 1)].max(axis=2), 0.0)
+    return float(np.max(v.sum(axis=1) / np.sqrt(np.maximum(count, 1))))
+
+
+def _support(ac: np.ndarray, frame_rate: float, tempi: np.ndarray) -> np.ndarray:
+    """Onset autocorrelation at the beat lag of each tempo (best of +-1 frame)."""
+    lag = 60.0 * frame_rate / np.asarray(tempi, dtype=np.float64)
+    lag = np.clip(lag, 1, len(ac) - 2)
+    idx = np.round(lag).astype(int)[:, None] + np.array([-1, 0, 1])[None, :]
+    idx = np.clip(idx, 0, len(ac) - 1)
+    return np.maximum(ac[idx].max(axis=1), 0.0)
+
+
+def choose_tempo(env: np.ndarray, frame_rate: float, librosa_tempo_bpm: float,
+                 tempo_hint_bpm: float | None = None,
+                 prefer_periods_seconds=None):
+    """Pick the tempo octave.
+
+    Candidates are ``librosa_tempo_bpm`` times each of :data:`TEMPO_RATIOS`
+    (1/2, 2/3, 3/4, 1, 4/3, 3/2, 2), kept between 40 and 240 BPM. Each
+    candidate's *support* is the music's normalised onset autocorrelation at
+    its beat period.
+
+    * ``tempo_hint_bpm`` given: the candidate nearest to it in log ratio.
+    * ``prefer_periods_seconds`` given (the dancer's own dominant periods,
+      strongest first, from :func:`dancekit.sync.motion_periods`): score =
+      support x agreement x range, where agreement is the best, over periods
+      ``P`` (weights 1, 0.8, 0.6, ...) and k beats per period (weights
+      :data:`BEATS_PER_MOTION_PERIOD`), of ``exp(-0.5 (ln(P / (k b)) /
+      0.05)^2)`` for beat period ``b``; range is 1 inside
+      :data:`PREFERRED_TEMPO_BPM` and 0.5 outside. Highest score wins. If no
+      candidate's agreement reaches :data:`MIN_MOTION_AGREEMENT` (the motion
+      period is no 1-4 beat multiple of any candidate), the motion is ignored.
+    * otherwise: librosa's estimate if it lies in 70-180 BPM, else the
+      in-range candidate with the highest support.
+
+    Returns
+    -------
+    tempo_bpm : float
+    candidates : ndarray, (C,) BPM
+    scores : ndarray, (C,)
+    """
+    t0 = float(librosa_tempo_bpm)
+    cands = np.array([t0 * r for r in TEMPO_RATIOS if 40.0 <= t0 * r <= 240.0] or [t0])
+    periods = None
+    if prefer_periods_seconds is not None:
+        periods = np.atleast_1d(np.asarray(prefer_periods_seconds, dtype=np.float64))
+        periods = periods[np.isfinite(periods) & (periods > 0)]
+        if len(periods) == 0:
+            periods = None
+    ac = onset_autocorrelation(env)
+    support = _support(ac, frame_rate, cands)
+    lo, hi = PREFERRED_TEMPO_BPM
+    in_range = (cands >= lo) & (cands <= hi)
+
+    if tempo_hint_bpm is not None:
+        scores = -np.abs(np.log(cands / float(tempo_hint_bpm)))
+        return float(cands[int(np.argmax(scores))]), cands, scores
+    if periods is not None:
+        beat = 60.0 / cands
+        ks = np.array(list(BEATS_PER_MOTION_PERIOD))
+        kw = np.array(list(BEATS_PER_MOTION_PERIOD.values()))
+        pw = np.maximum(1.0 - 0.2 * np.arange(len(periods)), 0.2)
+        dev = np.log(periods[None, :, None] / (ks[None, None, :] * beat[:, None, None]))
+        agree = (np.exp(-0.5 * (dev / 0.05) ** 2) * pw[None, :, None] * kw[None, None, :])
+        agree = agree.reshape(len(cands), -1).max(axis=1)
+        if agree.max() >= MIN_MOTION_AGREEMENT:
+            scores = (support + 1e-3) * agree * np.where(in_range, 1.0, 0.5)
+            return float(cands[int(np.argmax(scores))]), cands, scores
+        # the dance agrees with no candidate: decide as without motion
+    if in_range.any():
+        scores = np.where(in_range, support, -1.0)
+        if lo <= t0 <= hi:
+            scores = np.where(np.isclose(cands, t0), np.inf, scores)
+    else:
+        scores = -np.abs(np.log(cands / t0))
+    return float(cands[int(np.argmax(scores))]), cands, scores
+
+
+def refine_tempo(env: np.ndarray, sample_rate: int, hop_length: int, tempo_bpm: float) -> float:
+    """The tempogram peak nearest ``tempo_bpm`` (librosa's tempo estimate with
+    a narrow prior, 0.1 octave, around it); ``tempo_bpm`` itself if that peak
+    is more than 8 % away."""
+    import librosa
+
+    t = float(librosa.feature.tempo(onset_envelope=env, sr=sample_rate, hop_length=hop_length,
+                                    start_bpm=tempo_bpm, std_bpm=0.1)[0])
+    return t if abs(np.log(t / tempo_bpm)) <= 0.08 else float(tempo_bpm)
+
+
+def _beat_values(x: np.ndarray, frames: np.ndarray, radius: int = 2) -> np.ndarray:
+    """Max of ``x`` within +-radius frames of each beat frame."""
+    idx = np.clip(frames[:, None] + np.arange(-radius, radius + 1)[None, :], 0, len(x) - 1)
+    return x[idx].max(axis=1)
+
+
+def _peak_offset(env: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Sub-frame position (frames, in [-0.5, 0.5]) of the onset peak at each
+    beat frame, by a parabola through the frame and its neighbours; 0 where
+    the frame is not a local maximum."""
+    f = np.clip(frames, 1, len(env) - 2)
+    a, b, c = env[f - 1], env[f], env[f + 1]
+    den = a - 2 * b + c
+    peak = (b >= a) & (b >= c) & (den < 0)
+    delta = np.where(peak, 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
+    return np.clip(delta, -0.5, 0.5)
+
+
+def _trim_weak_ends(strength: np.ndarray, fraction: float = TRIM_FRACTION) -> np.ndarray:
+    """Mask dropping the leading and trailing runs of beats whose onset
+    strength is below ``fraction`` of the median beat strength (the tracker
+    extrapolates beats into silence before the music starts or after it
+    ends)."""
+    strong = strength >= fraction * np.median(strength)
+    if not strong.any():
+        return np.ones(len(strength), dtype=bool)
+    first, last = np.argmax(strong), len(strong) - 1 - np.argmax(strong[::-1])
+    keep = np.zeros(len(strength), dtype=bool)
+    keep[first:last + 1] = True
+    return keep
+
+
+def _welch_t(a: np.ndarray, b: np.ndarray) -> float:
+    va = a.var(ddof=1) / len(a) if len(a) > 1 else 0.0
+    vb = b.var(ddof=1) / len(b) if len(b) > 1 else 0.0
+    return float((a.mean() - b.mean()) / np.sqrt(va + vb + 1e-12))
+
+
+def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T):
+    """Meter and bar phase from accent cues at the beats.
+
+    For each meter m in (2, 3, 4) and phase p < m, the beats with
+    ``index % m == p`` are compared with the others by a Welch t statistic,
+    per cue; the cues' t values are averaged. The (m, p) with the largest mean
+    t wins. (A true 4 beat accent pattern scores higher at m = 4 than at m = 2,
+    and a 2 beat pattern higher at m = 2, because the wrong meter mixes
+    accented and plain beats in one group.)
+
+    Confidence criterion: the winner is reported only if its mean t is at
+    least ``min_t`` and there are at least 4 bars' worth of beats (4 m);
+    otherwise no downbeats are returned.
+
+    Parameters
+    ----------
+    cues : ndarray, (K, B) accent cues per beat (larger = more accented)
+
+    Returns
+    -------
+    beats_per_bar : int or None
+    phase : int or None, index of the first downbeat
+    best_t : float, mean t of the winner (nan with too few beats)
+    """
+    cues = np.atleast_2d(np.asarray(cues, dtype=np.float64))
+    n = cues.shape[1]
+    best = (None, None, -np.inf)
+    for m in (2, 3, 4):
+        if n < 4 * m:
+            continue
+        for p in range(m):
+            sel = (np.arange(n) % m) == p
+            t = np.mean([_welch_t(c[sel], c[~sel]) for c in cues])
+            if t > best[2]:
+                best = (m, p, t)
+    m, p, t = best
+    if m is None:
+        return None, None, float("nan")
+    if t < min_t:
+        return None, None, float(t)
+    return int(m), int(p), float(t)
+
+
+def _accent_cues(samples, sample_rate, hop_length, frames, env):
+    """(3, B) cues: onset strength, low-band (< ~150 Hz) onset strength, and
+    chroma change from the previous beat interval (harmonies change at bar
+    lines)."""
+    import librosa
+
+    y = np.asarray(samples, dtype=np.float32)
+    mel = librosa.feature.melspectrogram(y=y, sr=sample_rate, hop_length=hop_length, n_mels=64,
+                                         fmax=min(8000.0, sample_rate / 2))
+    logmel = librosa.power_to_db(mel, ref=np.max)
+    mel_f = librosa.mel_frequencies(n_mels=64, fmax=min(8000.0, sample_rate / 2))
+    low = max(int(np.sum(mel_f < 150.0)), 2)
+    low_env = librosa.onset.onset_strength(S=logmel[:low], sr=sample_rate, hop_length=hop_length)
+    n = min(len(env), len(low_env))
+    on = _beat_values(env[:n], frames)
+    lo = _beat_values(low_env[:n], frames)
+    chroma = librosa.feature.chroma_stft(y=y, sr=sample_rate, hop_length=hop_length)
+    seg = librosa.util.sync(chroma, frames, aggregate=np.mean)  # (12, B+1) segments
+    seg = seg / (np.linalg.norm(seg, axis=0, keepdims=True) + 1e-9)
+    # segment i (i>=1) starts at beat i-1; change at beat b = 1 - cos(seg[b], seg[b+1])
+    change = 1.0 - np.sum(seg[:, :-1] * seg[:, 1:], axis=0)
+    change = change[: len(frames)]
+    if len(change) < len(frames):
+        change = np.pad(change, (0, len(frames) - len(change)))
+    cues = np.stack([on, lo, change])
+    sd = cues.std(axis=1, keepdims=True)
+    return (cues - cues.mean(axis=1, keepdims=True)) / np.where(sd > 0, sd, 1.0)
+
+
+def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | None = None,
+                prefer_periods_seconds=None, hop_length: int = 512, tightness: float = 100.0,
+                downbeats: bool = True, name: str | None = None) -> Beats:
+    """Beat-track music with Ellis' DP tracker and a tempo-octave rule.
+
+    Parameters
+    ----------
+    samples : ndarray, (N,) mono audio, full scale +-1
+    sample_rate : int, Hz
+    tempo_hint_bpm : float, optional
+        Pick the candidate tempo nearest to this.
+    prefer_periods_seconds : array_like, optional
+        The dancer's dominant motion periods (seconds, strongest first, see
+        :func:`dancekit.sync.motion_periods`); the tempo whose beat period
+        (or a 2-4 beat bar) agrees with them wins. See :func:`choose_tempo`.
+    hop_length : int, samples per onset frame
+    tightness : float, the DP tracker's tightness
+    downbeats : bool, estimate meter and bar phase (costs a chroma and mel
+        analysis)
+    name : str, optional, the file name for error messages
+
+    Returns
+    -------
+    Beats
+
+    Raises
+    ------
+    AudioError
+        When the music has no steady pulse (see :data:`MIN_PULSE_CLARITY`)
+        or fewer than 2 beats are found.
+    """
+    import librosa
+
+    where = name if name is not None else "the audio"
+    no_beats = f"no beats found in {where}; give music with a steady pulse"
+    y = np.asarray(samples, dtype=np.float32)
+    if y.ndim != 1 or len(y) < 2 * hop_length:
+        raise AudioError(no_beats)
+    env, rate = onset_envelope(y, sample_rate, hop_length)
+    if not np.isfinite(env).all() or env.max() <= 1e-8:
+        raise AudioError(no_beats)
+    clarity = pulse_clarity(env, rate)
+    if clarity < MIN_PULSE_CLARITY:
+        raise AudioError(f"{no_beats} (pulse clarity {clarity:.1f} < {MIN_PULSE_CLARITY})")
+    t0 = float(librosa.feature.tempo(onset_envelope=env, sr=sample_rate, hop_length=hop_length)[0])
+    tempo, cands, scores = choose_tempo(env, rate, t0, tempo_hint_bpm, prefer_periods_seconds)
+    tempo = refine_tempo(env, sample_rate, hop_length, tempo)
+    _, frames = librosa.beat.beat_track(onset_envelope=env, sr=sample_rate, hop_length=hop_length,
+                                        bpm=tempo, tightness=tightness, trim=True, units="frames")
+    frames = np.asarray(frames, dtype=int)
+    if len(frames) < 2:
+        raise AudioError(no_beats)
+    latency = ONSET_LATENCY_SECONDS + 0.5 / rate
+    times = np.maximum((frames + _peak_offset(env, frames)) / rate - latency, 0.0)
+    strength = _beat_values(env, frames, radius=1)
+    keep = _trim_weak_ends(strength)
+    frames, times, strength = frames[keep], times[keep], strength[keep]
+    if len(frames) < 2:
+        raise AudioError(no_beats)
+    strength = strength / strength.max() if strength.max() > 0 else np.zeros_like(strength)
+    info = {"librosa_tempo_bpm": t0, "tempo_candidates": cands, "tempo_scores": scores,
+            "pulse_clarity": clarity}
+    m = phase = None
+    t_best = float("nan")
+    if downbeats:
+        cues = _accent_cues(y, sample_rate, hop_length, frames, env)
+        m, phase, t_best = estimate_downbeats(cues)
+    info["downbeat_t"] = t_best
+    down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
+    return Beats(times=np.asarray(times, dtype=np.float64), tempo_bpm=float(tempo),
+                 downbeats=down.astype(int), beats_per_bar=m, strength=strength, info=info)

@@ -1,0 +1,156 @@
+"""Beat tracking: click tracks with known beats, tempo octave, downbeats, errors."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dancekit.beat import (Beats, choose_tempo, estimate_downbeats, onset_envelope,
+                           pulse_clarity, track_beats)
+from dancekit.errors import AudioError
+
+SR = 22050
+
+
+def click_track(bpm, seconds, accent_every=None, accent_phase=0, start=0.5, seed=0):
+    """Decaying 1 kHz clicks at ``bpm``; accented clicks are louder and carry
+    an 80 Hz thump. Returns (samples, click times in seconds)."""
+    rng = np.random.default_rng(seed)
+    y = np.zeros(int(seconds * SR), dtype=np.float64)
+    t = np.arange(start, seconds - 0.1, 60.0 / bpm)
+    n = int(0.03 * SR)
+    s = np.arange(n) / SR
+    click = np.sin(2 * np.pi * 1000 * s) * np.exp(-s / 0.005)
+    thump = np.sin(2 * np.pi * 80 * s) * np.exp(-s / 0.01)
+    for i, tt in enumerate(t):
+        a = int(round(tt * SR))
+        accented = accent_every is not None and i % accent_every == accent_phase
+        y[a:a + n] += (0.9 if accented else 0.3) * click + (0.9 * thump if accented else 0.0)
+    y += 1e-3 * rng.standard_normal(len(y))
+    return y.astype(np.float32), t
+
+
+@pytest.mark.parametrize("bpm", [90.0, 128.0])
+def test_click_track_tempo_and_beat_times(bpm):
+    y, clicks = click_track(bpm, 20.0, seed=int(bpm))
+    beats = track_beats(y, SR, downbeats=False)
+    assert isinstance(beats, Beats)
+    # both tempos lie in the preferred 70-180 BPM range: no octave change
+    assert beats.tempo_bpm == pytest.approx(bpm, rel=0.04)
+    err = np.abs(beats.times[:, None] - clicks[None, :]).min(axis=1)
+    assert err.max() < 0.020
+    # nearly every click is found (trim may drop one at each end)
+    assert len(beats.times) >= len(clicks) - 2
+    assert np.all(np.diff(beats.times) > 0)
+    assert beats.strength.shape == beats.times.shape
+    assert beats.strength.max() == pytest.approx(1.0) and beats.strength.min() >= 0
+
+
+def test_tempo_hint_picks_the_half_tempo_octave():
+    y, clicks = click_track(120.0, 20.0)
+    beats = track_beats(y, SR, tempo_hint_bpm=60.0, downbeats=False)
+    assert beats.tempo_bpm == pytest.approx(60.0, rel=0.04)
+    assert np.median(np.diff(beats.times)) == pytest.approx(1.0, rel=0.04)
+    # every beat is still on a click
+    assert np.abs(beats.times[:, None] - clicks[None, :]).min(axis=1).max() < 0.020
+
+
+@pytest.mark.parametrize("meter,phase", [(3, 1), (4, 2), (2, 0)])
+def test_accented_clicks_give_meter_and_downbeat_phase(meter, phase):
+    y, clicks = click_track(110.0, 24.0, accent_every=meter, accent_phase=phase, seed=meter)
+    beats = track_beats(y, SR)
+    assert beats.beats_per_bar == meter
+    accented = clicks[phase::meter]
+    got = beats.downbeat_times
+    assert len(got) >= len(accented) - 2
+    # every reported downbeat is an accented click
+    assert np.abs(got[:, None] - accented[None, :]).min(axis=1).max() < 0.020
+    # accented beats are stronger than the others
+    acc = np.isin(np.arange(len(beats.times)), beats.downbeats)
+    assert beats.strength[acc].mean() > beats.strength[~acc].mean()
+
+
+def test_even_clicks_give_no_downbeats():
+    y, _ = click_track(100.0, 20.0)
+    beats = track_beats(y, SR)
+    assert beats.beats_per_bar is None and beats.downbeats.size == 0
+
+
+def test_estimate_downbeats_needs_confidence():
+    rng = np.random.default_rng(3)
+    cues = rng.standard_normal((3, 60))
+    assert estimate_downbeats(cues)[0] is None
+    cues[:, 1::3] += 3.0
+    m, p, t = estimate_downbeats(cues)
+    assert (m, p) == (3, 1) and t > 3.0
+
+
+@pytest.mark.parametrize("kind", ["noise", "silence"])
+def test_no_pulse_raises_audio_error_with_file_name(kind):
+    rng = np.random.default_rng(7)
+    y = (0.1 * rng.standard_normal(SR * 30) if kind == "noise" else np.zeros(SR * 5)).astype(np.float32)
+    with pytest.raises(AudioError, match=r"no beats found in song\.wav; give music with a steady pulse"):
+        track_beats(y, SR, name="song.wav")
+
+
+def test_pulse_clarity_separates_noise_from_clicks():
+    rng = np.random.default_rng(11)
+    noise = (0.1 * rng.standard_normal(SR * 40)).astype(np.float32)
+    clicks, _ = click_track(100.0, 40.0)
+    cn = pulse_clarity(*onset_envelope(noise, SR))
+    cc = pulse_clarity(*onset_envelope(clicks, SR))
+    assert cn < 5.5 < cc and cc > 10 * cn
+
+
+def _pulse_env(period_s, seconds=60.0, rate=SR / 512, accent_every=None):
+    t = np.arange(int(seconds * rate)) / rate
+    env = np.zeros_like(t)
+    beats = np.arange(0.3, seconds - 0.1, period_s)
+    idx = np.round(beats * rate).astype(int)
+    env[idx] = 1.0
+    if accent_every:
+        env[idx[::accent_every]] = 2.0
+    return env, rate
+
+
+def test_choose_tempo_corrects_octave_errors_without_motion():
+    env, rate = _pulse_env(0.5)  # 120 BPM
+    for wrong in (240.0, 60.0):
+        tempo, cands, scores = choose_tempo(env, rate, wrong)
+        assert tempo == pytest.approx(120.0)
+        assert len(cands) == len(scores)
+    # in range: librosa's estimate is kept
+    assert choose_tempo(env, rate, 120.0)[0] == pytest.approx(120.0)
+
+
+def test_choose_tempo_follows_the_motion_period():
+    # waltz-like: 88 BPM beats, accent per bar of 3; librosa doubled it to 176
+    env, rate = _pulse_env(60 / 88, accent_every=3)
+    assert choose_tempo(env, rate, 176.0)[0] == pytest.approx(176.0)  # no motion: in range
+    bar = 3 * 60 / 88
+    assert choose_tempo(env, rate, 176.0, prefer_periods_seconds=[bar])[0] == pytest.approx(88.0)
+    # a motion period that matches no candidate is ignored
+    assert choose_tempo(env, rate, 176.0, prefer_periods_seconds=[1.23 * bar])[0] == pytest.approx(176.0)
+
+
+def test_real_waltz_octave_and_meter_from_motion():
+    """DANCE_W_25: librosa's estimate is ~172 BPM; the dancer's bar period
+    (motion repeats per bar of 3 beats) brings it to a slow waltz."""
+    from tests.datapaths import data_dir
+
+    from dancekit.audio import load_audio
+    from dancekit.sync import motion_periods
+
+    take = data_dir("tang2018", "DANCE_W_25")
+    sk = json.loads((take / "skeletons.json").read_text())
+    pos = (np.asarray(sk["skeletons"]) + np.asarray(sk["center"])[:, None]) / 100.0
+    audio = load_audio(take / "audio.mp3")
+    periods = motion_periods(pos, 25.0)
+    beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
+                        name="audio.mp3")
+    assert 75.0 <= beats.tempo_bpm <= 95.0
+    assert beats.info["librosa_tempo_bpm"] > 150.0
+    assert beats.beats_per_bar == 3
+    # beat spacing agrees with the tempo
+    assert 60.0 / np.median(np.diff(beats.times)) == pytest.approx(beats.tempo_bpm, rel=0.05)
