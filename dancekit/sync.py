@@ -1,0 +1,277 @@
+"""Motion-to-music clock: per-take time scale and offset.
+
+Capture clocks drift: a take's motion, played at its nominal frame rate, does
+not stay on its music. dancekit models the clock as
+
+    music_seconds = offset + scale * motion_seconds
+
+with ``motion_seconds = frame / fps`` at the nominal rate, ``scale`` within
++-3 % of 1 and ``offset`` within +-1 s of a starting guess (for tang2018 the
+song position where the dance starts, ``start_position / 25``).
+
+Direction of the drift on tang2018: the data README says that played at
+25 fps the motion runs 1.1-1.5 % *fast* against its music, i.e. a movement
+that happens ``m`` seconds into the dance (frame ``25 m``) is danced to music
+heard a little *later* than ``m`` seconds into the song span, at about
+``1.013 m``. So a motion second lasts more than a music second and ``scale``
+comes out above 1 (about 1.01-1.02). The motion being 0-2 % shorter than the
+config span (``length / 25`` vs ``(end - start) / 25``) says the same.
+
+The estimate aligns a motion *accent envelope* with the music's onset
+envelope (:func:`estimate_sync`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+
+from .errors import ArgumentError
+
+#: Accent features tried on the 36 tang2018 takes (fraction of takes whose
+#: scale landed in 1.005-1.025, detrend 1.5 s): rise of the summed joint
+#: speed 0.78, speed 0.50, negative speed 0.58, fall of the speed 0.44.
+MOTION_FEATURES = ("rise", "speed", "-speed", "fall")
+
+
+@dataclass(frozen=True)
+class SyncResult:
+    """A motion-to-music clock and how well it aligns.
+
+    Parameters
+    ----------
+    scale : float, music seconds per motion second
+    offset : float, music seconds at motion time 0
+    score : float, Pearson correlation of the aligned envelopes at
+        (scale, offset)
+    score_identity : float, the same at scale 1 and the initial offset
+    """
+
+    scale: float
+    offset: float
+    score: float
+    score_identity: float
+
+    @property
+    def gain(self) -> float:
+        """``score - score_identity``."""
+        return self.score - self.score_identity
+
+    def music_time(self, motion_seconds):
+        """Music seconds for motion seconds (array_like)."""
+        return self.offset + self.scale * np.asarray(motion_seconds)
+
+    def motion_time(self, music_seconds):
+        """Motion seconds for music seconds (array_like)."""
+        return (np.asarray(music_seconds) - self.offset) / self.scale
+
+
+def kinetic_envelope(positions: np.ndarray, fps: float, smooth_seconds: float = 0.04) -> np.ndarray:
+    """Summed joint speed per frame.
+
+    Speeds are central differences of the world positions (root travel
+    included), summed over the joints, then Gaussian-smoothed.
+
+    Parameters
+    ----------
+    positions : ndarray, (F, J, 3) metres
+    fps : float, frames per second
+    smooth_seconds : float, Gaussian sigma in seconds (0: no smoothing)
+
+    Returns
+    -------
+    ndarray, (F,) metres per second (sum over joints)
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    if p.ndim != 3 or p.shape[-1] != 3:
+        raise ArgumentError(f"positions must be (frames, joints, 3), got shape {p.shape}")
+    if len(p) < 2:
+        return np.zeros(len(p))
+    speed = np.linalg.norm(np.gradient(p, axis=0), axis=2).sum(axis=1) * fps
+    if smooth_seconds > 0:
+        speed = gaussian_filter1d(speed, smooth_seconds * fps, mode="nearest")
+    return speed
+
+
+def _highpass(x: np.ndarray, rate: float, seconds: float) -> np.ndarray:
+    if seconds <= 0:
+        return x - x.mean()
+    width = max(int(round(seconds * rate)) | 1, 3)
+    return x - uniform_filter1d(x, width, mode="nearest")
+
+
+def motion_accent(kinetic: np.ndarray, fps: float, feature: str = "rise",
+                  detrend_seconds: float = 1.5) -> np.ndarray:
+    """Accent envelope of a kinetic envelope, high-passed.
+
+    ``rise``: half-wave-rectified derivative (speed increases: the push off
+    into each step, the motion's "onset"); ``fall``: rectified decrease;
+    ``speed`` / ``-speed``: the envelope itself or its negative (speed
+    minima on the beat). Then the ``detrend_seconds`` moving average is
+    removed.
+
+    Parameters
+    ----------
+    kinetic : ndarray, (F,)
+    fps : float
+
+    Returns
+    -------
+    ndarray, (F,)
+    """
+    k = np.asarray(kinetic, dtype=np.float64)
+    if feature == "rise":
+        x = np.maximum(np.gradient(k), 0.0) if len(k) > 1 else np.zeros_like(k)
+    elif feature == "fall":
+        x = np.maximum(-np.gradient(k), 0.0) if len(k) > 1 else np.zeros_like(k)
+    elif feature == "speed":
+        x = k
+    elif feature == "-speed":
+        x = -k
+    else:
+        raise ArgumentError(f"unknown motion feature {feature!r}; use one of {MOTION_FEATURES}")
+    return _highpass(x, fps, detrend_seconds)
+
+
+def motion_periods(positions: np.ndarray, fps: float, max_period_seconds: float = 4.0,
+                   min_period_seconds: float = 0.25, n_periods: int = 3) -> np.ndarray:
+    """Dominant periods of a dance, strongest first.
+
+    Peaks of the normalised autocorrelation of the (mean-removed) kinetic
+    envelope between ``min_period_seconds`` and ``max_period_seconds``, with
+    parabolic sub-frame interpolation; only positive peaks count.
+
+    Parameters
+    ----------
+    positions : ndarray, (F, J, 3) metres
+    fps : float
+
+    Returns
+    -------
+    ndarray, (<= n_periods,) motion seconds
+    """
+    from scipy.signal import find_peaks
+
+    k = _highpass(kinetic_envelope(positions, fps), fps, 0.0)
+    n = len(k)
+    if n < 4 or not np.any(k):
+        return np.zeros(0)
+    spec = np.fft.rfft(k, 2 * n)
+    ac = np.fft.irfft(np.abs(spec) ** 2)[:n]
+    ac = ac / ac[0]
+    hi = min(int(max_period_seconds * fps) + 2, n - 1)
+    peaks, _ = find_peaks(ac[:hi])
+    peaks = peaks[(peaks >= min_period_seconds * fps) & (ac[peaks] > 0)]
+    if len(peaks) == 0:
+        return np.zeros(0)
+    order = peaks[np.argsort(-ac[peaks])][:n_periods]
+    a, b, c = ac[order - 1], ac[order], ac[order + 1]
+    den = a - 2 * b + c
+    delta = np.where(den < 0, 0.5 * (a - c) / np.where(den < 0, den, -1.0), 0.0)
+    return (order + np.clip(delta, -0.5, 0.5)) / fps
+
+
+def _parabola(y_minus, y0, y_plus) -> float:
+    den = y_minus - 2 * y0 + y_plus
+    return float(np.clip(0.5 * (y_minus - y_plus) / den, -0.5, 0.5)) if den < 0 else 0.0
+
+
+def estimate_sync(kinetic: np.ndarray, fps: float, onset_env: np.ndarray, onset_rate: float,
+                  initial_offset: float = 0.0, max_scale_dev: float = 0.03, max_offset: float = 1.0,
+                  scale_step: float = 0.0005, feature: str = "rise",
+                  detrend_seconds: float = 1.5, smooth_seconds: float = 0.04) -> SyncResult:
+    """Estimate ``music_seconds = offset + scale * motion_seconds``.
+
+    The motion accent envelope (:func:`motion_accent`, default ``rise``: the
+    half-wave-rectified rise of the summed joint speed, which matched the
+    music best on tang2018, see :data:`MOTION_FEATURES`) is laid onto the
+    onset-envelope grid at every scale of the grid ``1 +- max_scale_dev`` in
+    ``scale_step`` steps at once (one interpolation into an (S, K) array),
+    and cross-correlated with the (smoothed, high-passed) onset envelope by
+    FFT for all offsets within ``initial_offset +- max_offset``. The score is
+    the Pearson correlation over the span the motion covers. The best grid
+    point is refined by parabolic interpolation in offset and scale.
+
+    Parameters
+    ----------
+    kinetic : ndarray, (F,) kinetic envelope (:func:`kinetic_envelope`)
+    fps : float, motion frames per second (nominal)
+    onset_env : ndarray, (T,) music onset envelope
+        (:func:`dancekit.beat.onset_envelope`) of the whole song
+    onset_rate : float, onset frames per second
+    initial_offset : float, music seconds where the dance is believed to
+        start (tang2018: ``start_position / 25``)
+    max_scale_dev : float, search ``scale`` in ``1 +- max_scale_dev``
+    max_offset : float, seconds, search ``offset`` in
+        ``initial_offset +- max_offset``
+    scale_step : float
+    feature : str, one of :data:`MOTION_FEATURES`
+    detrend_seconds : float, moving average removed from both envelopes
+    smooth_seconds : float, Gaussian sigma applied to the onset envelope
+
+    Returns
+    -------
+    SyncResult
+    """
+    kin = np.asarray(kinetic, dtype=np.float64)
+    env = np.asarray(onset_env, dtype=np.float64)
+    if len(kin) < 4 or len(env) < 4:
+        raise ArgumentError("estimate_sync needs at least 4 motion frames and 4 onset frames")
+    if not 0 <= max_scale_dev < 0.5 or max_offset < 0 or scale_step <= 0:
+        raise ArgumentError("max_scale_dev must be in [0, 0.5), max_offset >= 0, scale_step > 0")
+    g_motion = motion_accent(kin, fps, feature, detrend_seconds)
+    f_full = env
+    if smooth_seconds > 0:
+        f_full = gaussian_filter1d(f_full, smooth_seconds * onset_rate, mode="nearest")
+    f_full = _highpass(f_full, onset_rate, detrend_seconds)
+
+    n_dev = int(round(max_scale_dev / scale_step))
+    scales = 1.0 + scale_step * np.arange(-n_dev, n_dev + 1)
+    dur = (len(kin) - 1) / fps
+    # crop the music to the span any candidate can touch, padded with zeros
+    pad = int(np.ceil(max_offset * onset_rate)) + 2
+    first = int(np.floor(initial_offset * onset_rate)) - pad
+    kmax = int(np.ceil(dur * scales.max() * onset_rate)) + 1
+    last = first + 2 * pad + kmax + 2
+    idx = np.arange(first, last)
+    f = np.where((idx >= 0) & (idx < len(f_full)), f_full[np.clip(idx, 0, len(f_full) - 1)], 0.0)
+
+    # motion envelope on the music grid for every scale: sample k of row s is
+    # at music time k / onset_rate after the offset, motion time k / (rate s)
+    k = np.arange(kmax)
+    mt = k[None, :] / (onset_rate * scales[:, None])
+    mask = mt <= dur
+    g = np.interp(mt, np.arange(len(kin)) / fps, g_motion) * mask
+    count = mask.sum(axis=1)
+    g = np.where(mask, g - (g.sum(axis=1) / count)[:, None], 0.0)
+    g_norm = np.sqrt((g ** 2).sum(axis=1))
+
+    nfft = 1 << int(np.ceil(np.log2(len(f) + kmax)))
+    corr = np.fft.irfft(np.conj(np.fft.rfft(g, nfft)) * np.fft.rfft(f, nfft), nfft)
+    # lag L (index into f) <=> offset = (first + L) / onset_rate
+    lag0 = initial_offset * onset_rate - first
+    lags = np.arange(int(np.ceil(lag0 - max_offset * onset_rate)),
+                     int(np.floor(lag0 + max_offset * onset_rate)) + 1)
+    lags = lags[(lags >= 0) & (lags + 1 < len(f))]
+    c1 = np.concatenate([[0.0], np.cumsum(f)])
+    c2 = np.concatenate([[0.0], np.cumsum(f * f)])
+    hi = np.minimum(lags[None, :] + count[:, None], len(f))
+    s1 = c1[hi] - c1[lags][None, :]
+    s2 = c2[hi] - c2[lags][None, :]
+    f_norm = np.sqrt(np.maximum(s2 - s1 ** 2 / count[:, None], 0.0))
+    denom = g_norm[:, None] * f_norm
+    r = np.where(denom > 1e-12, corr[:, lags] / np.where(denom > 1e-12, denom, 1.0), 0.0)
+
+    i, j = np.unravel_index(int(np.argmax(r)), r.shape)
+    dj = _parabola(r[i, j - 1], r[i, j], r[i, j + 1]) if 0 < j < r.shape[1] - 1 else 0.0
+    profile = r.max(axis=1)
+    di = _parabola(profile[i - 1], profile[i], profile[i + 1]) if 0 < i < len(scales) - 1 else 0.0
+    scale = float(scales[i] + di * scale_step)
+    offset = float((first + lags[j] + dj) / onset_rate)
+
+    # identity: scale 1, initial offset (nearest lag)
+    i1 = n_dev
+    j1 = int(np.argmin(np.abs(lags - lag0)))
+    return SyncResult(scale=scale, offset=offset, score=float(r[i, j]),
+                      score_identity=float(r[i1, j1]))
