@@ -69,6 +69,16 @@ def negative_pairs(pair_genre: np.ndarray, ratio: float, rng: np.random.Generato
     return i, j
 
 
+def make_learner(learner_cls, seed: int, params: dict | None = None):
+    """A fresh learner, seeded when its constructor takes ``random_state``."""
+    import inspect
+
+    kw = dict(params or {})
+    if "random_state" in inspect.signature(learner_cls.__init__).parameters:
+        kw.setdefault("random_state", seed)
+    return learner_cls(**kw)
+
+
 def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "boosted",
                unit: str = "beat", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
                lam_graph_velocity: float = 0.05, keep_quantile: float = 0.05,
@@ -137,17 +147,21 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         quick = host().get("learner", "ridge")
 
         def evaluate(idx):
-            return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed)
+            return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed,
+                                            groups=music_idx)
 
         selected, history = select_features(X, y, evaluate)
         selected = np.asarray(selected, dtype=np.int64)
     with st.stage("learner"):
         from .rating import accuracy_table
 
-        model = learner_cls(random_state=seed, **(learner_params or {}))
-        model.fit(X[:, selected], y)
-        accuracy = accuracy_table(learner_cls, X[:, selected], y, folds=10, seed=seed,
-                                  params=learner_params or {})
+        def make():
+            return make_learner(learner_cls, seed, learner_params)
+
+        model = make().fit(X[:, selected], y)
+        factories = dict(learner_cls.base_factories(seed)) if hasattr(learner_cls, "base_factories") else {}
+        factories[learner] = make
+        accuracy = accuracy_table(factories, X[:, selected], y, folds=10, seed=seed, groups=music_idx)
     with st.stage("graph"):
         ends, starts, succ = [], [], []
         offset = 0

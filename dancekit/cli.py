@@ -399,10 +399,8 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Abort:
         typer.echo("dancekit: aborted", err=True)
         return 130
-    except Exception as e:  # click usage errors
-        import click
-
-        if isinstance(e, click.ClickException):
+    except Exception as e:  # usage errors from typer's (vendored) click
+        if hasattr(e, "show") and isinstance(getattr(e, "exit_code", None), int):
             e.show()
             return e.exit_code
         raise

@@ -25,12 +25,14 @@ def score_matrix(model, motion_feats: np.ndarray, music_feats: np.ndarray, selec
     R = np.empty((n, W), dtype=np.float32)
     if backend == "opencl":
         C = correlations_cross_opencl(motion_feats, music_feats, selected)
-        blocks = [(slice(s, min(n, s + chunk)), C[s:s + chunk]) for s in range(0, n, chunk)]
+        blocks = (C[s:s + chunk] for s in range(0, n, chunk))
     elif backend == "numpy":
         blocks = iter_correlations_cross(motion_feats, music_feats, selected, chunk=chunk)
     else:
         raise ArgumentError(f"unknown score backend {backend!r}; use numpy or opencl")
-    for rows, block in blocks:
+    row = 0
+    for block in blocks:
         k = block.shape[0]
-        R[rows] = model.predict(block.reshape(k * W, -1)).reshape(k, W)
+        R[row:row + k] = model.predict(block.reshape(k * W, -1)).reshape(k, W)
+        row += k
     return np.clip(R, 0.0, None)
