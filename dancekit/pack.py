@@ -37,6 +37,20 @@ def sha256_of(path: Path) -> str:
     return h.hexdigest()
 
 
+def write_npz(path: Path, arrays: dict[str, np.ndarray]):
+    """A compressed .npz with fixed zip timestamps, so equal arrays give equal bytes."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for key in sorted(arrays):
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(arrays[key]), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, buf.getvalue())
+
+
 def load_schema(name: str) -> dict:
     return json.loads((SCHEMAS / name).read_text())
 
@@ -114,7 +128,7 @@ def write_pack(out_dir, manifest: dict, arrays: dict[str, dict[str, np.ndarray]]
             for k, v in arrs.items():
                 if np.asarray(v).dtype == object:
                     raise ValueError(f"array {name}:{k} has dtype object; packs hold no pickles")
-            np.savez_compressed(tmp / name, **arrs)
+            write_npz(tmp / name, arrs)
         (tmp / "model.json").write_text(json.dumps(model_json, indent=1, sort_keys=True))
         for f in sorted(p for p in tmp.iterdir()):
             files[f.name] = {"sha256": sha256_of(f), "bytes": f.stat().st_size}

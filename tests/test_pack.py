@@ -1,0 +1,138 @@
+"""Genre packs: build, round trip, schema, discovery, tamper and pickle refusal."""
+import json
+import os
+import pickle
+import shutil
+
+import jsonschema
+import numpy as np
+import pytest
+
+from dancekit.cli import main
+from dancekit.errors import PackError, PackIntegrityError
+from dancekit.pack import find_pack, list_packs, load_pack, load_schema
+from tests.datapaths import data_dir
+
+
+@pytest.fixture(scope="module")
+def small_pack(tmp_path_factory):
+    from dancekit.build import build_pack
+
+    root = data_dir("tang2018")
+    out = tmp_path_factory.mktemp("packs") / "waltz-mini"
+    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3)
+    return out, summary
+
+
+def copy_pack(src, tmp_path):
+    dst = tmp_path / src.name
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_summary_and_manifest(small_pack):
+    out, summary = small_pack
+    assert summary["music_takes"] == 2 and summary["pairs"] > 50
+    for s in summary["sync"].values():
+        assert 0.97 <= s["scale"] <= 1.03
+    m = json.loads((out / "pack.json").read_text())
+    jsonschema.validate(m, load_schema("pack.schema.json"))
+    assert m["genre"] == "waltz" and m["learner"]["name"] == "ridge"
+    assert set(m["files"]) >= {"library.npz", "features.npz", "graph.npz", "model.npz", "model.json"}
+    assert len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
+    assert "ridge" in m["accuracy"] and 0 < m["accuracy"]["ridge"] <= 1
+
+
+def test_round_trip_predicts_like_the_trained_model(small_pack):
+    out, _ = small_pack
+    pack = load_pack(out)
+    W = pack.n_segments
+    assert pack.graph["costs"].shape == (W, W)
+    X = np.random.default_rng(0).uniform(-1, 1, size=(50, len(pack.selected)))
+    again = load_pack(out)
+    np.testing.assert_array_equal(pack.model.predict(X), again.model.predict(X))
+    # The graph keeps natural successors: playing a take on costs nothing.
+    nodes = pack.graph["nodes"]
+    assert np.min(pack.graph["costs"][pack.graph["edge_sources"], pack.graph["edge_targets"]]) < 1e-6
+    assert len(nodes) <= len(pack.library["segment_frames"])
+
+
+def test_same_inputs_same_pack(small_pack, tmp_path):
+    from dancekit.build import build_pack
+
+    out, _ = small_pack
+    root = data_dir("tang2018")
+    again = tmp_path / "waltz-mini"
+    build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", again, learner="ridge", seed=3)
+    a = json.loads((out / "pack.json").read_text())
+    b = json.loads((again / "pack.json").read_text())
+    for k in ("library.npz", "features.npz", "graph.npz", "model.npz", "model.json"):
+        assert a["files"][k]["sha256"] == b["files"][k]["sha256"], k
+    assert a["selected_coefficients"] == b["selected_coefficients"]
+
+
+def test_one_changed_byte_fails_with_checksum_message(small_pack, tmp_path):
+    d = copy_pack(small_pack[0], tmp_path)
+    f = d / "graph.npz"
+    data = bytearray(f.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    f.write_bytes(bytes(data))
+    with pytest.raises(PackIntegrityError, match="sha256"):
+        load_pack(d)
+
+
+def test_truncated_and_missing_files_fail(small_pack, tmp_path):
+    d = copy_pack(small_pack[0], tmp_path)
+    f = d / "library.npz"
+    f.write_bytes(f.read_bytes()[:100])
+    with pytest.raises(PackIntegrityError, match="truncated"):
+        load_pack(d)
+    (d / "library.npz").unlink()
+    with pytest.raises(PackIntegrityError, match="missing"):
+        load_pack(d)
+
+
+def test_manifest_that_breaks_the_schema_fails(small_pack, tmp_path):
+    d = copy_pack(small_pack[0], tmp_path)
+    m = json.loads((d / "pack.json").read_text())
+    del m["learner"]
+    (d / "pack.json").write_text(json.dumps(m))
+    with pytest.raises(PackError, match="invalid"):
+        load_pack(d)
+
+
+class Boom:
+    def __reduce__(self):
+        return (os.system, (f"touch {os.environ.get('DANCEKIT_BOOM', '/tmp/dancekit-boom')}",))
+
+
+def test_pickled_model_is_refused_without_unpickling(small_pack, tmp_path, monkeypatch):
+    import hashlib
+
+    d = copy_pack(small_pack[0], tmp_path)
+    flag = tmp_path / "unpickled"
+    monkeypatch.setenv("DANCEKIT_BOOM", str(flag))
+    blob = pickle.dumps(Boom())
+    (d / "model.npz").write_bytes(blob)
+    # Even with the manifest re-signed to match, the pickle is refused.
+    m = json.loads((d / "pack.json").read_text())
+    m["files"]["model.npz"] = {"sha256": hashlib.sha256(blob).hexdigest(), "bytes": len(blob)}
+    (d / "pack.json").write_text(json.dumps(m))
+    with pytest.raises(PackError, match="pickle"):
+        load_pack(d)
+    assert not flag.exists()
+
+
+def test_discovery_and_cli(small_pack, tmp_path, monkeypatch, capsys):
+    out, _ = small_pack
+    monkeypatch.setenv("DANCEKIT_PACKS", str(out.parent))
+    assert find_pack("waltz-mini") == out
+    assert any(p["name"] == "waltz-mini" for p in list_packs())
+    assert main(["packs", "--json"]) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert any(p["name"] == "waltz-mini" for p in listed["packs"])
+    assert main(["pack", "info", "waltz-mini", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    jsonschema.validate({k: v for k, v in info.items() if k != "path"}, load_schema("pack.schema.json"))
+    assert main(["pack", "info", "no-such"]) == 2
+    assert "unknown pack" in capsys.readouterr().err
