@@ -27,13 +27,14 @@ from .errors import AudioError
 PREFERRED_TEMPO_BPM = (70.0, 180.0)
 #: Ratios to librosa's tempo estimate that are considered as candidates.
 TEMPO_RATIOS = (0.5, 2.0 / 3.0, 0.75, 1.0, 4.0 / 3.0, 1.5, 2.0)
-#: Motion period = k beats, k in 1..4, with these prior weights (dancers'
-#: figures repeat mostly every 2 or 3 beats: cha-cha and rumba feet every
-#: 2 beats, waltz every bar of 3).
-BEATS_PER_MOTION_PERIOD = {1: 0.6, 2: 1.0, 3: 1.0, 4: 0.7}
+#: Motion period = k beats, with these prior weights (dancers' figures
+#: repeat mostly every 2 or 3 beats: cha-cha and rumba feet every 2 beats,
+#: waltz every bar of 3; two-bar figures of 6 or 8 beats also occur).
+BEATS_PER_MOTION_PERIOD = {1: 0.6, 2: 1.0, 3: 1.0, 4: 0.7, 6: 0.5, 8: 0.5}
 #: Motion periods must agree with some candidate at least this much
-#: (0.2 ~ a 9 % mismatch at k = 2 or 3) to decide the tempo octave.
-MIN_MOTION_AGREEMENT = 0.2
+#: (0.3 ~ a 7.8 % mismatch for the strongest period at k = 2 or 3) to decide
+#: the tempo octave.
+MIN_MOTION_AGREEMENT = 0.3
 #: Below this pulse clarity (:func:`pulse_clarity`, a signal-to-noise ratio
 #: of the onset autocorrelation) the signal is said to have no pulse. White
 #: noise gives 1.7-5.0, the tang2018 songs 6.2-127.
@@ -184,12 +185,12 @@ def choose_tempo(env: np.ndarray, frame_rate: float, librosa_tempo_bpm: float,
     * ``prefer_periods_seconds`` given (the dancer's own dominant periods,
       strongest first, from :func:`dancekit.sync.motion_periods`): score =
       support x agreement x range, where agreement is the best, over periods
-      ``P`` (weights 1, 0.8, 0.6, ...) and k beats per period (weights
+      ``P`` (weights 1, 0.8, 0.6, ...) and k beats per period (k in 1, 2, 3, 4, 6, 8, weights
       :data:`BEATS_PER_MOTION_PERIOD`), of ``exp(-0.5 (ln(P / (k b)) /
       0.05)^2)`` for beat period ``b``; range is 1 inside
       :data:`PREFERRED_TEMPO_BPM` and 0.5 outside. Highest score wins. If no
       candidate's agreement reaches :data:`MIN_MOTION_AGREEMENT` (the motion
-      period is no 1-4 beat multiple of any candidate), the motion is ignored.
+      period is no whole number of beats of any candidate), the motion is ignored.
     * otherwise: librosa's estimate if it lies in 70-180 BPM, else the
       in-range candidate with the highest support.
 

@@ -46,12 +46,16 @@ class SyncResult:
     score : float, Pearson correlation of the aligned envelopes at
         (scale, offset)
     score_identity : float, the same at scale 1 and the initial offset
+    at_limit : bool, the best grid point lies on the edge of the search
+        (scale at ``1 +- max_scale_dev`` or offset at ``+- max_offset``):
+        the estimate is suspect; a caller may fall back to a genre median
     """
 
     scale: float
     offset: float
     score: float
     score_identity: float
+    at_limit: bool = False
 
     @property
     def gain(self) -> float:
@@ -273,5 +277,6 @@ def estimate_sync(kinetic: np.ndarray, fps: float, onset_env: np.ndarray, onset_
     # identity: scale 1, initial offset (nearest lag)
     i1 = n_dev
     j1 = int(np.argmin(np.abs(lags - lag0)))
+    at_limit = bool(i in (0, len(scales) - 1) or j in (0, r.shape[1] - 1))
     return SyncResult(scale=scale, offset=offset, score=float(r[i, j]),
-                      score_identity=float(r[i1, j1]))
+                      score_identity=float(r[i1, j1]), at_limit=at_limit)

@@ -89,9 +89,10 @@ def test_estimate_downbeats_needs_confidence():
 @pytest.mark.parametrize("kind", ["noise", "silence"])
 def test_no_pulse_raises_audio_error_with_file_name(kind):
     rng = np.random.default_rng(7)
-    y = (0.1 * rng.standard_normal(SR * 30) if kind == "noise" else np.zeros(SR * 5)).astype(np.float32)
-    with pytest.raises(AudioError, match=r"no beats found in song\.wav; give music with a steady pulse"):
-        track_beats(y, SR, name="song.wav")
+    y = 0.1 * rng.standard_normal(SR * 30) if kind == "noise" else np.zeros(SR * 5)
+    msg = r"no beats found in song\.wav; give music with a steady pulse"
+    with pytest.raises(AudioError, match=msg):
+        track_beats(y.astype(np.float32), SR, name="song.wav")
 
 
 def test_pulse_clarity_separates_noise_from_clicks():
@@ -131,7 +132,8 @@ def test_choose_tempo_follows_the_motion_period():
     bar = 3 * 60 / 88
     assert choose_tempo(env, rate, 176.0, prefer_periods_seconds=[bar])[0] == pytest.approx(88.0)
     # a motion period that matches no candidate is ignored
-    assert choose_tempo(env, rate, 176.0, prefer_periods_seconds=[1.23 * bar])[0] == pytest.approx(176.0)
+    odd = choose_tempo(env, rate, 176.0, prefer_periods_seconds=[1.23 * bar])[0]
+    assert odd == pytest.approx(176.0)
 
 
 def test_real_waltz_octave_and_meter_from_motion():

@@ -41,7 +41,8 @@ def test_windows_geometry():
     w = windows(b)
     assert w.shape == (3, 6, 2)
     L = (b[:, 1] - b[:, 0])[:, None]
-    np.testing.assert_allclose(w[:, :, 1] - w[:, :, 0], np.broadcast_to(2 * L / 7, (3, 6)))  # 2/7 long
+    lengths = w[:, :, 1] - w[:, :, 0]
+    np.testing.assert_allclose(lengths, np.broadcast_to(2 * L / 7, (3, 6)))  # 2/7 long
     np.testing.assert_allclose(w[:, 0, 0], b[:, 0])                       # first at start
     np.testing.assert_allclose(w[:, -1, 1], b[:, 1])                      # last at end
     overlap = w[:, :-1, 1] - w[:, 1:, 0]

@@ -44,12 +44,14 @@ def test_estimate_sync_recovers_known_scale_and_offset(feature):
         kin = heard
     else:  # the rise of this kinetic envelope is the heard onset envelope
         kin = np.cumsum(heard) / FPS
-    kin = kin + 0.3 * np.std(np.diff(kin) if feature == "rise" else kin) * rng.standard_normal(len(kin))
+    noise = 0.3 * np.std(np.diff(kin) if feature == "rise" else kin)
+    kin = kin + noise * rng.standard_normal(len(kin))
     r = estimate_sync(kin, FPS, env, RATE, feature=feature)
     assert isinstance(r, SyncResult)
     assert abs(r.scale - true_scale) < 0.002
     assert abs(r.offset - true_offset) < 0.04
     assert r.score > r.score_identity + 0.1
+    assert not r.at_limit
     np.testing.assert_allclose(r.motion_time(r.music_time([0.0, 10.0])), [0.0, 10.0])
 
 
@@ -61,6 +63,7 @@ def test_estimate_sync_searches_around_the_initial_offset():
     # outside the +-1 s window the true offset cannot be found
     far = estimate_sync(kin, FPS, env, RATE, initial_offset=10.0, feature="speed")
     assert abs(far.offset - 10.0) <= 1.0 + 1e-9 and far.score < r.score
+    assert not r.at_limit and far.at_limit
 
 
 def test_estimate_sync_identity_when_aligned():
