@@ -82,7 +82,7 @@ def _progress(enabled: bool = True):
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    if not enabled:
+    if not (enabled and sys.stderr.isatty()):
         yield lambda *a, **k: None
         return
     tasks = {}

@@ -100,11 +100,12 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     audio = load_audio(music)
     beats, bounds = music_segments(audio, pack.manifest["unit"], pack.manifest.get("tempo_bpm_median"))
     timings["beats_s"] = time.perf_counter() - t
+    nodes = pack.graph["nodes"]
+    pin_map = parse_pins(pins or [], bounds, len(nodes))  # before the expensive stages
     t = time.perf_counter()
     tick("features")
     music_f = normalise(music_features(audio.samples, audio.sample_rate, windows(bounds)),
                         pack.features["music_range"])
-    nodes = pack.graph["nodes"]
     motion_f = pack.features["motion_features"][nodes]
     timings["features_s"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -115,7 +116,6 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     timings["score_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
-    pin_map = parse_pins(pins or [], bounds, len(nodes))
     costs = pack.graph["costs"]
     if graph == "sparse":
         trans = Transitions.sparse(pack.graph["edge_sources"], pack.graph["edge_targets"],

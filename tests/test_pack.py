@@ -14,16 +14,6 @@ from dancekit.pack import find_pack, list_packs, load_pack, load_schema
 from tests.datapaths import data_dir
 
 
-@pytest.fixture(scope="module")
-def small_pack(tmp_path_factory):
-    from dancekit.build import build_pack
-
-    root = data_dir("tang2018")
-    out = tmp_path_factory.mktemp("packs") / "waltz-mini"
-    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3)
-    return out, summary
-
-
 def copy_pack(src, tmp_path):
     dst = tmp_path / src.name
     shutil.copytree(src, dst)

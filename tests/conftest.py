@@ -1,0 +1,20 @@
+"""Shared fixtures: a small real-data pack built once per test session."""
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".cache" / "numba"))
+
+
+@pytest.fixture(scope="session")
+def small_pack(tmp_path_factory):
+    """A waltz pack from two Tang takes (ridge learner, quick), and its build summary."""
+    from dancekit.build import build_pack
+    from tests.datapaths import data_dir
+
+    root = data_dir("tang2018")
+    out = tmp_path_factory.mktemp("packs") / "waltz-mini"
+    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3)
+    return out, summary

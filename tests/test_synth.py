@@ -1,0 +1,120 @@
+"""synth end to end on real music with a real-data pack; solvers agree; bad input."""
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+import soundfile as sf
+
+from dancekit.cli import main
+from dancekit.markers import validate_markers
+from dancekit.pack import load_pack, load_schema
+from dancekit.synth import synthesise
+from tests.datapaths import data_dir
+
+
+@pytest.fixture(scope="module")
+def song():
+    return data_dir("music", "supertuxkart-data", "hacienda.ogg")
+
+
+@pytest.fixture(scope="module")
+def pack(small_pack):
+    return load_pack(small_pack[0])
+
+
+@pytest.fixture(scope="module")
+def results(song, pack):
+    return {s: synthesise(song, pack, solver=s) for s in ("numpy", "cpu", "opencl")}
+
+
+def test_all_solvers_agree(results):
+    ref = results["numpy"]
+    for name, r in results.items():
+        np.testing.assert_array_equal(r.path, ref.path, err_msg=name)
+        assert r.cost == pytest.approx(ref.cost, rel=1e-5), name
+
+
+def test_result_covers_the_music_and_is_continuous(results, pack):
+    r = results["cpu"]
+    n = len(r.bounds)
+    assert len(r.path) == n and n > 50
+    assert r.motion.fps == 30.0
+    assert r.motion.duration == pytest.approx(r.bounds[-1, 1] - r.bounds[0, 0], abs=0.05)
+    # Root continuity: no jump at seams larger than the largest in-segment step.
+    root = r.motion.root_translation
+    steps = np.linalg.norm(np.diff(root[:, [0, 2]], axis=0), axis=1)
+    assert steps.max() < 0.2  # metres per frame at 30 fps
+    seams = r.report["seams"]
+    assert seams["seams"] == n - 1
+    assert seams["seam_max_speed_mps"] < 3 * seams["inside_max_speed_mps"]
+    # Every chosen segment is a node of the pack's graph.
+    assert r.path.min() >= 0 and r.path.max() < pack.n_segments
+
+
+def test_cli_writes_clip_markers_and_motion(song, small_pack, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["synth", str(song), "--pack", str(small_pack[0]), "--out", str(out), "--json"])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert (out / "hacienda.glb").exists() and (out / "hacienda.npz").exists()
+    markers = json.loads((out / "hacienda.beats.json").read_text())
+    validate_markers(markers)
+    jsonschema.validate(markers, load_schema("beat-markers.schema.json"))
+    choreo = json.loads((out / "hacienda.choreography.json").read_text())
+    assert len(choreo["segments"]) == report["music_segments"]
+    assert all("take" in s and "score" in s for s in choreo["segments"])
+    assert report["objective"] > 0 and set(report["timings_s"]) >= {"score_s", "solve_s"}
+
+
+def test_pins_are_honoured(song, pack, results):
+    free = results["cpu"]
+    j = len(free.bounds) // 2
+    t = float(free.bounds[j].mean())
+    target = int((free.path[j] + 7) % pack.n_segments)
+    pinned = synthesise(song, pack, solver="cpu", pins=[f"{t}={target}"])
+    assert pinned.path[j] == target
+    assert pinned.cost >= free.cost - 1e-6  # a constraint cannot lower the optimum
+
+
+def test_bvh_output_reads_back(song, small_pack, tmp_path, capsys):
+    from dancekit_plugins.bvh import BvhImporter
+
+    out = tmp_path / "o"
+    assert main(["synth", str(song), "--pack", str(small_pack[0]), "--out", str(out), "--format", "bvh"]) == 0
+    take = BvhImporter().read(out / "hacienda.bvh")[0]
+    assert take.motion.skeleton.is_canonical and take.motion.n_frames > 100
+
+
+def tone(path, seconds, sr=22050, silent=False):
+    t = np.arange(int(seconds * sr)) / sr
+    y = np.zeros_like(t) if silent else 0.3 * np.sin(2 * np.pi * 440 * t)
+    sf.write(path, y.astype(np.float32), sr)
+    return path
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--lambda", "-1"], "lambda"),
+    (["--pin", "5=999999"], "no segment"),
+    (["--pin", "9999=1"], "outside the music"),
+    (["--pin", "20=1", "--pin", "20.01=2"], "contradict"),
+    (["--fps", "0"], "fps"),
+    (["--solver", "nosuch"], "unknown solver"),
+])
+def test_bad_arguments(song, small_pack, tmp_path, capsys, args, needle):
+    out = tmp_path / "bad"
+    code = main(["synth", str(song), "--pack", str(small_pack[0]), "--out", str(out)] + args)
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_music_without_beats_and_silence(small_pack, tmp_path, capsys):
+    short = tone(tmp_path / "short.wav", 0.5)
+    silent = tone(tmp_path / "silent.wav", 5, silent=True)
+    for f, needle in ((short, "beat"), (silent, "silent")):
+        out = tmp_path / f"o-{f.stem}"
+        code = main(["synth", str(f), "--pack", str(small_pack[0]), "--out", str(out)])
+        err = capsys.readouterr().err
+        assert code == 2 and needle in err, err
+        assert not out.exists()
