@@ -29,7 +29,7 @@ from ..motion import Motion
 from ..skeleton import canonical_skeleton
 from ..take import Take
 from .moves import FAMILIES, MOVES, moves_in
-from .music import SECTION_ENERGY, TRAINING_PROGRESSIONS, Song, make_song, section_bars
+from .music import TRAINING_PROGRESSIONS, Song, make_song, section_bars
 
 #: Odds of each move family per section kind.
 FAMILY_ODDS = {
