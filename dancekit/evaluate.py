@@ -1,0 +1,624 @@
+"""``dancekit eval``: choreography methods against real dances they have not seen (paper 6.2).
+
+Protocol
+--------
+Leave one song out per genre: for each held-out take the pack is rebuilt from
+the other takes (per-take analysis comes from the :mod:`dancekit.corpus`
+cache, so a fold is mostly training), and every method choreographs the
+held-out song's *own* music segments: the take is cut into its pairs by the
+same analysis as training (``analyse_path``: beats, sync, ``segment_frames``),
+the music segments are ``bounds = offset + scale * segment_frames / fps``, so
+segment ``j`` of a synthesised dance corresponds to segment ``j`` of the
+capture, which is the gold standard. ``folds=K`` evaluates K held-out songs
+(a seeded choice) instead of all; ``test_paths`` trains one pack on
+``data_paths`` and evaluates other takes.
+
+Every method's path goes through the same :func:`dancekit.assemble.assemble`
+at the pack's 30 fps.
+
+Metrics (per held-out song and method)
+--------------------------------------
+``W``
+    Synthesis error (eq. 9): mean over segments of ``Dist_m`` (metres,
+    :func:`dancekit.distance.pair_distances` with mirror) between captured
+    segment ``j`` and synthesised segment ``j`` (root-relative key joints).
+``G``
+    Share of the gap from ``random`` to ``oracle`` closed,
+    ``(W_random - W) / (W_random - W_oracle)`` (:func:`gap_closed`).
+``bas``
+    Beat alignment score, Bailando's direction: mean over *music* beats of
+    ``exp(-d^2 / (2 sigma^2))``, ``d`` the distance to the nearest motion beat,
+    ``sigma = 3 frames at 60 fps = 0.05 s``. Motion beats are the local minima
+    of the kinetic velocity (mean joint speed) after a Gaussian smoothing of
+    5 frames at 60 fps (0.083 s), as Bailando. ``bas_fact``: the FACT variant,
+    the mean over *motion* beats of the Gaussian of the distance to the
+    nearest music beat. Only beats inside the danced span count.
+``skating``
+    Foot skating ratio: share of foot-frames (both toes joints) where the
+    foot is in contact, height < 5 cm and vertical speed < 0.1 m/s, yet
+    slides horizontally faster than 0.1 m/s (:func:`foot_skating_ratio`).
+``seam_over_p99`` / ``seam_accel_ratio``
+    Per seam the peak joint acceleration (max over joints and over +-2
+    frames); the share of seams above the captured dance's 99th percentile
+    of per-frame peak acceleration, and the median seam peak over that
+    percentile. The capture's own figure uses its segment boundaries.
+``coverage``
+    Share of the pack's graph nodes a method uses for the song; the table
+    also gives the pooled share over all songs.
+``choice_pct``
+    Mean percentile of the chosen segment's ``Dist_m`` to the captured
+    segment within the library (0 = the oracle's pick, 50 = chance).
+``diversity``
+    Per method, over its dances of all held-out songs: mean pairwise
+    Euclidean distance of the dances' kinetic feature vectors (per joint
+    mean and std of speed and of acceleration, :func:`kinetic_features`),
+    each feature standardised over all dances of all methods and captures.
+
+Learner diagnostics: the pack's eq.-2 cross-validated accuracy (mean over
+folds) and, on the held-out song, ``accuracy_eq2 = 1 - mean |R - L|`` with
+``L`` the eq.-1 labels of the true ``Dist_m`` of every (music segment,
+library segment) pair, beside ``accuracy_constant``, the same for the best
+constant prediction (the median label), the mean per-segment Spearman
+correlation between ``R`` and ``Dist_m`` (also for the ``rhythm`` cost) and
+``score_spread``, the mean per-segment standard deviation of ``R``.
+
+Statistics: mean and standard deviation over songs; paired Wilcoxon
+signed-rank tests (``scipy.stats.wilcoxon``, two-sided) of each method
+against ``dancekit`` per metric.
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+from .errors import ArgumentError, DancekitError
+from .methods import ChoreographyContext, kinetic_speed, local_minima
+
+BAS_SIGMA_S = 3.0 / 60.0
+BAS_SMOOTH_S = 5.0 / 60.0
+CONTACT_HEIGHT_M = 0.05
+CONTACT_VERTICAL_MPS = 0.1
+SLIDE_MPS = 0.1
+SEAM_RADIUS_FRAMES = 2
+FOOT_JOINTS = ("LeftToes", "RightToes")
+REFERENCE = ("random", "oracle")
+PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio",
+                    "coverage", "choice_pct")
+
+
+# -- metrics -------------------------------------------------------------------
+def motion_beats(positions: np.ndarray, fps: float, smooth_s: float = BAS_SMOOTH_S) -> np.ndarray:
+    """Motion beats, seconds from frame 0: local minima of the smoothed kinetic velocity.
+
+    Parameters
+    ----------
+    positions : (F, J, 3) metres
+    fps : frames per second
+    smooth_s : Gaussian smoothing sigma of the velocity, seconds (0 = none)
+    """
+    v = kinetic_speed(positions, fps)
+    if smooth_s > 0 and len(v) > 2:
+        v = gaussian_filter1d(v, smooth_s * fps, mode="nearest")
+    return local_minima(v) / float(fps)
+
+
+def beat_alignment(reference_beats, other_beats, sigma_s: float = BAS_SIGMA_S) -> float:
+    """Mean over ``reference_beats`` of ``exp(-d^2 / (2 sigma^2))``, ``d`` to the nearest of ``other_beats``.
+
+    With music beats as reference this is Bailando's BAS; with motion beats
+    as reference, FACT's. Seconds in, score in [0, 1]; 0 when either is empty.
+    """
+    r = np.asarray(reference_beats, dtype=float).ravel()
+    o = np.sort(np.asarray(other_beats, dtype=float).ravel())
+    if r.size == 0 or o.size == 0:
+        return 0.0
+    i = np.clip(np.searchsorted(o, r), 1, max(o.size - 1, 1))
+    d = np.minimum(np.abs(r - o[i - 1]), np.abs(r - o[np.minimum(i, o.size - 1)]))
+    return float(np.exp(-0.5 * (d / sigma_s) ** 2).mean())
+
+
+def foot_skating_ratio(foot_positions: np.ndarray, fps: float, height_m: float = CONTACT_HEIGHT_M,
+                       vertical_mps: float = CONTACT_VERTICAL_MPS, slide_mps: float = SLIDE_MPS) -> float:
+    """Share of foot-frames in contact yet sliding.
+
+    Parameters
+    ----------
+    foot_positions : (F, K, 3) metres, Y up, floor at Y = 0 (K feet)
+    fps : frames per second
+    height_m, vertical_mps : contact = height below ``height_m`` and vertical
+        speed below ``vertical_mps``
+    slide_mps : sliding = horizontal speed above this
+
+    Returns
+    -------
+    float in [0, 1] (over all F-1 frame steps and K feet)
+    """
+    p = np.asarray(foot_positions, dtype=float)
+    if p.ndim == 2:
+        p = p[:, None]
+    if len(p) < 2:
+        return 0.0
+    d = np.diff(p, axis=0) * fps
+    h = 0.5 * (p[1:, :, 1] + p[:-1, :, 1])
+    contact = (h < height_m) & (np.abs(d[..., 1]) < vertical_mps)
+    sliding = np.linalg.norm(d[..., [0, 2]], axis=-1) > slide_mps
+    return float((contact & sliding).mean())
+
+
+def peak_accelerations(positions: np.ndarray, fps: float) -> np.ndarray:
+    """Per-frame peak joint acceleration ``(F,)`` m/s^2 (max over joints; ends repeat)."""
+    p = np.asarray(positions, dtype=float)
+    if len(p) < 3:
+        return np.zeros(len(p))
+    a = np.linalg.norm(np.diff(p, 2, axis=0), axis=-1).max(axis=1) * fps * fps
+    return np.concatenate([a[:1], a, a[-1:]])
+
+
+def seam_figures(positions: np.ndarray, fps: float, seam_frames: np.ndarray, reference_p99: float,
+                 radius: int = SEAM_RADIUS_FRAMES) -> dict:
+    """Seam accelerations against a reference 99th percentile.
+
+    Returns ``seam_over_p99`` (share of seams whose peak acceleration within
+    +-``radius`` frames exceeds ``reference_p99``) and ``seam_accel_ratio``
+    (median seam peak / ``reference_p99``).
+    """
+    acc = peak_accelerations(positions, fps)
+    s = np.asarray(seam_frames, dtype=np.int64)
+    s = s[(s >= 0) & (s < len(acc))]
+    if s.size == 0 or not reference_p99 > 0:
+        return {"seam_over_p99": 0.0, "seam_accel_ratio": 0.0}
+    idx = np.clip(s[:, None] + np.arange(-radius, radius + 1)[None, :], 0, len(acc) - 1)
+    peak = acc[idx].max(axis=1)
+    return {"seam_over_p99": float((peak > reference_p99).mean()),
+            "seam_accel_ratio": float(np.median(peak) / reference_p99)}
+
+
+def kinetic_features(positions: np.ndarray, fps: float) -> np.ndarray:
+    """Kinetic feature vector ``(4 J,)`` of a dance: per joint mean/std of speed and acceleration."""
+    p = np.asarray(positions, dtype=float)
+    v = np.linalg.norm(np.diff(p, axis=0), axis=-1) * fps
+    a = np.linalg.norm(np.diff(p, 2, axis=0), axis=-1) * fps * fps
+    return np.concatenate([v.mean(0), v.std(0), a.mean(0), a.std(0)])
+
+
+def diversity(vectors: np.ndarray, mean: np.ndarray | None = None, std: np.ndarray | None = None) -> float:
+    """Mean pairwise Euclidean distance of standardised feature vectors ``(N, D)``.
+
+    ``mean``/``std`` standardise (default: the vectors' own); 0 for N < 2.
+    """
+    X = np.asarray(vectors, dtype=float)
+    if len(X) < 2:
+        return 0.0
+    mu = X.mean(0) if mean is None else mean
+    sd = X.std(0) if std is None else std
+    Z = (X - mu) / np.where(sd > 1e-12, sd, 1.0)
+    d = np.linalg.norm(Z[:, None] - Z[None, :], axis=-1)
+    return float(d[np.triu_indices(len(X), 1)].mean())
+
+
+def gap_closed(w_method, w_random, w_oracle):
+    """G = (W_random - W_method) / (W_random - W_oracle); NaN where the gap is 0."""
+    num = np.asarray(w_random, dtype=float) - np.asarray(w_method, dtype=float)
+    den = np.asarray(w_random, dtype=float) - np.asarray(w_oracle, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(np.abs(den) > 1e-12, num / np.where(den == 0, 1, den), np.nan)
+    return float(g) if g.ndim == 0 else g
+
+
+def coverage(paths, n_nodes: int) -> float:
+    """Share of ``n_nodes`` library segments used by ``paths`` (one path or a list)."""
+    if n_nodes <= 0:
+        raise ArgumentError("coverage needs a library with at least one segment")
+    if isinstance(paths, np.ndarray) and paths.ndim == 1:
+        paths = [paths]
+    used = np.unique(np.concatenate([np.asarray(p, dtype=np.int64).ravel() for p in paths]))
+    return float(len(used) / n_nodes)
+
+
+def row_spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean over rows of the Spearman correlation between ``a`` and ``b`` (n, w)."""
+    from scipy.stats import rankdata
+
+    ra = rankdata(a, axis=1)
+    rb = rankdata(b, axis=1)
+    ra -= ra.mean(1, keepdims=True)
+    rb -= rb.mean(1, keepdims=True)
+    den = np.sqrt((ra * ra).sum(1) * (rb * rb).sum(1))
+    r = np.where(den > 0, (ra * rb).sum(1) / np.where(den > 0, den, 1), 0.0)
+    return float(r.mean())
+
+
+def paired_wilcoxon(x, y) -> float | None:
+    """Two-sided paired Wilcoxon signed-rank p-value, None when undefined (all equal, n < 2)."""
+    from scipy.stats import wilcoxon
+
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if len(x) < 2 or np.allclose(x, y):
+        return None
+    try:
+        return float(wilcoxon(x, y).pvalue)
+    except ValueError:
+        return None
+
+
+# -- one held-out song ---------------------------------------------------------------
+def capture_segments_of(analysis) -> list[np.ndarray]:
+    """Root-relative key-joint positions of each of a take's segments (as build-pack cuts them)."""
+    from .distance import segment_key_positions
+
+    pos = analysis.motion.positions
+    names = analysis.motion.skeleton.names
+    out = []
+    for f0, f1 in analysis.segment_frames:
+        i0, i1 = int(np.floor(f0)), int(np.ceil(f1)) + 1
+        out.append(segment_key_positions(pos[i0:min(i1, len(pos))], names))
+    return out
+
+
+def music_bounds_of(analysis) -> np.ndarray:
+    """Music seconds ``(P, 2)`` of a take's segments: ``offset + scale * frames / fps``."""
+    sync = analysis.info.get("sync") or {}
+    if not sync:
+        raise DancekitError(f"take {analysis.name} has no music sync; evaluate takes danced to music")
+    return sync["offset_s"] + sync["scale"] * np.asarray(analysis.segment_frames, float) / analysis.motion.fps
+
+
+def synth_segment_frames(bounds: np.ndarray, fps: float, n_frames: int) -> np.ndarray:
+    """``(n, 2)`` int frame ranges [start, stop) of each music segment in an assembled motion."""
+    t0 = bounds[0, 0]
+    a = np.clip(np.rint((bounds[:, 0] - t0) * fps).astype(int), 0, n_frames - 1)
+    b = np.clip(np.rint((bounds[:, 1] - t0) * fps).astype(int) + 1, a + 2, n_frames)
+    return np.stack([a, b], axis=1)
+
+
+def _mean_std(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"mean": None, "std": None, "n": 0}
+    return {"mean": float(x.mean()), "std": float(x.std(ddof=1)) if x.size > 1 else 0.0, "n": int(x.size)}
+
+
+def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float = 0.6, solver: str = "cpu",
+                  keep_beats: bool = False) -> tuple[dict, dict]:
+    """Every method on one held-out take.
+
+    Returns ``(figures, extras)``: figures is JSON-able per-method metrics
+    (plus ``capture`` and ``heldout`` diagnostics); extras holds arrays
+    (paths, kinetic feature vectors, beats) for the aggregate figures.
+    """
+    from .assemble import Library, assemble
+    from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances
+    from .skeleton import Skeleton
+
+    fps = float(pack.manifest["fps"])
+    bounds = music_bounds_of(analysis)
+    cap_segs = capture_segments_of(analysis)
+    src = Path(analysis.source)
+    audio = src / "audio.mp3" if (src / "audio.mp3").exists() else None
+    ctx = ChoreographyContext(pack, bounds, _normalised_music(pack, analysis), analysis.music_raw,
+                              seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam, solver=solver)
+    library = Library.from_pack(pack)
+    skeleton = Skeleton.from_dict(pack.manifest["rig"]["skeleton"])
+    mirror = key_mirror_indices(KEY_JOINTS)
+    names = skeleton.names
+    foot = [names.index(j) for j in FOOT_JOINTS]
+    music_beats = np.asarray(analysis.beat_times, float)
+    span = (bounds[0, 0], bounds[-1, 1])
+    music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
+
+    # the capture, on the music clock
+    cpos = analysis.motion.positions
+    sync = analysis.info["sync"]
+    c_frames = np.arange(len(cpos))
+    c_music_t = sync["offset_s"] + sync["scale"] * c_frames / fps
+    inside = (c_music_t >= span[0]) & (c_music_t <= span[1])
+    c_pos = cpos[inside]
+    c_beats = sync["offset_s"] + sync["scale"] * motion_beats(c_pos, fps) + sync["scale"] * c_frames[inside][0] / fps
+    c_acc_p99 = float(np.percentile(peak_accelerations(c_pos, fps), 99))
+    c_seams = np.rint(analysis.segment_frames[1:, 0] - c_frames[inside][0]).astype(int)
+    capture = {"bas": beat_alignment(music_beats, c_beats), "bas_fact": beat_alignment(c_beats, music_beats),
+               "skating": foot_skating_ratio(c_pos[:, foot], fps), "accel_p99_mps2": c_acc_p99,
+               **seam_figures(c_pos, fps, c_seams, c_acc_p99)}
+    extras = {"kinetic": {"capture": kinetic_features(c_pos, fps)}, "paths": {}, "beats": {}}
+    if keep_beats:
+        extras["beats"]["music"] = music_beats
+        extras["beats"]["capture"] = c_beats
+    figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
+               "capture": capture, "methods": {}}
+    D = ctx.capture_distances
+    pct = (np.argsort(np.argsort(D, axis=1), axis=1) / max(ctx.w - 1, 1)) * 100.0
+    for m in methods:
+        t = time.perf_counter()
+        path = np.asarray(m.choose(ctx), dtype=np.int64)
+        if path.shape != (ctx.n,) or path.min() < 0 or path.max() >= ctx.w:
+            raise DancekitError(f"method {m.name!r} returned an invalid path; it must give one graph "
+                                f"node in [0, {ctx.w}) per music segment ({ctx.n})")
+        t_choose = time.perf_counter() - t
+        motion, _ = assemble(library, skeleton, ctx.nodes[path], bounds, fps=fps)
+        spos = motion.positions
+        fr = synth_segment_frames(bounds, fps, len(spos))
+        from .distance import segment_key_positions
+
+        s_segs = [segment_key_positions(spos[a:b], names) for a, b in fr]
+        dist = pair_distances(cap_segs, s_segs, np.arange(ctx.n), np.arange(ctx.n), fps, mirror_indices=mirror)
+        s_beats = bounds[0, 0] + motion_beats(spos, fps)
+        figures["methods"][m.name] = {
+            "W": float(dist.mean()),
+            "bas": beat_alignment(music_beats, s_beats), "bas_fact": beat_alignment(s_beats, music_beats),
+            "skating": foot_skating_ratio(spos[:, foot], fps),
+            **seam_figures(spos, fps, fr[1:, 0], c_acc_p99),
+            "coverage": coverage(path, ctx.w),
+            "choice_pct": float(pct[np.arange(ctx.n), path].mean()),
+            "choose_s": round(t_choose, 3),
+        }
+        extras["paths"][m.name] = path
+        extras["kinetic"][m.name] = kinetic_features(spos, fps)
+        if keep_beats:
+            extras["beats"][m.name] = s_beats
+    ms = figures["methods"]
+    if "random" in ms and "oracle" in ms:
+        for name, f in ms.items():
+            f["G"] = gap_closed(f["W"], ms["random"]["W"], ms["oracle"]["W"])
+    heldout = {}
+    if any(m.name == "dancekit" for m in methods):
+        R = ctx.scores
+        L = labels(D)
+        heldout["accuracy_eq2"] = float(1.0 - np.abs(R - L).mean())
+        heldout["accuracy_constant"] = float(1.0 - np.abs(np.median(L) - L).mean())
+        heldout["spearman_R_vs_dist"] = row_spearman(R, D)
+        heldout["score_spread"] = float(np.mean(R.std(axis=1)))
+    if any(m.name == "rhythm" for m in methods):
+        from .methods import RhythmMethod
+
+        heldout["spearman_rhythm_vs_dist"] = row_spearman(RhythmMethod().cost(ctx), D)
+    figures["heldout"] = heldout
+    return figures, extras
+
+
+def _normalised_music(pack, analysis) -> np.ndarray:
+    from .feature.normalise import normalise
+
+    return normalise(analysis.music_raw, pack.features["music_range"])
+
+
+# -- the protocol ---------------------------------------------------------------
+def resolve_methods(methods) -> list:
+    """Method objects for names (plugins first, then the built-ins) or objects; adds random and oracle."""
+    from .methods import METHODS
+    from .plugins import host
+
+    if isinstance(methods, str):
+        methods = [m.strip() for m in methods.split(",") if m.strip()]
+    try:
+        provided = host().providers("method")
+    except Exception:  # a broken plugin must not stop the built-ins
+        provided = {}
+    out, seen = [], set()
+    for m in list(methods or ["dancekit", "sms", "rhythm"]) + list(REFERENCE):
+        if isinstance(m, str):
+            if m in seen:
+                continue
+            if m in provided:
+                obj = provided[m]
+            elif m in METHODS:
+                obj = METHODS[m]()
+            else:
+                known = ", ".join(sorted(set(provided) | set(METHODS)))
+                raise ArgumentError(f"unknown method {m!r}; available: {known}")
+        else:
+            obj = m
+            if obj.name in seen:
+                continue
+        seen.add(obj.name)
+        out.append(obj)
+    return out
+
+
+def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "random"), folds: int | None = None,
+             test_paths=None, plots_dir=None, seed: int = 0, progress=None, learner: str = "ridge",
+             learner_params: dict | None = None, lam: float = 0.6, solver: str = "cpu",
+             unit: str = "beat", negative_ratio: float = 4.0) -> dict:
+    """Evaluate choreography methods on held-out real dances.
+
+    Parameters
+    ----------
+    data_paths : take folders of one genre (training data; also the held-out
+        songs in leave-one-song-out)
+    genre : the genre label
+    methods : names (or Method objects); ``random`` and ``oracle`` are always
+        added, as G needs them
+    folds : evaluate this many held-out songs (a seeded choice), default all
+    test_paths : evaluate a pack trained on all of ``data_paths`` against these
+        takes instead of leaving one out
+    plots_dir : write PNG plots there (:mod:`dancekit.plots`)
+    seed : seeds the pack builds, the song choice and every method
+    progress : callable ``(stage: str, done: int, total: int)`` or None
+    learner, learner_params : the packs' learner (default ``ridge``: the
+        fastest, and as accurate as ``boosted`` under eq. 2 on tang2018)
+    lam, solver : the synthesis objective's settings
+
+    Returns
+    -------
+    dict, JSON-able: ``per_song`` figures per method, ``summary`` mean/std per
+    method and metric, ``wilcoxon`` p-values of each method against
+    ``dancekit``, ``diversity``, ``coverage_pooled``, ``learner_accuracy``,
+    ``timeline`` (one song's beats), ``settings`` and ``timings_s``.
+    """
+    from .build import build_pack
+    from .corpus import analyse_path
+    from .pack import load_pack
+
+    tick = progress or (lambda stage, done, total: None)
+    t_all = time.perf_counter()
+    methods = resolve_methods(methods)
+    data_paths = [Path(p) for p in data_paths]
+    if not data_paths:
+        raise ArgumentError("eval needs take folders of one genre (DATA...)")
+    rng = np.random.default_rng(seed)
+    t = time.perf_counter()
+    analyses = {}
+    all_paths = data_paths + [Path(p) for p in (test_paths or [])]
+    for k, p in enumerate(all_paths):
+        got = analyse_path(p, unit=unit, genre=genre)
+        if len(got) != 1 or not got[0].has_music:
+            raise DancekitError(f"{p}: eval needs one take with music per path")
+        analyses[p] = got[0]
+        tick("analyse takes", k + 1, len(all_paths))
+    t_analyse = time.perf_counter() - t
+    if test_paths:
+        protocol = "train/test"
+        tests = [Path(p) for p in test_paths]
+        if folds:
+            tests = tests[:folds]
+        plans = [(tp, data_paths) for tp in tests]
+    else:
+        protocol = "leave-one-song-out"
+        if len(data_paths) < 3:
+            raise ArgumentError("leave-one-song-out needs at least 3 takes (2 to train on)")
+        order = list(range(len(data_paths)))
+        if folds and folds < len(data_paths):
+            order = sorted(rng.choice(len(data_paths), size=int(folds), replace=False).tolist())
+        plans = [(data_paths[i], [p for p in data_paths if p != data_paths[i]]) for i in order]
+    per_song, extras_all, accuracies, build_s = [], [], [], []
+    shared_pack = None
+    with tempfile.TemporaryDirectory(prefix="dancekit-eval-") as tmp:
+        for k, (test, train) in enumerate(plans):
+            tick("folds", k, len(plans))
+            t = time.perf_counter()
+            if shared_pack is None or not test_paths:
+                out = Path(tmp) / f"fold{k}"
+                summary = build_pack(train, genre, out, learner=learner, seed=seed, unit=unit,
+                                     negative_ratio=negative_ratio, learner_params=learner_params)
+                pack = load_pack(out)
+                accuracies.append(summary["accuracy"])
+                if test_paths:
+                    shared_pack = pack
+            else:
+                pack = shared_pack
+            b = time.perf_counter() - t
+            build_s.append(b)
+            t = time.perf_counter()
+            figures, extras = evaluate_song(pack, analyses[test], methods, seed=seed + k, lam=lam, solver=solver,
+                                            keep_beats=(k == 0))
+            figures["build_s"] = round(b, 2)
+            figures["eval_s"] = round(time.perf_counter() - t, 2)
+            per_song.append(figures)
+            extras_all.append(extras)
+        tick("folds", len(plans), len(plans))
+    result = aggregate(per_song, extras_all, [m.name for m in methods], accuracies)
+    result.update(genre=genre, protocol=protocol, folds=len(plans),
+                  train_takes=[str(p) for p in data_paths], songs=[f["song"] for f in per_song])
+    result["settings"] = {
+        "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
+        "unit": unit, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
+        "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,
+        "skating": {"joints": list(FOOT_JOINTS), "contact_height_m": CONTACT_HEIGHT_M,
+                    "contact_vertical_mps": CONTACT_VERTICAL_MPS, "slide_mps": SLIDE_MPS},
+        "seam_radius_frames": SEAM_RADIUS_FRAMES,
+        "descriptions": {m.name: getattr(m, "description", "") for m in methods},
+    }
+    result["timings_s"] = {"analyse": round(t_analyse, 2), "build_total": round(sum(build_s), 2),
+                           "eval_total": round(sum(f["eval_s"] for f in per_song), 2),
+                           "total": round(time.perf_counter() - t_all, 2)}
+    if plots_dir is not None:
+        from .plots import write_plots
+
+        result["plots"] = [str(p) for p in write_plots(result, plots_dir)]
+    return result
+
+
+def aggregate(per_song: list[dict], extras: list[dict], method_names: list[str], accuracies: list[dict]) -> dict:
+    """Mean/std tables, Wilcoxon p-values, diversity, pooled coverage and learner accuracy."""
+    summary = {}
+    for name in method_names:
+        summary[name] = {k: _mean_std([s["methods"][name].get(k, np.nan) for s in per_song])
+                         for k in PER_SONG_METRICS}
+    capture = {k: _mean_std([s["capture"][k] for s in per_song])
+               for k in ("bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio")}
+    wilcoxon = {}
+    if "dancekit" in method_names:
+        for name in method_names:
+            if name == "dancekit":
+                continue
+            wilcoxon[name] = {k: paired_wilcoxon([s["methods"][name].get(k, np.nan) for s in per_song],
+                                                 [s["methods"]["dancekit"].get(k, np.nan) for s in per_song])
+                              for k in ("W", "bas", "bas_fact", "skating")}
+    # diversity: standardise over every dance of every method and the captures
+    vecs = {name: np.stack([e["kinetic"][name] for e in extras]) for name in method_names + ["capture"]}
+    pool = np.concatenate(list(vecs.values()))
+    mu, sd = pool.mean(0), pool.std(0)
+    div = {name: diversity(v, mu, sd) for name, v in vecs.items()}
+    n_nodes = [s["library_segments"] for s in per_song]
+    pooled = {}
+    for name in method_names:
+        # songs use different packs in leave-one-out: pool the per-song shares of distinct nodes
+        used = sum(len(np.unique(e["paths"][name])) for e in extras)
+        pooled[name] = float(used / max(sum(n_nodes), 1))
+    acc = {}
+    for a in accuracies:
+        for k, v in a.items():
+            if v is not None:
+                acc.setdefault(k, []).append(v)
+    heldout = {}
+    for s in per_song:
+        for k, v in s.get("heldout", {}).items():
+            heldout.setdefault(k, []).append(v)
+    timeline = None
+    if extras and extras[0]["beats"]:
+        b = extras[0]["beats"]
+        timeline = {"song": per_song[0]["song"], **{k: np.asarray(v).round(4).tolist() for k, v in b.items()}}
+    return {"methods": method_names, "per_song": per_song, "summary": summary, "capture_summary": capture,
+            "wilcoxon": wilcoxon, "diversity": div, "coverage_pooled": pooled,
+            "learner_accuracy": {k: _mean_std(v) for k, v in acc.items()},
+            "heldout_learner": {k: _mean_std(v) for k, v in heldout.items()}, "timeline": timeline}
+
+
+# -- the table --------------------------------------------------------------------
+def _fmt(ms: dict, digits: int = 3) -> str:
+    if ms is None or ms.get("mean") is None:
+        return "-"
+    return f"{ms['mean']:.{digits}f} ± {ms['std']:.{digits}f}"
+
+
+def _p(p) -> str:
+    return "-" if p is None else (f"{p:.2g}" if p >= 1e-3 else f"{p:.1e}")
+
+
+def format_table(result: dict) -> str:
+    """The evaluation as markdown: one row per method plus the captured dance."""
+    s, w = result["summary"], result.get("wilcoxon", {})
+    head = ("| method | W (m) | G | p(W) | BAS | p(BAS) | BAS-FACT | skating | seams > p99 | seam acc / p99 "
+            "| coverage (pooled) | choice pct | diversity |")
+    lines = [f"**{result.get('genre', '')}**: {result.get('protocol', '')}, {result.get('folds', len(result['per_song']))} "
+             f"held-out songs; learner {result.get('settings', {}).get('learner', '?')}; "
+             f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 13]
+    for name in result["methods"]:
+        m = s[name]
+        pw = w.get(name, {})
+        lines.append(
+            f"| {name}{' (ref)' if name == 'oracle' else ''} | {_fmt(m['W'])} | {_fmt(m['G'], 2)} | {_p(pw.get('W'))} "
+            f"| {_fmt(m['bas'])} | {_p(pw.get('bas'))} | {_fmt(m['bas_fact'])} | {_fmt(m['skating'])} "
+            f"| {_fmt(m['seam_over_p99'], 2)} | {_fmt(m['seam_accel_ratio'], 2)} "
+            f"| {result['coverage_pooled'][name]:.3f} | {_fmt(m['choice_pct'], 1)} | {result['diversity'][name]:.2f} |")
+    c = result["capture_summary"]
+    lines.append(f"| captured dance | 0 | - | - | {_fmt(c['bas'])} | - | {_fmt(c['bas_fact'])} | {_fmt(c['skating'])} "
+                 f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - "
+                 f"| {result['diversity']['capture']:.2f} |")
+    acc = result.get("learner_accuracy", {})
+    if acc:
+        lines += ["", "Learner accuracy (eq. 2, 10-fold CV in each fold's pack): " +
+                  ", ".join(f"{k} {_fmt(v)}" for k, v in acc.items())]
+    ho = result.get("heldout_learner", {})
+    if ho:
+        lines += ["Held-out song: " + ", ".join(f"{k} {_fmt(v)}" for k, v in ho.items())]
+    t = result.get("timings_s")
+    if t:
+        lines += [f"Timings (s): " + ", ".join(f"{k} {v}" for k, v in t.items())]
+    return "\n".join(lines) + "\n"

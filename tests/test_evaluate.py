@@ -1,0 +1,224 @@
+"""dancekit eval: metrics on known answers, methods' paths, and a small real-data run."""
+from __future__ import annotations
+
+import json
+import types
+
+import numpy as np
+import pytest
+
+from dancekit import evaluate as ev
+from dancekit import methods as me
+from tests.datapaths import data_dir
+
+FPS = 30.0
+
+
+# -- metrics on known answers ------------------------------------------------------
+def beat_motion(period_s: float, seconds: float, fps: float = FPS) -> np.ndarray:
+    """One joint whose speed is ``1 - cos(2 pi t / period)``: minima exactly at t = k period."""
+    t = np.arange(int(seconds * fps)) / fps
+    x = t - period_s / (2 * np.pi) * np.sin(2 * np.pi * t / period_s)
+    pos = np.zeros((len(t), 1, 3))
+    pos[:, 0, 0] = x
+    return pos
+
+
+def test_bas_is_one_on_beats_and_lower_when_shifted():
+    period = 0.6
+    pos = beat_motion(period, 12.0)
+    beats = np.arange(1, 20) * period  # 0.6 .. 11.4 s
+    mb = ev.motion_beats(pos, FPS)
+    assert ev.beat_alignment(beats, mb) > 0.95
+    assert ev.beat_alignment(mb[(mb > 0.3) & (mb < 11.5)], beats) > 0.95  # FACT direction
+    shifted = ev.beat_alignment(beats + 0.05, mb)
+    assert abs(shifted - np.exp(-0.5)) < 0.1  # one sigma off
+    assert ev.beat_alignment(beats + period / 2, mb) < 0.01
+
+
+def test_beat_alignment_matches_brute_force():
+    rng = np.random.default_rng(3)
+    ref, other = np.sort(rng.uniform(0, 10, 40)), np.sort(rng.uniform(0, 10, 25))
+    brute = np.mean([np.exp(-np.min((other - r) ** 2) / (2 * ev.BAS_SIGMA_S ** 2)) for r in ref])
+    assert ev.beat_alignment(ref, other) == pytest.approx(brute, rel=1e-12)
+    assert ev.beat_alignment(ref, []) == 0.0
+
+
+def test_foot_skating_planted_sliding_lifted():
+    n = 60
+    planted = np.zeros((n, 1, 3))
+    assert ev.foot_skating_ratio(planted, FPS) == 0.0
+    sliding = np.zeros((n, 1, 3))
+    sliding[:, 0, 0] = np.arange(n) * 0.5 / FPS  # 0.5 m/s on the floor
+    assert ev.foot_skating_ratio(sliding, FPS) == 1.0
+    lifted = sliding.copy()
+    lifted[:, 0, 1] = 0.2  # in the air: not in contact
+    assert ev.foot_skating_ratio(lifted, FPS) == 0.0
+    slow = np.zeros((n, 1, 3))
+    slow[:, 0, 2] = np.arange(n) * 0.05 / FPS  # below the 0.1 m/s slide threshold
+    assert ev.foot_skating_ratio(slow, FPS) == 0.0
+    both = np.concatenate([planted, sliding], axis=1)
+    assert ev.foot_skating_ratio(both, FPS) == pytest.approx(0.5)
+
+
+def test_gap_closed_coverage_diversity():
+    assert ev.gap_closed(0.2, 0.5, 0.2) == 1.0
+    assert ev.gap_closed(0.5, 0.5, 0.2) == 0.0
+    assert ev.gap_closed(0.35, 0.5, 0.2) == pytest.approx(0.5)
+    assert np.isnan(ev.gap_closed(0.3, 0.4, 0.4))
+    assert ev.coverage(np.array([0, 1, 1, 3]), 8) == 0.375
+    assert ev.coverage([np.array([0, 1]), np.array([1, 2])], 4) == 0.75
+    assert ev.diversity(np.ones((4, 3))) == 0.0
+    # two dances standardised to -1 and +1 on one feature are 2 apart
+    assert ev.diversity(np.array([[0.0, 5.0], [2.0, 5.0]])) == pytest.approx(2.0)
+    X = np.random.default_rng(0).normal(size=(5, 3))
+    Z = (X - X.mean(0)) / X.std(0)
+    brute = np.mean([np.linalg.norm(Z[i] - Z[j]) for i in range(5) for j in range(i + 1, 5)])
+    assert ev.diversity(X) == pytest.approx(brute)
+
+
+def test_seam_figures_and_spearman():
+    pos = np.zeros((50, 2, 3))
+    pos[25:, 0, 0] = 0.1  # a jump at frame 25: a huge acceleration there
+    f = ev.seam_figures(pos, FPS, np.array([10, 25]), reference_p99=1.0)
+    assert f["seam_over_p99"] == 0.5
+    a = np.random.default_rng(1).normal(size=(4, 9))
+    assert ev.row_spearman(a, a * 3 + 1) == pytest.approx(1.0)
+    assert ev.row_spearman(a, -a) == pytest.approx(-1.0)
+    assert ev.paired_wilcoxon([1, 2, 3], [1, 2, 3]) is None
+    x = np.arange(10.0)
+    assert ev.paired_wilcoxon(x, x + 1 + 0.01 * x) < 0.01
+
+
+# -- methods on a synthetic graph -------------------------------------------------
+def synthetic_context(n=30, w=40, seed=0):
+    rng = np.random.default_rng(seed)
+    T = rng.uniform(0.5, 3.0, size=(w, w)).astype(np.float32)
+    keep = T < 1.2
+    np.fill_diagonal(keep, False)
+    keep[np.arange(w), (np.arange(w) + 1) % w] = True  # strongly connected
+    src, dst = np.nonzero(keep)
+    pack = types.SimpleNamespace(graph={"nodes": np.arange(w), "costs": T, "edge_sources": src, "edge_targets": dst},
+                                 manifest={"fps": FPS})
+    bounds = np.stack([np.arange(n) * 0.6, np.arange(1, n + 1) * 0.6], axis=1)
+    return me.ChoreographyContext(pack, bounds, np.zeros((n, 6, 38)), seed=seed, lam=0.6), keep
+
+
+def test_random_walk_respects_kept_edges_and_seed():
+    ctx, keep = synthetic_context()
+    path = me.RandomWalkMethod().choose(ctx)
+    assert path.shape == (ctx.n,) and path.min() >= 0 and path.max() < ctx.w
+    assert keep[path[:-1], path[1:]].all()
+    again = me.RandomWalkMethod().choose(synthetic_context()[0])
+    assert np.array_equal(path, again)
+    other = me.RandomWalkMethod().choose(synthetic_context(seed=1)[0])
+    assert not np.array_equal(path, other)
+
+
+def test_sms_picks_among_the_cheapest_one_percent():
+    ctx, _ = synthetic_context(w=300)
+    path = me.SmoothestMethod().choose(ctx)
+    T = ctx.costs.astype(float).copy()
+    np.fill_diagonal(T, np.inf)
+    k = int(np.ceil(0.01 * (ctx.w - 1)))  # 3 of 299
+    kth = np.sort(T, axis=1)[:, k - 1]
+    step = T[path[:-1], path[1:]]
+    assert (step <= kth[path[:-1]]).all()
+    assert (path[:-1] != path[1:]).all()
+
+
+def test_rhythm_matches_intensity_ranks_without_smoothness():
+    ctx, _ = synthetic_context(n=5, w=5)
+    ctx.lam = 0.0
+    ctx.g = None
+    ctx.__dict__["music_intensity"] = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    ctx.__dict__["motion_intensity"] = np.array([3.0, 1.0, 5.0, 2.0, 4.0])  # ranks 2, 0, 4, 1, 3
+    ctx.__dict__["motion_beat_alignment"] = np.ones(5)
+    path = me.RhythmMethod().choose(ctx)
+    assert path.tolist() == [1, 3, 0, 4, 2]
+    # poor beat alignment makes a segment lose
+    ctx2, _ = synthetic_context(n=5, w=5)
+    ctx2.lam, ctx2.g = 0.0, None
+    ctx2.__dict__.update(music_intensity=np.array([0.0, 0.25, 0.5, 0.75, 1.0]),
+                         motion_intensity=np.array([3.0, 1.0, 5.0, 2.0, 4.0]),
+                         motion_beat_alignment=np.array([1, 0, 1, 1, 1.0]))
+    assert me.RhythmMethod().choose(ctx2)[0] != 1
+
+
+def test_oracle_is_argmin_of_capture_distances():
+    ctx, _ = synthetic_context(n=6, w=10)
+    D = np.random.default_rng(2).uniform(size=(6, 10))
+    ctx.__dict__["capture_distances"] = D
+    assert np.array_equal(me.OracleMethod().choose(ctx), D.argmin(1))
+    bare, _ = synthetic_context(n=6, w=10)
+    with pytest.raises(Exception, match="captured dance"):
+        me.OracleMethod().choose(bare)
+
+
+def test_plugin_registers_every_method():
+    from dancekit.plugins import PluginHost
+    import dancekit_plugins.methods as plugin
+
+    h = PluginHost(entry_points=[], extra_plugins=[("methods", plugin)])
+    got = h.providers("method")
+    assert set(got) == {"dancekit", "sms", "rhythm", "random", "oracle"}
+    assert all(hasattr(m, "choose") for m in got.values())
+    names = [m.name for m in ev.resolve_methods("dancekit,sms")]
+    assert names == ["dancekit", "sms", "random", "oracle"]
+    with pytest.raises(Exception, match="unknown method"):
+        ev.resolve_methods(["nope"])
+
+
+# -- real data: a pack of two waltz takes, a third held out ---------------------------
+@pytest.fixture(scope="module")
+def waltz_takes():
+    root = data_dir("tang2018")
+    return [root / f"DANCE_W_{k}" for k in (1, 3, 10)]
+
+
+def test_real_waltz_evaluation(waltz_takes, tmp_path):
+    from dancekit.build import build_pack
+    from dancekit.corpus import analyse_path
+    from dancekit.pack import load_pack
+    from dancekit.solve import objective
+
+    build_pack(waltz_takes[:2], "waltz", tmp_path / "pack", learner="ridge")
+    pack = load_pack(tmp_path / "pack")
+    held = analyse_path(waltz_takes[2], genre="waltz")[0]
+    methods = ev.resolve_methods(["dancekit", "sms", "rhythm"])
+    figures, extras = ev.evaluate_song(pack, held, methods, seed=0)
+    ms = figures["methods"]
+    assert ms["oracle"]["G"] == pytest.approx(1.0) and ms["random"]["G"] == pytest.approx(0.0)
+    assert ms["oracle"]["W"] < ms["random"]["W"]
+    assert ms["oracle"]["choice_pct"] == 0.0
+    for name, f in ms.items():
+        assert 0 < f["coverage"] <= 1 and 0 <= f["bas"] <= 1 and 0 <= f["skating"] <= 1
+        assert extras["paths"][name].shape == (figures["n_segments"],)
+    assert figures["n_segments"] == len(held.segment_frames)
+    # ours is optimal for its own objective: no other path scores lower
+    bounds = ev.music_bounds_of(held)
+    ctx = me.ChoreographyContext(pack, bounds, ev._normalised_music(pack, held), held.music_raw)
+    own = [objective(ctx.scores, ctx.costs, 0.6, extras["paths"][n]) for n in ms]
+    assert own[0] <= min(own) + 1e-3
+    # graph-respecting random walk
+    src, dst = pack.graph["edge_sources"], pack.graph["edge_targets"]
+    kept = set(zip(src.tolist(), dst.tolist()))
+    p = extras["paths"]["random"]
+    assert all((a, b) in kept for a, b in zip(p[:-1].tolist(), p[1:].tolist()))
+
+
+def test_real_leave_one_out_table_and_plots(waltz_takes, tmp_path):
+    result = ev.evaluate(waltz_takes, "waltz", ["dancekit", "sms"], folds=1, seed=0,
+                         plots_dir=tmp_path / "plots", learner="ridge")
+    json.dumps(result)  # JSON-able
+    assert result["folds"] == 1 and len(result["per_song"]) == 1
+    assert result["methods"] == ["dancekit", "sms", "random", "oracle"]
+    table = ev.format_table(result)
+    for name in result["methods"]:
+        assert f"| {name}" in table
+    assert "captured dance" in table
+    assert {p.rsplit("/", 1)[-1] for p in result["plots"]} == {"w_per_song.png", "bas_per_method.png",
+                                                                 "beat_timeline.png"}
+    for p in result["plots"]:
+        assert open(p, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    assert "ridge" in result["learner_accuracy"]
