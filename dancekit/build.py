@@ -15,7 +15,7 @@ import numpy as np
 
 from . import rotations as rot
 from .correlations import correlation_names, correlations
-from .corpus import PACK_FPS, TakeAnalysis, analyse_path, pack_skeleton
+from .corpus import PACK_FPS, TakeAnalysis, analyse_path, analyse_take, pack_skeleton
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
@@ -24,6 +24,7 @@ from .feature.normalise import fit_normaliser, normalise
 from .graph import boundary_states, build_graph, transition_costs
 from .pack import write_pack
 from .plugins import host
+from .take import Take
 
 
 class Stages:
@@ -83,7 +84,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                unit: str = "beat", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
                lam_graph_velocity: float = 0.05, keep_quantile: float = 0.05,
                motion_only: tuple = (), use_cache: bool = True, progress=None,
-               learner_params: dict | None = None) -> dict:
+               learner_params: dict | None = None, created: str | None = None,
+               description: str | None = None) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -109,7 +111,11 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
     with st.stage("analyse takes"):
         analyses: list[TakeAnalysis] = []
         for k, p in enumerate(paths):
-            analyses += analyse_path(p, unit=unit, genre=genre, use_cache=use_cache)
+            if isinstance(p, Take):  # takes made in memory (the starter material)
+                p.genre = p.genre or genre
+                analyses.append(analyse_take(p, unit=unit))
+            else:
+                analyses += analyse_path(p, unit=unit, genre=genre, use_cache=use_cache)
             st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
         music_takes = [a for a in analyses if a.has_music]
         extra = []
@@ -225,8 +231,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
             })
         manifest = {
             "name": name or Path(out).name,
+            **({"description": description} if description else {}),
             "genre": genre,
-            "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created": created or datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "rig": {"name": "canonical-vrm1", "skeleton": skeleton.to_dict()},
             "fps": PACK_FPS,
             "unit": unit,

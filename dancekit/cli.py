@@ -203,55 +203,7 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
     typer.echo(f"  files: {files}")
 
 
-def _markers_for(result, fps: float) -> dict:
-    from .markers import build_markers
-
-    t0 = float(result.bounds[0, 0])
-    keep = (result.beat_times >= t0 - 1e-6) & (result.beat_times <= result.bounds[-1, 1] + 1e-6)
-    idx = np.flatnonzero(keep)
-    down = np.intersect1d(result.downbeats, idx)
-    down = np.searchsorted(idx, down)
-    segs = [{"start": s["start_s"] - t0, "end": s["end_s"] - t0, "take": s["take"],
-             "take_start": s["take_frames"][0] / 30.0, "take_end": s["take_frames"][1] / 30.0}
-            for s in result.segments]
-    return build_markers(result.beat_times[idx] - t0, downbeats=down if len(down) else None,
-                         tempo_bpm=result.tempo_bpm, beats_per_bar=result.beats_per_bar,
-                         strength=result.strength[idx], segments=segs, audio_path=result.audio_path,
-                         audio_offset=t0, fps=fps)
-
-
-def _write_atomic(path: Path, data: bytes):
-    import os
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def export_motion(motion, out_path: Path, fmt: str, markers: dict | None, mesh: bool = True,
-                  root_motion: bool = True) -> Path:
-    from .plugins import host
-
-    if fmt in ("glb", "gltf"):
-        return host().get("exporter", "gltf").write(motion, out_path, markers=markers, mesh=mesh,
-                                                      root_motion=root_motion)
-    if fmt == "npz":
-        import io
-
-        buf = io.BytesIO()
-        np.savez(buf, **motion.to_npz_dict())
-        _write_atomic(out_path, buf.getvalue())
-        return out_path
-    return host().get("exporter", fmt).write(motion, out_path, markers=markers)
-
-
-FORMATS = ("glb", "gltf", "bvh", "npz")
+from .clip import FORMATS, export_motion, write_clip  # noqa: E402
 
 
 @app.command("synth")
@@ -291,26 +243,14 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
         result = synthesise(music, p, solver=solver, fps=fps, lam=lam, pins=pins, g=gap,
                             score_backend=score_backend, graph=graph, progress=lambda s: progress(s, 1, 1))
     stem = name or music.stem
-    out.mkdir(parents=True, exist_ok=True)
-    markers = _markers_for(result, fps)
-    markers_choreo = dict(markers)
     t1 = time.perf_counter()
-    clip = export_motion(result.motion, out / f"{stem}.{fmt}", fmt, markers if fmt != "npz" else None,
-                         mesh=not no_mesh)
-    if fmt != "npz":
-        export_motion(result.motion, out / f"{stem}.npz", "npz", None)
-    beats_path = out / f"{stem}.beats.json"
-    beats_doc = dict(markers_choreo)
-    _write_atomic(beats_path, (json.dumps(beats_doc, indent=1) + "\n").encode())
-    choreo_path = out / f"{stem}.choreography.json"
-    report = {"clip": str(clip), "beats": str(beats_path), "choreography": str(choreo_path),
-              "objective": result.cost, "lambda": lam, "solver": solver, "pack": p.name, "seed": seed,
-              "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
-              "timings_s": dict(result.timings, load_pack_s=round(load_s, 4),
-                                write_s=round(time.perf_counter() - t1, 4)),
-              **result.report}
-    choreo = {"report": report, "segments": result.segments}
-    _write_atomic(choreo_path, (json.dumps(choreo, indent=1) + "\n").encode())
+    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh)
+    clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
+    report.update({"objective": result.cost, "lambda": lam, "solver": solver, "pack": p.name, "seed": seed,
+                   "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
+                   "timings_s": dict(result.timings, load_pack_s=round(load_s, 4),
+                                     write_s=round(time.perf_counter() - t1, 4)),
+                   **result.report})
     if as_json:
         _emit(report, True)
         return
@@ -384,6 +324,105 @@ def validate_cmd(file: Path = typer.Argument(..., help="A .glb or .gltf file."),
             typer.echo(f"  {m.get('severity')}: {m.get('code')} {m.get('message')} {m.get('pointer', '')}")
     if report["errors"]:
         raise typer.Exit(1)
+
+
+@app.command("demo")
+def demo_cmd(out: Path = typer.Option(Path("demo-out"), help="Output folder."),
+             seconds: float = typer.Option(30.0, help="Length of the demo song (s)."),
+             preview: str = typer.Option("mp4", help="Preview format: mp4, gif or none."),
+             solver: str = typer.Option("cpu", help="Solver plugin."),
+             as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")):
+    """Make a demo song, dance it with the built-in starter pack, write GLB, markers and a preview."""
+    from .demo import run_demo
+
+    if preview not in ("mp4", "gif", "none"):
+        raise DancekitError(f"--preview must be mp4, gif or none, got {preview!r}")
+    with _progress(not as_json) as progress:
+        report = run_demo(out, seconds=seconds, preview=None if preview == "none" else preview, solver=solver,
+                          progress=lambda s: progress(s, 1, 1))
+    if as_json:
+        _emit(report, True)
+        return
+    typer.echo(f"demo song {report['music']}")
+    typer.echo(f"clip      {report['clip']}  (markers {Path(report['beats']).name})")
+    if "preview" in report:
+        typer.echo(f"preview   {report['preview']}")
+
+
+def _load_clip_motion(clip: Path):
+    """A Motion from a clip path: .npz, .bvh, or a .glb/.gltf with its .npz beside it."""
+    from .errors import require_file
+    from .motion import Motion
+    from .take import read_takes
+
+    src = require_file(clip, "clip")
+    npz = src if src.suffix.lower() == ".npz" else src.with_suffix(".npz")
+    if npz.exists():
+        try:
+            with np.load(npz, allow_pickle=False) as z:
+                return Motion.from_npz_dict({k: z[k] for k in z.files})
+        except (ValueError, OSError, KeyError) as e:
+            raise DancekitError(f"{npz}: not a dancekit motion .npz ({e})") from None
+    if src.suffix.lower() in (".glb", ".gltf"):
+        raise DancekitError(f"{src}: previewing needs the motion: keep the {npz.name} that synth writes beside it")
+    return read_takes(src)[0].motion
+
+
+@app.command("preview")
+def preview_cmd(clip: Path = typer.Argument(..., help="A clip: .npz/.bvh, or .glb with its .npz beside it."),
+                out: Path = typer.Option(..., help="FILE.mp4 or FILE.gif (or FILE.html with --html)."),
+                audio: Optional[Path] = typer.Option(None, help="Music to mux into the mp4."),
+                html: bool = typer.Option(False, "--html", help="Write a self-contained three.js viewer page."),
+                as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
+    """Render a stick-figure preview with the beats flashing, or a three.js viewer page."""
+    from . import preview as pv
+
+    beats = clip.with_suffix(".beats.json")
+    markers = json.loads(beats.read_text()) if beats.exists() else None
+    if html:
+        glb = clip if clip.suffix.lower() == ".glb" else None
+        if glb is None:
+            from .plugins import host
+
+            glb = out.with_suffix(".glb")
+            host().get("exporter", "gltf").write(_load_clip_motion(clip), glb, markers=markers)
+        path = pv.write_viewer_html(glb, out, audio_path=audio)
+    else:
+        path = pv.render_video(_load_clip_motion(clip), out, audio_path=audio, markers=markers)
+    _emit({"written": str(path)}, as_json, f"wrote {path}")
+
+
+@app.command("eval")
+def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or folders of takes."),
+             genre: str = typer.Option(..., help="Genre to evaluate."),
+             methods: str = typer.Option("dancekit,sms,rhythm,random", help="Comma-separated methods."),
+             folds: Optional[int] = typer.Option(None, help="Evaluate this many held-out songs (default: all)."),
+             test: List[Path] = typer.Option([], "--test", help="Evaluate a pack trained on DATA against these takes."),
+             out: Path = typer.Option(Path("eval-out"), help="Folder for the table (markdown, JSON)."),
+             plots: Optional[Path] = typer.Option(None, help="Folder for PNG plots."),
+             seed: int = typer.Option(0, help="Random seed."),
+             as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
+    """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
+    from .evaluate import evaluate, format_table
+
+    takes, _ = expand_takes(data, genre)
+    test_takes = expand_takes(test, genre)[0] if test else None
+    if not takes:
+        raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
+    with _progress(not as_json) as progress:
+        result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
+                          test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress)
+    out.mkdir(parents=True, exist_ok=True)
+    table = format_table(result)
+    from .clip import write_atomic
+
+    write_atomic(out / f"eval-{genre}.md", table.encode())
+    write_atomic(out / f"eval-{genre}.json", json.dumps(result, indent=1, default=float).encode())
+    if as_json:
+        _emit(result, True)
+    else:
+        typer.echo(table)
+        typer.echo(f"wrote {out / f'eval-{genre}.md'} and .json")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -61,8 +61,28 @@ def cache_dir() -> Path:
     return Path(os.environ.get("DANCEKIT_CACHE", Path.home() / ".cache" / "dancekit")) / "takes"
 
 
+_ANALYSIS_MODULES = ("corpus.py", "beat.py", "sync.py", "pairs.py", "retarget.py", "motion.py",
+                     "feature/music.py", "feature/motion.py", "audio.py")
+
+
+def _code_digest() -> str:
+    """Hash of the analysis code, so a changed analysis never reads a stale cache."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in _ANALYSIS_MODULES:
+        h.update((here / name).read_bytes())
+    from .plugins import host
+
+    for imp in host().importers():
+        mod = __import__(type(imp).__module__, fromlist=["_"])
+        if getattr(mod, "__file__", None):
+            h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
 def _source_key(path: Path, params: dict) -> str:
     h = hashlib.sha256()
+    h.update(_code_digest().encode())
     files = sorted(path.rglob("*")) if path.is_dir() else [path]
     for f in files:
         if f.is_file():
@@ -100,6 +120,10 @@ def rhythm_beats(positions: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
     return frames / fps, 60.0 / period
 
 
+def _finite(x) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
 def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS) -> TakeAnalysis:
     """Beats, sync, pairs, windows and raw features of one take."""
     from .beat import onset_envelope, track_beats
@@ -120,7 +144,14 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS) -> TakeA
     audio = take.audio
     env, rate = onset_envelope(audio.samples, audio.sample_rate)
     kin = kinetic_envelope(pos, fps)
-    sync = estimate_sync(kin, fps, env, rate, initial_offset=take.time_offset)
+    if take.report.get("time_mapping_known"):
+        # Motion made to its music (the starter material): the clock is exact.
+        from .sync import SyncResult
+
+        sync = SyncResult(scale=take.time_scale, offset=take.time_offset, score=float("nan"),
+                          score_identity=float("nan"), at_limit=False)
+    else:
+        sync = estimate_sync(kin, fps, env, rate, initial_offset=take.time_offset)
     periods = motion_periods(pos, fps)
     beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
                         name=str(audio.path))
@@ -140,8 +171,11 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS) -> TakeA
     motion_raw = motion_features(pos, fps, jidx, windows(seg))
     info.update(tempo_bpm=float(beats.tempo_bpm), beats=int(len(bt)), beats_per_bar=beats.beats_per_bar,
                 sync={"scale": float(sync.scale), "offset_s": float(sync.offset),
-                      "score": float(sync.score), "score_identity": float(sync.score_identity)})
-    return TakeAnalysis(take.name, take.genre, str(audio.path.parent if audio.path else take.name), motion,
+                      "score": _finite(sync.score), "score_identity": _finite(sync.score_identity),
+                      "at_limit": bool(sync.at_limit),
+                      "estimated": not take.report.get("time_mapping_known", False)})
+    source = str(audio.path.parent) if audio.path else str(take.motion.source.get("file", take.name))
+    return TakeAnalysis(take.name, take.genre, source, motion,
                         seg, motion_raw, music_raw, bt, info)
 
 

@@ -136,6 +136,7 @@ def write_pack(out_dir, manifest: dict, arrays: dict[str, dict[str, np.ndarray]]
                         dancekit_version=__version__)
         _validate_manifest(manifest, str(out))
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))
+        os.chmod(tmp, 0o755)  # mkdtemp makes it private; a pack is meant to be shared
         if out.exists():
             old = out.with_name(f".{out.name}.old-{os.getpid()}")
             os.replace(out, old)

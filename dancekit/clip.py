@@ -1,0 +1,82 @@
+"""Writing a synthesised clip: the motion, its beat markers and its choreography."""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+FORMATS = ("glb", "gltf", "bvh", "npz")
+
+
+def markers_for(result, fps: float) -> dict:
+    from .corpus import PACK_FPS
+    from .markers import build_markers
+
+    t0 = float(result.bounds[0, 0])
+    keep = (result.beat_times >= t0 - 1e-6) & (result.beat_times <= result.bounds[-1, 1] + 1e-6)
+    idx = np.flatnonzero(keep)
+    down = np.intersect1d(result.downbeats, idx)
+    down = np.searchsorted(idx, down)
+    segs = [{"start": s["start_s"] - t0, "end": s["end_s"] - t0, "take": s["take"],
+             "take_start": s["take_frames"][0] / PACK_FPS, "take_end": s["take_frames"][1] / PACK_FPS}
+            for s in result.segments]
+    return build_markers(result.beat_times[idx] - t0, downbeats=down if len(down) else None,
+                         tempo_bpm=result.tempo_bpm, beats_per_bar=result.beats_per_bar,
+                         strength=result.strength[idx], segments=segs, audio_path=result.audio_path,
+                         audio_offset=t0, fps=fps)
+
+
+def write_atomic(path: Path, data: bytes):
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp makes files private; clips are meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def export_motion(motion, out_path: Path, fmt: str, markers: dict | None, mesh: bool = True,
+                  root_motion: bool = True) -> Path:
+    from .plugins import host
+
+    if fmt in ("glb", "gltf"):
+        return host().get("exporter", "gltf").write(motion, out_path, markers=markers, mesh=mesh,
+                                                      root_motion=root_motion)
+    if fmt == "npz":
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, **motion.to_npz_dict())
+        write_atomic(out_path, buf.getvalue())
+        return out_path
+    return host().get("exporter", fmt).write(motion, out_path, markers=markers)
+
+
+def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, mesh: bool = True) -> dict:
+    """Write ``<stem>.<fmt>``, ``<stem>.npz``, ``<stem>.beats.json`` and ``<stem>.choreography.json``.
+
+    Every file is written atomically. Returns their paths.
+    """
+    from .errors import ArgumentError
+
+    if fmt not in FORMATS:
+        raise ArgumentError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    markers = markers_for(result, fps)
+    clip = export_motion(result.motion, out / f"{stem}.{fmt}", fmt, markers if fmt != "npz" else None, mesh=mesh)
+    if fmt != "npz":
+        export_motion(result.motion, out / f"{stem}.npz", "npz", None)
+    beats_path = out / f"{stem}.beats.json"
+    write_atomic(beats_path, (json.dumps(markers, indent=1) + "\n").encode())
+    choreo_path = out / f"{stem}.choreography.json"
+    choreo = {"objective": result.cost, "tempo_bpm": result.tempo_bpm, "timings_s": result.timings,
+              "report": result.report, "segments": result.segments}
+    write_atomic(choreo_path, (json.dumps(choreo, indent=1) + "\n").encode())
+    return {"clip": str(clip), "beats": str(beats_path), "choreography": str(choreo_path)}
