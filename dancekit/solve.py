@@ -462,7 +462,8 @@ class SolveResult:
     fixed : dict int -> int
         Every fixed music segment (pins and division segments) -> motion segment.
     timings : dict str -> float
-        Seconds: ``"divisions"``, ``"dp"``, ``"total"``.
+        Seconds: ``"divisions"`` (input checks and fixed points), ``"dp"``
+        (the parts), ``"total"`` (both plus stitching and the objective).
     """
 
     path: np.ndarray
@@ -607,10 +608,10 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
     SynthesisError
         No feasible path (e.g. a pin the transition graph cannot reach).
     """
+    solver = _get_solver(solver)
     t0 = time.perf_counter()
     tr = as_transitions(transitions)
     R, lam, pins = _check_inputs(R, tr, lam, pins)
-    solver = _get_solver(solver)
     n, w = R.shape
     fixed = _fixed_points(R, tr, pins, g)
     t1 = time.perf_counter()

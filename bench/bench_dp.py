@@ -1,0 +1,211 @@
+"""Benchmark of the choreography DP solvers against librosa.sequence.viterbi.
+
+Run: ``python bench/bench_dp.py`` (a few minutes; set NUMBA_CACHE_DIR).
+
+(a) n = 500 music segments, w = 1000 motion segments, dense float32: every
+    solver and librosa's Viterbi on the equivalent maximisation problem, same
+    path asserted; time (median of >= 5 runs), ratio to Viterbi, and the best
+    solver against a bound measured on this machine in the same run.
+(b) scaling in w (n = 100) and in n (w = 250).
+
+The equivalent Viterbi problem. librosa maximises
+``log p_init[s_0] + sum_t log prob[s_t, t] + sum_t log trans[s_{t-1}, s_t]`` and
+requires ``prob`` in [0, 1] and ``trans`` row-stochastic (it checks both).
+With ``A = exp(-lam T)``, ``z_a = log sum_b A[a, b]`` and ``trans = A / e^z``,
+``log trans[a, b] = -lam T[a, b] - z_a``; the ``-z_a`` depends only on the
+source, so it is folded back into the emission of the previous step:
+``log prob[t, a] = -R[t, a] + z_a`` for ``t < n-1`` (``-R`` at the last step),
+shifted by its per-step maximum (a constant per step, which changes no argmax)
+so ``prob <= 1``; ``p_init`` uniform. Then librosa's objective is ``-F(u)`` plus
+a constant, and its argmax path is our argmin path.
+
+The bound. Every DP step must read the whole ``(w, w)`` cost matrix and do
+``w^2`` add-compare operations, so the time is at least
+``max(n * bytes(T) / read_bandwidth, n * w^2 / min_plus_rate)``, with
+read_bandwidth measured by a numba kernel that streams the same tiled matrix
+(one vector ``max`` per element, no index tracking) over all cores, and
+min_plus_rate by a min-plus kernel on an L1-resident block (no memory limit).
+"""
+from __future__ import annotations
+
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "numba"))
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+from numba import prange  # noqa: E402
+
+import librosa  # noqa: E402
+from dancekit.errors import DancekitError  # noqa: E402
+from dancekit.plugins import host  # noqa: E402
+from dancekit.solve import Transitions, solve  # noqa: E402
+from dancekit_plugins.solver_cpu import CHUNK, dense_tiles  # noqa: E402
+
+LAM = 0.6
+REPEATS = 5
+
+
+def problem(n, w, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.random((n, w), dtype=np.float32), rng.random((w, w), dtype=np.float32)
+
+
+def viterbi_inputs(R, T, lam=LAM):
+    """``prob (w, n)`` and ``transition (w, w)`` whose Viterbi path is our optimum."""
+    L = lam * T.astype(np.float64)
+    A = np.exp(-(L - L.min(axis=1, keepdims=True)))
+    z = np.log(A.sum(axis=1)) - L.min(axis=1)
+    trans = A / A.sum(axis=1, keepdims=True)
+    lp = -R.astype(np.float64)
+    lp[:-1] += z
+    lp -= lp.max(axis=1, keepdims=True)
+    return np.exp(lp).T.copy(), trans
+
+
+def median_time(fn, repeats=REPEATS):
+    fn()  # warm-up (compilation, caches)
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts), out
+
+
+@numba.njit(parallel=True, fastmath=False, cache=True)
+def _stream_read(tiles, passes, nth):
+    """Each of ``nth`` tasks reads its share of the tiles ``passes`` times (per-lane max).
+
+    The passes run inside the task (no barrier between them), so this is a
+    lower bound on the time to read T once per DP step.
+    """
+    nch, w, ch = tiles.shape
+    out = np.zeros((nth, ch), np.float32)
+    for t in prange(nth):
+        acc = out[t]
+        for _ in range(passes):
+            for c in range(t * nch // nth, (t + 1) * nch // nth):
+                tile = tiles[c]
+                for a in range(w):
+                    r = tile[a]
+                    for i in range(ch):
+                        v = r[i]
+                        acc[i] = v if v > acc[i] else acc[i]
+    return out
+
+
+@numba.njit(parallel=True, fastmath=False, cache=True)
+def _min_plus_l1(block, h, passes, nch):
+    """``passes * nch * rows * CH`` min-plus ops on one small block per task."""
+    rows, ch = block.shape
+    out = np.full((nch, ch), np.float32(np.inf))
+    for c in prange(nch):
+        acc = out[c]
+        for _ in range(passes):
+            for a in range(rows):
+                x = h[a]
+                r = block[a]
+                for i in range(ch):
+                    v = x + r[i]
+                    acc[i] = v if v < acc[i] else acc[i]
+    return out
+
+
+def machine_bound(T, n):
+    """Seconds for ``n`` DP steps at measured bandwidth and min-plus rate."""
+    w = T.shape[0]
+    tiles = dense_tiles(Transitions.dense(T).weighted(LAM))
+    nth = numba.get_num_threads()
+    t_read, _ = median_time(lambda: _stream_read(tiles, n, nth))
+    bandwidth = tiles.nbytes * n / t_read
+    block = np.ascontiguousarray(tiles[0, :64])  # 64 x CHUNK floats = 16 KiB, in L1
+    h = np.random.default_rng(1).random(64, dtype=np.float32)
+    nch = nth
+    passes = 20000
+    t_mp, _ = median_time(lambda: _min_plus_l1(block, h, passes, nch))
+    rate = passes * nch * block.size / t_mp
+    t_mem = n * w * w * 4 / bandwidth
+    t_ops = n * w * w / rate
+    return max(t_mem, t_ops), bandwidth, rate, t_mem, t_ops
+
+
+def solvers():
+    out = {}
+    for name in ("numpy", "cpu", "opencl"):
+        s = host().get("solver", name)
+        try:
+            s.solve_chain(*problem(3, 4), LAM)
+        except DancekitError as e:
+            print(f"# {name}: unavailable ({e})")
+            continue
+        out[name] = s
+    return out
+
+
+def run_all(R, T, names, solvers_, with_viterbi=True, repeats=REPEATS):
+    tr = Transitions.dense(T)
+    times, paths = {}, {}
+    if with_viterbi:
+        prob, trans = viterbi_inputs(R, T)
+        times["librosa viterbi"], paths["librosa viterbi"] = median_time(
+            lambda: librosa.sequence.viterbi(prob, trans), repeats)
+    for name in names:
+        s = solvers_[name]
+        times[name], res = median_time(lambda: solve(R, tr, LAM, solver=s, g=None, jobs=1), repeats)
+        paths[name] = res.path
+    ref = paths.get("numpy", paths.get("cpu"))
+    for k, p in paths.items():
+        assert np.array_equal(np.asarray(p, dtype=np.int64), ref), f"{k}: path differs from the reference"
+    return times
+
+
+def main():
+    print(f"# machine: {os.cpu_count()} CPUs, numba {numba.__version__} "
+          f"(threading layer after warm-up below), librosa {librosa.__version__}")
+    sv = solvers()
+    names = list(sv)
+    n, w = 500, 1000
+    R, T = problem(n, w)
+    print(f"\n## (a) n={n}, w={w}, dense float32, median of {REPEATS} runs, same path asserted")
+    times = run_all(R, T, names, sv)
+    print(f"# numba threading layer: {numba.threading_layer()}")
+    base = times["librosa viterbi"]
+    print(f"{'solver':<18}{'time s':>10}{'vs viterbi':>12}")
+    for k, t in times.items():
+        print(f"{k:<18}{t:>10.4f}{base / t:>11.1f}x", flush=True)
+    best = min((k for k in times if k != "librosa viterbi"), key=times.get)
+    bound, bw, rate, t_mem, t_ops = machine_bound(T, n)
+    print(f"\nbound for n={n}, w={w}: read T n times at {bw / 1e9:.1f} GB/s -> {t_mem:.4f} s; "
+          f"n w^2 min-plus at {rate / 1e9:.1f} Gop/s -> {t_ops:.4f} s; bound = {bound:.4f} s")
+    print(f"best solver: {best} {times[best]:.4f} s = {times[best] / bound:.2f}x the bound, "
+          f"{base / times[best]:.1f}x faster than librosa viterbi")
+
+    print("\n## (b1) scaling in w, n=100 (numpy, viterbi and opencl only up to the w noted)", flush=True)
+    limits = {"librosa viterbi": 1000, "numpy": 1000, "opencl": 2000, "cpu": 4000}
+    cols = ["librosa viterbi"] + names
+    print(f"{'w':>6}" + "".join(f"{k:>18}" for k in cols) + f"{'cpu/viterbi':>13}{'cpu ns/op':>11}")
+    for w in (250, 500, 1000, 2000, 4000):
+        R, T = problem(100, w, seed=w)
+        use = [k for k in names if w <= limits[k]]
+        t = run_all(R, T, use, sv, with_viterbi=w <= limits["librosa viterbi"])
+        cells = "".join(f"{t[k]:>18.4f}" if k in t else f"{'-':>18}" for k in cols)
+        ratio = f"{t['librosa viterbi'] / t['cpu']:>12.1f}x" if "librosa viterbi" in t else f"{'-':>13}"
+        print(f"{w:>6}{cells}{ratio}{t['cpu'] / (99 * w * w) * 1e9:>11.3f}", flush=True)
+
+    print("\n## (b2) scaling in n, w=250", flush=True)
+    print(f"{'n':>6}" + "".join(f"{k:>18}" for k in cols) + f"{'cpu/viterbi':>13}")
+    for n in (125, 250, 500, 1000, 2000):
+        R, T = problem(n, 250, seed=n)
+        t = run_all(R, T, names, sv)
+        cells = "".join(f"{t[k]:>18.4f}" for k in cols)
+        print(f"{n:>6}{cells}{t['librosa viterbi'] / t['cpu']:>12.1f}x", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
