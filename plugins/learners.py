@@ -10,7 +10,13 @@ fitted base model of ``boosted`` is saved with skops (a zip of JSON and
 arrays, not a pickle) as a ``uint8`` array, and loaded only when every type
 it names is one skops trusts by default or one in :data:`TRUSTED_TYPES`;
 anything else, including a pickle, is refused with
-:class:`~dancekit.errors.PackError` before any of it is run.
+:class:`~dancekit.errors.PackError` before any of it is run. The RBF models
+(SVR, kernel ridge) also save the arrays of their :class:`KernelExpansion`
+(centres, coefficients, gamma, intercept) as plain float64 arrays.
+
+Prediction is the hot path of synthesis: the rating of every (music segment,
+motion segment) pair, about 1.2 million rows per song. See
+:class:`BoostedLearner` for what keeps it fast.
 """
 from __future__ import annotations
 
@@ -40,20 +46,31 @@ TRUSTED_TYPES: tuple[str, ...] = (
 
 ZIP_MAGIC = b"PK\x03\x04"
 
+KNN_CAP = 500
+SVR_CAP = 300
+KERNEL_RIDGE_CAP = 300
+
 # name -> (estimator class, keyword arguments, largest training sample or None)
-# The sample caps keep the kernel and neighbour methods (cubic or quadratic in
-# N) and the MLP fast: above the cap they train on a random subsample of the
-# (already weighted) bootstrap, and still predict for every sample.
+# The sample caps keep the kernel and neighbour methods fast to fit (cubic or
+# quadratic in N) and, above all, to evaluate: their prediction costs grow
+# with the number of rows they keep (support vectors, kernel centres,
+# reference points), and synthesis evaluates about 1.2 million rows per song.
+# Above the cap they train on a random subsample of the (already weighted)
+# bootstrap, and still predict for every sample. Measured costs are in
+# BoostedLearner's docstring.
 BASE_LEARNERS: dict[str, tuple[type, dict, int | None]] = {
     "linear": (LinearRegression, {}, None),
     "ridge": (Ridge, {"alpha": 1.0}, None),
-    "knn": (KNeighborsRegressor, {"n_neighbors": 10, "weights": "distance", "algorithm": "brute"}, 3000),
+    "knn": (KNeighborsRegressor, {"n_neighbors": 10, "weights": "distance", "algorithm": "brute"}, KNN_CAP),
     "tree": (DecisionTreeRegressor, {"max_depth": 8, "min_samples_leaf": 5}, None),
-    "svr": (SVR, {"kernel": "rbf", "C": 1.0, "epsilon": 0.02, "gamma": "scale"}, 1500),
+    "svr": (SVR, {"kernel": "rbf", "C": 1.0, "epsilon": 0.02, "gamma": "scale"}, SVR_CAP),
     "mlp": (MLPRegressor, {"hidden_layer_sizes": (32,), "alpha": 1e-3, "max_iter": 150,
                            "learning_rate_init": 3e-3}, 3000),
-    "kernel_ridge": (KernelRidge, {"kernel": "rbf", "alpha": 0.1}, 1500),
+    "kernel_ridge": (KernelRidge, {"kernel": "rbf", "alpha": 0.1}, KERNEL_RIDGE_CAP),
 }
+COST_ORDER: tuple[str, ...] = ("linear", "ridge", "tree", "mlp", "svr", "kernel_ridge", "knn")
+"""Base types from cheapest to dearest to evaluate (measured on 1.2M x 30 rows,
+see :class:`BoostedLearner`); the tie-break of ``prefer_cheap``."""
 _RANDOMISED = {"tree", "mlp"}
 
 
@@ -89,6 +106,122 @@ def _fit_base(kind: str, X, y, seed: int):
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(X, y)
     return model
+
+
+# -- fast evaluation of the RBF models -------------------------------------
+class KernelExpansion:
+    """An RBF kernel expansion ``f(x) = sum_i coef_i exp(-gamma |x - c_i|^2) + intercept``.
+
+    The prediction of a fitted RBF :class:`~sklearn.svm.SVR` (centres: its
+    support vectors, coefficients: its dual coefficients) or RBF
+    :class:`~sklearn.kernel_ridge.KernelRidge` (centres: its training rows,
+    no intercept), evaluated blockwise in float32 BLAS: ``-gamma |x - c|^2 =
+    2 gamma x.c - gamma |c|^2 - gamma |x|^2`` is one ``sgemm`` per block of
+    rows plus two broadcast subtractions, then one in-place ``exp`` and one
+    ``sgemv`` with the coefficients. The rows and centres are first shifted by
+    the centres' mean (distances do not change), which keeps the cancellation
+    in the float32 distances small; predictions match scikit-learn's within
+    1e-5 (worst seen 6e-6 with <= 500 centres,
+    1.1e-5 for a pack with ~1100 support vectors; tested). Block edges change BLAS's summation order,
+    so results can differ in float32 rounding between block sizes. The cost is one exponential and ~2K flops per (row,
+    centre): it is proportional to the number of centres.
+
+    Parameters
+    ----------
+    centres : (m, K) float
+    coef : (m,) float
+    gamma : float
+        Kernel width, 1 / feature units squared.
+    intercept : float
+    """
+
+    def __init__(self, centres, coef, gamma: float, intercept: float = 0.0):
+        centres = np.asarray(centres, dtype=np.float64)
+        coef = np.asarray(coef, dtype=np.float64)
+        if centres.ndim != 2 or coef.shape != (len(centres),) or not len(coef):
+            raise PackError(f"a kernel expansion needs (m, K) centres and (m,) coefficients, "
+                            f"got {centres.shape} and {coef.shape}; rebuild the pack")
+        if not (np.all(np.isfinite(centres)) and np.all(np.isfinite(coef))
+                and np.isfinite(gamma) and gamma > 0 and np.isfinite(intercept)):
+            raise PackError("a kernel expansion holds non-finite values or gamma <= 0; rebuild the pack")
+        self.centres, self.coef = centres, coef
+        self.gamma, self.intercept = float(gamma), float(intercept)
+        self._shift = centres.mean(axis=0)
+        c = centres - self._shift
+        self._c2g = (2.0 * self.gamma * c).astype(np.float32)              # (m, K)
+        self._gcc = (self.gamma * np.einsum("ij,ij->i", c, c)).astype(np.float32)  # (m,)
+        self._coef32 = coef.astype(np.float32)
+
+    @classmethod
+    def from_model(cls, model) -> "KernelExpansion":
+        """The expansion of a fitted RBF ``SVR`` or ``KernelRidge``."""
+        if isinstance(model, SVR):
+            return cls(model.support_vectors_, model.dual_coef_[0], model._gamma, model.intercept_[0])
+        if isinstance(model, KernelRidge):
+            gamma = model.gamma if model.gamma is not None else 1.0 / model.X_fit_.shape[1]
+            return cls(model.X_fit_, np.ravel(model.dual_coef_), gamma, 0.0)
+        raise ArgumentError(f"no kernel expansion for a {type(model).__name__}")
+
+    @property
+    def n_centres(self) -> int:
+        return len(self.coef)
+
+    def predict(self, X, block_elements: int = 1 << 20) -> np.ndarray:
+        """``f(X)`` ``(N,)`` float64 for ``X`` ``(N, K)``, ``block_elements`` (row, centre) pairs at a time."""
+        X = np.asarray(X)
+        n, m = len(X), self.n_centres
+        out = np.empty(n)
+        b = max(64, min(n, block_elements // m))
+        buf = np.empty((b, m), dtype=np.float32)
+        for s in range(0, n, b):
+            xb = (X[s:s + b] - self._shift).astype(np.float32)
+            g = buf[:len(xb)]
+            np.matmul(xb, self._c2g.T, out=g)
+            g -= self._gcc
+            g -= (self.gamma * np.einsum("ij,ij->i", xb, xb))[:, None]
+            np.minimum(g, 0.0, out=g)       # -gamma |x - c|^2 <= 0, also under rounding
+            np.exp(g, out=g)
+            out[s:s + b] = g @ self._coef32
+        out += self.intercept
+        return out
+
+    def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        """Plain float64 arrays ``{prefix}_centres``, ``_coef``, ``_gamma_intercept``."""
+        return {f"{prefix}_centres": self.centres.copy(), f"{prefix}_coef": self.coef.copy(),
+                f"{prefix}_gamma_intercept": np.array([self.gamma, self.intercept])}
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix: str, model=None) -> "KernelExpansion":
+        """The expansion saved by :meth:`to_arrays`, or, for packs without it, ``model``'s.
+
+        Raises
+        ------
+        PackError
+            If the arrays are not plain numbers of consistent shapes, or do not
+            match ``model`` (its number of centres and features).
+        """
+        keys = [f"{prefix}_centres", f"{prefix}_coef", f"{prefix}_gamma_intercept"]
+        if not all(k in arrays for k in keys):
+            if model is None:
+                raise PackError(f"a saved model lacks {keys}; rebuild the pack")
+            return cls.from_model(model)
+        centres, coef, gi = (np.asarray(arrays[k]) for k in keys)
+        if any(a.dtype.kind not in "fiu" for a in (centres, coef, gi)) or gi.shape != (2,):
+            raise PackError(f"a saved kernel expansion {prefix} has arrays of the wrong type or shape; "
+                            "rebuild the pack")
+        self = cls(centres, coef, float(gi[0]), float(gi[1]))
+        if model is not None:
+            ref = model.support_vectors_ if isinstance(model, SVR) else model.X_fit_
+            if ref.shape != self.centres.shape:
+                raise PackError(f"a saved kernel expansion {prefix} has {self.centres.shape} centres, "
+                                f"its model {ref.shape}; the pack is inconsistent, rebuild it")
+        return self
+
+
+def evaluator(model):
+    """What predicts for a fitted base model: its :class:`KernelExpansion` for SVR and
+    kernel ridge, the model itself otherwise."""
+    return KernelExpansion.from_model(model) if isinstance(model, (SVR, KernelRidge)) else model
 
 
 # -- saving base models without pickle ------------------------------------
@@ -136,6 +269,36 @@ def load_model(blob: np.ndarray, expected: type | None = None):
     return model
 
 
+def choose_base(losses, kinds, prefer_cheap: float = 0.02) -> int:
+    """Index of the base model a boosting round keeps.
+
+    The cheapest to evaluate (by :data:`COST_ORDER`) among those whose loss is
+    within ``prefer_cheap`` (relative) of the least, ``loss <= (1 +
+    prefer_cheap) * min(losses)``; on equal cost, the first of least loss.
+    ``prefer_cheap = 0`` keeps the least loss (the first on ties).
+
+    Parameters
+    ----------
+    losses : (B,) float
+        Out-of-bag weighted losses ``Lbar`` of the candidates.
+    kinds : (B,) str
+        Their base types, keys of :data:`BASE_LEARNERS`.
+    prefer_cheap : float
+        Relative tolerance, >= 0.
+    """
+    losses = np.asarray(losses, dtype=np.float64)
+    near = np.flatnonzero(losses <= (1.0 + prefer_cheap) * losses.min())
+    cost = np.array([COST_ORDER.index(kinds[i]) for i in near])
+    cheapest = near[cost == cost.min()]
+    return int(cheapest[np.argmin(losses[cheapest])])
+
+
+def _load_evaluator(model, arrays, prefix: str):
+    if isinstance(model, (SVR, KernelRidge)):
+        return KernelExpansion.from_arrays(arrays, prefix, model)
+    return model
+
+
 # -- learners --------------------------------------------------------------
 class BaseRegressor(Learner, RegressorMixin, BaseEstimator):
     """One base regressor of :class:`BoostedLearner` on its own (for accuracy tables).
@@ -164,16 +327,20 @@ class BaseRegressor(Learner, RegressorMixin, BaseEstimator):
         order = rng.permutation(len(y))  # a random subsample when capped
         with threadpool_limits(self.n_threads):
             self.model_ = _fit_base(self.kind, X[order], y[order], int(rng.integers(2**31)))
+        self.evaluator_ = evaluator(self.model_)
         self.n_features_in_ = X.shape[1]
         return self
 
     def predict(self, X):
         with threadpool_limits(self.n_threads):
-            return self.model_.predict(_check_xy(X))
+            return self.evaluator_.predict(_check_xy(X))
 
     def to_state(self):
+        arrays = {"model": dump_model(self.model_)}
+        if isinstance(self.evaluator_, KernelExpansion):
+            arrays.update(self.evaluator_.to_arrays("model"))
         return ({"name": self.name, "kind": self.kind, "random_state": int(self.random_state),
-                 "n_features": int(self.n_features_in_)}, {"model": dump_model(self.model_)})
+                 "n_features": int(self.n_features_in_)}, arrays)
 
     @classmethod
     def from_state(cls, params, arrays):
@@ -182,6 +349,7 @@ class BaseRegressor(Learner, RegressorMixin, BaseEstimator):
             raise PackError(f"unknown base learner {kind!r} in a saved model; rebuild the pack")
         self = cls(kind, int(params.get("random_state", 0)))
         self.model_ = load_model(arrays["model"], BASE_LEARNERS[kind][0])
+        self.evaluator_ = _load_evaluator(self.model_, arrays, "model")
         self.n_features_in_ = int(params["n_features"])
         return self
 
@@ -218,22 +386,92 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
         libraries' default; parallelise over folds or genres instead. None
         leaves the libraries' setting alone.
 
+    prefer_cheap : float
+        Cost-aware choice (:func:`choose_base`): each round keeps the cheapest
+        type to evaluate, by :data:`COST_ORDER`, among those whose out-of-bag
+        loss is within this relative tolerance of the round's least
+        (``Lbar <= (1 + prefer_cheap) min Lbar``). 0 keeps the least loss.
+        Saved packs from before this parameter load with 0 (as they were fitted).
+    chunk_rows : int
+        ``predict`` works on this many rows at a time, so its memory stays
+        bounded whatever N is.
+
+    Attributes
+    ----------
+    models_ : list
+        The kept scikit-learn models, one per round (saved with skops).
+    evaluators_ : list
+        What predicts for each: a :class:`KernelExpansion` for SVR and kernel
+        ridge, the model itself otherwise.
+    kinds_ : list of str
+    estimator_weights_, estimator_losses_ : (T,) float
+        Votes ``log(1 / beta)`` and out-of-bag losses of the kept models.
+    candidate_losses_ : (R, B) float
+        Every base type's out-of-bag loss in each round tried (fit only, not
+        saved; R is T or T + 1 when the last round was dropped).
+
     Notes
     -----
-    On N = 6000, K = 60 one round takes about 2-4 s on a shared 2-core
-    machine (16-35 s for the default 8 rounds; SVR and kernel ridge, k-NN
-    prediction and the tree dominate); time grows linearly with ``n_rounds``.
+    **Prediction cost.** Synthesis rates about 1.2 million rows per song. Times
+    for ``predict`` on 1.2M x 30 float32 rows, one thread, models fitted on N
+    = 5000 random rows with signal (``bench/bench_learner.py``; a 2-core
+    machine shared with other jobs, load 4-6, so absolute times are ~2-3x
+    those of an idle machine; ratios are from the same run):
+
+    ============  ==================================  ==========  ===========
+    type          how it stays cheap                  fast path   before
+    ============  ==================================  ==========  ===========
+    linear        one matrix-vector product           0.06-0.12   0.13-0.18
+    ridge         one matrix-vector product           0.07-0.08   0.4-0.9
+    tree          depth 8, scikit-learn's predict     0.2         0.3-0.8
+    mlp           32 hidden units                     0.3-0.6     0.4-0.6
+    svr           <= 300 support vectors (fitted on   2.1         190-250
+                  <= 300 rows, was 1500; 256 here),
+                  exact float32 :class:`KernelExpansion`
+    kernel_ridge  300 centres (was 1500), the same    2.5         37-100
+                  expansion (sklearn's predict would
+                  also build an (N, 1500) float64
+                  kernel matrix, 14 GB for 1.2M rows)
+    knn           500 reference rows (was 3000),      7.7-9.2     32-57
+                  brute force (a KD- or ball tree was
+                  2-7x *slower* than brute force at
+                  K = 30 and no faster at K = 7 on
+                  such data)
+    ============  ==================================  ==========  ===========
+
+    (seconds, two runs; "before" = the old caps with scikit-learn's predict,
+    SVR/kernel ridge/k-NN timed on 20k rows and scaled.) With 500 centres
+    SVR took 4.7 s and kernel ridge 2.8 s. The RBF and neighbour costs are
+    proportional to their centres, about 1.2M x m exponentials (or
+    distances) per model, which no exact evaluation avoids. Hence
+    :data:`COST_ORDER` and ``prefer_cheap``: those types enter the vote only
+    when they beat the cheap ones by more than the tolerance. On the bench
+    data the default model (tree, mlp, tree, svr, tree, linear, tree, tree)
+    predicted 1.2M rows in 2.9 s against 133 s before (45x; 11x against
+    scikit-learn's predict of the same models), two thirds of it the one SVR
+    round; held-out eq.-2 accuracy 0.936 against 0.938 before. The worst
+    case, 8 SVR rounds (``bases=("svr",)``), took 12-20 s. Peak memory of the
+    fast path (tracemalloc) was 58 MiB for 1.2M rows. The 1.5 s goal for
+    1.2M rows holds only when at most about one RBF round is kept and the
+    machine is not shared.
+
+    **Fit.** On N = 6000, K = 60 one round takes about 2-4 s on a shared 2-core
+    machine (16-35 s for the default 8 rounds; the smaller caps make it
+    faster); time grows linearly with ``n_rounds``.
     """
 
     name = "boosted"
 
     def __init__(self, n_rounds: int = 8, loss: str = "linear", random_state: int = 0,
-                 bases: tuple[str, ...] | None = None, n_threads: int | None = 1):
+                 bases: tuple[str, ...] | None = None, n_threads: int | None = 1,
+                 prefer_cheap: float = 0.02, chunk_rows: int = 100_000):
         self.n_rounds = n_rounds
         self.loss = loss
         self.random_state = random_state
         self.bases = bases
         self.n_threads = n_threads
+        self.prefer_cheap = prefer_cheap
+        self.chunk_rows = chunk_rows
 
     @staticmethod
     def base_factories(random_state: int = 0) -> dict:
@@ -261,7 +499,9 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
         N = len(y)
         rng = np.random.default_rng(self.random_state)
         w = np.full(N, 1.0 / N)
-        models, kinds, votes, losses = [], [], [], []
+        if not (np.isfinite(self.prefer_cheap) and self.prefer_cheap >= 0):
+            raise ArgumentError(f"prefer_cheap must be a relative tolerance >= 0, got {self.prefer_cheap}")
+        models, kinds, votes, losses, evals, candidates = [], [], [], [], [], []
         for _ in range(int(self.n_rounds)):
             boot = rng.choice(N, size=N, replace=True, p=w)
             seed = int(rng.integers(2**31))
@@ -271,32 +511,38 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
                 oob[:] = True
             w_oob = w * oob
             w_oob /= w_oob.sum()
-            best = None
+            tried = []
             for kind in bases:
                 model = _fit_base(kind, X[boot], y[boot], seed)
-                err = np.abs(model.predict(X) - y)
+                fast = evaluator(model)
+                err = np.abs(fast.predict(X) - y)
                 top = err.max()
                 L = err / top if top > 0 else np.zeros(N)
                 if self.loss == "square":
                     L = L ** 2
                 elif self.loss == "exponential":
                     L = 1.0 - np.exp(-L)
-                lbar = float(np.dot(w_oob, L))
-                if best is None or lbar < best[0]:
-                    best = (lbar, kind, model, L)
-            lbar, kind, model, L = best
+                tried.append((float(np.dot(w_oob, L)), kind, model, fast, L))
+            pick = choose_base([t[0] for t in tried], [t[1] for t in tried], self.prefer_cheap)
+            lbar, kind, model, fast, L = tried[pick]
+            candidates.append([t[0] for t in tried])
             if lbar <= 0:
                 models.append(model); kinds.append(kind); votes.append(1.0); losses.append(lbar)
+                evals.append(fast)
                 break
             if lbar >= 0.5:
                 if not models:
                     models.append(model); kinds.append(kind); votes.append(1.0); losses.append(lbar)
+                    evals.append(fast)
                 break
             beta = lbar / (1.0 - lbar)
             models.append(model); kinds.append(kind); votes.append(float(np.log(1.0 / beta))); losses.append(lbar)
+            evals.append(fast)
             w = w * beta ** (1.0 - L)
             w /= w.sum()
         self.models_ = models
+        self.evaluators_ = evals
+        self.candidate_losses_ = np.asarray(candidates)
         self.kinds_ = kinds
         self.estimator_weights_ = np.asarray(votes)
         self.estimator_losses_ = np.asarray(losses)
@@ -304,28 +550,43 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
         return self
 
     def predict(self, X):
-        X = _check_xy(X)
+        """Ratings ``(N,)`` float64 for ``X`` ``(N, K)`` (any float dtype), ``chunk_rows`` rows at a time."""
+        X = np.asarray(X)
+        if X.ndim != 2 or X.shape[0] == 0:
+            raise ArgumentError(f"X must be a non-empty (N, K) array, got {X.shape}")
         if X.shape[1] != self.n_features_in_:
             raise ArgumentError(f"X has {X.shape[1]} features, the model was trained on {self.n_features_in_}")
+        step = max(1, int(self.chunk_rows))
+        out = np.empty(len(X))
         with threadpool_limits(self.n_threads):
-            preds = np.stack([m.predict(X) for m in self.models_], axis=1)  # (N, T)
+            for s in range(0, len(X), step):
+                out[s:s + step] = self._predict_block(_check_xy(X[s:s + step]))
+        return out
+
+    def _predict_block(self, X):
+        preds = np.stack([m.predict(X) for m in self.evaluators_], axis=1)  # (N, T)
+        if preds.shape[1] == 1:
+            return preds[:, 0]
         order = np.argsort(preds, axis=1)
         cum = np.cumsum(self.estimator_weights_[order], axis=1)
         pick = np.argmax(cum >= 0.5 * cum[:, -1:], axis=1)
-        return preds[np.arange(len(X)), order[np.arange(len(X)), pick]]
+        return np.take_along_axis(preds, np.take_along_axis(order, pick[:, None], 1), 1)[:, 0]
 
     def to_state(self):
         params = {"name": self.name, "n_rounds": int(self.n_rounds), "loss": self.loss,
                   "n_threads": None if self.n_threads is None else int(self.n_threads),
                   "random_state": int(self.random_state),
                   "bases": None if self.bases is None else list(self.bases),
+                  "prefer_cheap": float(self.prefer_cheap), "chunk_rows": int(self.chunk_rows),
                   "kinds": list(self.kinds_), "n_features": int(self.n_features_in_)}
         if getattr(self, "base_accuracies", None):
             params["base_accuracies"] = {k: float(v) for k, v in self.base_accuracies.items()}
         arrays = {"estimator_weights": self.estimator_weights_.astype(np.float64),
                   "estimator_losses": self.estimator_losses_.astype(np.float64)}
-        for t, m in enumerate(self.models_):
+        for t, (m, e) in enumerate(zip(self.models_, self.evaluators_)):
             arrays[f"model_{t:03d}"] = dump_model(m)
+            if isinstance(e, KernelExpansion):
+                arrays.update(e.to_arrays(f"model_{t:03d}"))
         return params, arrays
 
     @classmethod
@@ -334,7 +595,8 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
             kinds = list(params["kinds"])
             self = cls(int(params["n_rounds"]), str(params["loss"]), int(params["random_state"]),
                        None if params.get("bases") is None else tuple(params["bases"]),
-                       params.get("n_threads", 1))
+                       params.get("n_threads", 1), float(params.get("prefer_cheap", 0.0)),
+                       int(params.get("chunk_rows", 100_000)))
             weights = np.asarray(arrays["estimator_weights"], dtype=np.float64)
             losses = np.asarray(arrays.get("estimator_losses", np.zeros(len(kinds))), dtype=np.float64)
             n_features = int(params["n_features"])
@@ -351,6 +613,7 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
                 raise PackError(f"a saved boosted model lacks {key}; rebuild the pack")
             models.append(load_model(arrays[key], BASE_LEARNERS[kind][0]))
         self.models_, self.kinds_ = models, kinds
+        self.evaluators_ = [_load_evaluator(m, arrays, f"model_{t:03d}") for t, m in enumerate(models)]
         self.estimator_weights_, self.estimator_losses_ = weights, losses
         self.n_features_in_ = n_features
         if "base_accuracies" in params:

@@ -70,7 +70,9 @@ def test_boosted_weighted_median_and_rounds(boosted, data):
     assert 1 <= len(boosted.models_) <= 4
     assert all(k in L.BASE_LEARNERS for k in boosted.kinds_)
     assert np.all(boosted.estimator_weights_ > 0) and np.all(boosted.estimator_losses_ < 0.5)
-    preds = np.stack([m.predict(X[:50]) for m in boosted.models_], 1)
+    preds = np.stack([e.predict(X[:50]) for e in boosted.evaluators_], 1)
+    # the fast evaluators predict what the scikit-learn models do
+    np.testing.assert_allclose(preds, np.stack([m.predict(X[:50]) for m in boosted.models_], 1), atol=1e-5)
     got = boosted.predict(X[:50])
     w = boosted.estimator_weights_
     for i in range(50):  # weighted median, by definition
@@ -238,3 +240,133 @@ def test_cross_validated_accuracy_matches_manual_folds():
     assert pg.shape == (230,)
     with pytest.raises(ArgumentError):
         rating.cross_validated_accuracy(lambda: L.RidgeLearner(), X, y, folds=1)
+
+
+# -- fast prediction: RBF expansion, cost-aware choice, chunking ------------
+def rbf_reference(X, centres, coef, gamma, intercept):
+    """sum_i coef_i exp(-gamma |x - c_i|^2) + intercept, in float64 by brute force."""
+    d2 = ((X[:, None, :] - centres[None, :, :]) ** 2).sum(-1)
+    return np.exp(-gamma * d2) @ coef + intercept
+
+
+@pytest.mark.parametrize("kind", ["svr", "kernel_ridge"])
+@pytest.mark.parametrize("k", [5, 30])
+def test_kernel_expansion_equals_sklearn_predict(kind, k):
+    X, y = toy(700, k=k, seed=11)
+    Xt = np.random.default_rng(12).uniform(-1.3, 1.3, (3000, k))
+    model = L._fit_base(kind, X, y, 0)
+    fast = L.evaluator(model)
+    assert isinstance(fast, L.KernelExpansion)
+    ref = model.predict(Xt)
+    np.testing.assert_allclose(fast.predict(Xt), ref, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(fast.predict(Xt.astype(np.float32)), ref, rtol=0, atol=1e-5)
+    # many small blocks give the same numbers as one large block (to float32 rounding:
+    # BLAS sums in a different order at block edges)
+    np.testing.assert_allclose(fast.predict(Xt, block_elements=1000), fast.predict(Xt), rtol=0, atol=1e-5)
+    # and the extracted arrays are the model: brute-force expansion in float64
+    np.testing.assert_allclose(rbf_reference(Xt[:200], fast.centres, fast.coef, fast.gamma, fast.intercept),
+                               ref[:200], rtol=0, atol=1e-10)
+    assert fast.n_centres <= L.BASE_LEARNERS[kind][2]
+    assert L.evaluator(L._fit_base("tree", X, y, 0)).__class__.__name__ == "DecisionTreeRegressor"
+
+
+def test_choose_base_prefers_the_cheaper_within_tolerance():
+    kinds = ["svr", "knn", "tree", "linear"]
+    # svr is best, tree within 2 %, linear 10 % worse: tree
+    assert L.choose_base([0.200, 0.300, 0.203, 0.220], kinds, 0.02) == 2
+    assert L.choose_base([0.200, 0.300, 0.203, 0.220], kinds, 0.0) == 0       # disabled: the best
+    assert L.choose_base([0.200, 0.300, 0.203, 0.220], kinds, 0.15) == 3      # linear now within
+    # a large gap keeps the better one, whatever it costs
+    assert L.choose_base([0.100, 0.300, 0.150, 0.200], kinds, 0.02) == 0
+    # brute force over random losses: the pick is within tolerance, no cheaper one is
+    rng = np.random.default_rng(0)
+    names = list(L.COST_ORDER)
+    for _ in range(200):
+        losses = rng.uniform(0.2, 0.25, len(names))
+        i = L.choose_base(losses, names, 0.05)
+        ok = losses <= 1.05 * losses.min()
+        assert ok[i] and not ok[:i].any()
+
+
+def test_boosted_round_choice_follows_the_cost_rule():
+    X, y = toy(500, seed=13)
+    kinds = ("svr", "tree", "linear")
+    for tol in (0.0, 0.02, 0.3):
+        b = L.BoostedLearner(n_rounds=3, random_state=1, bases=kinds, prefer_cheap=tol).fit(X, y)
+        for t, kind in enumerate(b.kinds_):
+            assert kind == kinds[L.choose_base(b.candidate_losses_[t], kinds, tol)]
+            losses = b.candidate_losses_[t]
+            assert losses[kinds.index(kind)] <= (1 + tol) * losses.min() + 1e-15
+    # linear cannot fit sin(2.5 x): with a small tolerance it is never kept over the others
+    b = L.BoostedLearner(n_rounds=3, random_state=1, bases=kinds, prefer_cheap=0.02).fit(X, y)
+    assert b.candidate_losses_[0, 2] > 1.1 * b.candidate_losses_[0, :2].min()
+    assert "linear" not in b.kinds_[:1]
+    # with a huge tolerance the cheapest always wins
+    b = L.BoostedLearner(n_rounds=3, random_state=1, bases=kinds, prefer_cheap=100.0).fit(X, y)
+    assert set(b.kinds_) == {"linear"}
+    with pytest.raises(ArgumentError):
+        L.BoostedLearner(prefer_cheap=-0.1).fit(X, y)
+
+
+def test_close_losses_pick_the_cheaper_model():
+    # a linear target: svr and linear fit it about equally well
+    rng = np.random.default_rng(14)
+    X = rng.uniform(-1, 1, (400, 4))
+    y = 0.5 + 0.2 * X[:, 0] - 0.1 * X[:, 1] + 0.02 * rng.normal(size=400)
+    b0 = L.BoostedLearner(n_rounds=1, random_state=2, bases=("svr", "linear"), prefer_cheap=0.0).fit(X, y)
+    svr, lin = b0.candidate_losses_[0]
+    assert abs(svr - lin) <= 0.2 * min(svr, lin)        # the construction: close losses
+    tol = abs(svr - lin) / min(svr, lin) + 0.01
+    b = L.BoostedLearner(n_rounds=1, random_state=2, bases=("svr", "linear"), prefer_cheap=tol).fit(X, y)
+    assert b.kinds_ == ["linear"]
+    assert b0.kinds_ == [("svr", "linear")[int(np.argmin(b0.candidate_losses_[0]))]]
+
+
+@pytest.fixture(scope="module")
+def kernel_boosted(data):
+    (X, y), _ = data
+    return L.BoostedLearner(n_rounds=4, random_state=5, bases=("svr", "kernel_ridge"), prefer_cheap=0.0).fit(X, y)
+
+
+def test_kernel_models_round_trip_with_plain_arrays(kernel_boosted, data):
+    _, (Xt, _) = data
+    b = kernel_boosted
+    assert set(b.kinds_) <= {"svr", "kernel_ridge"} and b.kinds_
+    params, arrays = b.to_state()
+    for t, e in enumerate(b.evaluators_):
+        np.testing.assert_array_equal(arrays[f"model_{t:03d}_centres"], e.centres)
+        assert arrays[f"model_{t:03d}_coef"].dtype == np.float64
+    back = round_trip(b)
+    assert back.prefer_cheap == b.prefer_cheap and back.chunk_rows == b.chunk_rows
+    np.testing.assert_array_equal(back.predict(Xt), b.predict(Xt))
+    # a pack saved before the expansion arrays existed loads the same model
+    old = {k: v for k, v in arrays.items() if not k.endswith(("_centres", "_coef", "_gamma_intercept"))}
+    np.testing.assert_array_equal(L.BoostedLearner.from_state(params, old).predict(Xt), b.predict(Xt))
+    # inconsistent or non-numeric expansion arrays are refused
+    bad = dict(arrays, model_000_centres=arrays["model_000_centres"][:-1])
+    with pytest.raises(PackError):
+        L.BoostedLearner.from_state(params, dict(bad, model_000_coef=arrays["model_000_coef"][:-1]))
+    with pytest.raises(PackError):
+        L.BoostedLearner.from_state(params, bad)
+    with pytest.raises(PackError):
+        L.BoostedLearner.from_state(params, dict(arrays, model_000_gamma_intercept=np.array([0.0, 1.0])))
+    with pytest.raises(PackError):
+        L.BoostedLearner.from_state(params, dict(arrays, model_000_coef=np.array(
+            [FileMaker("/nonexistent")] * len(arrays["model_000_coef"]), dtype=object)))
+
+
+def test_predict_in_chunks_equals_one_block(kernel_boosted, boosted, data):
+    _, (Xt, _) = data
+    for b in (kernel_boosted, boosted):
+        whole = b.predict(Xt)
+        b.chunk_rows = 37
+        try:
+            np.testing.assert_allclose(b.predict(Xt), whole, rtol=0, atol=1e-5)
+        finally:
+            b.chunk_rows = 100_000
+        x32 = Xt.astype(np.float32)
+        np.testing.assert_array_equal(b.predict(x32), b.predict(x32.astype(np.float64)))
+    with pytest.raises(ArgumentError):
+        boosted.predict(Xt[:, :3])
+    with pytest.raises(ArgumentError):
+        boosted.predict(np.full((2, Xt.shape[1]), np.nan))
