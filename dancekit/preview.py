@@ -413,7 +413,15 @@ def _write_gif(draw, n_frames: int, path: Path, fps: float, flash: np.ndarray, i
             k = int(np.flatnonzero(sel)[np.argmax(flash[sel])])
             picks.update(range(k, min(k + 4, n_frames)))
     swatch = Image.fromarray(np.concatenate([draw(k) for k in sorted(picks)], axis=0))
-    palette = swatch.quantize(colors=128)
+    levels = np.linspace(0.0, 1.0, 24)[:, None]
+    flat = [BACKGROUND + levels * (c - BACKGROUND) for c in (BEAT_COLOUR, DOWNBEAT_COLOUR)]
+    flat.append(np.repeat(np.linspace(0.25, 1.0, 16)[:, None], 3, axis=1))  # the beat dot's greys
+    exact = np.unique(np.rint(255 * np.concatenate(flat)).astype(np.uint8), axis=0)  # kept exact, unmerged
+    adaptive = swatch.quantize(colors=256 - len(exact))
+    n = len(adaptive.getcolors(256 * 256) or []) or 256 - len(exact)
+    colours = np.concatenate([exact, np.asarray(adaptive.getpalette()[:3 * n], np.uint8).reshape(-1, 3)])[:256]
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(colours.ravel().tolist() + [0] * (768 - colours.size))
     images = [Image.fromarray(np.ascontiguousarray(draw(k))).quantize(palette=palette, dither=Image.Dither.NONE)
               for k in range(n_frames)]
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:],

@@ -149,7 +149,7 @@ def test_still_figure_gives_still_frames_and_beats_flash_on_their_frames(tmp_pat
     assert min(b[nearest[[0, 3]]]) > max(b[nearest[[1, 2, 4]]]) + 2.0
     # before the first beat nothing changes, and the picture is the still one (up to the GIF's palette)
     assert flashing["from_first"][:nearest[0]].max() < 0.05
-    assert np.abs(b[:nearest[0]] - still["brightness"][:nearest[0]]).max() < 3.0
+    assert np.abs(b[:nearest[0]] - still["brightness"][:nearest[0]]).max() < 1.0
     assert flashing["duration_s"] == pytest.approx(n / fps, abs=0.06)
 
 
