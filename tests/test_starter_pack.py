@@ -1,0 +1,40 @@
+"""The built-in starter pack is what the pipeline makes from the starter material."""
+import json
+
+import numpy as np
+import pytest
+
+from dancekit.pack import load_pack
+from dancekit.starter.pack import STARTER_DIR, build_starter_pack
+
+
+@pytest.fixture(scope="module")
+def rebuilt(tmp_path_factory):
+    out = tmp_path_factory.mktemp("starter") / "starter"
+    build_starter_pack(out)
+    return out
+
+
+def test_committed_pack_loads_and_is_small():
+    pack = load_pack("starter")
+    assert pack.path.resolve() == STARTER_DIR.resolve()
+    total = sum(f.stat().st_size for f in STARTER_DIR.iterdir())
+    assert total < 5 * 1024 * 1024
+    assert pack.genre == "starter" and pack.n_segments > 100
+    assert all(not t["source"].startswith("/") or "shared" not in t["source"] for t in pack.manifest["takes"])
+
+
+def test_rebuild_matches_the_committed_pack(rebuilt):
+    a = json.loads((STARTER_DIR / "pack.json").read_text())
+    b = json.loads((rebuilt / "pack.json").read_text())
+    assert a["selected_coefficients"] == b["selected_coefficients"]
+    assert a["graph"] == b["graph"]
+    assert [t["name"] for t in a["takes"]] == [t["name"] for t in b["takes"]]
+    committed, fresh = load_pack(STARTER_DIR), load_pack(rebuilt)
+    for part in ("library", "features", "graph"):
+        A, B = getattr(committed, part), getattr(fresh, part)
+        assert set(A) == set(B)
+        for k in A:
+            np.testing.assert_allclose(A[k], B[k], rtol=1e-5, atol=1e-6, err_msg=f"{part}:{k}")
+    X = np.random.default_rng(0).uniform(-1, 1, size=(200, len(committed.selected)))
+    np.testing.assert_allclose(committed.model.predict(X), fresh.model.predict(X), atol=1e-4)
