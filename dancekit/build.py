@@ -12,6 +12,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
+from sklearn.dummy import DummyRegressor
 
 from . import rotations as rot
 from .correlations import correlation_names, correlations
@@ -148,7 +149,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         X = correlations(motion_f[motion_idx], music_f[music_idx])
     with st.stage("selection"):
         from .rating import cross_validated_accuracy
-        from .selection import select_features
+        from .selection import selection_order, select_features
 
         quick = host().get("learner", "ridge")
 
@@ -156,7 +157,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
             return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed,
                                             groups=music_idx)
 
-        selected, history = select_features(X, y, evaluate)
+        order, order_method = selection_order(X, y)
+        selected, history = select_features(X, y, evaluate, order=order)
         selected = np.asarray(selected, dtype=np.int64)
     with st.stage("learner"):
         from .rating import accuracy_table
@@ -167,6 +169,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         model = make().fit(X[:, selected], y)
         factories = dict(learner_cls.base_factories(seed)) if hasattr(learner_cls, "base_factories") else {}
         factories[learner] = make
+        factories["constant"] = lambda: DummyRegressor(strategy="median")  # the floor to beat
         accuracy = accuracy_table(factories, X[:, selected], y, folds=10, seed=seed, groups=music_idx)
     with st.stage("graph"):
         ends, starts, succ = [], [], []
@@ -244,6 +247,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
             "selected_coefficients": selected.tolist(),
             "selected_names": [names[i] for i in selected],
             "selection_history": [list(map(float, h)) for h in history],
+            "selection_order": order_method,
             "learner": {"name": learner, "params": model.get_params() if hasattr(model, "get_params") else {}},
             "accuracy": {k: (None if v is None else round(float(v), 4)) for k, v in accuracy.items()},
             "training": {"pairs": int(P), "negatives": int(len(neg_i)), "negative_ratio": negative_ratio,
@@ -260,6 +264,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(P),
         "segments": int(len(T)), "graph_nodes": int(len(graph.nodes)), "graph_edges": int(len(graph.edge_sources)),
         "sync": {a.name: a.info.get("sync") for a in music_takes},
-        "selected_coefficients": int(len(selected)), "accuracy": manifest["accuracy"],
+        "selected_coefficients": int(len(selected)), "selection_order": order_method,
+        "accuracy": manifest["accuracy"],
         "timings_s": st.timings,
     }

@@ -352,3 +352,28 @@ def select_features(X: np.ndarray, y: np.ndarray, evaluate: Callable[[np.ndarray
             break
         count, acc = new_count, new_acc
     return order[:count].copy(), history
+
+
+def selection_order(X: np.ndarray, y: np.ndarray, n_target_bins: int = 5,
+                    prefilter: int = PREFILTER) -> tuple[np.ndarray, str]:
+    """The order to grow the feature set along, and how it was made.
+
+    mRMR on MDL-discretised coefficients (``"mrmr"``). When the MDL criterion
+    admits no cut in any coefficient (every relevance is 0, so mRMR would
+    only return index order), dancekit falls back to ranking by absolute
+    Spearman correlation with the label (``"spearman-fallback"``) and says so.
+    """
+    from scipy.stats import rankdata
+
+    y_arr = np.asarray(y, dtype=float)
+    yc = discretise_target(y_arr, n_target_bins)
+    codes = discretise(X, yc)
+    if relevance(codes, yc).max() > 0:
+        return mrmr_order(codes, yc, None, prefilter), "mrmr"
+    ry = rankdata(y_arr)
+    ry = (ry - ry.mean()) / (np.linalg.norm(ry - ry.mean()) + 1e-12)
+    rx = np.apply_along_axis(rankdata, 0, np.asarray(X, dtype=float))
+    rx -= rx.mean(axis=0)
+    norms = np.linalg.norm(rx, axis=0)
+    rho = np.where(norms > 0, (rx.T @ ry) / np.where(norms > 0, norms, 1.0), 0.0)
+    return np.argsort(-np.abs(rho), kind="stable"), "spearman-fallback"

@@ -147,3 +147,16 @@ def test_select_features_end_to_end_picks_the_signal():
     selected, history = S.select_features(X, y, evaluate, step=2, min_gain=0.03)
     assert set(signal) <= set(selected.tolist())
     assert len(selected) <= 6
+
+
+def test_selection_order_falls_back_when_mdl_admits_no_cut():
+    from dancekit.selection import selection_order
+
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(400, 40))
+    weak = np.clip(0.5 + 0.08 * X[:, 11] + 0.3 * rng.normal(size=400), 0, 1)
+    order, how = selection_order(X, weak)
+    assert how == "spearman-fallback" and order[0] == 11
+    strong = np.clip(0.5 + 0.5 * np.sign(X[:, 3]) + 0.02 * rng.normal(size=400), 0, 1)
+    order, how = selection_order(X, strong)
+    assert how == "mrmr" and order[0] == 3
