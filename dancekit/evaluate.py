@@ -48,6 +48,9 @@ Metrics (per held-out song and method)
 ``choice_pct``
     Mean percentile of the chosen segment's ``Dist_m`` to the captured
     segment within the library (0 = the oracle's pick, 50 = chance).
+``successor_share``
+    Share of a path's transitions that simply play a library take on (the
+    natural next segment): 1 means the method replays captured stretches.
 ``diversity``
     Per method, over its dances of all held-out songs: mean pairwise
     Euclidean distance of the dances' kinetic feature vectors (per joint
@@ -87,7 +90,7 @@ SEAM_RADIUS_FRAMES = 2
 FOOT_JOINTS = ("LeftToes", "RightToes")
 REFERENCE = ("random", "oracle")
 PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio",
-                    "coverage", "choice_pct")
+                    "coverage", "choice_pct", "successor_share")
 
 
 # -- metrics -------------------------------------------------------------------
@@ -217,6 +220,24 @@ def coverage(paths, n_nodes: int) -> float:
         paths = [paths]
     used = np.unique(np.concatenate([np.asarray(p, dtype=np.int64).ravel() for p in paths]))
     return float(len(used) / n_nodes)
+
+
+def successor_share(segments: np.ndarray, library: dict) -> float:
+    """Share of a path's transitions that play a take on (segment ``s`` to ``s + 1``, contiguous).
+
+    ``segments (n,)`` library segment indices; ``library`` the pack's library
+    arrays (``segment_take``, ``segment_frames``).
+    """
+    s = np.asarray(segments, dtype=np.int64)
+    if len(s) < 2:
+        return 0.0
+    a, b = s[:-1], s[1:]
+    take = np.asarray(library["segment_take"])
+    fr = np.asarray(library["segment_frames"], dtype=float)
+    ok = (b == a + 1) & (b < len(take))
+    bb = np.minimum(b, len(take) - 1)
+    ok &= (take[a] == take[bb]) & (np.abs(fr[bb, 0] - fr[a, 1]) < 0.5)
+    return float(ok.mean())
 
 
 def row_spearman(a: np.ndarray, b: np.ndarray) -> float:
@@ -356,6 +377,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float = 0.6, solv
             **seam_figures(spos, fps, fr[1:, 0], c_acc_p99),
             "coverage": coverage(path, ctx.w),
             "choice_pct": float(pct[np.arange(ctx.n), path].mean()),
+            "successor_share": successor_share(ctx.nodes[path], pack.library),
             "choose_s": round(t_choose, 3),
         }
         extras["paths"][m.name] = path
@@ -595,10 +617,10 @@ def format_table(result: dict) -> str:
     """The evaluation as markdown: one row per method plus the captured dance."""
     s, w = result["summary"], result.get("wilcoxon", {})
     head = ("| method | W (m) | G | p(W) | BAS | p(BAS) | BAS-FACT | skating | seams > p99 | seam acc / p99 "
-            "| coverage (pooled) | choice pct | diversity |")
+            "| coverage (pooled) | choice pct | take replay | diversity |")
     lines = [f"**{result.get('genre', '')}**: {result.get('protocol', '')}, {result.get('folds', len(result['per_song']))} "
              f"held-out songs; learner {result.get('settings', {}).get('learner', '?')}; "
-             f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 13]
+             f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 14]
     for name in result["methods"]:
         m = s[name]
         pw = w.get(name, {})
@@ -606,10 +628,10 @@ def format_table(result: dict) -> str:
             f"| {name}{' (ref)' if name == 'oracle' else ''} | {_fmt(m['W'])} | {_fmt(m['G'], 2)} | {_p(pw.get('W'))} "
             f"| {_fmt(m['bas'])} | {_p(pw.get('bas'))} | {_fmt(m['bas_fact'])} | {_fmt(m['skating'])} "
             f"| {_fmt(m['seam_over_p99'], 2)} | {_fmt(m['seam_accel_ratio'], 2)} "
-            f"| {result['coverage_pooled'][name]:.3f} | {_fmt(m['choice_pct'], 1)} | {result['diversity'][name]:.2f} |")
+            f"| {result['coverage_pooled'][name]:.3f} | {_fmt(m['choice_pct'], 1)} | {_fmt(m.get('successor_share'), 2)} | {result['diversity'][name]:.2f} |")
     c = result["capture_summary"]
     lines.append(f"| captured dance | 0 | - | - | {_fmt(c['bas'])} | - | {_fmt(c['bas_fact'])} | {_fmt(c['skating'])} "
-                 f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - "
+                 f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - | 1 "
                  f"| {result['diversity']['capture']:.2f} |")
     acc = result.get("learner_accuracy", {})
     if acc:
