@@ -345,7 +345,8 @@ def _accent_cues(samples, sample_rate, hop_length, frames, env):
     n = min(len(env), len(low_env))
     on = _beat_values(env[:n], frames)
     lo = _beat_values(low_env[:n], frames)
-    chroma = librosa.feature.chroma_stft(y=y, sr=sample_rate, hop_length=hop_length)
+    # tuning=0: a beat-to-beat harmony change needs no tuning estimate (which costs ~1 s)
+    chroma = librosa.feature.chroma_stft(y=y, sr=sample_rate, hop_length=hop_length, tuning=0.0)
     seg = librosa.util.sync(chroma, frames, aggregate=np.mean)  # (12, B+1) segments
     seg = seg / (np.linalg.norm(seg, axis=0, keepdims=True) + 1e-9)
     # segment i (i>=1) starts at beat i-1; change at beat b = 1 - cos(seg[b], seg[b+1])

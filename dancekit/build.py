@@ -16,7 +16,7 @@ from sklearn.dummy import DummyRegressor
 
 from . import rotations as rot
 from .correlations import correlation_names, correlations
-from .corpus import PACK_FPS, TakeAnalysis, analyse_path, analyse_take, pack_skeleton
+from .corpus import PACK_FPS, TakeAnalysis, analyse_path, analyse_take, pack_skeleton, resync_outliers
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
@@ -118,6 +118,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
             else:
                 analyses += analyse_path(p, unit=unit, genre=genre, use_cache=use_cache)
             st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
+        if len(analyses) == len(paths):
+            analyses, resynced = resync_outliers(analyses, list(paths), unit, genre, use_cache)
+        else:
+            resynced = []
         music_takes = [a for a in analyses if a.has_music]
         extra = []
         for p in motion_only:
@@ -264,6 +268,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(P),
         "segments": int(len(T)), "graph_nodes": int(len(graph.nodes)), "graph_edges": int(len(graph.edge_sources)),
         "sync": {a.name: a.info.get("sync") for a in music_takes},
+        "resynced_with_genre_median_scale": resynced,
         "selected_coefficients": int(len(selected)), "selection_order": order_method,
         "accuracy": manifest["accuracy"],
         "timings_s": st.timings,

@@ -401,6 +401,8 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
              out: Path = typer.Option(Path("eval-out"), help="Folder for the table (markdown, JSON)."),
              plots: Optional[Path] = typer.Option(None, help="Folder for PNG plots."),
              seed: int = typer.Option(0, help="Random seed."),
+             learner: str = typer.Option("ridge", help="Learner for the evaluation packs (ridge is ~3x quicker to build)."),
+             lam: float = typer.Option(0.6, "--lambda", help="Smoothness weight."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
     from .evaluate import evaluate, format_table
@@ -411,7 +413,8 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
         raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
     with _progress(not as_json) as progress:
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
-                          test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress)
+                          test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
+                          learner=learner, lam=lam)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
     from .clip import write_atomic

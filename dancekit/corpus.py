@@ -124,8 +124,17 @@ def _finite(x) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS) -> TakeAnalysis:
-    """Beats, sync, pairs, windows and raw features of one take."""
+SCALE_PRIOR_DEV = 0.003  # search half-width around a prior scale
+
+
+def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
+                 scale_prior: float | None = None) -> TakeAnalysis:
+    """Beats, sync, pairs, windows and raw features of one take.
+
+    ``scale_prior``: search the motion-to-music time scale only within
+    ``SCALE_PRIOR_DEV`` of this value (used for takes whose own estimate fell
+    on the edge of the +-3 % search; the offset is still searched +-1 s).
+    """
     from .beat import onset_envelope, track_beats
     from .pairs import motion_frames_for, pairs_from_beats, windows
     from .sync import estimate_sync, kinetic_envelope, motion_periods
@@ -151,7 +160,9 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS) -> TakeA
         sync = SyncResult(scale=take.time_scale, offset=take.time_offset, score=float("nan"),
                           score_identity=float("nan"), at_limit=False)
     else:
-        sync = estimate_sync(kin, fps, env, rate, initial_offset=take.time_offset)
+        prior = {} if scale_prior is None else {"scale_centre": float(scale_prior),
+                                                "max_scale_dev": SCALE_PRIOR_DEV}
+        sync = estimate_sync(kin, fps, env, rate, initial_offset=take.time_offset, **prior)
     periods = motion_periods(pos, fps)
     beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
                         name=str(audio.path))
@@ -173,6 +184,7 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS) -> TakeA
                 sync={"scale": float(sync.scale), "offset_s": float(sync.offset),
                       "score": _finite(sync.score), "score_identity": _finite(sync.score_identity),
                       "at_limit": bool(sync.at_limit),
+                      "scale_prior": None if scale_prior is None else float(scale_prior),
                       "estimated": not take.report.get("time_mapping_known", False)})
     source = str(audio.path.parent) if audio.path else str(take.motion.source.get("file", take.name))
     return TakeAnalysis(take.name, take.genre, source, motion,
@@ -201,10 +213,10 @@ def _load(path: Path) -> TakeAnalysis:
 
 
 def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
-                 use_cache: bool = True) -> list[TakeAnalysis]:
+                 use_cache: bool = True, scale_prior: float | None = None) -> list[TakeAnalysis]:
     """Import ``path`` and analyse each of its takes, through the cache."""
     path = Path(path)
-    key = _source_key(path, {"unit": unit, "fps": fps})
+    key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior})
     cached = cache_dir() / f"{path.name}-{key}.npz"
     if use_cache and cached.exists():
         try:
@@ -218,7 +230,7 @@ def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | N
     for take in takes:
         if genre:
             take.genre = genre
-        a = analyse_take(take, unit=unit, fps=fps)
+        a = analyse_take(take, unit=unit, fps=fps, scale_prior=scale_prior)
         out.append(a)
     if use_cache and len(out) == 1:
         _save(cached, out[0])
@@ -231,3 +243,27 @@ def pack_skeleton(analyses: list[TakeAnalysis]) -> Skeleton:
     return analyses[0].motion.skeleton.with_offsets(offsets)
 
 
+
+
+def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre: str | None,
+                    use_cache: bool = True) -> tuple[list[TakeAnalysis], list[str]]:
+    """Re-analyse takes whose time scale hit the edge of the search.
+
+    Such an estimate is a failure of the envelope alignment, not a clock
+    (the captures drift by 1-1.5 %); the take is re-synced with its scale
+    searched near the median scale of the takes that did converge.
+    Returns the analyses and the names of the takes that were re-synced.
+    """
+    good = [a.info["sync"]["scale"] for a in analyses
+            if a.info.get("sync") and a.info["sync"].get("estimated") and not a.info["sync"]["at_limit"]]
+    if len(good) < 2:
+        return analyses, []
+    median = float(np.median(good))
+    out, redone = [], []
+    for a, p in zip(analyses, paths):
+        s = a.info.get("sync")
+        if s and s.get("estimated") and s["at_limit"] and isinstance(p, (str, Path)):
+            a = analyse_path(p, unit=unit, genre=genre, use_cache=use_cache, scale_prior=median)[0]
+            redone.append(a.name)
+        out.append(a)
+    return out, redone

@@ -183,7 +183,7 @@ def _parabola(y_minus, y0, y_plus) -> float:
 
 def estimate_sync(kinetic: np.ndarray, fps: float, onset_env: np.ndarray, onset_rate: float,
                   initial_offset: float = 0.0, max_scale_dev: float = 0.03, max_offset: float = 1.0,
-                  scale_step: float = 0.0005, feature: str = "rise",
+                  scale_step: float = 0.0005, feature: str = "rise", scale_centre: float = 1.0,
                   detrend_seconds: float = 1.5, smooth_seconds: float = 0.04) -> SyncResult:
     """Estimate ``music_seconds = offset + scale * motion_seconds``.
 
@@ -209,6 +209,9 @@ def estimate_sync(kinetic: np.ndarray, fps: float, onset_env: np.ndarray, onset_
     max_scale_dev : float, search ``scale`` in ``1 +- max_scale_dev``
     max_offset : float, seconds, search ``offset`` in
         ``initial_offset +- max_offset``
+    scale_centre : float
+        Centre of the scale search (1.0; a genre's median scale when a take's
+        own estimate fell on the edge of the search).
     scale_step : float
     feature : str, one of :data:`MOTION_FEATURES`
     detrend_seconds : float, moving average removed from both envelopes
@@ -231,7 +234,7 @@ def estimate_sync(kinetic: np.ndarray, fps: float, onset_env: np.ndarray, onset_
     f_full = _highpass(f_full, onset_rate, detrend_seconds)
 
     n_dev = int(round(max_scale_dev / scale_step))
-    scales = 1.0 + scale_step * np.arange(-n_dev, n_dev + 1)
+    scales = scale_centre + scale_step * np.arange(-n_dev, n_dev + 1)
     dur = (len(kin) - 1) / fps
     # crop the music to the span any candidate can touch, padded with zeros
     pad = int(np.ceil(max_offset * onset_rate)) + 2
