@@ -137,7 +137,6 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         music_f = normalise(music_raw, music_range)
         motion_f = normalise(motion_raw_all, motion_range)
         P = len(music_f)  # pairs = the segments of the music takes, in order
-        pair_take = np.concatenate([np.full(len(a.segment_frames), t) for t, a in enumerate(music_takes)])
         pair_genre = np.zeros(P, dtype=np.int64)  # one genre per pack
     if P < 10:
         raise DancekitError(f"only {P} motion-music pairs were cut; give longer or more takes")

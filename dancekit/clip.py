@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .storage import write_atomic
 
 FORMATS = ("glb", "gltf", "bvh", "npz")
 
@@ -27,18 +27,6 @@ def markers_for(result, fps: float) -> dict:
                          tempo_bpm=result.tempo_bpm, beats_per_bar=result.beats_per_bar,
                          strength=result.strength[idx], segments=segs, audio_path=result.audio_path,
                          audio_offset=t0, fps=fps)
-
-
-def write_atomic(path: Path, data: bytes):
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp makes files private; clips are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def export_motion(motion, out_path: Path, fmt: str, markers: dict | None, mesh: bool = True,

@@ -24,7 +24,7 @@ from .skeleton import Skeleton
 from .take import Take, read_takes
 
 PACK_FPS = 30.0
-ANALYSIS_VERSION = 1
+ANALYSIS_VERSION = 2
 
 
 @dataclass
@@ -194,7 +194,10 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
 def _save(path: Path, a: TakeAnalysis):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    arrays = dict(a.motion.to_npz_dict(), segment_frames=a.segment_frames, motion_raw=a.motion_raw,
+    # Full precision: a pack built from the cache must equal one built fresh.
+    arrays = dict(a.motion.to_npz_dict(), rotations=a.motion.rotations, root_translation=a.motion.root_translation,
+                  skeleton_offsets=a.motion.skeleton.offsets,
+                  segment_frames=a.segment_frames, motion_raw=a.motion_raw,
                   beat_times=a.beat_times,
                   meta=np.array(json.dumps({"name": a.name, "genre": a.genre, "source": a.source,
                                             "info": a.info})))
@@ -208,7 +211,9 @@ def _load(path: Path) -> TakeAnalysis:
     with np.load(path, allow_pickle=False) as z:
         d = {k: z[k] for k in z.files}
     meta = json.loads(str(d["meta"]))
-    return TakeAnalysis(meta["name"], meta["genre"], meta["source"], Motion.from_npz_dict(d),
+    motion = Motion.from_npz_dict(d)
+    motion = motion.replace(skeleton=motion.skeleton.with_offsets(d["skeleton_offsets"]))
+    return TakeAnalysis(meta["name"], meta["genre"], meta["source"], motion,
                         d["segment_frames"], d["motion_raw"], d.get("music_raw"), d["beat_times"], meta["info"])
 
 

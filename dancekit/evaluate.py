@@ -642,5 +642,5 @@ def format_table(result: dict) -> str:
         lines += ["Held-out song: " + ", ".join(f"{k} {_fmt(v)}" for k, v in ho.items())]
     t = result.get("timings_s")
     if t:
-        lines += [f"Timings (s): " + ", ".join(f"{k} {v}" for k, v in t.items())]
+        lines += ["Timings (s): " + ", ".join(f"{k} {v}" for k, v in t.items())]
     return "\n".join(lines) + "\n"

@@ -7,7 +7,6 @@ clip time 0 is audio time ``audio.offset``.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 from functools import lru_cache
 from pathlib import Path
@@ -16,6 +15,7 @@ import numpy as np
 
 import dancekit
 
+from .storage import sha256_of
 from .errors import DancekitError, require_file
 
 MARKERS_VERSION = 1
@@ -36,15 +36,6 @@ def _schema() -> dict:
     if not p.exists():
         raise MarkersError(f"beat-markers schema {p} is missing; reinstall dancekit from its source tree")
     return json.loads(p.read_text())
-
-
-def file_sha256(path: Path) -> str:
-    """Hex sha256 of a file's bytes, read in 1 MiB blocks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _downbeat_indices(downbeats, beat_times: np.ndarray, beats_per_bar: int | None) -> np.ndarray:
@@ -144,7 +135,7 @@ def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
         obj["time_signature"] = {"beats_per_bar": int(beats_per_bar), "beat_unit": 4}
     if audio_path is not None:
         p = require_file(audio_path, "audio file")
-        obj["audio"] = {"file": p.name, "offset": float(audio_offset), "sha256": file_sha256(p)}
+        obj["audio"] = {"file": p.name, "offset": float(audio_offset), "sha256": sha256_of(p)}
     validate_markers(obj)
     return obj
 

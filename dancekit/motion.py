@@ -50,7 +50,10 @@ class Motion:
             raise MotionFormatError(f"fps must be positive, got {self.fps}")
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(t))):
             raise MotionFormatError("motion contains NaN or infinite values")
-        object.__setattr__(self, "rotations", rot.normalize(r))
+        norms = np.linalg.norm(r, axis=-1)
+        if r.size and np.max(np.abs(norms - 1.0)) > 1e-12:  # leave unit input bit-exact
+            r = rot.normalize(r)
+        object.__setattr__(self, "rotations", r)
         object.__setattr__(self, "root_translation", t)
         object.__setattr__(self, "fps", float(self.fps))
 

@@ -8,7 +8,6 @@ sha256 must match the manifest.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -20,6 +19,7 @@ import numpy as np
 
 from . import __version__
 from .errors import PackError, PackIntegrityError
+from .storage import sha256_of
 
 FORMAT = "dancekit-pack"
 FORMAT_VERSION = 1
@@ -27,14 +27,6 @@ MANIFEST = "pack.json"
 REPO = Path(__file__).resolve().parent.parent
 SCHEMAS = REPO / "schemas"
 ARRAY_FILES = ("library.npz", "features.npz", "graph.npz", "model.npz")
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]):

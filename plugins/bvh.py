@@ -39,9 +39,7 @@ on the leaves, offsets and positions in metres, atomically.
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 import warnings
 from bisect import bisect_right
 from dataclasses import dataclass
@@ -52,6 +50,7 @@ import numpy as np
 from dancekit import rotations as rot
 from dancekit.errors import MotionFormatError, RigError, require_file
 from dancekit.hookspecs import hookimpl
+from dancekit.storage import write_atomic
 from dancekit.motion import Motion
 from dancekit.plugins import Exporter, Importer
 from dancekit.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS, Skeleton
@@ -702,22 +701,6 @@ class BvhImporter(Importer):
 
 
 # -- writing -----------------------------------------------------------------
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def _end_site_offset(skeleton: Skeleton, j: int) -> np.ndarray:
     """A short tip beyond leaf ``j``: along its bone, forward for toes (metres)."""
     off = skeleton.offsets[j]
@@ -810,10 +793,10 @@ class BvhExporter(Exporter):
             raise InputNotFoundError(f"{path.parent}: no such folder for the BVH clip; create it first")
         if fps is not None and float(fps) != motion.fps:
             motion = motion.resampled(float(fps))
-        _atomic_write_text(path, bvh_text(motion))
+        write_atomic(path, bvh_text(motion))
         if markers is not None:
             side = path.with_name(path.stem + ".beats.json")
-            _atomic_write_text(side, json.dumps(markers, indent=1, default=_json_default))
+            write_atomic(side, json.dumps(markers, indent=1, default=_json_default))
         return path
 
 

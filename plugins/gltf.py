@@ -18,7 +18,6 @@ beat markers (:mod:`dancekit.markers`), which are also written to
 from __future__ import annotations
 
 import json
-import os
 import re
 import struct
 from pathlib import Path
@@ -30,6 +29,7 @@ import dancekit
 from dancekit import rotations as rot
 from dancekit.errors import ArgumentError, RigError
 from dancekit.hookspecs import hookimpl
+from dancekit.storage import write_atomic
 from dancekit.markers import validate_markers
 from dancekit.motion import Motion
 from dancekit.plugins import Exporter
@@ -301,22 +301,6 @@ def glb_bytes(doc: gl.GLTF2, blob: bytes) -> bytes:
                      struct.pack("<I4s", len(blob), b"BIN\0"), blob])
 
 
-def atomic_write(path: Path, data: bytes) -> Path:
-    """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
-
-
 def sidecar_path(path: Path) -> Path:
     """``<clip>.beats.json`` beside the clip file."""
     path = Path(path)
@@ -366,14 +350,14 @@ class GltfExporter(Exporter):
             validate_markers(markers)
         doc, blob = gltf_document(motion, markers, mesh=mesh, root_motion=root_motion, clip_name=path.stem)
         if suffix == ".glb":
-            atomic_write(path, glb_bytes(doc, blob))
+            write_atomic(path, glb_bytes(doc, blob))
         else:
             bin_path = path.with_suffix(".bin")
             doc.buffers[0].uri = bin_path.name
-            atomic_write(bin_path, blob)
-            atomic_write(path, doc.gltf_to_json(indent=1).encode("utf-8"))
+            write_atomic(bin_path, blob)
+            write_atomic(path, doc.gltf_to_json(indent=1).encode("utf-8"))
         if markers is not None:
-            atomic_write(sidecar_path(path), (json.dumps(markers, indent=1) + "\n").encode("utf-8"))
+            write_atomic(sidecar_path(path), (json.dumps(markers, indent=1) + "\n").encode("utf-8"))
         return path
 
 

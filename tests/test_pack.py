@@ -126,3 +126,18 @@ def test_discovery_and_cli(small_pack, tmp_path, monkeypatch, capsys):
     jsonschema.validate({k: v for k, v in info.items() if k != "path"}, load_schema("pack.schema.json"))
     assert main(["pack", "info", "no-such"]) == 2
     assert "unknown pack" in capsys.readouterr().err
+
+
+def test_cached_analysis_equals_fresh(tmp_path, monkeypatch):
+    from dancekit.corpus import analyse_path
+
+    monkeypatch.setenv("DANCEKIT_CACHE", str(tmp_path / "cache"))
+    take = data_dir("tang2018", "DANCE_W_23")
+    fresh = analyse_path(take)[0]
+    cached = analyse_path(take)[0]
+    assert any((tmp_path / "cache").rglob("*.npz"))
+    np.testing.assert_array_equal(fresh.motion.rotations, cached.motion.rotations)
+    np.testing.assert_array_equal(fresh.motion.skeleton.offsets, cached.motion.skeleton.offsets)
+    np.testing.assert_array_equal(fresh.segment_frames, cached.segment_frames)
+    np.testing.assert_array_equal(fresh.music_raw, cached.music_raw)
+    assert fresh.info == cached.info

@@ -2,7 +2,6 @@
 import time
 
 import numpy as np
-import pytest
 
 from dancekit.retarget import motion_from_points
 from dancekit.skeleton import CANONICAL_JOINTS, mirror_name
