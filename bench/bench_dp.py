@@ -44,7 +44,7 @@ import librosa  # noqa: E402
 from dancekit.errors import DancekitError  # noqa: E402
 from dancekit.plugins import host  # noqa: E402
 from dancekit.solve import Transitions, solve  # noqa: E402
-from dancekit_plugins.solver_cpu import CHUNK, dense_tiles  # noqa: E402
+from dancekit_plugins.solver_cpu import dense_tiles  # noqa: E402
 
 LAM = 0.6
 REPEATS = 5

@@ -60,7 +60,6 @@ def main(argv=None) -> None:
     print(f"cross-correlation stage, n={args.n} music x W={args.w} motion segments, K={args.k} coefficients")
     print(f"numpy : {t_np * 1e3:9.1f} ms  {pairs / t_np / 1e6:8.2f} M pairs/s")
     try:
-        import pyopencl as cl
         from dancekit.correlations import opencl_context
 
         ctx = opencl_context()
