@@ -133,6 +133,16 @@ if numba is not None:
         return H
 
 
+    # The same kernels without a thread team: at small w a team's start-up and
+    # barrier per step cost more than the step itself.
+    forward_dense_serial = numba.njit(parallel=False, fastmath=False, cache=True, nogil=True,
+                                      boundscheck=False)(forward_dense.py_func)
+    forward_sparse_serial = numba.njit(parallel=False, fastmath=False, cache=True, nogil=True,
+                                       boundscheck=False)(forward_sparse.py_func)
+
+PARALLEL_MIN_WORK = 1 << 19  # per-step work (w^2 dense, E sparse) below which one thread is faster
+
+
 def dense_tiles(weighted) -> np.ndarray:
     """``(nch, w, CHUNK)`` float32 blocks of the weighted ``[source, target]`` matrix, cached.
 
@@ -167,13 +177,18 @@ def forward_pass_cpu(H0, weighted, R_steps):
     if m == 0:
         return H0.copy(), back
 
+    work = weighted.n_edges if weighted.is_sparse else w * w
+    parallel = work >= PARALLEL_MIN_WORK and numba.get_num_threads() > 1
+
     def run():
         if weighted.is_sparse:
-            return forward_sparse(H0, weighted.in_indptr, weighted.in_sources, weighted.in_costs, R_steps, back)
-        return forward_dense(H0, dense_tiles(weighted), R_steps, back)
+            kernel = forward_sparse if parallel else forward_sparse_serial
+            return kernel(H0, weighted.in_indptr, weighted.in_sources, weighted.in_costs, R_steps, back)
+        kernel = forward_dense if parallel else forward_dense_serial
+        return kernel(H0, dense_tiles(weighted), R_steps, back)
 
     # the 'workqueue' threading layer must not be entered by two threads at once
-    if _threading_layer() == "workqueue":
+    if parallel and _threading_layer() == "workqueue":
         with _layer_lock:
             H = run()
     else:
