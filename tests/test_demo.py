@@ -1,23 +1,12 @@
 """The README's main job: `dancekit demo` writes a valid GLB, markers and a moving preview."""
 import json
-import os
 
 import numpy as np
 import pytest
 
 from dancekit.cli import main
 from dancekit.markers import validate_markers
-
-
-def validator_or_skip():
-    from dancekit.validate import ValidatorUnavailableError, validator_command
-
-    try:
-        validator_command()
-    except ValidatorUnavailableError as e:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI must have the glTF validator: {e}")
-        pytest.skip(str(e))
+from tests.test_gltf import validator_or_skip
 
 
 @pytest.fixture(scope="module")
@@ -38,9 +27,7 @@ def test_demo_writes_clip_markers_and_preview(demo):
 
 
 def test_demo_glb_passes_the_validator(demo):
-    validator_or_skip()
-    from dancekit.validate import validate_gltf
-
+    validate_gltf = validator_or_skip()
     report = validate_gltf(demo / "demo.glb")
     assert report["errors"] == 0 and report["warnings"] == 0, report["messages"][:5]
 

@@ -12,7 +12,7 @@ from dancekit.pack import load_pack
 from dancekit.synth import synthesise
 from tests.datapaths import data_dir
 from tests.test_browser import sample_in_browser, served  # noqa: F401  (fixture)
-from tests.test_demo import validator_or_skip
+from tests.test_gltf import validator_or_skip
 
 
 @pytest.fixture(scope="module")
@@ -25,9 +25,7 @@ def synth_clip(small_pack, tmp_path_factory):
 
 
 def test_synth_glb_passes_the_validator(synth_clip):
-    validator_or_skip()
-    from dancekit.validate import validate_gltf
-
+    validate_gltf = validator_or_skip()
     report = validate_gltf(synth_clip[0] / "kart.glb")
     assert report["errors"] == 0 and report["warnings"] == 0, report["messages"][:5]
 
