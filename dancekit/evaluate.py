@@ -412,16 +412,12 @@ def _normalised_music(pack, analysis) -> np.ndarray:
 
 # -- the protocol ---------------------------------------------------------------
 def resolve_methods(methods) -> list:
-    """Method objects for names (plugins first, then the built-ins) or objects; adds random and oracle."""
-    from .methods import METHODS
+    """Method objects for names (from the method plugins) or objects; adds random and oracle."""
     from .plugins import host
 
     if isinstance(methods, str):
         methods = [m.strip() for m in methods.split(",") if m.strip()]
-    try:
-        provided = host().providers("method")
-    except Exception:  # a broken plugin must not stop the built-ins
-        provided = {}
+    provided = host().providers("method")
     out, seen = [], set()
     for m in list(methods or ["dancekit", "sms", "rhythm"]) + list(REFERENCE):
         if isinstance(m, str):
@@ -429,10 +425,8 @@ def resolve_methods(methods) -> list:
                 continue
             if m in provided:
                 obj = provided[m]
-            elif m in METHODS:
-                obj = METHODS[m]()
             else:
-                known = ", ".join(sorted(set(provided) | set(METHODS)))
+                known = ", ".join(sorted(provided))
                 raise ArgumentError(f"unknown method {m!r}; available: {known}")
         else:
             obj = m
