@@ -117,6 +117,7 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
         new_r[:, 1] = r[:, 1]
         new_q = q.copy()
         new_q[:, 0] = rot.multiply(Ry, q[:, 0])
+        delta, dy = None, 0.0
         if prev_end_q is not None:
             # Decaying offset from this segment's start pose to the previous end pose.
             start_pose = q_start.copy()
@@ -126,21 +127,29 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
             k = np.arange(len(frames)) / blend_frames
             wgt = _smoothstep(k)
             active = wgt > 0
+            dy = prev_end_y - r_start[1]
             if np.any(active):
                 d = rot.slerp(np.broadcast_to(rot.IDENTITY, (active.sum(), J, 4)),
                               np.broadcast_to(delta, (active.sum(), J, 4)), wgt[active][:, None])
                 new_q[active] = rot.multiply(d, new_q[active])
-                dy = prev_end_y - r_start[1]
                 new_r[active, 1] += dy * wgt[active]
             seam_frames.append(int(frames[0]))
         out_q[frames] = new_q
         out_r[frames] = new_r
         end_floor = anchor + rot.apply(Ry, r_end - shift_floor)
         prev_end_root = np.array([end_floor[0], 0.0, end_floor[2]])
+        # Hand over the pose the output reaches at this segment's end: a segment
+        # shorter than the blend still carries part of its offset there.
         prev_end_q = q_end.copy()
         prev_end_q[0] = rot.multiply(Ry, q_end[0])
-        prev_end_yaw = float(rot.yaw_of(prev_end_q[0]))
         prev_end_y = r_end[1]
+        if delta is not None:
+            w_end = float(_smoothstep((b - a) * fps / blend_frames))
+            if w_end > 0:
+                d_end = rot.slerp(np.broadcast_to(rot.IDENTITY, (J, 4)), delta, np.full(J, w_end))
+                prev_end_q = rot.multiply(d_end, prev_end_q)
+                prev_end_y = prev_end_y + dy * w_end
+        prev_end_yaw = float(rot.yaw_of(prev_end_q[0]))
     motion = Motion(skeleton, fps, rot.make_continuous(out_q), out_r, {"synthesised": True})
     return motion, seam_report(motion, np.array(seam_frames, dtype=int))
 
