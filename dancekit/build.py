@@ -71,6 +71,23 @@ def negative_pairs(pair_genre: np.ndarray, ratio: float, rng: np.random.Generato
     return i, j
 
 
+def check_out(out, name: str | None):
+    """Fail before any work if the pack could not be written to ``out`` under ``name``."""
+    import re
+
+    from .pack import MANIFEST
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ArgumentError(f"{out}: exists and is not a folder; give a new folder for --out")
+    if out.is_dir() and not (out / MANIFEST).exists() and any(out.iterdir()):
+        raise ArgumentError(f"{out}: exists and is not a pack; choose an empty or new --out folder")
+    pack_name = name or out.resolve().name
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", pack_name):
+        raise ArgumentError(f"pack name {pack_name!r} may hold only letters, digits, '_', '.' and '-'; "
+                            "pass --name or choose another --out folder")
+
+
 def make_learner(learner_cls, seed: int, params: dict | None = None):
     """A fresh learner, seeded when its constructor takes ``random_state``."""
     import inspect
@@ -105,6 +122,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         raise ArgumentError(f"negative ratio must be positive, got {negative_ratio}")
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
+    check_out(out, name)
     learner_cls = host().get("learner", learner)
     st = Stages(progress)
     rng = np.random.default_rng(seed)
@@ -236,7 +254,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                 "has_music": a.has_music,
             })
         manifest = {
-            "name": name or Path(out).name,
+            "name": name or Path(out).resolve().name,
             **({"description": description} if description else {}),
             "genre": genre,
             "created": created or datetime.now(timezone.utc).isoformat(timespec="seconds"),

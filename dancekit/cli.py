@@ -29,6 +29,13 @@ def _emit(obj, as_json: bool, text: str | None = None):
         typer.echo(text if text is not None else json.dumps(obj, indent=2, default=str))
 
 
+def _read_json(path: Path, what: str):
+    try:
+        return json.loads(path.read_text())
+    except (ValueError, UnicodeDecodeError) as e:
+        raise DancekitError(f"{path}: not valid JSON {what} ({e}); give the file dancekit wrote") from None
+
+
 @app.command("plugins")
 def plugins_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """List every plugin: name, kinds, distribution and version, or its load error."""
@@ -295,7 +302,7 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
         motion = motion.resampled(fps)
     mk = None
     if markers is not None:
-        mk = json.loads(require_file(markers, "markers file").read_text())
+        mk = _read_json(require_file(markers, "markers file"), "beat markers")
     target = out or src.with_suffix(f".{fmt}") if src.is_file() else (out or src.parent / f"{src.name}.{fmt}")
     if target.resolve() == src.resolve():
         raise DancekitError(f"{target}: output would overwrite the input; give --out")
@@ -378,7 +385,7 @@ def preview_cmd(clip: Path = typer.Argument(..., help="A clip: .npz/.bvh, or .gl
     from . import preview as pv
 
     beats = clip.with_suffix(".beats.json")
-    markers = json.loads(beats.read_text()) if beats.exists() else None
+    markers = _read_json(beats, "beat markers") if beats.exists() else None
     if html:
         glb = clip if clip.suffix.lower() == ".glb" else None
         if glb is None:

@@ -104,8 +104,15 @@ def rhythm_beats(positions: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
     """
     from .sync import kinetic_envelope, motion_periods
 
+    from .errors import MotionFormatError
+
+    if len(positions) < 4 * fps:
+        raise MotionFormatError(f"a motion-only take of {len(positions) / fps:.1f} s is too short to find "
+                                "its rhythm; give at least 4 s of dance")
     env = kinetic_envelope(positions, fps)
     periods = np.atleast_1d(motion_periods(positions, fps))
+    if periods.size == 0:
+        raise MotionFormatError("no rhythm found in a motion-only take (no periodic movement); leave it out")
     period = float(next((p for p in periods if 0.33 <= p <= 1.2), periods[0]))
     step = period * fps
     phases = np.arange(0, step, 0.5)
@@ -117,6 +124,8 @@ def rhythm_beats(positions: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
         a, b = max(0, int(g) - r), min(len(env), int(g) + r + 1)
         frames.append(a + int(np.argmin(env[a:b])))
     frames = np.unique(frames)
+    if len(frames) < 3:
+        raise MotionFormatError("a motion-only take gave fewer than 3 rhythm beats; give a longer take")
     return frames / fps, 60.0 / period
 
 

@@ -181,9 +181,9 @@ def verify_files(pack_dir, manifest: dict):
     d = Path(pack_dir)
     for name, meta in manifest["files"].items():
         f = d / name
-        if Path(name).name != name:
-            raise PackIntegrityError(f"{d}: manifest names a file outside the pack ({name!r})")
-        if not f.exists():
+        if name not in ARRAY_FILES + ("model.json",):
+            raise PackIntegrityError(f"{d}: manifest names an unexpected file {name!r}; rebuild the pack")
+        if not f.is_file():
             raise PackIntegrityError(f"{f}: missing from the pack; reinstall or rebuild it")
         size = f.stat().st_size
         if size != meta["bytes"]:
@@ -213,7 +213,53 @@ def load_pack(name_or_dir, with_model: bool = True) -> GenrePack:
             raise PackIntegrityError(f"{d / 'model.json'}: not valid JSON ({e})") from None
         learner_cls = host().get("learner", manifest["learner"]["name"])
         pack.model = learner_cls.from_state(model_json, arrays["model.npz"])
+    check_arrays(pack, d)
     return pack
+
+
+_REQUIRED = {
+    "library": ("rotations", "root_translation", "take_frame_start", "segment_take", "segment_frames"),
+    "features": ("motion_features", "music_range", "motion_range"),
+    "graph": ("nodes", "costs", "edge_sources", "edge_targets"),
+}
+
+
+def check_arrays(pack: GenrePack, where) -> None:
+    """Shapes and index ranges of a pack's arrays, so a re-signed but bad pack fails here."""
+    def bad(msg):
+        raise PackError(f"{where}: {msg}; rebuild the pack with `dancekit build-pack`")
+
+    for part, keys in _REQUIRED.items():
+        arrays = getattr(pack, part)
+        for k in keys:
+            if k not in arrays:
+                bad(f"{part} arrays lack {k!r}")
+    L, Fe, G = pack.library, pack.features, pack.graph
+    S = len(L["segment_frames"])
+    T = len(L["take_frame_start"]) - 1
+    N = len(L["rotations"])
+    J = len(pack.manifest["rig"]["skeleton"]["names"])
+    nodes = G["nodes"]
+    W = len(nodes)
+    if L["rotations"].shape != (N, J, 4) or L["root_translation"].shape != (N, 3):
+        bad("library rotations/root translation have the wrong shape")
+    if T < 1 or L["take_frame_start"][0] != 0 or L["take_frame_start"][-1] != N \
+            or np.any(np.diff(L["take_frame_start"]) <= 0):
+        bad("library take frame offsets are inconsistent")
+    if L["segment_take"].shape != (S,) or S == 0 or L["segment_take"].min() < 0 or L["segment_take"].max() >= T:
+        bad("library segments point at takes that do not exist")
+    if Fe["motion_features"].shape[0] != S or Fe["music_range"].shape != (2, 38):
+        bad("feature arrays do not match the segments")
+    if W == 0 or nodes.min() < 0 or nodes.max() >= S or G["costs"].shape != (W, W):
+        bad("graph nodes or costs do not match the segments")
+    for k in ("edge_sources", "edge_targets"):
+        e = G[k]
+        if e.size and (e.min() < 0 or e.max() >= W):
+            bad(f"graph {k} point outside the graph")
+    sel = np.asarray(pack.manifest["selected_coefficients"])
+    n_in = getattr(pack.model, "n_features_in_", None) if pack.model is not None else None
+    if n_in is not None and n_in != len(sel):
+        bad(f"the model takes {n_in} coefficients but the manifest selects {len(sel)}")
 
 
 # -- discovery -------------------------------------------------------------

@@ -35,4 +35,4 @@ def score_matrix(model, motion_feats: np.ndarray, music_feats: np.ndarray, selec
         k = block.shape[0]
         R[row:row + k] = model.predict(block.reshape(k * W, -1)).reshape(k, W)
         row += k
-    return np.clip(R, 0.0, None)
+    return np.clip(R, 0.0, 1.0)  # labels live in [0, 1]; division gaps assume it

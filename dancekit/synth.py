@@ -121,7 +121,9 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         trans = Transitions.sparse(pack.graph["edge_sources"], pack.graph["edge_targets"],
                                    costs[pack.graph["edge_sources"], pack.graph["edge_targets"]], len(nodes))
     elif graph == "dense":
-        trans = Transitions.dense(costs)
+        dense = costs.copy()
+        np.fill_diagonal(dense, np.inf)  # a segment does not follow itself (as in the graph)
+        trans = Transitions.dense(dense)
     else:
         raise ArgumentError(f"--graph must be dense or sparse, got {graph!r}")
     result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs)

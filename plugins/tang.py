@@ -129,7 +129,11 @@ class TangImporter(Importer):
                                             source={"file": str(folder), "importer": self.name},
                                             derived=derived)
         report["labels"] = decided
-        start = float(config.get("start_position", 0)) / NOMINAL_FPS
+        try:
+            start = float(config.get("start_position", 0)) / NOMINAL_FPS
+        except (AttributeError, TypeError, ValueError):
+            raise MotionFormatError(f"{folder / 'config.json'}: start_position must be a number of 25 fps "
+                                    "frames, in an object like {\"start_position\": 0}") from None
         audio = None
         if with_audio:
             audio_path = folder / "audio.mp3"

@@ -8,6 +8,18 @@ REPO = Path(__file__).resolve().parent.parent
 os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".cache" / "numba"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def analysis_cache(tmp_path_factory):
+    """Tests never write into the user's analysis cache."""
+    old = os.environ.get("DANCEKIT_CACHE")
+    os.environ["DANCEKIT_CACHE"] = str(tmp_path_factory.mktemp("dancekit-cache"))
+    yield
+    if old is None:
+        os.environ.pop("DANCEKIT_CACHE", None)
+    else:
+        os.environ["DANCEKIT_CACHE"] = old
+
+
 @pytest.fixture(scope="session")
 def small_pack(tmp_path_factory):
     """A waltz pack from two Tang takes (ridge learner, quick), and its build summary."""

@@ -33,7 +33,7 @@ def test_summary_and_manifest(small_pack):
     assert "ridge" in m["accuracy"] and 0 < m["accuracy"]["ridge"] <= 1
 
 
-def test_round_trip_predicts_like_the_trained_model(small_pack):
+def test_loads_agree_and_graph_keeps_successors(small_pack):
     out, _ = small_pack
     pack = load_pack(out)
     W = pack.n_segments
@@ -42,9 +42,12 @@ def test_round_trip_predicts_like_the_trained_model(small_pack):
     again = load_pack(out)
     np.testing.assert_array_equal(pack.model.predict(X), again.model.predict(X))
     # The graph keeps natural successors: playing a take on costs nothing.
+    src, dst = pack.graph["edge_sources"], pack.graph["edge_targets"]
     nodes = pack.graph["nodes"]
-    assert np.min(pack.graph["costs"][pack.graph["edge_sources"], pack.graph["edge_targets"]]) < 1e-6
-    assert len(nodes) <= len(pack.library["segment_frames"])
+    successor = (pack.library["segment_take"][nodes[src]] == pack.library["segment_take"][nodes[dst]]) & (
+        nodes[dst] == nodes[src] + 1)
+    assert successor.sum() > 0.5 * W  # most segments keep their natural successor...
+    assert np.all(pack.graph["costs"][src[successor], dst[successor]] < 1e-6)  # ...at zero cost
 
 
 def test_same_inputs_same_pack(small_pack, tmp_path):
@@ -53,7 +56,8 @@ def test_same_inputs_same_pack(small_pack, tmp_path):
     out, _ = small_pack
     root = data_dir("tang2018")
     again = tmp_path / "waltz-mini"
-    build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", again, learner="ridge", seed=3)
+    build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", again, learner="ridge", seed=3,
+               use_cache=False)  # the fixture's build filled the cache: this one analyses afresh
     a = json.loads((out / "pack.json").read_text())
     b = json.loads((again / "pack.json").read_text())
     for k in ("library.npz", "features.npz", "graph.npz", "model.npz", "model.json"):
@@ -141,3 +145,38 @@ def test_cached_analysis_equals_fresh(tmp_path, monkeypatch):
     np.testing.assert_array_equal(fresh.segment_frames, cached.segment_frames)
     np.testing.assert_array_equal(fresh.music_raw, cached.music_raw)
     assert fresh.info == cached.info
+
+
+def test_resigned_pack_with_bad_arrays_is_refused(small_pack, tmp_path):
+    import hashlib
+
+    from dancekit.pack import write_npz
+
+    d = copy_pack(small_pack[0], tmp_path)
+    with np.load(d / "graph.npz") as z:
+        g = {k: z[k] for k in z.files}
+    g["nodes"] = g["nodes"] + 100000
+    write_npz(d / "graph.npz", g)
+    m = json.loads((d / "pack.json").read_text())
+    blob = (d / "graph.npz").read_bytes()
+    m["files"]["graph.npz"] = {"sha256": hashlib.sha256(blob).hexdigest(), "bytes": len(blob)}
+    (d / "pack.json").write_text(json.dumps(m))
+    with pytest.raises(PackError, match="graph nodes"):
+        load_pack(d)
+
+
+def test_bad_out_fails_before_any_work(tmp_path):
+    from dancekit.build import build_pack
+    from dancekit.errors import ArgumentError
+
+    f = tmp_path / "afile"
+    f.write_text("x")
+    with pytest.raises(ArgumentError, match="not a folder"):
+        build_pack([tmp_path / "nonexistent-take"], "waltz", f)
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "notes.txt").write_text("mine")
+    with pytest.raises(ArgumentError, match="not a pack"):
+        build_pack([tmp_path / "nonexistent-take"], "waltz", busy)
+    with pytest.raises(ArgumentError, match="pack name"):
+        build_pack([tmp_path / "nonexistent-take"], "waltz", tmp_path / "my pack")

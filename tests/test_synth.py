@@ -72,9 +72,10 @@ def test_pins_are_honoured(song, pack, results):
     j = len(free.bounds) // 2
     t = float(free.bounds[j].mean())
     target = int((free.path[j] + 7) % pack.n_segments)
-    pinned = synthesise(song, pack, solver="cpu", pins=[f"{t}={target}"])
+    pinned = synthesise(song, pack, solver="cpu", pins=[f"{t}={target}"], g=None)
+    unpinned = synthesise(song, pack, solver="cpu", g=None)
     assert pinned.path[j] == target
-    assert pinned.cost >= free.cost - 1e-6  # a constraint cannot lower the optimum
+    assert pinned.cost >= unpinned.cost - 1e-6  # without divisions, a pin cannot lower the optimum
 
 
 def test_bvh_output_reads_back(song, small_pack, tmp_path, capsys):
