@@ -129,13 +129,20 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
 
     with st.stage("analyse takes"):
         analyses: list[TakeAnalysis] = []
-        for k, p in enumerate(paths):
+        from concurrent.futures import ThreadPoolExecutor
+
+        def analyse(p):
             if isinstance(p, Take):  # takes made in memory (the starter material)
-                p.genre = p.genre or genre
-                analyses.append(analyse_take(p, unit=unit))
-            else:
-                analyses += analyse_path(p, unit=unit, genre=genre, use_cache=use_cache)
-            st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
+                a = analyse_take(p, unit=unit)
+                a.genre = a.genre or genre
+                return [a]
+            return analyse_path(p, unit=unit, genre=genre, use_cache=use_cache)
+
+        # Per-take analysis is independent: threads (librosa, numpy and numba release the GIL).
+        with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
+            for k, found in enumerate(pool.map(analyse, paths)):
+                analyses += found
+                st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
         if len(analyses) == len(paths):
             analyses, resynced = resync_outliers(analyses, list(paths), unit, genre, use_cache)
         else:

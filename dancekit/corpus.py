@@ -175,8 +175,8 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     periods = motion_periods(pos, fps)
     beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
                         name=str(audio.path))
-    take.time_offset, take.time_scale = float(sync.offset), float(sync.scale)
-    span = (take.music_time(0.0), take.music_time((motion.n_frames - 1) / fps))
+    offset, scale = float(sync.offset), float(sync.scale)  # the caller's Take is left as it was
+    span = (offset, offset + scale * (motion.n_frames - 1) / fps)
     inside = (beats.times >= span[0]) & (beats.times <= span[1])
     bt = beats.times[inside]
     down = None
@@ -184,7 +184,7 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
         idx = np.flatnonzero(inside)
         down = np.searchsorted(idx, np.intersect1d(beats.downbeats, idx))
     bounds = pairs_from_beats(bt, unit=unit, downbeats=down, beats_per_bar=beats.beats_per_bar)
-    seg = motion_frames_for(bounds, take.time_offset, take.time_scale, fps)
+    seg = motion_frames_for(bounds, offset, scale, fps)
     ok = (seg[:, 0] >= 0) & (seg[:, 1] <= motion.n_frames - 1) & (seg[:, 1] - seg[:, 0] >= 3)
     bounds, seg = bounds[ok], seg[ok]
     music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
