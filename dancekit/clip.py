@@ -49,8 +49,13 @@ def export_motion(motion, out_path: Path, fmt: str, markers: dict | None, mesh: 
 def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, mesh: bool = True) -> dict:
     """Write ``<stem>.<fmt>``, ``<stem>.npz``, ``<stem>.beats.json`` and ``<stem>.choreography.json``.
 
-    Every file is written atomically. Returns their paths.
+    The set is written into a temporary folder beside them and moved in only
+    when every file is complete, so a failure leaves none of them behind.
+    Returns their paths.
     """
+    import shutil
+    import tempfile
+
     from .errors import ArgumentError
 
     if fmt not in FORMATS:
@@ -58,13 +63,18 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     markers = markers_for(result, fps)
-    clip = export_motion(result.motion, out / f"{stem}.{fmt}", fmt, markers if fmt != "npz" else None, mesh=mesh)
-    if fmt != "npz":
-        export_motion(result.motion, out / f"{stem}.npz", "npz", None)
-    beats_path = out / f"{stem}.beats.json"
-    write_atomic(beats_path, (json.dumps(markers, indent=1) + "\n").encode())
-    choreo_path = out / f"{stem}.choreography.json"
-    choreo = {"objective": result.cost, "tempo_bpm": result.tempo_bpm, "timings_s": result.timings,
-              "report": result.report, "segments": result.segments}
-    write_atomic(choreo_path, (json.dumps(choreo, indent=1) + "\n").encode())
-    return {"clip": str(clip), "beats": str(beats_path), "choreography": str(choreo_path)}
+    work = Path(tempfile.mkdtemp(prefix=f".{stem}.tmp-", dir=out))
+    try:
+        export_motion(result.motion, work / f"{stem}.{fmt}", fmt, markers if fmt != "npz" else None, mesh=mesh)
+        if fmt != "npz":
+            export_motion(result.motion, work / f"{stem}.npz", "npz", None)
+        write_atomic(work / f"{stem}.beats.json", (json.dumps(markers, indent=1) + "\n").encode())
+        choreo = {"objective": result.cost, "tempo_bpm": result.tempo_bpm, "timings_s": result.timings,
+                  "report": result.report, "segments": result.segments}
+        write_atomic(work / f"{stem}.choreography.json", (json.dumps(choreo, indent=1) + "\n").encode())
+        for f in sorted(work.iterdir()):
+            f.replace(out / f.name)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return {"clip": str(out / f"{stem}.{fmt}"), "beats": str(out / f"{stem}.beats.json"),
+            "choreography": str(out / f"{stem}.choreography.json")}

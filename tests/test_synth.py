@@ -119,3 +119,25 @@ def test_music_without_beats_and_silence(small_pack, tmp_path, capsys):
         err = capsys.readouterr().err
         assert code == 2 and needle in err, err
         assert not out.exists()
+
+
+def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
+    import dancekit.clip as clip
+
+    real = clip.export_motion
+
+    def failing(motion, out_path, fmt, markers, **kw):
+        if fmt == "npz":
+            raise OSError("disk full")
+        return real(motion, out_path, fmt, markers, **kw)
+
+    monkeypatch.setattr(clip, "export_motion", failing)
+    out = tmp_path / "clip-out"
+    with pytest.raises(OSError):
+        clip.write_clip(results["cpu"], out, "song", "glb")
+    assert list(out.iterdir()) == []
+    monkeypatch.setattr(clip, "export_motion", real)
+    written = clip.write_clip(results["cpu"], out, "song", "glb")
+    assert sorted(p.name for p in out.iterdir()) == ["song.beats.json", "song.choreography.json", "song.glb",
+                                                     "song.npz"]
+    assert written["clip"] == str(out / "song.glb")
