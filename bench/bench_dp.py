@@ -29,9 +29,7 @@ min_plus_rate by a min-plus kernel on an L1-resident block (no memory limit).
 from __future__ import annotations
 
 import os
-import statistics
 import sys
-import time
 from pathlib import Path
 
 os.environ.setdefault("NUMBA_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".cache" / "numba"))
@@ -45,6 +43,7 @@ from dancekit.errors import DancekitError  # noqa: E402
 from dancekit.plugins import host  # noqa: E402
 from dancekit.solve import Transitions, solve  # noqa: E402
 from dancekit_plugins.solver_cpu import dense_tiles  # noqa: E402
+from timing import median_time  # bench/timing.py (this folder is on sys.path)
 
 LAM = 0.6
 REPEATS = 5
@@ -65,16 +64,6 @@ def viterbi_inputs(R, T, lam=LAM):
     lp[:-1] += z
     lp -= lp.max(axis=1, keepdims=True)
     return np.exp(lp).T.copy(), trans
-
-
-def median_time(fn, repeats=REPEATS):
-    fn()  # warm-up (compilation, caches)
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts), out
 
 
 @numba.njit(parallel=True, fastmath=False, cache=True)
@@ -121,13 +110,13 @@ def machine_bound(T, n):
     w = T.shape[0]
     tiles = dense_tiles(Transitions.dense(T).weighted(LAM))
     nth = numba.get_num_threads()
-    t_read, _ = median_time(lambda: _stream_read(tiles, n, nth))
+    t_read, _ = median_time(lambda: _stream_read(tiles, n, nth), REPEATS)
     bandwidth = tiles.nbytes * n / t_read
     block = np.ascontiguousarray(tiles[0, :64])  # 64 x CHUNK floats = 16 KiB, in L1
     h = np.random.default_rng(1).random(64, dtype=np.float32)
     nch = nth
     passes = 20000
-    t_mp, _ = median_time(lambda: _min_plus_l1(block, h, passes, nch))
+    t_mp, _ = median_time(lambda: _min_plus_l1(block, h, passes, nch), REPEATS)
     rate = passes * nch * block.size / t_mp
     t_mem = n * w * w * 4 / bandwidth
     t_ops = n * w * w / rate

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import statistics
 import time
 import tracemalloc
 
@@ -36,6 +35,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from dancekit_plugins import learners as L
+from timing import median_time  # bench/timing.py (this folder is on sys.path)
 
 ORIGINAL_CAPS = {"knn": 3000, "svr": 1500, "kernel_ridge": 1500}
 SLOW_ORIGINAL = {"knn", "svr", "kernel_ridge"}
@@ -60,16 +60,6 @@ def signal_rows(n, k, rng):
     y = np.clip(0.5 + 0.25 * np.sin(2.5 * X[:, 0]) + 0.2 * X[:, 1] * X[:, 2]
                 + 0.1 * X[:, 3:].mean(axis=1) + 0.05 * rng.normal(size=n), 0, 1)
     return X, y
-
-
-def median_time(fn, runs: int) -> tuple[float, np.ndarray]:
-    out = fn()                      # warm-up
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def chunked(predict, X, step=100_000):

@@ -20,22 +20,11 @@ per second, the largest difference, and the ratio numpy / OpenCL.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
 from dancekit.correlations import correlations_cross_opencl, correlations_cross_selected
-
-
-def median_time(fn, runs: int) -> tuple[float, np.ndarray]:
-    out = fn()                      # warm-up
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+from timing import median_time  # bench/timing.py (this folder is on sys.path)
 
 
 def main(argv=None) -> None:

@@ -1,0 +1,16 @@
+"""What every benchmark here shares: the median of timed runs after a warm-up."""
+from __future__ import annotations
+
+import statistics
+import time
+
+
+def median_time(fn, runs: int):
+    """``(median seconds, last result)`` of ``runs`` calls of ``fn`` after one warm-up call."""
+    out = fn()  # warm-up (compilation, caches)
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
