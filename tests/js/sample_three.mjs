@@ -3,22 +3,10 @@
 // and print the sampled joint world positions as JSON.
 //
 //   node tests/js/sample_three.mjs PAGE_URL GLB_URL TIMES_JSON [CHROMIUM]
-import { createRequire } from 'node:module';
-import path from 'node:path';
-import { fileURLToPath } from 'node:url';
-
-const here = path.dirname(fileURLToPath(import.meta.url));
-const modules = process.env.DANCEKIT_NODE_MODULES || path.join(here, 'node_modules');
-const require = createRequire(path.join(modules, '_resolve_from_here.js'));
-const { chromium } = require('playwright-core');
+import { launchChromium } from './chromium.mjs';
 
 const [pageUrl, glbUrl, timesJson, executablePath = '/usr/bin/chromium'] = process.argv.slice(2);
-const browser = await chromium.launch({
-  executablePath,
-  headless: true,
-  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
-         '--disable-component-update', '--disable-sync', '--no-first-run'],
-});
+const browser = await launchChromium(executablePath);
 try {
   const page = await browser.newPage();
   const errors = [];
