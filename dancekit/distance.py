@@ -235,32 +235,41 @@ def frame_distance_matrix(a_pos: np.ndarray, b_pos: np.ndarray, fps: float,
     return (dp + float(velocity_weight) * dv) @ w
 
 
+@numba.njit(cache=True, inline="always")
+def _dtw_cell(D, L, cur, prv, i, j, cost):
+    """One DTW cell on two rolling rows: ``D`` cost sums, ``L`` path lengths.
+
+    Predecessors (1,1), (1,0), (0,1), first strictly smaller wins.
+    """
+    if i == 0 and j == 0:
+        D[cur, j] = cost
+        L[cur, j] = 1.0
+        return
+    best = np.inf
+    bl = 0.0
+    if i > 0 and j > 0 and D[prv, j - 1] < best:
+        best = D[prv, j - 1]
+        bl = L[prv, j - 1]
+    if i > 0 and D[prv, j] < best:
+        best = D[prv, j]
+        bl = L[prv, j]
+    if j > 0 and D[cur, j - 1] < best:
+        best = D[cur, j - 1]
+        bl = L[cur, j - 1]
+    D[cur, j] = best + cost
+    L[cur, j] = bl + 1.0
+
+
 @numba.njit(cache=True)
 def _dtw(cost):
     Fa, Fb = cost.shape
-    D = np.empty((Fa, Fb))
-    L = np.empty((Fa, Fb))
+    D = np.empty((2, Fb))
+    L = np.empty((2, Fb))
     for i in range(Fa):
         for j in range(Fb):
-            c = cost[i, j]
-            if i == 0 and j == 0:
-                D[i, j] = c
-                L[i, j] = 1.0
-                continue
-            best = np.inf
-            bl = 0.0
-            if i > 0 and j > 0 and D[i - 1, j - 1] < best:
-                best = D[i - 1, j - 1]
-                bl = L[i - 1, j - 1]
-            if i > 0 and D[i - 1, j] < best:
-                best = D[i - 1, j]
-                bl = L[i - 1, j]
-            if j > 0 and D[i, j - 1] < best:
-                best = D[i, j - 1]
-                bl = L[i, j - 1]
-            D[i, j] = best + c
-            L[i, j] = bl + 1.0
-    return D[Fa - 1, Fb - 1] / L[Fa - 1, Fb - 1]
+            _dtw_cell(D, L, i % 2, 1 - i % 2, i, j, cost[i, j])
+    last = (Fa - 1) % 2
+    return D[last, Fb - 1] / L[last, Fb - 1]
 
 
 def dtw_distance(cost: np.ndarray) -> float:
@@ -346,39 +355,9 @@ def _pair_distances(pa, va, la, pb, vb, lb, ia, ib, w, vw, mirror, use_mirror):
                             e = va[sa, i, k, d] - s * vb[sb, j, m, d]
                             sv += e * e
                         cm += w[k] * (sp + vw * sv)
-                if i == 0 and j == 0:
-                    Dp[cur, j] = cp
-                    Lp[cur, j] = 1.0
-                    Dm[cur, j] = cm
-                    Lm[cur, j] = 1.0
-                    continue
-                best = np.inf
-                bl = 0.0
-                if i > 0 and j > 0 and Dp[prv, j - 1] < best:
-                    best = Dp[prv, j - 1]
-                    bl = Lp[prv, j - 1]
-                if i > 0 and Dp[prv, j] < best:
-                    best = Dp[prv, j]
-                    bl = Lp[prv, j]
-                if j > 0 and Dp[cur, j - 1] < best:
-                    best = Dp[cur, j - 1]
-                    bl = Lp[cur, j - 1]
-                Dp[cur, j] = best + cp
-                Lp[cur, j] = bl + 1.0
+                _dtw_cell(Dp, Lp, cur, prv, i, j, cp)
                 if use_mirror:
-                    best = np.inf
-                    bl = 0.0
-                    if i > 0 and j > 0 and Dm[prv, j - 1] < best:
-                        best = Dm[prv, j - 1]
-                        bl = Lm[prv, j - 1]
-                    if i > 0 and Dm[prv, j] < best:
-                        best = Dm[prv, j]
-                        bl = Lm[prv, j]
-                    if j > 0 and Dm[cur, j - 1] < best:
-                        best = Dm[cur, j - 1]
-                        bl = Lm[cur, j - 1]
-                    Dm[cur, j] = best + cm
-                    Lm[cur, j] = bl + 1.0
+                    _dtw_cell(Dm, Lm, cur, prv, i, j, cm)
         last = (Fa - 1) % 2
         d = Dp[last, Fb - 1] / Lp[last, Fb - 1]
         if use_mirror:
