@@ -100,7 +100,7 @@ def make_learner(learner_cls, seed: int, params: dict | None = None):
 
 def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "boosted",
                unit: str = "beat", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
-               lam_graph_velocity: float = 0.05, keep_quantile: float = 0.05,
+               graph_velocity_weight: float = 0.05, keep_quantile: float = 0.05,
                motion_only: tuple = (), use_cache: bool = True, progress=None,
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None) -> dict:
@@ -216,7 +216,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
             offset += n
         ep = np.concatenate([e[0] for e in ends]); eo = np.concatenate([e[1] for e in ends])
         sp = np.concatenate([s[0] for s in starts]); so = np.concatenate([s[1] for s in starts])
-        T = transition_costs(ep, eo, sp, so, velocity_weight=lam_graph_velocity)
+        T = transition_costs(ep, eo, sp, so, velocity_weight=graph_velocity_weight)
         graph = build_graph(T, np.concatenate(succ), keep_quantile=keep_quantile)
     with st.stage("write"):
         skeleton = pack_skeleton(library)
@@ -282,7 +282,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                          "seed": seed, "label_mean": float(y[P:].mean())},
             "graph": {"nodes": int(len(graph.nodes)), "edges": int(len(graph.edge_sources)),
                       "segments_before_pruning": int(len(T)), "threshold": float(graph.threshold),
-                      "velocity_weight": lam_graph_velocity, "keep_quantile": keep_quantile},
+                      "velocity_weight": graph_velocity_weight, "keep_quantile": keep_quantile},
             "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in music_takes])),
             "takes": take_entries,
         }

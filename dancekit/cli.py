@@ -303,7 +303,12 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
     mk = None
     if markers is not None:
         mk = _read_json(require_file(markers, "markers file"), "beat markers")
-    target = out or src.with_suffix(f".{fmt}") if src.is_file() else (out or src.parent / f"{src.name}.{fmt}")
+    if out is not None:
+        target = out
+    elif src.is_file():
+        target = src.with_suffix(f".{fmt}")
+    else:  # a take folder
+        target = src.parent / f"{src.name}.{fmt}"
     if target.resolve() == src.resolve():
         raise DancekitError(f"{target}: output would overwrite the input; give --out")
     if fmt in ("glb", "gltf"):

@@ -12,6 +12,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +66,7 @@ _ANALYSIS_MODULES = ("corpus.py", "beat.py", "sync.py", "pairs.py", "retarget.py
                      "feature/music.py", "feature/motion.py", "audio.py")
 
 
+@lru_cache(maxsize=1)
 def _code_digest() -> str:
     """Hash of the analysis code, so a changed analysis never reads a stale cache."""
     here = Path(__file__).resolve().parent

@@ -24,6 +24,15 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path) -> Path:
+    """Lay out, write the PNG and free the figure."""
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_w_per_song(result: dict, path) -> Path:
     """W per song per method."""
     plt = _pyplot()
@@ -38,11 +47,7 @@ def plot_w_per_song(result: dict, path) -> Path:
     ax.set_title(f"{result.get('genre', '')}: synthesis error per held-out song")
     ax.legend(fontsize=8, ncol=3)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_bas(result: dict, path) -> Path:
@@ -61,11 +66,7 @@ def plot_bas(result: dict, path) -> Path:
     ax.set_ylim(0, 1)
     ax.set_title(f"{result.get('genre', '')}: beat alignment (dashed/dotted: captured dances)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def plot_beat_timeline(timeline: dict, path, seconds: float = 20.0) -> Path:
@@ -84,11 +85,7 @@ def plot_beat_timeline(timeline: dict, path, seconds: float = 20.0) -> Path:
     ax.set_yticks(range(len(rows)), [r[0] for r in rows])
     ax.set_xlabel("music time (s)")
     ax.set_title(f"{timeline.get('song', '')}: beats, first {seconds:.0f} s")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def write_plots(result: dict, plots_dir) -> list[Path]:

@@ -21,7 +21,11 @@ def test_committed_pack_loads_and_is_small():
     total = sum(f.stat().st_size for f in STARTER_DIR.iterdir())
     assert total < 5 * 1024 * 1024
     assert pack.genre == "starter" and pack.n_segments > 100
-    assert all(not t["source"].startswith("/") or "shared" not in t["source"] for t in pack.manifest["takes"])
+    # Made from the project's own material only: every take is a generated starter take.
+    takes = pack.manifest["takes"]
+    assert len(takes) == 6
+    assert all(t["name"].startswith("starter_") and t["source"] == t["name"] and t["genre"] == "starter"
+               for t in takes)
 
 
 def test_rebuild_matches_the_committed_pack(rebuilt):
