@@ -19,12 +19,20 @@ shifted by its per-step maximum (a constant per step, which changes no argmax)
 so ``prob <= 1``; ``p_init`` uniform. Then librosa's objective is ``-F(u)`` plus
 a constant, and its argmax path is our argmin path.
 
-The bound. Every DP step must read the whole ``(w, w)`` cost matrix and do
-``w^2`` add-compare operations, so the time is at least
+The bounds. A DP step that scans the whole ``(w, w)`` cost matrix reads it
+and does ``w^2`` add-compare operations, so a full-scan solver takes at least
 ``max(n * bytes(T) / read_bandwidth, n * w^2 / min_plus_rate)``, with
 read_bandwidth measured by a numba kernel that streams the same tiled matrix
 (one vector ``max`` per element, no index tracking) over all cores, and
-min_plus_rate by a min-plus kernel on an L1-resident block (no memory limit).
+min_plus_rate by a min-plus kernel on an L1-resident block (no memory limit),
+each the fastest of 15 runs (the most the machine managed, so the bound is
+not inflated by a slow moment).
+The cpu solver prunes (see ``dancekit_plugins.solver_cpu``): it relaxes only
+the seed rows and the (source, block) pairs that can reach a block's minimum,
+``P`` pairs of ``CHUNK`` targets in all, counted by the kernel in the same run.
+Its bound is the same formula for that work, ``max(P * CHUNK * 4 bytes /
+read_bandwidth, P * CHUNK / min_plus_rate)``; ``cpu full scan`` (pruning off,
+same result) is held against the full-scan bound.
 """
 from __future__ import annotations
 
@@ -41,9 +49,9 @@ from numba import prange  # noqa: E402
 import librosa  # noqa: E402
 from dancekit.errors import DancekitError  # noqa: E402
 from dancekit.plugins import host  # noqa: E402
-from dancekit.solve import Transitions, solve  # noqa: E402
-from dancekit_plugins.solver_cpu import dense_tiles  # noqa: E402
-from timing import median_time  # bench/timing.py (this folder is on sys.path)
+from dancekit.solve import Transitions, solve, solve_chain_with  # noqa: E402
+from dancekit_plugins.solver_cpu import CHUNK, CpuSolver, dense_tiles, forward_pass_cpu  # noqa: E402
+from timing import best_time, median_time  # bench/timing.py (this folder is on sys.path)
 
 LAM = 0.6
 REPEATS = 5
@@ -105,18 +113,37 @@ def _min_plus_l1(block, h, passes, nch):
     return out
 
 
+class FullScanSolver(CpuSolver):
+    """The cpu solver with pruning off: every dense step scans the whole matrix."""
+
+    name = "cpu full scan"
+
+    def solve_chain(self, scores, transitions, lam, start=None, end=None):
+        def forward(H0, weighted, R_steps):
+            return forward_pass_cpu(H0, weighted, R_steps, prune=False)
+
+        return solve_chain_with(forward, scores, transitions, lam, start=start, end=end)
+
+
+def pruned_work(R, T):
+    """(source, block) pairs the cpu solver relaxes (seeds included) in the one-way pass, and stats."""
+    stats = np.zeros(4, np.int64)
+    forward_pass_cpu(R[0], Transitions.dense(T).weighted(LAM), np.ascontiguousarray(R[1:]), stats)
+    return int(stats[2] + stats[3]), stats
+
+
 def machine_bound(T, n):
-    """Seconds for ``n`` DP steps at measured bandwidth and min-plus rate."""
+    """Seconds for ``n`` full-scan DP steps at measured bandwidth and min-plus rate."""
     w = T.shape[0]
-    tiles = dense_tiles(Transitions.dense(T).weighted(LAM))
+    tiles = dense_tiles(Transitions.dense(T).weighted(LAM))[0]
     nth = numba.get_num_threads()
-    t_read, _ = median_time(lambda: _stream_read(tiles, n, nth), REPEATS)
+    t_read, _ = best_time(lambda: _stream_read(tiles, n, nth), 3 * REPEATS)
     bandwidth = tiles.nbytes * n / t_read
     block = np.ascontiguousarray(tiles[0, :64])  # 64 x CHUNK floats = 16 KiB, in L1
     h = np.random.default_rng(1).random(64, dtype=np.float32)
     nch = nth
     passes = 20000
-    t_mp, _ = median_time(lambda: _min_plus_l1(block, h, passes, nch), REPEATS)
+    t_mp, _ = best_time(lambda: _min_plus_l1(block, h, passes, nch), 3 * REPEATS)
     rate = passes * nch * block.size / t_mp
     t_mem = n * w * w * 4 / bandwidth
     t_ops = n * w * w / rate
@@ -124,7 +151,7 @@ def machine_bound(T, n):
 
 
 def solvers():
-    out = {}
+    out = {"cpu full scan": FullScanSolver()}
     for name in ("numpy", "cpu", "opencl"):
         s = host().get("solver", name)
         try:
@@ -147,7 +174,7 @@ def run_all(R, T, names, solvers_, with_viterbi=True, repeats=REPEATS):
         s = solvers_[name]
         times[name], res = median_time(lambda: solve(R, tr, LAM, solver=s, g=None, jobs=1), repeats)
         paths[name] = res.path
-    ref = paths.get("numpy", paths.get("cpu"))
+    ref = paths.get("numpy", paths.get("cpu full scan"))
     for k, p in paths.items():
         assert np.array_equal(np.asarray(p, dtype=np.int64), ref), f"{k}: path differs from the reference"
     return times
@@ -169,13 +196,24 @@ def main():
         print(f"{k:<18}{t:>10.4f}{base / t:>11.1f}x", flush=True)
     best = min((k for k in times if k != "librosa viterbi"), key=times.get)
     bound, bw, rate, t_mem, t_ops = machine_bound(T, n)
-    print(f"\nbound for n={n}, w={w}: read T n times at {bw / 1e9:.1f} GB/s -> {t_mem:.4f} s; "
+    print(f"\nfull-scan bound for n={n}, w={w}: read T n times at {bw / 1e9:.1f} GB/s -> {t_mem:.4f} s; "
           f"n w^2 min-plus at {rate / 1e9:.1f} Gop/s -> {t_ops:.4f} s; bound = {bound:.4f} s")
-    print(f"best solver: {best} {times[best]:.4f} s = {times[best] / bound:.2f}x the bound, "
-          f"{base / times[best]:.1f}x faster than librosa viterbi")
+    full = times["cpu full scan"]
+    print(f"cpu full scan: {full:.4f} s = {full / bound:.2f}x the full-scan bound")
+    pairs, stats = pruned_work(R, T)
+    share = pairs / ((n - 1) * -(-w // CHUNK) * w)
+    p_mem, p_ops = pairs * CHUNK * 4 / bw, pairs * CHUNK / rate
+    p_bound = max(p_mem, p_ops)
+    print(f"cpu pruning: {stats[0]} pruned + {stats[1]} full-scan steps; {pairs} (source, block) pairs "
+          f"relaxed = {share:.3f} of a full scan; pruned-work bound max({p_mem:.4f}, {p_ops:.4f}) = "
+          f"{p_bound:.4f} s")
+    if "cpu" in times:
+        print(f"cpu: {times['cpu']:.4f} s = {times['cpu'] / p_bound:.2f}x the pruned-work bound, "
+              f"{bound / times['cpu']:.2f}x under the full-scan bound")
+    print(f"best solver: {best} {times[best]:.4f} s, {base / times[best]:.1f}x faster than librosa viterbi")
 
     print("\n## (b1) scaling in w, n=100 (numpy, viterbi and opencl only up to the w noted)", flush=True)
-    limits = {"librosa viterbi": 1000, "numpy": 1000, "opencl": 2000, "cpu": 4000}
+    limits = {"librosa viterbi": 1000, "numpy": 1000, "opencl": 2000, "cpu": 4000, "cpu full scan": 4000}
     cols = ["librosa viterbi"] + names
     print(f"{'w':>6}" + "".join(f"{k:>18}" for k in cols) + f"{'cpu/viterbi':>13}{'cpu ns/op':>11}")
     for w in (250, 500, 1000, 2000, 4000):

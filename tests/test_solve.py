@@ -129,6 +129,76 @@ def test_solvers_agree_exactly(sparse, ends):
         assert cost == ref_cost  # same float32 operations in the same order
 
 
+# -- the cpu solver's pruned dense step ---------------------------------------------
+def _cpu_forward(R, T, lam=0.6):
+    from dancekit_plugins.solver_cpu import forward_pass_cpu
+
+    W = Transitions.dense(T).weighted(lam)
+    stats = np.zeros(4, np.int64)
+    H, back = forward_pass_cpu(R[0], W, R[1:], stats)
+    return H, back, stats, forward_pass_numpy(R[0], W, R[1:])
+
+
+def test_pruned_dense_step_equals_full_scan_on_random_costs():
+    """Spread-out costs: the seeds bound well, most steps prune, and the result is bit-exact."""
+    rng = np.random.default_rng(21)
+    R, T = random_problem(rng, 60, 700)
+    H, back, stats, (H_ref, back_ref) = _cpu_forward(R, T)
+    assert stats[0] >= 50 and stats[1] == 0  # pruned steps, full-scan steps
+    nch = -(-700 // 64)
+    assert stats[2] < 0.3 * stats[0] * nch * 700  # most (source, block) pairs were skipped
+    np.testing.assert_array_equal(H, H_ref)
+    np.testing.assert_array_equal(back, back_ref)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_pruned_dense_step_keeps_lowest_source_on_ties(seed):
+    """Quantised costs and ratings make many exact ties; forbidden edges and unreachable states too."""
+    rng = np.random.default_rng(seed)
+    n, w = 30, int(rng.integers(65, 400))
+    R = rng.integers(0, 4, (n, w)).astype(np.float32) * 0.25
+    T = rng.integers(0, 5, (w, w)).astype(np.float32) * 0.5
+    T[rng.random((w, w)) < 0.2] = np.inf
+    if seed % 2:
+        R[:, rng.random(w) < 0.4] = np.inf
+    H, back, stats, (H_ref, back_ref) = _cpu_forward(R, T)
+    assert stats[0] > 0
+    np.testing.assert_array_equal(H, H_ref)
+    reach = np.isfinite(H_ref)
+    np.testing.assert_array_equal(back[-1][reach], back_ref[-1][reach])
+    np.testing.assert_array_equal(back[np.isfinite(R[1:])], back_ref[np.isfinite(R[1:])])
+
+
+def test_pruned_dense_step_tie_between_seed_and_lower_source():
+    """A seed (low H) and a lower-numbered non-seed source reach a target at exactly the same cost."""
+    w = 200
+    R = np.zeros((2, w), np.float32)
+    R[0, :100] = 1.0  # sources 100.. have the smallest H: they are the seeds
+    T = np.full((w, w), 5.0, np.float32)
+    T[100:, :] = 1.0  # every seed reaches every target at 0 + 1
+    T[np.arange(100), np.arange(100)] = 0.0  # source b < 100 reaches b at 1 + 0: a tie
+    H, back, stats, (H_ref, back_ref) = _cpu_forward(R, T, lam=1.0)
+    assert stats[0] == 1
+    np.testing.assert_array_equal(back[0, :100], np.arange(100))  # the lower source wins the tie
+    np.testing.assert_array_equal(back[0, 100:], 100)
+    np.testing.assert_array_equal(back, back_ref)
+    np.testing.assert_array_equal(H, H_ref)
+
+
+def test_flat_costs_switch_to_full_scan_and_back():
+    """Costs that bound nothing (constant T) make the kernel scan in full, then try pruning again."""
+    from dancekit_plugins.solver_cpu import RESCAN_STEPS
+
+    rng = np.random.default_rng(3)
+    w = 300
+    R = np.zeros((3 * RESCAN_STEPS, w), np.float32)
+    T = np.full((w, w), 0.5, np.float32) + rng.random((w, w), dtype=np.float32) * 1e-4
+    H, back, stats, (H_ref, back_ref) = _cpu_forward(R, T)
+    assert stats[1] >= RESCAN_STEPS and stats[0] >= 2
+    np.testing.assert_array_equal(H, H_ref)
+    np.testing.assert_array_equal(back, back_ref)
+
+
 def test_dense_and_sparse_agree():
     rng = np.random.default_rng(5)
     R, T = random_problem(rng, 40, 120, p_forbidden=0.7)
@@ -283,3 +353,22 @@ def test_transitions_views():
 def test_solver_plugins_registered():
     for name in SOLVERS:
         assert host().get("solver", name).name == name
+
+
+@pytest.mark.parametrize("numba_first", [False, True])
+def test_dancekit_asks_numba_for_openmp_threads_unless_the_user_chose(numba_first):
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numba\n" if numba_first else "") + (
+        "import dancekit, numba\nprint(' '.join(numba.config.THREADING_LAYER_PRIORITY))")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_THREADING_LAYER")}
+
+    def priority(extra):
+        run = subprocess.run([sys.executable, "-c", code], env={**env, **extra}, capture_output=True,
+                             text=True, check=True)
+        return run.stdout.split("\n")[0]
+
+    assert priority({}) == "omp workqueue tbb"
+    assert priority({"NUMBA_THREADING_LAYER_PRIORITY": "tbb omp workqueue"}) == "tbb omp workqueue"
