@@ -215,14 +215,14 @@ def main():
     print("\n## (b1) scaling in w, n=100 (numpy, viterbi and opencl only up to the w noted)", flush=True)
     limits = {"librosa viterbi": 1000, "numpy": 1000, "opencl": 2000, "cpu": 4000, "cpu full scan": 4000}
     cols = ["librosa viterbi"] + names
-    print(f"{'w':>6}" + "".join(f"{k:>18}" for k in cols) + f"{'cpu/viterbi':>13}{'cpu ns/op':>11}")
+    print(f"{'w':>6}" + "".join(f"{k:>18}" for k in cols) + f"{'cpu/viterbi':>13}{'cpu ns/(n w^2)':>16}")
     for w in (250, 500, 1000, 2000, 4000):
         R, T = problem(100, w, seed=w)
         use = [k for k in names if w <= limits[k]]
         t = run_all(R, T, use, sv, with_viterbi=w <= limits["librosa viterbi"])
         cells = "".join(f"{t[k]:>18.4f}" if k in t else f"{'-':>18}" for k in cols)
         ratio = f"{t['librosa viterbi'] / t['cpu']:>12.1f}x" if "librosa viterbi" in t else f"{'-':>13}"
-        print(f"{w:>6}{cells}{ratio}{t['cpu'] / (99 * w * w) * 1e9:>11.3f}", flush=True)
+        print(f"{w:>6}{cells}{ratio}{t['cpu'] / (99 * w * w) * 1e9:>16.3f}", flush=True)
 
     print("\n## (b2) scaling in n, w=250", flush=True)
     print(f"{'n':>6}" + "".join(f"{k:>18}" for k in cols) + f"{'cpu/viterbi':>13}")

@@ -308,7 +308,11 @@ if numba is not None:
     forward_dense_serial = _single_threaded(forward_dense)
     forward_sparse_serial = _single_threaded(forward_sparse)
 
-PARALLEL_MIN_WORK = 1 << 19  # per-step work (w^2 dense, E sparse) below which one thread is faster
+# Per-step work below which one thread is faster than two (OpenMP, 2 cores, n = 300:
+# dense w = 500 full scan 7.7 ms serial vs 4.6 ms threaded, pruned 3.1 vs 3.4; sparse
+# E = 25k edges 10.0 vs 6.3 ms, E = 1.6k 0.6 vs 1.0 ms).
+PARALLEL_MIN_DENSE = 1 << 18  # w^2
+PARALLEL_MIN_EDGES = 1 << 13  # E
 
 
 def dense_tiles(weighted):
@@ -355,8 +359,11 @@ def forward_pass_cpu(H0, weighted, R_steps, stats=None, prune: bool = True):
     if m == 0:
         return H0.copy(), back
 
-    work = weighted.n_edges if weighted.is_sparse else w * w
-    parallel = work >= PARALLEL_MIN_WORK and numba.get_num_threads() > 1
+    if weighted.is_sparse:
+        parallel = weighted.n_edges >= PARALLEL_MIN_EDGES
+    else:
+        parallel = w * w >= PARALLEL_MIN_DENSE
+    parallel = parallel and numba.get_num_threads() > 1
 
     def run():
         if weighted.is_sparse:
