@@ -1,10 +1,15 @@
 """Result synthesis (paper 5.3.3): warp, concatenate and blend chosen segments.
 
-Each chosen library segment is time-warped linearly onto its music segment,
+Each chosen library segment is time-warped linearly onto its music segment and
 re-anchored so that it starts where the previous one ended (root position on
-the floor and heading are continuous), and its joint rotations are blended
-into the previous segment's end pose by a decaying offset (an
-inertialization-style blend) over ``blend_seconds``.
+the floor and heading are continuous). The jump left at the seam, in every
+joint rotation, the hip height and the root's floor velocity, is removed by
+inertialization (Bollo, GDC 2018): an offset that starts at the jump, with
+the difference of the two motions' velocities as its own velocity, and decays
+to zero along a quintic over ``blend_seconds`` (value, velocity and
+acceleration zero at the end; cut shorter per component where the velocity
+already heads to zero fast, so it does not overshoot). Position and velocity
+are so continuous across a seam.
 """
 from __future__ import annotations
 
@@ -55,13 +60,49 @@ class Library:
         return q, r
 
 
-def _smoothstep(x):
-    x = np.clip(x, 0.0, 1.0)
-    return 1.0 - x * x * (3.0 - 2.0 * x)  # 1 at the seam, 0 after the blend
+def decaying_offset(x0: np.ndarray, v0: np.ndarray, tau: np.ndarray, duration: float) -> np.ndarray:
+    """Inertialization offset ``(F, K)`` at times ``tau (F,)`` seconds after a seam.
+
+    Per component ``k``: the quintic with value ``x0[k]``, velocity ``v0[k]`` (per
+    second) and acceleration ``(-8 v0 t1 - 20 x0) / t1^2`` at ``tau = 0`` and value,
+    velocity and acceleration 0 at ``t1`` (0 after). ``t1 = duration``, or
+    ``-5 x0 / v0`` when shorter (the velocity heads to zero so fast that the
+    quintic would overshoot), never under 1e-3 s.
+    """
+    x0 = np.asarray(x0, dtype=float).ravel()
+    v0 = np.asarray(v0, dtype=float).ravel()
+    sign = np.where(x0 < 0, -1.0, 1.0)
+    x, v = x0 * sign, v0 * sign
+    toward = (x > 0) & (v < 0)
+    t1 = np.full_like(x, float(duration))
+    t1[toward] = np.clip(-5.0 * x[toward] / v[toward], 1e-3, duration)
+    a = (-8.0 * v * t1 - 20.0 * x) / t1 ** 2
+    A = -(a * t1 ** 2 + 6.0 * v * t1 + 12.0 * x) / (2.0 * t1 ** 5)
+    B = (3.0 * a * t1 ** 2 + 16.0 * v * t1 + 30.0 * x) / (2.0 * t1 ** 4)
+    C = -(3.0 * a * t1 ** 2 + 12.0 * v * t1 + 20.0 * x) / (2.0 * t1 ** 3)
+    t = np.minimum(np.asarray(tau, dtype=float)[:, None], t1)
+    val = ((((A * t + B) * t + C) * t + 0.5 * a) * t + v) * t + x
+    return val * sign
+
+
+def _end_velocities(q3: np.ndarray, r3: np.ndarray, h: float):
+    """Angular ``(J, 3)`` rad/s and root ``(3,)`` m/s velocity at the first of three poses.
+
+    ``q3 (3, J, 4)``, ``r3 (3, 3)`` at times ``0, h, 2h`` (``h`` may be negative: the
+    velocity at the last of three earlier poses, given newest first). Second-order
+    one-sided differences of the rotation vectors relative to the first pose, so a
+    motion sampled across a seam gives the same velocity from either side to O(h^2).
+    """
+    base = rot.conjugate(q3[0])
+    d1 = rot.to_rotvec(rot.multiply(q3[1], base))
+    d2 = rot.to_rotvec(rot.multiply(q3[2], base))
+    w = (4.0 * d1 - d2) / (2.0 * h)
+    v = (4.0 * (r3[1] - r3[0]) - (r3[2] - r3[0])) / (2.0 * h)
+    return w, v
 
 
 def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seconds: np.ndarray,
-             fps: float = 30.0, blend_seconds: float = 0.25) -> tuple[Motion, dict]:
+             fps: float = 30.0, blend_seconds: float = 0.5) -> tuple[Motion, dict]:
     """One smooth motion from the chosen segments.
 
     Parameters
@@ -69,7 +110,7 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
     path : (n,) library segment index for each music segment
     bounds_seconds : (n, 2) start and end of each music segment (seconds)
     fps : output frames per second
-    blend_seconds : length of the rotation blend after each seam
+    blend_seconds : seconds over which each seam's jump (rotations, hip height, velocities) decays
 
     Returns
     -------
@@ -89,67 +130,71 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
     prev_end_root = np.array([0.0, 0.0, 0.0])
     prev_end_yaw = 0.0
     prev_end_y = None
+    prev_end_w = prev_end_v = None
+    prev_seg = None
     seam_frames = []
-    blend_frames = max(1, int(round(blend_seconds * fps)))
+    dt = 1.0 / fps
     for j, s in enumerate(path):
         frames = np.flatnonzero(seg_of_frame == j)
         if len(frames) == 0:
             continue
         a, b = bounds_seconds[j]
-        u = (times[frames] - a) / max(b - a, 1e-9)
-        # Sample the segment at its start and end too, to anchor and hand over.
-        q, r = library.sample(int(s), np.concatenate([[0.0], u, [1.0]]))
-        q_start, q_end = q[0], q[-1]
-        r_start, r_end = r[0], r[-1]
-        q, r = q[1:-1], r[1:-1]
-        yaw_start = float(rot.yaw_of(q_start[0]))
-        if prev_end_q is None:
-            turn = 0.0
-            shift_floor = np.array([r_start[0], 0.0, r_start[2]])
-            anchor = np.zeros(3)
-        else:
-            turn = prev_end_yaw - yaw_start
-            shift_floor = np.array([r_start[0], 0.0, r_start[2]])
-            anchor = prev_end_root
+        length = max(b - a, 1e-9)
+        u = (times[frames] - a) / length
+        h = min(dt / length, 0.5)  # one output frame, as a fraction of the segment
+        # The segment's frames, plus three poses at each end for the hand-over velocities.
+        ends = np.array([0.0, h, 2 * h, 1.0, 1.0 - h, 1.0 - 2 * h])
+        q, r = library.sample(int(s), np.concatenate([ends, u]))
+        yaw_start = float(rot.yaw_of(q[0, 0]))
+        turn = 0.0 if prev_end_q is None else prev_end_yaw - yaw_start
+        shift_floor = np.array([r[0, 0], 0.0, r[0, 2]])
+        anchor = np.zeros(3) if prev_end_q is None else prev_end_root
         Ry = rot.about_y(turn)
-        rel = r - shift_floor
-        new_r = anchor + rot.apply(Ry, rel)
+        # Turn and shift the whole segment onto the anchor.
+        new_r = anchor + rot.apply(Ry, r - shift_floor)
         new_r[:, 1] = r[:, 1]
         new_q = q.copy()
         new_q[:, 0] = rot.multiply(Ry, q[:, 0])
-        delta, dy = None, 0.0
+        start_q, start_r, end_q, end_r = new_q[0], new_r[0], new_q[3], new_r[3]
+        w_in, v_in = _end_velocities(new_q[0:3], new_r[0:3], h * length)
+        w_end, v_end = _end_velocities(new_q[3:6], new_r[3:6], -h * length)
+        new_q, new_r = new_q[6:], new_r[6:]
+        offset = None
         if prev_end_q is not None:
-            # Decaying offset from this segment's start pose to the previous end pose.
-            start_pose = q_start.copy()
-            start_pose[0] = rot.multiply(Ry, q_start[0])
-            delta = rot.multiply(prev_end_q, rot.conjugate(start_pose))
-            delta = np.where(delta[..., 3:4] < 0, -delta, delta)
-            k = np.arange(len(frames)) / blend_frames
-            wgt = _smoothstep(k)
-            active = wgt > 0
-            dy = prev_end_y - r_start[1]
-            if np.any(active):
-                d = rot.slerp(np.broadcast_to(rot.IDENTITY, (active.sum(), J, 4)),
-                              np.broadcast_to(delta, (active.sum(), J, 4)), wgt[active][:, None])
-                new_q[active] = rot.multiply(d, new_q[active])
-                new_r[active, 1] += dy * wgt[active]
             seam_frames.append(int(frames[0]))
+            lib = library
+            natural = (prev_seg is not None and lib.segment_take[prev_seg[0]] == lib.segment_take[s]
+                       and lib.segment_frames[prev_seg[0], 1] == lib.segment_frames[s, 0]
+                       and abs(prev_seg[1] / length - 1.0) < 0.01)
+            if not natural:  # a natural successor at the same speed continues as it is
+                # The jump at the seam: in each rotation, the hip height and the velocities.
+                x_rot = rot.to_rotvec(rot.multiply(prev_end_q, rot.conjugate(start_q)))  # (J, 3)
+                x0 = np.concatenate([x_rot.ravel(), [0.0, prev_end_y - start_r[1], 0.0]])
+                v0 = np.concatenate([(prev_end_w - w_in).ravel(), prev_end_v - v_in])
+
+                def offset(t):
+                    o = decaying_offset(x0, v0, np.atleast_1d(np.asarray(t, dtype=float)), blend_seconds)
+                    return o[:, :3 * J].reshape(-1, J, 3), o[:, 3 * J:]
+
+                o_rot, o_root = offset(times[frames] - a)
+                new_q = rot.multiply(rot.from_rotvec(o_rot), new_q)
+                new_r = new_r + o_root
         out_q[frames] = new_q
         out_r[frames] = new_r
-        end_floor = anchor + rot.apply(Ry, r_end - shift_floor)
-        prev_end_root = np.array([end_floor[0], 0.0, end_floor[2]])
-        # Hand over the pose the output reaches at this segment's end: a segment
-        # shorter than the blend still carries part of its offset there.
-        prev_end_q = q_end.copy()
-        prev_end_q[0] = rot.multiply(Ry, q_end[0])
-        prev_end_y = r_end[1]
-        if delta is not None:
-            w_end = float(_smoothstep((b - a) * fps / blend_frames))
-            if w_end > 0:
-                d_end = rot.slerp(np.broadcast_to(rot.IDENTITY, (J, 4)), delta, np.full(J, w_end))
-                prev_end_q = rot.multiply(d_end, prev_end_q)
-                prev_end_y = prev_end_y + dy * w_end
+        # Hand over the pose and velocity the output reaches at this segment's end: a
+        # segment shorter than the blend still carries part of its offset there.
+        if offset is not None:
+            eps = min(1e-3, 0.5 * length)
+            (e_rot, e_rot0), (e_root, e_root0) = offset([length, length - eps])
+            end_q = rot.multiply(rot.from_rotvec(e_rot), end_q)
+            end_r = end_r + e_root
+            w_end = w_end + (e_rot - e_rot0) / eps
+            v_end = v_end + (e_root - e_root0) / eps
+        prev_end_q, prev_end_w, prev_end_v = end_q, w_end, v_end
+        prev_end_root = np.array([end_r[0], 0.0, end_r[2]])
+        prev_end_y = end_r[1]
         prev_end_yaw = float(rot.yaw_of(prev_end_q[0]))
+        prev_seg = (int(s), length)
     motion = Motion(skeleton, fps, rot.make_continuous(out_q), out_r, {"synthesised": True})
     return motion, seam_report(motion, np.array(seam_frames, dtype=int))
 

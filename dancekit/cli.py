@@ -225,6 +225,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
               lam: float = typer.Option(0.6, "--lambda", help="Weight of smoothness against music matching."),
               gap: float = typer.Option(0.86, "--division-gap", help="Division-segment threshold g."),
               graph: str = typer.Option("dense", help="Transition graph: dense or sparse (kept edges only)."),
+              blend: float = typer.Option(0.5, "--blend", help="Seconds over which each seam's jump decays."),
               score_backend: str = typer.Option("numpy", "--score-backend", help="Correlation stage: numpy or opencl."),
               seed: int = typer.Option(0, help="Random seed (recorded; the optimum is deterministic)."),
               name: Optional[str] = typer.Option(None, help="Clip name (default: the music file's stem)."),
@@ -248,7 +249,8 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
     load_s = time.perf_counter() - t0
     with _progress(not as_json) as progress:
         result = synthesise(music, p, solver=solver, fps=fps, lam=lam, pins=pins, g=gap,
-                            score_backend=score_backend, graph=graph, progress=lambda s: progress(s, 1, 1))
+                            score_backend=score_backend, graph=graph, blend_seconds=blend,
+                            progress=lambda s: progress(s, 1, 1))
     stem = name or music.stem
     t1 = time.perf_counter()
     report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh)

@@ -137,3 +137,16 @@ def about_y(yaw_radians: np.ndarray) -> np.ndarray:
     h = 0.5 * np.asarray(yaw_radians, dtype=float)
     z = np.zeros_like(h)
     return np.stack([z, np.sin(h), z, np.cos(h)], axis=-1)
+
+
+def to_rotvec(q: np.ndarray) -> np.ndarray:
+    """Rotation vectors ``(..., 3)`` (axis times angle in radians, angle <= pi) of quaternions ``(..., 4)``."""
+    shape = q.shape[:-1]
+    return Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(shape + (3,))
+
+
+def from_rotvec(v: np.ndarray) -> np.ndarray:
+    """Quaternions ``(..., 4)`` of rotation vectors ``(..., 3)`` (radians)."""
+    v = np.asarray(v, dtype=float)
+    shape = v.shape[:-1]
+    return Rotation.from_rotvec(v.reshape(-1, 3)).as_quat().reshape(shape + (4,))

@@ -79,7 +79,7 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None):
 
 def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float = 0.6,
                pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
-               blend_seconds: float = 0.25, jobs: int | None = None, progress=None) -> SynthResult:
+               blend_seconds: float = 0.5, jobs: int | None = None, progress=None) -> SynthResult:
     """Choreograph ``music`` (a path) with ``pack``; see the module docstring."""
     from .pairs import windows
     from .solve import Transitions, solve
@@ -88,6 +88,8 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         raise ArgumentError(f"--lambda must be >= 0, got {lam}")
     if not (1 <= fps <= 240):
         raise ArgumentError(f"--fps must be between 1 and 240, got {fps}")
+    if not (0 < blend_seconds <= 5) or not np.isfinite(blend_seconds):
+        raise ArgumentError(f"--blend must be more than 0 and at most 5 seconds, got {blend_seconds}")
     if g is not None and not (0 < g <= 1):
         raise ArgumentError(f"division threshold g must be in (0, 1], got {g}")
     tick = progress or (lambda stage: None)

@@ -1,7 +1,7 @@
 """Assembly: time warp, continuity at seams, hand-over with short segments."""
 import numpy as np
 
-from dancekit.assemble import Library, assemble
+from dancekit.assemble import Library, assemble, decaying_offset
 from dancekit.motion import Motion
 from tests.test_motion import random_motion
 
@@ -41,3 +41,43 @@ def test_short_segments_hand_over_the_blended_pose():
     at_seam = step[seams - 1]
     inside = np.delete(step, seams - 1)
     assert at_seam.max() < 1.5 * inside.max(), (at_seam.max(), inside.max())
+
+
+def test_decaying_offset_starts_at_the_jump_and_ends_flat():
+    x0 = np.array([0.3, -0.2, 0.0, 0.1])
+    v0 = np.array([1.0, 0.5, -2.0, -30.0])  # the last heads to zero fast: a shorter decay
+    T = 0.5
+    h = 1e-5
+    t = np.array([0.0, h, 2 * h, T - 2 * h, T - h, T, T + 0.1])
+    x = decaying_offset(x0, v0, t, T)
+    np.testing.assert_allclose(x[0], x0)
+    np.testing.assert_allclose((x[1, :3] - x[0, :3]) / h, v0[:3], rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(x[-2:], 0.0, atol=1e-12)  # zero at and after the end
+    assert np.abs((x[-3] - x[-4]) / h).max() < 1e-4  # no velocity left at the end
+    t1 = -5 * 0.1 / -30.0  # the fast component reaches zero at -5 x0 / v0 without overshoot
+    y = decaying_offset(x0[3:], v0[3:], np.linspace(0, T, 501), T)[:, 0]
+    assert y.min() >= -1e-12 and np.all(y[np.linspace(0, T, 501) >= t1] == 0)
+
+
+def test_seams_carry_velocity_across():
+    """A piece that ends where the next starts but moving the other way: the turn is spread out."""
+    from dancekit import rotations as rot
+
+    m = random_motion(F=31, fps=30.0, amount=0.5, seed=4)
+    q = np.concatenate([m.rotations, m.rotations[::-1]])  # take 1 is take 0 played backwards
+    r = np.concatenate([m.root_translation, m.root_translation[::-1]])
+    lib = Library(q, r, np.array([0, 31, 62]), np.array([0, 1]), np.array([[0.0, 15.0], [15.0, 30.0]]), 30.0)
+    bounds = np.array([[0.0, 0.5], [0.5, 1.0]])  # both at their own speed
+    out, report = assemble(lib, m.skeleton, np.array([0, 1]), bounds, fps=30.0, blend_seconds=0.5)
+    assert report["seams"] == 1
+
+    def rates(qs):  # (F-1, J-1, 3) rad/s between frames, joints below the root
+        return rot.to_rotvec(rot.multiply(qs[1:, 1:], rot.conjugate(qs[:-1, 1:]))) * 30.0
+
+    w = rates(out.rotations)
+    turn = np.linalg.norm(np.diff(w, axis=0), axis=-1) * 30.0  # (F-2, J-1) rad/s^2
+    w_lib = rates(m.rotations)
+    raw = np.linalg.norm(-w_lib[14] - w_lib[14], axis=-1) * 30.0  # an instant reversal at the seam
+    assert raw.mean() > 1.0
+    near = turn[12:18]  # frames around the seam (frame 15)
+    assert np.all(near.max(axis=0) < 0.8 * raw + 1e-9), (near.max(axis=0), raw)

@@ -100,6 +100,7 @@ def tone(path, seconds, sr=22050, silent=False):
     (["--pin", "9999=1"], "outside the music"),
     (["--pin", "20=1", "--pin", "20.01=2"], "contradict"),
     (["--fps", "0"], "fps"),
+    (["--blend", "0"], "--blend"),
     (["--solver", "nosuch"], "unknown solver"),
 ])
 def test_bad_arguments(song, small_pack, tmp_path, capsys, args, needle):
