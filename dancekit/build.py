@@ -6,6 +6,7 @@ coefficients -> mRMR selection -> learner -> motion graph -> pack.
 """
 from __future__ import annotations
 
+import os
 import time
 from contextlib import contextmanager
 from datetime import datetime, timezone
@@ -98,6 +99,19 @@ def make_learner(learner_cls, seed: int, params: dict | None = None):
     return learner_cls(**kw)
 
 
+def build_time() -> str:
+    """The pack's ``created`` stamp: ``SOURCE_DATE_EPOCH`` (seconds, as in reproducible builds) or now, UTC."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None:
+        return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    try:
+        when = datetime.fromtimestamp(int(epoch), timezone.utc)
+    except (ValueError, OverflowError, OSError):
+        raise ArgumentError(f"SOURCE_DATE_EPOCH must be whole seconds since 1970, got {epoch!r}; "
+                            "unset it to stamp the pack with the current time") from None
+    return when.isoformat(timespec="seconds")
+
+
 def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "boosted",
                unit: str = "beat", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
                graph_velocity_weight: float = 0.05, keep_quantile: float = 0.05,
@@ -123,6 +137,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
     check_out(out, name)
+    created = created or build_time()  # a bad SOURCE_DATE_EPOCH fails before any work
     learner_cls = host().get("learner", learner)
     st = Stages(progress)
     rng = np.random.default_rng(seed)
@@ -264,7 +279,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
             "name": name or Path(out).resolve().name,
             **({"description": description} if description else {}),
             "genre": genre,
-            "created": created or datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created": created,
             "rig": {"name": "canonical-vrm1", "skeleton": skeleton.to_dict()},
             "fps": PACK_FPS,
             "unit": unit,

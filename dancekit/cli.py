@@ -6,6 +6,7 @@ cause print one line (``dancekit: error: ...``) and exit with status 2.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,7 +15,7 @@ from typing import List, Optional
 import numpy as np
 import typer
 
-from .errors import DancekitError
+from .errors import ArgumentError, DancekitError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Choreograph music with beat-length pieces of captured dance.")
@@ -442,9 +443,18 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
         typer.echo(f"wrote {out / f'eval-{genre}.md'} and .json")
 
 
+def _check_environment() -> None:
+    """Settings numpy itself trips over on import (its f2py reads SOURCE_DATE_EPOCH), checked first."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is not None and not epoch.strip().isdigit():
+        raise ArgumentError(f"SOURCE_DATE_EPOCH must be whole seconds since 1970, got {epoch!r}; "
+                            "unset it to stamp packs with the current time")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turn DancekitError into one line + exit 2."""
     try:
+        _check_environment()
         app(args=argv, standalone_mode=False)
     except DancekitError as e:
         msg = " ".join(str(e).split())

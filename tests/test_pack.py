@@ -50,19 +50,33 @@ def test_loads_agree_and_graph_keeps_successors(small_pack):
     assert np.all(pack.graph["costs"][src[successor], dst[successor]] < 1e-6)  # ...at zero cost
 
 
-def test_same_inputs_same_pack(small_pack, tmp_path):
+def test_same_inputs_same_pack(small_pack, tmp_path, monkeypatch):
     from dancekit.build import build_pack
 
     out, _ = small_pack
     root = data_dir("tang2018")
     again = tmp_path / "waltz-mini"
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", again, learner="ridge", seed=3,
                use_cache=False)  # the fixture's build filled the cache: this one analyses afresh
     a = json.loads((out / "pack.json").read_text())
     b = json.loads((again / "pack.json").read_text())
     for k in ("library.npz", "features.npz", "graph.npz", "model.npz", "model.json"):
         assert a["files"][k]["sha256"] == b["files"][k]["sha256"], k
-    assert a["selected_coefficients"] == b["selected_coefficients"]
+    assert b["created"] == "2023-11-14T22:13:20+00:00"  # reproducible builds' SOURCE_DATE_EPOCH
+    a.pop("created"), b.pop("created")
+    assert a == b  # nothing else in the manifest depends on when or where it was built
+
+
+def test_bad_source_date_epoch_fails_before_any_work(tmp_path, monkeypatch, capsys):
+    from dancekit.cli import main
+
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "yesterday")
+    out = tmp_path / "p"
+    code = main(["build-pack", str(tmp_path), "--genre", "waltz", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "SOURCE_DATE_EPOCH" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
 
 
 def test_one_changed_byte_fails_with_checksum_message(small_pack, tmp_path):
