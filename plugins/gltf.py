@@ -290,9 +290,22 @@ def gltf_document(motion: Motion, markers: dict | None = None, mesh: bool = True
     return doc, data
 
 
+def document_json(doc: gl.GLTF2, **dump_kw) -> str:
+    """The glTF JSON of ``doc``, with each animation's ``extras`` exactly as given.
+
+    pygltflib drops empty lists and dicts everywhere, extras included, so a clip
+    with no downbeats or no segments would lose those (required) marker keys.
+    """
+    data = json.loads(doc.gltf_to_json(separators=(",", ":"), indent=None))
+    for anim, out in zip(doc.animations, data.get("animations", [])):
+        if anim.extras:
+            out["extras"] = anim.extras
+    return json.dumps(data, **dump_kw)
+
+
 def glb_bytes(doc: gl.GLTF2, blob: bytes) -> bytes:
     """GLB container: 12-byte header, JSON chunk (space padded), BIN chunk (zero padded)."""
-    js = doc.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+    js = document_json(doc, separators=(",", ":")).encode("utf-8")
     js += b" " * (-len(js) % 4)
     blob += b"\0" * (-len(blob) % 4)
     total = 12 + 8 + len(js) + 8 + len(blob)
@@ -355,7 +368,7 @@ class GltfExporter(Exporter):
             bin_path = path.with_suffix(".bin")
             doc.buffers[0].uri = bin_path.name
             write_atomic(bin_path, blob)
-            write_atomic(path, doc.gltf_to_json(indent=1).encode("utf-8"))
+            write_atomic(path, document_json(doc, indent=1).encode("utf-8"))
         if markers is not None:
             write_atomic(sidecar_path(path), (json.dumps(markers, indent=1) + "\n").encode("utf-8"))
         return path

@@ -364,6 +364,18 @@ def test_markers_in_extras_and_sidecar(motion, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dance.beats.json", "dance.glb"]  # no temp files
 
 
+@pytest.mark.parametrize("suffix", [".glb", ".gltf"])
+def test_empty_marker_lists_survive_in_the_file(motion, suffix, tmp_path):
+    """No downbeats and no segments: the (required) empty lists are written, not dropped."""
+    mk = build_markers(np.arange(0.1, motion.duration, 0.5), fps=motion.fps)
+    assert mk["downbeat_indices"] == [] and mk["segments"] == []
+    out = GltfExporter().write(motion, tmp_path / f"dance{suffix}", markers=mk)
+    js, _ = read_gltf(out)
+    got = js["animations"][0]["extras"]["dancekit"]
+    assert got == mk
+    validate_markers(got)
+
+
 def test_build_markers_derives_fields(tmp_path):
     audio = tmp_path / "song.wav"
     audio.write_bytes(b"RIFF fake audio bytes")
