@@ -23,7 +23,7 @@ from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
 from .feature.normalise import fit_normaliser, normalise
-from .graph import boundary_states, build_graph, transition_costs
+from .graph import boundary_states, build_graph, segment_speeds, transition_costs
 from .pack import write_pack
 from .plugins import host
 from .take import Take
@@ -99,6 +99,15 @@ def make_learner(learner_cls, seed: int, params: dict | None = None):
     return learner_cls(**kw)
 
 
+def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0) -> None:
+    """Raise :class:`ArgumentError` for out-of-range build options (cheap; before any work)."""
+    if not (0 <= min_motion < 1):
+        raise ArgumentError(f"--min-motion must be in [0, 1) (a fraction of the median segment speed), "
+                            f"got {min_motion}")
+    if not (negative_ratio > 0) or not np.isfinite(negative_ratio):
+        raise ArgumentError(f"negative ratio must be positive, got {negative_ratio}")
+
+
 def build_time() -> str:
     """The pack's ``created`` stamp: ``SOURCE_DATE_EPOCH`` (seconds, as in reproducible builds) or now, UTC."""
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
@@ -114,7 +123,7 @@ def build_time() -> str:
 
 def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "boosted",
                unit: str = "beat", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
-               graph_velocity_weight: float = 0.05, keep_quantile: float = 0.05,
+               graph_velocity_weight: float = 0.05, keep_quantile: float = 0.05, min_motion: float = 0.15,
                motion_only: tuple = (), use_cache: bool = True, progress=None,
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None) -> dict:
@@ -127,15 +136,16 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
     out : pack folder to write (atomically)
     motion_only : paths of capture without music (BVH), added as graph nodes
     negative_ratio : negatives per positive in the training set
+    min_motion : segments whose mean joint speed is below this fraction of the
+        median segment's are left out of the motion graph (0 keeps all)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
     if unit not in ("beat", "bar"):
         raise ArgumentError(f"--unit must be 'beat' or 'bar', got {unit!r}")
-    if negative_ratio <= 0:
-        raise ArgumentError(f"negative ratio must be positive, got {negative_ratio}")
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
+    check_build_args(min_motion=min_motion, negative_ratio=negative_ratio)
     check_out(out, name)
     created = created or build_time()  # a bad SOURCE_DATE_EPOCH fails before any work
     learner_cls = host().get("learner", learner)
@@ -232,7 +242,12 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         ep = np.concatenate([e[0] for e in ends]); eo = np.concatenate([e[1] for e in ends])
         sp = np.concatenate([s[0] for s in starts]); so = np.concatenate([s[1] for s in starts])
         T = transition_costs(ep, eo, sp, so, velocity_weight=graph_velocity_weight)
-        graph = build_graph(T, np.concatenate(succ), keep_quantile=keep_quantile)
+        # Still segments (the dancer waiting, frozen capture) would make a standing
+        # loop the cheapest choreography: they stay in training but not in the graph.
+        speed = np.concatenate([segment_speeds(a.motion.positions, a.segment_frames, PACK_FPS)
+                                for a in library])
+        still = speed < min_motion * float(np.median(speed))
+        graph = build_graph(T, np.concatenate(succ), keep_quantile=keep_quantile, exclude=still)
     with st.stage("write"):
         skeleton = pack_skeleton(library)
         frame_start = np.cumsum([0] + [a.motion.n_frames for a in library])
@@ -297,7 +312,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                          "seed": seed, "label_mean": float(y[P:].mean())},
             "graph": {"nodes": int(len(graph.nodes)), "edges": int(len(graph.edge_sources)),
                       "segments_before_pruning": int(len(T)), "threshold": float(graph.threshold),
-                      "velocity_weight": graph_velocity_weight, "keep_quantile": keep_quantile},
+                      "velocity_weight": graph_velocity_weight, "keep_quantile": keep_quantile,
+                      "min_motion": min_motion, "still_segments": int(still.sum()),
+                      "median_segment_speed_mps": round(float(np.median(speed)), 4)},
             "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in music_takes])),
             "takes": take_entries,
         }
@@ -306,6 +323,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         "pack": str(out), "takes": len(library), "music_takes": len(music_takes),
         "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(P),
         "segments": int(len(T)), "graph_nodes": int(len(graph.nodes)), "graph_edges": int(len(graph.edge_sources)),
+        "still_segments": int(still.sum()),
         "sync": {a.name: a.info.get("sync") for a in music_takes},
         "resynced_with_genre_median_scale": resynced,
         "selected_coefficients": int(len(selected)), "selection_order": order_method,

@@ -141,27 +141,30 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    unit: str = typer.Option("beat", help="Segment unit: beat or bar."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
+                   min_motion: float = typer.Option(0.15, "--min-motion", help="Leave segments moving slower than this fraction of the median segment out of the graph (0: keep all)."),
                    jobs: Optional[int] = typer.Option(None, help="Worker threads."),
                    seed: int = typer.Option(0, help="Random seed."),
                    no_cache: bool = typer.Option(False, "--no-cache", help="Recompute per-take analysis."),
                    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")):
     """Learn a genre from captured dance and its music into a genre pack."""
-    from .build import build_pack
+    from .build import build_pack, check_build_args
 
+    check_build_args(min_motion=min_motion, negative_ratio=negatives)  # before reading any take
     takes, skipped = expand_takes(data, genre)
     if not takes:
         raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
     with _progress() as progress:
         summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
                              negative_ratio=negatives, motion_only=tuple(motion_only),
-                             use_cache=not no_cache, progress=progress)
+                             min_motion=min_motion, use_cache=not no_cache, progress=progress)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
         return
     typer.echo(f"pack {summary['pack']}: {summary['takes']} takes ({summary['music_takes']} with music), "
                f"{summary['beats']} beats, {summary['pairs']} pairs, {summary['graph_nodes']} graph nodes "
-               f"of {summary['segments']} segments, {summary['graph_edges']} edges")
+               f"of {summary['segments']} segments ({summary['still_segments']} still ones left out), "
+               f"{summary['graph_edges']} edges")
     typer.echo("sync per take (scale, offset s):")
     for k, v in summary["sync"].items():
         if v:

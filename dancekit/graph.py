@@ -113,8 +113,29 @@ class MotionGraph:
         return self.costs[self.edge_sources, self.edge_targets]
 
 
+def segment_speeds(positions: np.ndarray, frames: np.ndarray, fps: float) -> np.ndarray:
+    """Mean joint speed (m/s) within each segment.
+
+    Parameters
+    ----------
+    positions : (F, J, 3) joint positions, metres
+    frames : (S, 2) start and end frame of each segment (fractional frames allowed)
+    fps : frames per second
+
+    Returns
+    -------
+    (S,) the mean over the segment's frames and the joints of ``|dP/dt|``
+    """
+    step = np.linalg.norm(np.diff(positions, axis=0), axis=-1).mean(axis=1) * fps  # (F-1,)
+    csum = np.concatenate([[0.0], np.cumsum(step)])
+    i0 = np.clip(np.floor(frames[:, 0]).astype(int), 0, len(step))
+    i1 = np.clip(np.ceil(frames[:, 1]).astype(int), 0, len(step))
+    n = np.maximum(i1 - i0, 1)
+    return (csum[i1] - csum[i0]) / n
+
+
 def build_graph(T: np.ndarray, successors: np.ndarray, keep_quantile: float = 0.05,
-                min_out: int = 8) -> MotionGraph:
+                min_out: int = 8, exclude: np.ndarray | None = None) -> MotionGraph:
     """Keep the well-connected part of the graph.
 
     An edge is kept if its cost is within the ``keep_quantile`` of all costs,
@@ -126,10 +147,18 @@ def build_graph(T: np.ndarray, successors: np.ndarray, keep_quantile: float = 0.
     ----------
     T : (S, S) float32 dense costs over all segments
     successors : (S,) int, the natural next segment in the same take or -1
+    exclude : (S,) bool or None, segments that may not be used at all (still ones)
     """
     S = len(T)
     off = T.copy()
     np.fill_diagonal(off, np.inf)  # a segment does not follow itself
+    if exclude is not None and np.any(exclude):
+        if np.all(exclude):
+            from .errors import DancekitError
+
+            raise DancekitError("every motion segment is still (no joint moves); the takes hold no dance")
+        off[exclude, :] = np.inf
+        off[:, exclude] = np.inf
     threshold = float(np.quantile(off[np.isfinite(off)], keep_quantile)) if S > 1 else 0.0
     keep = off <= threshold
     k = min(min_out, S - 1)
@@ -139,6 +168,9 @@ def build_graph(T: np.ndarray, successors: np.ndarray, keep_quantile: float = 0.
     has = successors >= 0
     keep[np.flatnonzero(has), successors[has]] = True
     np.fill_diagonal(keep, False)
+    if exclude is not None:
+        keep[exclude, :] = False
+        keep[:, exclude] = False
     src, dst = np.nonzero(keep)
     n_comp, labels = connected_components(csr_matrix((np.ones(len(src)), (src, dst)), shape=(S, S)),
                                           directed=True, connection="strong")

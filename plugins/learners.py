@@ -226,10 +226,51 @@ def evaluator(model):
 
 # -- saving base models without pickle ------------------------------------
 def dump_model(model) -> np.ndarray:
-    """A fitted scikit-learn model as skops bytes in a ``uint8`` array."""
+    """A fitted scikit-learn model as skops bytes in a ``uint8`` array, the same bytes every time."""
     import skops.io as sio
 
-    return np.frombuffer(sio.dumps(model), dtype=np.uint8).copy()
+    return np.frombuffer(canonical_skops(sio.dumps(model)), dtype=np.uint8).copy()
+
+
+def canonical_skops(raw: bytes) -> bytes:
+    """The skops zip ``raw`` with its run-dependent parts made fixed.
+
+    skops names objects by their memory address (``"__id__"`` and the
+    ``<id>.npy`` members) and stamps each member with the current time, so
+    the same model gave different bytes on every build. Addresses are renumbered
+    1, 2, ... in order of first appearance in ``schema.json`` (one mapping for
+    both, so shared references stay shared), members are written in name order
+    with a fixed 1980-01-01 time and the original compression.
+    """
+    import io
+    import re
+    import zipfile
+
+    src = zipfile.ZipFile(io.BytesIO(raw))
+    schema = src.read("schema.json").decode("utf-8")
+    ids: dict[str, str] = {}
+    for m in re.finditer(r'"__id__": (\d+)|"(\d+)\.npy"', schema):
+        ids.setdefault(m.group(1) or m.group(2), str(len(ids) + 1))
+    schema = re.sub(r'("__id__": )(\d+)', lambda m: m.group(1) + ids[m.group(2)], schema)
+    schema = re.sub(r'"(\d+)\.npy"', lambda m: f'"{ids[m.group(1)]}.npy"', schema)
+    members = {}
+    for info in src.infolist():
+        name = info.filename
+        if name == "schema.json":
+            data = schema.encode("utf-8")
+        else:
+            stem = name[:-len(".npy")] if name.endswith(".npy") else None
+            if stem is None or stem not in ids:
+                raise PackError(f"unexpected member {name!r} in a skops file; is skops newer than "
+                                "dancekit knows?")
+            name, data = f"{ids[stem]}.npy", src.read(info.filename)
+        members[name] = (data, info.compress_type)
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w") as dst:
+        for name in sorted(members):
+            data, compress = members[name]
+            dst.writestr(zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0)), data, compress_type=compress)
+    return out.getvalue()
 
 
 def load_model(blob: np.ndarray, expected: type | None = None):

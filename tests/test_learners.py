@@ -370,3 +370,20 @@ def test_predict_in_chunks_equals_one_block(kernel_boosted, boosted, data):
         boosted.predict(Xt[:, :3])
     with pytest.raises(ArgumentError):
         boosted.predict(np.full((2, Xt.shape[1]), np.nan))
+
+
+def test_saved_base_models_are_the_same_bytes_every_time():
+    """skops names objects by memory address and stamps the time; dancekit's copy is canonical."""
+    import skops.io as sio
+    from sklearn.svm import SVR
+
+    from dancekit_plugins.learners import canonical_skops, dump_model, load_model
+
+    rng = np.random.default_rng(0)
+    X, y = rng.random((60, 3)), rng.random(60)
+    a, b = SVR().fit(X, y), SVR().fit(X, y)  # equal models, different objects
+    assert sio.dumps(a) != sio.dumps(b)  # what skops gives
+    blob_a, blob_b = dump_model(a), dump_model(b)
+    assert blob_a.tobytes() == blob_b.tobytes()
+    assert canonical_skops(blob_a.tobytes()) == blob_a.tobytes()  # already canonical
+    np.testing.assert_array_equal(load_model(blob_a, SVR).predict(X), a.predict(X))

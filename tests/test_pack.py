@@ -194,3 +194,11 @@ def test_bad_out_fails_before_any_work(tmp_path):
         build_pack([tmp_path / "nonexistent-take"], "waltz", busy)
     with pytest.raises(ArgumentError, match="pack name"):
         build_pack([tmp_path / "nonexistent-take"], "waltz", tmp_path / "my pack")
+
+
+def test_bad_min_motion_fails_before_any_work(tmp_path, capsys):
+    out = tmp_path / "p"
+    code = main(["build-pack", str(tmp_path), "--genre", "waltz", "--out", str(out), "--min-motion", "1.5"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--min-motion" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
