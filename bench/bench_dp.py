@@ -7,6 +7,10 @@ Run: ``python bench/bench_dp.py`` (a few minutes; set NUMBA_CACHE_DIR).
     path asserted; time (median of >= 5 runs), ratio to Viterbi, and the best
     solver against a bound measured on this machine in the same run.
 (b) scaling in w (n = 100) and in n (w = 250).
+(c) with ``--pack PACK --music FILE``: the problem ``dancekit synth`` solves for
+    that song and pack (its score matrix and the pack's dense costs, no
+    division segments), every solver and Viterbi, same path asserted, and how
+    much the cpu kernel pruned.
 
 The equivalent Viterbi problem. librosa maximises
 ``log p_init[s_0] + sum_t log prob[s_t, t] + sum_t log trans[s_{t-1}, s_t]`` and
@@ -180,7 +184,34 @@ def run_all(R, T, names, solvers_, with_viterbi=True, repeats=REPEATS):
     return times
 
 
+def real_problem(pack_dir, music):
+    """``(R, T)`` of ``dancekit synth MUSIC --pack PACK`` (dense graph), captured from a real run."""
+    import dancekit.solve as solve_module
+    from dancekit.pack import load_pack
+    from dancekit.synth import synthesise
+
+    got = {}
+    real_solve = solve_module.solve
+
+    def capture(R, trans, **kw):  # synthesise imports solve from dancekit.solve when it runs
+        got["R"], got["T"] = np.array(R, dtype=np.float32), trans.to_dense()
+        return real_solve(R, trans, **kw)
+
+    solve_module.solve = capture
+    try:
+        synthesise(music, load_pack(pack_dir), solver="numpy", g=None)
+    finally:
+        solve_module.solve = real_solve
+    return got["R"], got["T"]
+
+
 def main():
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pack", help="pack folder for (c), the problem of a real synth")
+    ap.add_argument("--music", help="music file for (c)")
+    args = ap.parse_args()
     print(f"# machine: {os.cpu_count()} CPUs, numba {numba.__version__} "
           f"(threading layer after warm-up below), librosa {librosa.__version__}")
     sv = solvers()
@@ -231,6 +262,19 @@ def main():
         t = run_all(R, T, names, sv)
         cells = "".join(f"{t[k]:>18.4f}" for k in cols)
         print(f"{n:>6}{cells}{t['librosa viterbi'] / t['cpu']:>12.1f}x", flush=True)
+
+    if args.pack and args.music:
+        R, T = real_problem(args.pack, args.music)
+        n, w = R.shape
+        print(f"\n## (c) {Path(args.music).name} with {Path(args.pack).name}: n={n}, w={w}, dense "
+              f"({np.isfinite(T).mean():.3f} finite), median of {REPEATS}, same path asserted", flush=True)
+        t = run_all(R, T, names, sv)
+        base = t["librosa viterbi"]
+        for k, v in t.items():
+            print(f"{k:<18}{v:>10.4f}{base / v:>11.1f}x", flush=True)
+        pairs, stats = pruned_work(R, T)
+        print(f"cpu pruning: {stats[0]} pruned + {stats[1]} full-scan steps; relaxed pairs in pruned steps "
+              f"= {(stats[2] + stats[3]) / max(stats[0], 1) / (-(-w // CHUNK) * w):.3f} of a full scan")
     return 0
 
 
