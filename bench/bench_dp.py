@@ -40,6 +40,7 @@ same result) is held against the full-scan bound.
 """
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from pathlib import Path
@@ -53,7 +54,7 @@ from numba import prange  # noqa: E402
 import librosa  # noqa: E402
 from dancekit.errors import DancekitError  # noqa: E402
 from dancekit.plugins import host  # noqa: E402
-from dancekit.solve import Transitions, solve, solve_chain_with  # noqa: E402
+from dancekit.solve import Transitions, solve  # noqa: E402
 from dancekit_plugins.solver_cpu import CHUNK, CpuSolver, dense_tiles, forward_pass_cpu  # noqa: E402
 from timing import best_time, median_time  # bench/timing.py (this folder is on sys.path)
 
@@ -121,12 +122,7 @@ class FullScanSolver(CpuSolver):
     """The cpu solver with pruning off: every dense step scans the whole matrix."""
 
     name = "cpu full scan"
-
-    def solve_chain(self, scores, transitions, lam, start=None, end=None):
-        def forward(H0, weighted, R_steps):
-            return forward_pass_cpu(H0, weighted, R_steps, prune=False)
-
-        return solve_chain_with(forward, scores, transitions, lam, start=start, end=end)
+    forward_pass = staticmethod(functools.partial(forward_pass_cpu, prune=False))
 
 
 def pruned_work(R, T):

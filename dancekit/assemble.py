@@ -162,9 +162,9 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
         offset = None
         if prev_end_q is not None:
             seam_frames.append(int(frames[0]))
-            lib = library
-            natural = (prev_seg is not None and lib.segment_take[prev_seg[0]] == lib.segment_take[s]
-                       and abs(lib.segment_frames[prev_seg[0], 1] - lib.segment_frames[s, 0]) < 1e-6
+            natural = (prev_seg is not None
+                       and library.segment_take[prev_seg[0]] == library.segment_take[s]
+                       and abs(library.segment_frames[prev_seg[0], 1] - library.segment_frames[s, 0]) < 1e-6
                        and abs(prev_seg[1] / length - 1.0) < 0.01)
             if not natural:  # a natural successor at the same speed continues as it is
                 # The jump at the seam: in each rotation, the hip height and the velocities.

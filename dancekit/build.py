@@ -6,10 +6,8 @@ coefficients -> mRMR selection -> learner -> motion graph -> pack.
 """
 from __future__ import annotations
 
-import os
 import time
 from contextlib import contextmanager
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +23,7 @@ from .feature.music import MUSIC_FEATURE_NAMES
 from .feature.normalise import fit_normaliser, normalise
 from .graph import boundary_states, build_graph, segment_speeds, transition_costs
 from .pack import write_pack
+from .storage import build_time
 from .plugins import host
 from .take import Take
 
@@ -106,19 +105,6 @@ def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0) -> N
                             f"got {min_motion}")
     if not (negative_ratio > 0) or not np.isfinite(negative_ratio):
         raise ArgumentError(f"negative ratio must be positive, got {negative_ratio}")
-
-
-def build_time() -> str:
-    """The pack's ``created`` stamp: ``SOURCE_DATE_EPOCH`` (seconds, as in reproducible builds) or now, UTC."""
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if epoch is None:
-        return datetime.now(timezone.utc).isoformat(timespec="seconds")
-    try:
-        when = datetime.fromtimestamp(int(epoch), timezone.utc)
-    except (ValueError, OverflowError, OSError):
-        raise ArgumentError(f"SOURCE_DATE_EPOCH must be whole seconds since 1970, got {epoch!r}; "
-                            "unset it to stamp the pack with the current time") from None
-    return when.isoformat(timespec="seconds")
 
 
 def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "boosted",

@@ -6,7 +6,6 @@ cause print one line (``dancekit: error: ...``) and exit with status 2.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,7 +14,8 @@ from typing import List, Optional
 import numpy as np
 import typer
 
-from .errors import ArgumentError, DancekitError
+from .errors import DancekitError
+from .storage import build_time
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Choreograph music with beat-length pieces of captured dance.")
@@ -446,18 +446,10 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
         typer.echo(f"wrote {out / f'eval-{genre}.md'} and .json")
 
 
-def _check_environment() -> None:
-    """Settings numpy itself trips over on import (its f2py reads SOURCE_DATE_EPOCH), checked first."""
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
-    if epoch is not None and not epoch.strip().isdigit():
-        raise ArgumentError(f"SOURCE_DATE_EPOCH must be whole seconds since 1970, got {epoch!r}; "
-                            "unset it to stamp packs with the current time")
-
-
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turn DancekitError into one line + exit 2."""
     try:
-        _check_environment()
+        build_time()  # numpy's f2py crashes on a malformed SOURCE_DATE_EPOCH: say so first
         app(args=argv, standalone_mode=False)
     except DancekitError as e:
         msg = " ".join(str(e).split())

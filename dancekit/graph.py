@@ -48,12 +48,8 @@ def boundary_states(rotations: np.ndarray, fps: float, frames: np.ndarray):
     a = np.clip(i - 1, 0, F - 1)
     b = np.clip(i + 1, 0, F - 1)
     dq = rot.multiply(rot.conjugate(rotations[a]), rotations[b])
-    dq = np.where(dq[..., 3:4] < 0, -dq, dq)
-    # Rotation vector of dq / elapsed time.
-    ang = 2.0 * np.arctan2(np.linalg.norm(dq[..., :3], axis=-1), dq[..., 3])
-    axis = dq[..., :3] / np.maximum(np.linalg.norm(dq[..., :3], axis=-1, keepdims=True), 1e-12)
     dt = np.maximum(b - a, 1)[:, None, None] / fps
-    omega = axis * ang[..., None] / dt
+    omega = rot.to_rotvec(dq) / dt
     pose = rotations[i]
     pose = np.where(pose[..., 3:4] < 0, -pose, pose)
     return pose, omega

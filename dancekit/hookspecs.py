@@ -47,7 +47,9 @@ def dancekit_solvers():
 
     A solver minimises ``sum_j R[j, u_j] + lam * sum_j T[u_{j-1}, u_j]`` over
     paths ``u`` with pinned entries, exactly; every solver returns the same
-    optimum. Kind: ``solver``.
+    optimum. A solver that only brings its own relaxation step subclasses
+    :class:`~dancekit.plugins.ForwardPassSolver` and sets ``forward_pass``.
+    Kind: ``solver``.
     """
 
 

@@ -75,6 +75,24 @@ class Solver:
         raise NotImplementedError
 
 
+class ForwardPassSolver(Solver):
+    """A solver given by its forward relaxation alone; the DP around it is shared.
+
+    Set ``forward_pass = staticmethod(fn)`` with ``fn(H0, weighted, R_steps) ->
+    (H, back)`` as :func:`dancekit.solve.forward_pass_numpy`; ``solve_chain`` runs
+    the one- or two-way DP (:func:`dancekit.solve.solve_chain_with`) with it.
+    """
+
+    @staticmethod
+    def forward_pass(H0, weighted, R_steps):  # pragma: no cover
+        raise NotImplementedError
+
+    def solve_chain(self, scores, transitions, lam, start=None, end=None):
+        from .solve import solve_chain_with  # solve imports nothing of this module
+
+        return solve_chain_with(self.forward_pass, scores, transitions, lam, start=start, end=end)
+
+
 class Learner:
     """A rating-function regressor. Subclass, set ``name``, follow sklearn's API.
 

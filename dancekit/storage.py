@@ -9,7 +9,10 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+from datetime import datetime, timezone
 from pathlib import Path
+
+from .errors import ArgumentError
 
 
 def write_atomic(path, data: bytes | str, mode: int = 0o644) -> Path:
@@ -38,3 +41,20 @@ def sha256_of(path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def build_time() -> str:
+    """The pack's ``created`` stamp: ``SOURCE_DATE_EPOCH`` (seconds, as in reproducible builds) or now, UTC.
+
+    Imports nothing heavy, so the CLI checks the variable with it before numpy's
+    f2py (imported by scipy) would crash on a malformed value.
+    """
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None:
+        return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    try:
+        when = datetime.fromtimestamp(int(epoch), timezone.utc)
+    except (ValueError, OverflowError, OSError):
+        raise ArgumentError(f"SOURCE_DATE_EPOCH must be whole seconds since 1970, got {epoch!r}; "
+                            "unset it to stamp the pack with the current time") from None
+    return when.isoformat(timespec="seconds")

@@ -48,8 +48,7 @@ import types
 import numpy as np
 
 from dancekit.hookspecs import hookimpl
-from dancekit.plugins import Solver
-from dancekit.solve import solve_chain_with
+from dancekit.plugins import ForwardPassSolver
 
 try:
     import numba
@@ -213,6 +212,7 @@ if numba is not None:
         best = np.empty((nch, CHUNK), np.float32)
         arg = np.empty((nch, CHUNK), np.int32)
         relaxed = np.zeros(nch, np.int64)
+        ceilings = np.empty(nch, np.float32)
         seeds = np.empty(min(4 * SEEDS, w), np.int32)
         is_seed = np.zeros(w, np.bool_)
         cand = np.empty((n_parts, w), np.int32)
@@ -235,11 +235,10 @@ if numba is not None:
                 for p in prange(n_parts):
                     c0 = p * nch // n_parts
                     c1 = (p + 1) * nch // n_parts
-                    ceilings = np.empty(c1 - c0, np.float32)
                     top = -np.float32(np.inf)
                     for c in range(c0, c1):
                         ceil = _seed_block(tiles[c], H, seeds, s, best[c], arg[c], min(CHUNK, w - c * CHUNK))
-                        ceilings[c - c0] = ceil
+                        ceilings[c] = ceil
                         top = ceil if ceil > top else top
                     cp = cand[p]
                     nc = 0
@@ -247,7 +246,7 @@ if numba is not None:
                         cp[nc] = a
                         nc += 1 if (H[a] + source_floor[a] <= top) and not is_seed[a] else 0
                     for c in range(c0, c1):
-                        relaxed[c] = _merge_block(tiles[c], row_floor[c], H, cp, nc, ceilings[c - c0],
+                        relaxed[c] = _merge_block(tiles[c], row_floor[c], H, cp, nc, ceilings[c],
                                                   best[c], arg[c])
                         b0 = c * CHUNK
                         for i in range(min(CHUNK, w - b0)):
@@ -391,14 +390,12 @@ def _threading_layer():
         return "workqueue"
 
 
-class CpuSolver(Solver):
+class CpuSolver(ForwardPassSolver):
     """Multi-threaded numba DP, dense O(n w^2) with exact pruning, and sparse O(n E)."""
 
     name = "cpu"
     description = "multi-threaded numba dynamic programme (dense and sparse)"
-
-    def solve_chain(self, scores, transitions, lam, start=None, end=None):
-        return solve_chain_with(forward_pass_cpu, scores, transitions, lam, start=start, end=end)
+    forward_pass = staticmethod(forward_pass_cpu)
 
 
 @hookimpl

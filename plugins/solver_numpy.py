@@ -7,18 +7,16 @@ and ``np.minimum.reduceat``. See :func:`dancekit.solve.forward_pass_numpy`.
 from __future__ import annotations
 
 from dancekit.hookspecs import hookimpl
-from dancekit.plugins import Solver
-from dancekit.solve import forward_pass_numpy, solve_chain_with
+from dancekit.plugins import ForwardPassSolver
+from dancekit.solve import forward_pass_numpy
 
 
-class NumpySolver(Solver):
+class NumpySolver(ForwardPassSolver):
     """Reference DP in numpy (float32 accumulation, single-threaded)."""
 
     name = "numpy"
     description = "reference dynamic programme in numpy (single thread)"
-
-    def solve_chain(self, scores, transitions, lam, start=None, end=None):
-        return solve_chain_with(forward_pass_numpy, scores, transitions, lam, start=start, end=end)
+    forward_pass = staticmethod(forward_pass_numpy)
 
 
 @hookimpl

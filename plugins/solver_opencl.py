@@ -22,8 +22,7 @@ import numpy as np
 
 from dancekit.errors import DancekitError
 from dancekit.hookspecs import hookimpl
-from dancekit.plugins import Solver
-from dancekit.solve import solve_chain_with
+from dancekit.plugins import ForwardPassSolver
 
 try:
     import pyopencl as cl
@@ -148,14 +147,12 @@ def forward_pass_opencl(H0, weighted, R_steps):
     return H, back
 
 
-class OpenCLSolver(Solver):
+class OpenCLSolver(ForwardPassSolver):
     """DP on an OpenCL device (dense and sparse kernels)."""
 
     name = "opencl"
     description = "dynamic programme on an OpenCL device (pyopencl)"
-
-    def solve_chain(self, scores, transitions, lam, start=None, end=None):
-        return solve_chain_with(forward_pass_opencl, scores, transitions, lam, start=start, end=end)
+    forward_pass = staticmethod(forward_pass_opencl)
 
 
 @hookimpl
