@@ -30,7 +30,9 @@ read_bandwidth measured by a numba kernel that streams the same tiled matrix
 (one vector ``max`` per element, no index tracking) over all cores, and
 min_plus_rate by a min-plus kernel on an L1-resident block (no memory limit),
 each the fastest of 15 runs (the most the machine managed, so the bound is
-not inflated by a slow moment).
+not inflated by a slow moment). Where the full-scan solver itself reads T
+or does its min-plus operations faster than the probes did (a busy moment
+during a probe), its rates are used instead.
 The cpu solver prunes (see ``dancekit_plugins.solver_cpu``): it relaxes only
 the seed rows and the (source, block) pairs that can reach a block's minimum,
 ``P`` pairs of ``CHUNK`` targets in all, counted by the kernel in the same run.
@@ -223,9 +225,19 @@ def main():
         print(f"{k:<18}{t:>10.4f}{base / t:>11.1f}x", flush=True)
     best = min((k for k in times if k != "librosa viterbi"), key=times.get)
     bound, bw, rate, t_mem, t_ops = machine_bound(T, n)
+    full = times["cpu full scan"]
+    # A bound a real kernel beats is no bound: where the full scan (which reads all of T
+    # and does n w^2 min-plus operations) went faster than a probe, its rate is used.
+    bw_full, rate_full = n * T.nbytes / full, n * w * w / full
+    if bw_full > bw:
+        print(f"# streaming probe {bw / 1e9:.1f} GB/s < cpu full scan's {bw_full / 1e9:.1f} GB/s: using the latter")
+        bw, t_mem = bw_full, full
+    if rate_full > rate:
+        print(f"# min-plus probe {rate / 1e9:.1f} Gop/s < cpu full scan's {rate_full / 1e9:.1f} Gop/s: using the latter")
+        rate, t_ops = rate_full, full
+    bound = max(t_mem, t_ops)
     print(f"\nfull-scan bound for n={n}, w={w}: read T n times at {bw / 1e9:.1f} GB/s -> {t_mem:.4f} s; "
           f"n w^2 min-plus at {rate / 1e9:.1f} Gop/s -> {t_ops:.4f} s; bound = {bound:.4f} s")
-    full = times["cpu full scan"]
     print(f"cpu full scan: {full:.4f} s = {full / bound:.2f}x the full-scan bound")
     pairs, stats = pruned_work(R, T)
     share = pairs / ((n - 1) * -(-w // CHUNK) * w)
