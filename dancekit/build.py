@@ -107,12 +107,13 @@ def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0) -> N
         raise ArgumentError(f"negative ratio must be positive, got {negative_ratio}")
 
 
-def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "boosted",
+def build_pack(paths, genre: str, out, name: str | None = None, learner: str | None = None,
                unit: str = "beat", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
                graph_velocity_weight: float = 0.05, keep_quantile: float = 0.05, min_motion: float = 0.15,
                motion_only: tuple = (), use_cache: bool = True, progress=None,
                learner_params: dict | None = None, created: str | None = None,
-               description: str | None = None) -> dict:
+               description: str | None = None, rating: str = "descriptors",
+               sync_method: str = "beats", solver: str = "cpu") -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -124,11 +125,20 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
     negative_ratio : negatives per positive in the training set
     min_motion : segments whose mean joint speed is below this fraction of the
         median segment's are left out of the motion graph (0 keeps all)
+    rating : ``descriptors`` (default: motion prior, intensity, tempo and bar
+        phase descriptors, :mod:`dancekit.descriptors`, with lambda, successor
+        cost and music weight chosen by cross-validation, :mod:`dancekit.balance`)
+        or ``paper`` (the paper's correlation coefficients, mRMR and learner)
+    learner : the regressor (default ``ridge`` for descriptors, ``boosted`` for paper)
+    sync_method : the motion-to-music clock (:data:`dancekit.corpus.SYNC_METHODS`)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
     if unit not in ("beat", "bar"):
         raise ArgumentError(f"--unit must be 'beat' or 'bar', got {unit!r}")
+    if rating not in RATINGS:
+        raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
+    learner = learner or ("ridge" if rating == "descriptors" else "boosted")
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
     check_build_args(min_motion=min_motion, negative_ratio=negative_ratio)
@@ -147,7 +157,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                 a = analyse_take(p, unit=unit)
                 a.genre = a.genre or genre
                 return [a]
-            return analyse_path(p, unit=unit, genre=genre, use_cache=use_cache)
+            return analyse_path(p, unit=unit, genre=genre, use_cache=use_cache, sync_method=sync_method)
 
         # Per-take analysis is independent: threads (librosa, numpy and numba release the GIL).
         with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
@@ -155,7 +165,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                 analyses += found
                 st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
         if len(analyses) == len(paths):
-            analyses, resynced = resync_outliers(analyses, list(paths), unit, genre, use_cache)
+            analyses, resynced = resync_outliers(analyses, list(paths), unit, genre, use_cache,
+                                                 sync_method=sync_method)
         else:
             resynced = []
         music_takes = [a for a in analyses if a.has_music]
@@ -176,40 +187,67 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         pair_genre = np.zeros(P, dtype=np.int64)  # one genre per pack
     if P < 10:
         raise DancekitError(f"only {P} motion-music pairs were cut; give longer or more takes")
-    with st.stage("labels"):
-        seg_pos = segment_positions(library)
-        neg_i, neg_j = negative_pairs(pair_genre, negative_ratio, rng)
-        dist = pair_distances(seg_pos, seg_pos, neg_i, neg_j, PACK_FPS,
-                              mirror_indices=key_mirror_indices(KEY_JOINTS))
-        motion_idx = np.concatenate([np.arange(P), neg_i])
-        music_idx = np.concatenate([np.arange(P), neg_j])
-        y = np.concatenate([np.zeros(P), labels(dist)]).astype(np.float64)
-    with st.stage("correlations"):
-        X = correlations(motion_f[motion_idx], music_f[music_idx])
-    with st.stage("selection"):
-        from .rating import cross_validated_accuracy
-        from .selection import selection_order, select_features
+    seg_pos = segment_positions(library)
+    seg_take_all = np.concatenate([np.full(len(a.segment_frames), t) for t, a in enumerate(library)])
+    has_music_all = np.concatenate([np.full(len(a.segment_frames), a.has_music) for a in library])
+    if rating == "paper":
+        with st.stage("labels"):
+            neg_i, neg_j = negative_pairs(pair_genre, negative_ratio, rng)
+            dist = pair_distances(seg_pos, seg_pos, neg_i, neg_j, PACK_FPS,
+                                  mirror_indices=key_mirror_indices(KEY_JOINTS))
+            motion_idx = np.concatenate([np.arange(P), neg_i])
+            music_idx = np.concatenate([np.arange(P), neg_j])
+            y = np.concatenate([np.zeros(P), labels(dist)]).astype(np.float64)
+        with st.stage("correlations"):
+            X = correlations(motion_f[motion_idx], music_f[music_idx])
+        with st.stage("selection"):
+            from .rating import cross_validated_accuracy
+            from .selection import selection_order, select_features
 
-        quick = host().get("learner", "ridge")
+            quick = host().get("learner", "ridge")
 
-        def evaluate(idx):
-            return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed,
-                                            groups=music_idx)
+            def evaluate(idx):
+                return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed,
+                                                groups=music_idx)
 
-        order, order_method = selection_order(X, y)
-        selected, history = select_features(X, y, evaluate, order=order)
-        selected = np.asarray(selected, dtype=np.int64)
-    with st.stage("learner"):
-        from .rating import accuracy_table
+            order, order_method = selection_order(X, y)
+            selected, history = select_features(X, y, evaluate, order=order)
+            selected = np.asarray(selected, dtype=np.int64)
+        with st.stage("learner"):
+            from .rating import accuracy_table
 
-        def make():
-            return make_learner(learner_cls, seed, learner_params)
+            def make():
+                return make_learner(learner_cls, seed, learner_params)
 
-        model = make().fit(X[:, selected], y)
-        factories = dict(learner_cls.base_factories(seed)) if hasattr(learner_cls, "base_factories") else {}
-        factories[learner] = make
-        factories["constant"] = lambda: DummyRegressor(strategy="median")  # the floor to beat
-        accuracy = accuracy_table(factories, X[:, selected], y, folds=10, seed=seed, groups=music_idx)
+            model = make().fit(X[:, selected], y)
+            factories = dict(learner_cls.base_factories(seed)) if hasattr(learner_cls, "base_factories") else {}
+            factories[learner] = make
+            factories["constant"] = lambda: DummyRegressor(strategy="median")  # the floor to beat
+            accuracy = accuracy_table(factories, X[:, selected], y, folds=10, seed=seed, groups=music_idx)
+    else:
+        from .balance import HELDOUT_TAKES
+        from .descriptors import DESCRIPTOR_NAMES
+
+        music_ids = np.unique(seg_take_all[has_music_all])
+        heldout = np.sort(rng.choice(music_ids, size=min(HELDOUT_TAKES, len(music_ids)), replace=False)) \
+            if len(music_ids) >= 3 else np.zeros(0, dtype=np.int64)
+        with st.stage("prior"):
+            tr = descriptor_training(library, seg_pos, seg_take_all, has_music_all, rng, heldout)
+        with st.stage("learner"):
+            from .rating import accuracy_table
+
+            def make():
+                return make_learner(learner_cls, seed, learner_params)
+
+            model = make().fit(tr["X"], tr["y"])
+            factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median"),
+                         "prior only": lambda: _FirstColumn(make)}
+            n_groups = len(np.unique(tr["row_music_take"]))
+            accuracy = accuracy_table(factories, tr["X"], tr["y"], folds=min(10, n_groups), seed=seed,
+                                      groups=tr["row_music_take"]) if n_groups >= 2 else \
+                {learner: None, "constant": None, "prior only": None}
+            selected, history, order_method = np.zeros(0, dtype=np.int64), [], "descriptors"
+            P, neg_i, y = int(has_music_all.sum()), tr["y"], tr["y"]
     with st.stage("graph"):
         ends, starts, succ = [], [], []
         offset = 0
@@ -233,7 +271,13 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         speed = np.concatenate([segment_speeds(a.motion.positions, a.segment_frames, PACK_FPS)
                                 for a in library])
         still = speed < min_motion * float(np.median(speed))
-        graph = build_graph(T, np.concatenate(succ), keep_quantile=keep_quantile, exclude=still)
+        successors = np.concatenate(succ)
+        graph = build_graph(T, successors, keep_quantile=keep_quantile, exclude=still)
+    balance = None
+    if rating == "descriptors" and len(heldout):
+        with st.stage("balance"):
+            balance = descriptor_balance(tr, make, graph, successors, seg_take_all, heldout,
+                                         host().get("solver", solver))
     with st.stage("write"):
         skeleton = pack_skeleton(library)
         frame_start = np.cumsum([0] + [a.motion.n_frames for a in library])
@@ -257,6 +301,11 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                 "motion_features": motion_f.astype(np.float32),
                 "music_range": np.asarray(music_range, dtype=np.float32),
                 "motion_range": np.asarray(motion_range, dtype=np.float32),
+                **({} if rating == "paper" else {
+                    "motion_prior_z": tr["prior_z"].astype(np.float32),
+                    "motion_intensity_rank": tr["intensity_rank"].astype(np.float32),
+                    "segment_duration_s": tr["duration_s"].astype(np.float32),
+                    "segment_bar_phase": tr["bar_phase"].astype(np.int64)}),
             },
             "graph.npz": {
                 "nodes": graph.nodes.astype(np.int64),
@@ -301,6 +350,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
                       "velocity_weight": graph_velocity_weight, "keep_quantile": keep_quantile,
                       "min_motion": min_motion, "still_segments": int(still.sum()),
                       "median_segment_speed_mps": round(float(np.median(speed)), 4)},
+            "rating": rating_entry(rating, tr if rating == "descriptors" else None, balance),
             "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in music_takes])),
             "takes": take_entries,
         }
@@ -313,6 +363,193 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str = "
         "sync": {a.name: a.info.get("sync") for a in music_takes},
         "resynced_with_genre_median_scale": resynced,
         "selected_coefficients": int(len(selected)), "selection_order": order_method,
-        "accuracy": manifest["accuracy"],
+        "accuracy": manifest["accuracy"], "rating": manifest["rating"],
         "timings_s": st.timings,
     }
+
+
+# -- the descriptor rating (default) ---------------------------------------------------
+RATINGS = ("descriptors", "paper")
+ROWS_PER_REFERENCE = 24  # library segments paired with each reference music segment in training
+
+
+def reference_segments(segment_take: np.ndarray, has_music: np.ndarray, rng: np.random.Generator,
+                       keep_takes=(), limit: int | None = None) -> np.ndarray:
+    """Indices ``(R,)`` of the music segments the motion prior is measured against.
+
+    Every music segment up to ``limit`` (:data:`dancekit.descriptors.PRIOR_REFERENCES`);
+    beyond it all segments of ``keep_takes`` (the balance's held-out takes)
+    and a seeded sample of the rest.
+    """
+    from .descriptors import PRIOR_REFERENCES
+
+    limit = PRIOR_REFERENCES if limit is None else int(limit)
+    music = np.flatnonzero(has_music)
+    if len(music) <= limit:
+        return music
+    must = music[np.isin(segment_take[music], np.asarray(keep_takes, dtype=np.int64))]
+    rest = np.setdiff1d(music, must)
+    k = max(0, limit - len(must))
+    return np.union1d(must, np.sort(rng.choice(rest, size=min(k, len(rest)), replace=False)))
+
+
+def _leave_out_prior(per_take_sum: np.ndarray, per_take_n: np.ndarray, u: np.ndarray, *out_takes) -> np.ndarray:
+    """Mean distance of segments ``u`` to the references outside ``out_takes`` (arrays of take ids per row)."""
+    total = per_take_sum[u].sum(axis=1)
+    n = np.full(len(u), per_take_n.sum())
+    seen = np.zeros((len(u), per_take_sum.shape[1]), dtype=bool)
+    for t in out_takes:
+        t = np.broadcast_to(np.asarray(t, dtype=np.int64), (len(u),))
+        fresh = ~seen[np.arange(len(u)), t]
+        total = total - np.where(fresh, per_take_sum[u, t], 0.0)
+        n = n - np.where(fresh, per_take_n[t], 0.0)
+        seen[np.arange(len(u)), t] = True
+    return np.where(n > 0, total / np.maximum(n, 1), per_take_sum[u].sum(axis=1) / max(per_take_n.sum(), 1))
+
+
+def descriptor_training(library: list, seg_pos: list, seg_take: np.ndarray, has_music: np.ndarray,
+                        rng: np.random.Generator, heldout: np.ndarray):
+    """Everything the descriptor rating is fitted and balanced on.
+
+    Returns a dict: per-segment descriptors (``prior_z``, ``intensity_rank``,
+    ``duration_s``, ``bar_phase``, ``music_intensity``), the reference
+    indices and their ``distances (S, R)``, per-take distance sums, the
+    prior's mean/std, and the training rows ``X (N, 4)``, ``y (N,)``,
+    ``row_music_take``, ``row_motion_take``.
+    """
+    from .descriptors import motion_prior, music_intensity, normalised_rank, pair_descriptors
+
+    S = len(seg_take)
+    refs = reference_segments(seg_take, has_music, rng, keep_takes=heldout)
+    ii, rr = np.meshgrid(np.arange(S), refs, indexing="ij")
+    D = pair_distances(seg_pos, seg_pos, ii.ravel(), rr.ravel(), PACK_FPS,
+                       mirror_indices=key_mirror_indices(KEY_JOINTS)).reshape(S, len(refs))
+    ref_take = seg_take[refs]
+    prior = motion_prior(D, seg_take, ref_take)
+    mu, sd = float(prior.mean()), float(prior.std()) or 1.0
+    n_takes = int(seg_take.max()) + 1
+    per_take_sum = np.stack([D[:, ref_take == t].sum(axis=1) for t in range(n_takes)], axis=1)
+    per_take_n = np.array([(ref_take == t).sum() for t in range(n_takes)], dtype=float)
+    speed = np.concatenate([segment_speeds(a.motion.positions, a.segment_frames, PACK_FPS) for a in library])
+    duration = np.concatenate([(a.segment_frames[:, 1] - a.segment_frames[:, 0]) / PACK_FPS for a in library])
+    phase = np.concatenate([np.asarray(a.info.get("segment_bar_phase") or [-1] * len(a.segment_frames),
+                                       dtype=np.int64) for a in library])
+    m_int = np.concatenate([music_intensity(a.music_raw) if a.has_music else np.full(len(a.segment_frames), 0.5)
+                            for a in library])
+    intensity_rank = normalised_rank(speed)
+    # training rows: each reference music segment k against library segments of other takes
+    k = np.repeat(refs, ROWS_PER_REFERENCE)
+    r_of_k = np.repeat(np.arange(len(refs)), ROWS_PER_REFERENCE)
+    u = rng.integers(0, S, size=len(k))
+    ok = seg_take[u] != seg_take[k]
+    k, r_of_k, u = k[ok], r_of_k[ok], u[ok]
+    row_prior = _leave_out_prior(per_take_sum, per_take_n, u, seg_take[k], seg_take[u])
+    X = pair_descriptors(np.zeros(S), intensity_rank, duration, phase, m_int, duration, phase, k, u)
+    X[:, 0] = (row_prior - mu) / sd
+    y = labels(D[u, r_of_k])
+    return {"refs": refs, "distances": D, "ref_take": ref_take, "per_take_sum": per_take_sum,
+            "per_take_n": per_take_n, "prior_mean_m": mu, "prior_std_m": sd, "prior_z": (prior - mu) / sd,
+            "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
+            "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
+            "row_motion_take": seg_take[u]}
+
+
+def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
+                       heldout: np.ndarray, solver) -> dict:
+    """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
+
+    Each held-out take gets a model fitted without it and a motion prior that
+    leaves it out; its own segments are not candidates. Also returns the
+    held-out Spearman correlation of the rating (and of the motion prior
+    alone) with the true ``Dist_m``, per take.
+    """
+    from .balance import choose_balance
+    from .descriptors import pair_descriptors
+    from .evaluate import row_spearman
+
+    nodes = np.asarray(graph.nodes, dtype=np.int64)
+    W = len(nodes)
+    costs = np.asarray(graph.costs, dtype=np.float32).copy()
+    np.fill_diagonal(costs, np.inf)
+    succ = np.zeros((W, W), dtype=bool)
+    pos = {int(s): i for i, s in enumerate(nodes)}
+    for i, s in enumerate(nodes):
+        nx = int(successors[s])
+        if nx >= 0 and nx in pos:
+            succ[i, pos[nx]] = True
+    refs, D = tr["refs"], tr["distances"]
+    cases, spearman, spearman_prior = [], {}, {}
+    for t in heldout:
+        r_idx = np.flatnonzero(tr["ref_take"] == t)
+        if len(r_idx) < 4:
+            continue
+        keep = (tr["row_music_take"] != t) & (tr["row_motion_take"] != t)
+        model = make().fit(tr["X"][keep], tr["y"][keep])
+        prior_t = _leave_out_prior(tr["per_take_sum"], tr["per_take_n"], nodes, np.full(W, t), seg_take[nodes])
+        pz = np.zeros(len(seg_take))
+        pz[nodes] = (prior_t - tr["prior_mean_m"]) / tr["prior_std_m"]
+        jj, uu = np.meshgrid(refs[r_idx], nodes, indexing="ij")
+        X = pair_descriptors(pz, tr["intensity_rank"], tr["duration_s"], tr["bar_phase"], tr["music_intensity"],
+                             tr["duration_s"], tr["bar_phase"], jj.ravel(), uu.ravel())
+        base = model.predict(X).reshape(len(r_idx), W)
+        mis = X[:, 1].reshape(len(r_idx), W)
+        own = seg_take[nodes] == t
+        truth = D[nodes][:, r_idx].T  # (n_t, W)
+        spearman[int(t)] = row_spearman(base[:, ~own], truth[:, ~own])
+        spearman_prior[int(t)] = row_spearman(np.broadcast_to(pz[nodes][~own], truth[:, ~own].shape), truth[:, ~own])
+        cases.append((base, mis, own, truth))
+
+    def rate(k, mw):
+        base, mis, own, _ = cases[k]
+        R = np.clip(base + mw * mis, 0.0, 1.0)
+        R[:, own] = np.inf
+        return R
+
+    jump = np.where(succ, np.inf, costs).min(axis=1)
+    jump = float(np.median(jump[np.isfinite(jump)])) if np.isfinite(jump).any() else 1.0
+    out = choose_balance(rate, [(c[3], None) for c in cases], costs, succ, jump, solver)
+    out["typical_jump"] = jump
+    out["heldout_takes"] = [int(t) for t in heldout]
+    out["heldout_spearman"] = spearman
+    out["heldout_spearman_prior"] = spearman_prior
+    return out
+
+
+class _FirstColumn:
+    """A learner on the first descriptor only (the motion prior), for the accuracy table."""
+
+    def __init__(self, make):
+        self.make = make
+
+    def fit(self, X, y):
+        self.model_ = self.make().fit(np.asarray(X)[:, :1], y)
+        return self
+
+    def predict(self, X):
+        return self.model_.predict(np.asarray(X)[:, :1])
+
+
+def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
+    """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance."""
+    from .descriptors import DESCRIPTOR_NAMES
+    from .solve import DEFAULT_LAMBDA
+
+    if rating == "paper":
+        return {"kind": "paper", "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0}
+    entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES),
+             "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
+                       "std_m": round(tr["prior_std_m"], 6)},
+             "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0, "balance": None}
+    if balance is not None:
+        entry.update({"lambda": balance["lambda"], "successor_cost": round(balance["successor_cost"], 6),
+                      "music_weight": balance["music_weight"],
+                      "balance": {"heldout_takes": balance["heldout_takes"],
+                                  "successor_cost_rel": balance["successor_cost_rel"],
+                                  "typical_jump": round(balance["typical_jump"], 6),
+                                  "heldout_W_m": round(balance["W"], 5),
+                                  "heldout_spearman": {str(k): round(v, 4) for k, v in balance["heldout_spearman"].items()},
+                                  "heldout_spearman_prior": {str(k): round(v, 4) for k, v in
+                                                             balance["heldout_spearman_prior"].items()},
+                                  "table": [{k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()}
+                                            for r in balance["table"]]}})
+    return entry

@@ -137,7 +137,9 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    genre: str = typer.Option(..., help="Genre of the pack (takes of other genres are skipped)."),
                    out: Path = typer.Option(..., help="Pack folder to write."),
                    name: Optional[str] = typer.Option(None, help="Pack name (default: the folder name)."),
-                   learner: str = typer.Option("boosted", help="Learner plugin."),
+                   learner: Optional[str] = typer.Option(None, help="Learner plugin (default: ridge for the descriptor rating, boosted for the paper's)."),
+                   rating: str = typer.Option("descriptors", help="Rating: descriptors (motion prior, intensity, tempo, bar phase) or paper (correlation coefficients, mRMR)."),
+                   sync: str = typer.Option("beats", help="Motion-to-music clock: beats (music beats on the dancer's kinetic minima) or envelope (onset cross-correlation)."),
                    unit: str = typer.Option("beat", help="Segment unit: beat or bar."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
@@ -156,7 +158,8 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     with _progress() as progress:
         summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
                              negative_ratio=negatives, motion_only=tuple(motion_only),
-                             min_motion=min_motion, use_cache=not no_cache, progress=progress)
+                             min_motion=min_motion, use_cache=not no_cache, progress=progress,
+                             rating=rating, sync_method=sync)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
@@ -165,13 +168,26 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                f"{summary['beats']} beats, {summary['pairs']} pairs, {summary['graph_nodes']} graph nodes "
                f"of {summary['segments']} segments ({summary['still_segments']} still ones left out), "
                f"{summary['graph_edges']} edges")
-    typer.echo("sync per take (scale, offset s):")
+    typer.echo("sync per take (scale, offset s, confidence; capture's beat alignment under the raw clock -> chosen):")
     for k, v in summary["sync"].items():
         if v:
-            typer.echo(f"  {k:<14} {v['scale']:.4f} {v['offset_s']:+.3f}")
-    typer.echo(f"selected coefficients: {summary['selected_coefficients']}")
-    typer.echo("accuracy (eq. 2, 10-fold CV): " + ", ".join(f"{k} {v:.3f}" for k, v in summary["accuracy"].items()
-                                                        if v is not None))
+            conf = v.get("confidence")
+            typer.echo(f"  {k:<14} {v['scale']:.4f} {v['offset_s']:+.3f}"
+                       + (f"  conf {conf:.2f}" if conf is not None else "")
+                       + (f"  BAS {v['bas_raw']:.3f} -> {v['bas']:.3f}" if v.get("bas") is not None else "")
+                       + ("  (genre-median fallback)" if v.get("fallback") else ""))
+    r = summary.get("rating") or {}
+    if r.get("kind") == "paper":
+        typer.echo(f"selected coefficients: {summary['selected_coefficients']}")
+    typer.echo("accuracy (eq. 2, cross-validated by take): " + ", ".join(
+        f"{k} {v:.3f}" for k, v in summary["accuracy"].items() if v is not None))
+    if r.get("balance"):
+        b = r["balance"]
+        sp = list(b["heldout_spearman"].values())
+        typer.echo(f"rating on held-out takes: Spearman with Dist_m {np.mean(sp):.3f} (prior alone "
+                   f"{np.mean(list(b['heldout_spearman_prior'].values())):.3f}); chosen lambda {r['lambda']}, "
+                   f"successor cost {r['successor_cost']:.4f}, music weight {r['music_weight']} "
+                   f"(held-out W {b['heldout_W_m']:.4f} m)")
     typer.echo("stage timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in summary["timings_s"].items()))
 
 
@@ -226,7 +242,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
               fps: float = typer.Option(30.0, help="Output frames per second."),
               pin: List[str] = typer.Option([], help="TIME=SEGMENT: tie the music moment (s) to a pack segment."),
               constraints: Optional[Path] = typer.Option(None, help="JSON constraints file (schemas/constraints.schema.json)."),
-              lam: float = typer.Option(0.6, "--lambda", help="Weight of smoothness against music matching."),
+              lam: Optional[float] = typer.Option(None, "--lambda", help="Weight of smoothness against music matching (default: the pack's cross-validated value)."),
               gap: float = typer.Option(0.86, "--division-gap", help="Division-segment threshold g."),
               graph: str = typer.Option("dense", help="Transition graph: dense or sparse (kept edges only)."),
               blend: float = typer.Option(0.5, "--blend", help="Seconds over which each seam's jump decays."),
@@ -259,7 +275,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
     t1 = time.perf_counter()
     report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh)
     clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
-    report.update({"objective": result.cost, "lambda": lam, "solver": solver, "pack": p.name, "seed": seed,
+    report.update({"objective": result.cost, "solver": solver, "pack": p.name, "seed": seed,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
                    "timings_s": dict(result.timings, load_pack_s=round(load_s, 4),
                                      write_s=round(time.perf_counter() - t1, 4)),
@@ -269,7 +285,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
         return
     typer.echo(f"wrote {clip} ({report['duration_s']} s, {len(result.segments)} segments, tempo "
                f"{result.tempo_bpm:.1f} BPM), {beats_path.name}, {choreo_path.name}")
-    typer.echo(f"objective {result.cost:.4f} (lambda {lam}), solver {solver}, parts {report['parts']}")
+    typer.echo(f"objective {result.cost:.4f} (lambda {report['lambda']}), solver {solver}, parts {report['parts']}")
     typer.echo("timings (s): " + ", ".join(f"{k[:-2]} {v:.3f}" for k, v in report["timings_s"].items()))
     sm = report["seams"]
     if "seam_max_speed_mps" in sm:
@@ -415,12 +431,15 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
              genre: str = typer.Option(..., help="Genre to evaluate."),
              methods: str = typer.Option("dancekit,sms,rhythm,random", help="Comma-separated methods."),
              folds: Optional[int] = typer.Option(None, help="Evaluate this many held-out songs (default: all)."),
-             test: List[Path] = typer.Option([], "--test", help="Evaluate a pack trained on DATA against these takes."),
+             test: List[Path] = typer.Option([], "--test", help="Evaluate a pack trained on DATA against these takes (several paths may follow one --test)."),
              out: Path = typer.Option(Path("eval-out"), help="Folder for the table (markdown, JSON)."),
              plots: Optional[Path] = typer.Option(None, help="Folder for PNG plots."),
              seed: int = typer.Option(0, help="Random seed."),
-             learner: str = typer.Option("ridge", help="Learner for the evaluation packs (ridge is ~3x quicker to build)."),
-             lam: float = typer.Option(0.6, "--lambda", help="Smoothness weight."),
+             rating: str = typer.Option("descriptors", help="Rating of the evaluation packs: descriptors or paper."),
+             learner: Optional[str] = typer.Option(None, help="Learner for the evaluation packs (default ridge)."),
+             sync: str = typer.Option("beats", help="Motion-to-music clock: beats or envelope."),
+             walks: int = typer.Option(10, help="Independent walks averaged for random and sms."),
+             lam: Optional[float] = typer.Option(None, "--lambda", help="Smoothness weight (default: each pack's cross-validated value)."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
     from .evaluate import evaluate, format_table
@@ -432,7 +451,7 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
     with _progress(not as_json) as progress:
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                           test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
-                          learner=learner, lam=lam)
+                          learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
     from .clip import write_atomic
@@ -446,10 +465,38 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
         typer.echo(f"wrote {out / f'eval-{genre}.md'} and .json")
 
 
+def spread_multi_options(argv: list[str], option: str = "--test") -> list[str]:
+    """``--test A B C`` -> ``--test A --test B --test C`` (every value up to the next option).
+
+    A typer list option takes one value per flag, so the paths after the
+    first would otherwise be read as more DATA: held-out takes would end up
+    in the training data.
+    """
+    out, taking = [], False
+    for a in argv:
+        if a == "--":
+            taking = False
+            out.append(a)
+        elif a.startswith("-"):
+            taking = a == option
+            if a.startswith(option + "="):
+                out.append(a)
+            elif not taking:
+                out.append(a)
+        elif taking:
+            out += [option, a]
+        else:
+            out.append(a)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: run the app, turn DancekitError into one line + exit 2."""
     try:
         build_time()  # numpy's f2py crashes on a malformed SOURCE_DATE_EPOCH: say so first
+        argv = list(sys.argv[1:] if argv is None else argv)
+        if argv[:1] == ["eval"]:
+            argv = spread_multi_options(argv)
         app(args=argv, standalone_mode=False)
     except DancekitError as e:
         msg = " ".join(str(e).split())

@@ -25,7 +25,7 @@ from .skeleton import Skeleton
 from .take import Take, read_takes
 
 PACK_FPS = 30.0
-ANALYSIS_VERSION = 2
+ANALYSIS_VERSION = 3
 
 
 @dataclass
@@ -62,7 +62,7 @@ def cache_dir() -> Path:
     return Path(os.environ.get("DANCEKIT_CACHE", Path.home() / ".cache" / "dancekit")) / "takes"
 
 
-_ANALYSIS_MODULES = ("corpus.py", "beat.py", "sync.py", "pairs.py", "retarget.py", "motion.py",
+_ANALYSIS_MODULES = ("corpus.py", "beat.py", "sync.py", "pairs.py", "descriptors.py", "retarget.py", "motion.py",
                      "feature/music.py", "feature/motion.py", "audio.py")
 
 
@@ -138,18 +138,30 @@ def _finite(x) -> float | None:
 SCALE_PRIOR_DEV = 0.003  # search half-width around a prior scale
 
 
+SYNC_METHODS = ("beats", "envelope")
+
+
 def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
-                 scale_prior: float | None = None) -> TakeAnalysis:
+                 scale_prior: float | None = None, sync_method: str = "beats") -> TakeAnalysis:
     """Beats, sync, pairs, windows and raw features of one take.
 
+    ``sync_method``: ``beats`` (default) puts the music's beats on the
+    dancer's kinetic minima (:func:`dancekit.sync.estimate_beat_sync`);
+    ``envelope`` is the earlier onset/motion-accent cross-correlation
+    (:func:`dancekit.sync.estimate_sync`).
     ``scale_prior``: search the motion-to-music time scale only within
-    ``SCALE_PRIOR_DEV`` of this value (used for takes whose own estimate fell
-    on the edge of the +-3 % search; the offset is still searched +-1 s).
+    ``SCALE_PRIOR_DEV`` of this value (the genre's median, for takes whose own
+    estimate was not trusted; the offset is still searched +-1 s).
     """
     from .beat import onset_envelope, track_beats
     from .pairs import motion_frames_for, pairs_from_beats, windows
-    from .sync import estimate_sync, kinetic_envelope, motion_periods
+    from .sync import (SyncResult, beat_speed_profile, capture_beat_alignment, estimate_beat_sync,
+                       estimate_sync, kinetic_envelope, motion_periods)
 
+    if sync_method not in SYNC_METHODS:
+        from .errors import ArgumentError
+
+        raise ArgumentError(f"unknown sync method {sync_method!r}; use one of {', '.join(SYNC_METHODS)}")
     motion = take.motion.resampled(fps) if abs(take.motion.fps - fps) > 1e-6 else take.motion
     pos = motion.positions
     jidx = feature_joint_indices(motion.skeleton.names)
@@ -162,21 +174,22 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
         return TakeAnalysis(take.name, take.genre, str(take.motion.source.get("file", take.name)), motion,
                             seg, motion_raw, None, beat_times, info)
     audio = take.audio
-    env, rate = onset_envelope(audio.samples, audio.sample_rate)
-    kin = kinetic_envelope(pos, fps)
-    if take.report.get("time_mapping_known"):
-        # Motion made to its music (the starter material): the clock is exact.
-        from .sync import SyncResult
-
-        sync = SyncResult(scale=take.time_scale, offset=take.time_offset, score=float("nan"),
-                          score_identity=float("nan"), at_limit=False)
-    else:
-        prior = {} if scale_prior is None else {"scale_centre": float(scale_prior),
-                                                "max_scale_dev": SCALE_PRIOR_DEV}
-        sync = estimate_sync(kin, fps, env, rate, initial_offset=take.time_offset, **prior)
     periods = motion_periods(pos, fps)
     beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
                         name=str(audio.path))
+    prior = {} if scale_prior is None else {"scale_centre": float(scale_prior),
+                                            "max_scale_dev": SCALE_PRIOR_DEV}
+    if take.report.get("time_mapping_known"):
+        # Motion made to its music (the starter material): the clock is exact.
+        sync = SyncResult(scale=take.time_scale, offset=take.time_offset, score=float("nan"),
+                          score_identity=float("nan"), at_limit=False)
+    elif sync_method == "beats":
+        sync = estimate_beat_sync(beat_speed_profile(pos, fps), fps, beats.times,
+                                  initial_offset=take.time_offset, **prior)
+    else:
+        env, rate = onset_envelope(audio.samples, audio.sample_rate)
+        sync = estimate_sync(kinetic_envelope(pos, fps), fps, env, rate, initial_offset=take.time_offset,
+                             **prior)
     offset, scale = float(sync.offset), float(sync.scale)  # the caller's Take is left as it was
     span = (offset, offset + scale * (motion.n_frames - 1) / fps)
     inside = (beats.times >= span[0]) & (beats.times <= span[1])
@@ -191,12 +204,23 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     bounds, seg = bounds[ok], seg[ok]
     music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
     motion_raw = motion_features(pos, fps, jidx, windows(seg))
+    estimated = not take.report.get("time_mapping_known", False)
+    from .descriptors import segment_bar_phase
+
+    phase = segment_bar_phase(bounds[:, 0], bt, down, beats.beats_per_bar) if unit == "beat" \
+        else np.zeros(len(bounds), dtype=np.int64)
     info.update(tempo_bpm=float(beats.tempo_bpm), beats=int(len(bt)), beats_per_bar=beats.beats_per_bar,
+                downbeat_beats=None if down is None else [int(d) for d in down],
+                segment_bar_phase=[int(x) for x in phase],
                 sync={"scale": float(sync.scale), "offset_s": float(sync.offset),
                       "score": _finite(sync.score), "score_identity": _finite(sync.score_identity),
-                      "at_limit": bool(sync.at_limit),
+                      "confidence": _finite(sync.confidence),
+                      "at_limit": bool(sync.at_limit), "method": sync_method if estimated else "known",
                       "scale_prior": None if scale_prior is None else float(scale_prior),
-                      "estimated": not take.report.get("time_mapping_known", False)})
+                      "fallback": scale_prior is not None,
+                      "bas_raw": capture_beat_alignment(pos, fps, beats.times, 1.0, float(take.time_offset)),
+                      "bas": capture_beat_alignment(pos, fps, beats.times, scale, offset),
+                      "estimated": estimated})
     source = str(audio.path.parent) if audio.path else str(take.motion.source.get("file", take.name))
     return TakeAnalysis(take.name, take.genre, source, motion,
                         seg, motion_raw, music_raw, bt, info)
@@ -229,10 +253,11 @@ def _load(path: Path) -> TakeAnalysis:
 
 
 def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
-                 use_cache: bool = True, scale_prior: float | None = None) -> list[TakeAnalysis]:
+                 use_cache: bool = True, scale_prior: float | None = None,
+                 sync_method: str = "beats") -> list[TakeAnalysis]:
     """Import ``path`` and analyse each of its takes, through the cache."""
     path = Path(path)
-    key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior})
+    key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior, "sync": sync_method})
     cached = cache_dir() / f"{path.name}-{key}.npz"
     if use_cache and cached.exists():
         try:
@@ -246,7 +271,7 @@ def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | N
     for take in takes:
         if genre:
             take.genre = genre
-        a = analyse_take(take, unit=unit, fps=fps, scale_prior=scale_prior)
+        a = analyse_take(take, unit=unit, fps=fps, scale_prior=scale_prior, sync_method=sync_method)
         out.append(a)
     if use_cache and len(out) == 1:
         _save(cached, out[0])
@@ -261,25 +286,43 @@ def pack_skeleton(analyses: list[TakeAnalysis]) -> Skeleton:
 
 
 
-def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre: str | None,
-                    use_cache: bool = True) -> tuple[list[TakeAnalysis], list[str]]:
-    """Re-analyse takes whose time scale hit the edge of the search.
+def trusted_sync(sync: dict | None) -> bool:
+    """Whether a take's estimated clock can be used as it is.
 
-    Such an estimate is a failure of the envelope alignment, not a clock
-    (the captures drift by 1-1.5 %); the take is re-synced with its scale
-    searched near the median scale of the takes that did converge.
+    Not when the estimate fell on the edge of its search, nor (for the beat
+    clock) when its confidence is below :data:`dancekit.sync.MIN_SYNC_CONFIDENCE`.
+    """
+    from .sync import MIN_SYNC_CONFIDENCE
+
+    if not sync or not sync.get("estimated"):
+        return True
+    if sync.get("at_limit"):
+        return False
+    c = sync.get("confidence")
+    return not (sync.get("method") == "beats" and c is not None and c < MIN_SYNC_CONFIDENCE)
+
+
+def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre: str | None,
+                    use_cache: bool = True, sync_method: str = "beats") -> tuple[list[TakeAnalysis], list[str]]:
+    """Re-analyse takes whose clock is not trusted (:func:`trusted_sync`).
+
+    Such an estimate is a failure of the alignment, not a clock (the captures
+    drift by 1-1.5 %); the take is re-synced with its scale held near the
+    median scale of the takes whose clocks are trusted (the offset is still
+    searched), and its sync is flagged ``fallback``.
     Returns the analyses and the names of the takes that were re-synced.
     """
     good = [a.info["sync"]["scale"] for a in analyses
-            if a.info.get("sync") and a.info["sync"].get("estimated") and not a.info["sync"]["at_limit"]]
+            if a.info.get("sync") and a.info["sync"].get("estimated") and trusted_sync(a.info["sync"])]
     if len(good) < 2:
         return analyses, []
     median = float(np.median(good))
     out, redone = [], []
     for a, p in zip(analyses, paths):
         s = a.info.get("sync")
-        if s and s.get("estimated") and s["at_limit"] and isinstance(p, (str, Path)):
-            a = analyse_path(p, unit=unit, genre=genre, use_cache=use_cache, scale_prior=median)[0]
+        if s and s.get("estimated") and not trusted_sync(s) and isinstance(p, (str, Path)):
+            a = analyse_path(p, unit=unit, genre=genre, use_cache=use_cache, scale_prior=median,
+                             sync_method=sync_method)[0]
             redone.append(a.name)
         out.append(a)
     return out, redone

@@ -90,7 +90,10 @@ SEAM_RADIUS_FRAMES = 2
 FOOT_JOINTS = ("LeftToes", "RightToes")
 REFERENCE = ("random", "oracle")
 PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio",
-                    "coverage", "choice_pct", "successor_share")
+                    "coverage", "choice_pct", "successor_share", "run_length_beats", "intensity_corr",
+                    "structure_corr", "W_walk_std")
+#: Independent walks averaged for a stochastic method (random, sms).
+N_WALKS = 10
 
 
 # -- metrics -------------------------------------------------------------------
@@ -203,6 +206,69 @@ def diversity(vectors: np.ndarray, mean: np.ndarray | None = None, std: np.ndarr
     return float(d[np.triu_indices(len(X), 1)].mean())
 
 
+def segment_kinetic_energy(positions: np.ndarray, fps: float, frames: np.ndarray) -> np.ndarray:
+    """Mean kinetic energy per unit mass ``(n,)`` J/kg of each segment: mean over frames of ``sum_j |v_j|^2 / 2``.
+
+    ``positions (F, J, 3)`` metres; ``frames (n, 2)`` int [start, stop) per segment.
+    """
+    p = np.asarray(positions, dtype=float)
+    v2 = (np.gradient(p, axis=0) * fps) ** 2 if len(p) > 1 else np.zeros_like(p)
+    e = 0.5 * v2.sum(axis=(1, 2))
+    c = np.concatenate([[0.0], np.cumsum(e)])
+    a = np.clip(np.asarray(frames)[:, 0], 0, len(e))
+    b = np.clip(np.asarray(frames)[:, 1], a + 1, len(e))
+    return (c[b] - c[a]) / np.maximum(b - a, 1)
+
+
+def intensity_correlation(music_intensity, motion_intensity) -> float:
+    """Pearson correlation over a song's beats of music and motion intensity (0 if either is constant)."""
+    a, b = np.asarray(music_intensity, float), np.asarray(motion_intensity, float)
+    if len(a) < 3 or a.std() < 1e-12 or b.std() < 1e-12:
+        return 0.0
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def structure_agreement(music_vectors: np.ndarray, motion_vectors: np.ndarray) -> float:
+    """Correlation of the music's and the motion's beat-level self-similarity.
+
+    Both ``(n, D)`` per-segment descriptor vectors are standardised per
+    dimension; the self-similarity of segments ``i, j`` is minus their
+    Euclidean distance; the result is the Pearson correlation of the two
+    matrices' upper triangles (0 when either is constant).
+    """
+    def ssm(X):
+        X = np.asarray(X, dtype=float)
+        X = (X - X.mean(0)) / np.where(X.std(0) > 1e-12, X.std(0), 1.0)
+        d = np.linalg.norm(X[:, None] - X[None, :], axis=-1)
+        return -d[np.triu_indices(len(X), 1)]
+    if len(music_vectors) < 3:
+        return 0.0
+    a, b = ssm(music_vectors), ssm(motion_vectors)
+    if a.std() < 1e-12 or b.std() < 1e-12:
+        return 0.0
+    return float(np.corrcoef(a, b)[0, 1])
+
+
+def segment_motion_vectors(positions: np.ndarray, fps: float, frames: np.ndarray) -> np.ndarray:
+    """Per-segment motion descriptor ``(n, 2 J)``: each joint's mean speed and mean height."""
+    p = np.asarray(positions, dtype=float)
+    sp = np.linalg.norm(np.gradient(p, axis=0), axis=-1) * fps if len(p) > 1 else np.zeros(p.shape[:2])
+    out = []
+    for a, b in np.asarray(frames):
+        b = max(int(b), int(a) + 1)
+        out.append(np.concatenate([sp[a:b].mean(0), p[a:b, :, 1].mean(0)]))
+    return np.asarray(out)
+
+
+def run_length_beats(segments: np.ndarray, library: dict) -> float:
+    """Mean length, in music segments, of the runs that play one captured take on."""
+    s = np.asarray(segments, dtype=np.int64)
+    if len(s) == 0:
+        return 0.0
+    jumps = round((1.0 - successor_share(s, library)) * max(len(s) - 1, 0))
+    return float(len(s) / (jumps + 1))
+
+
 def gap_closed(w_method, w_random, w_oracle):
     """G = (W_random - W_method) / (W_random - W_oracle); NaN where the gap is 0."""
     num = np.asarray(w_random, dtype=float) - np.asarray(w_method, dtype=float)
@@ -306,16 +372,31 @@ def _mean_std(x) -> dict:
     return {"mean": float(x.mean()), "std": float(x.std(ddof=1)) if x.size > 1 else 0.0, "n": int(x.size)}
 
 
-def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float = 0.6, solver: str = "cpu",
-                  keep_beats: bool = False) -> tuple[dict, dict]:
+def heldout_music_descriptors(analysis, bounds: np.ndarray) -> dict:
+    """Music descriptors of a held-out take's segments (as the descriptor rating reads them)."""
+    from .descriptors import music_intensity
+
+    phase = analysis.info.get("segment_bar_phase")
+    phase = np.asarray(phase if phase is not None and len(phase) == len(bounds) else [-1] * len(bounds),
+                       dtype=np.int64)
+    return {"intensity_rank": music_intensity(analysis.music_raw), "duration_s": bounds[:, 1] - bounds[:, 0],
+            "bar_phase": phase}
+
+
+def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = None, solver: str = "cpu",
+                  keep_beats: bool = False, walks: int = N_WALKS) -> tuple[dict, dict]:
     """Every method on one held-out take.
+
+    Stochastic methods (``random``, ``sms``) are run ``walks`` times with
+    independent generators; their figures are the means over the walks
+    (``W_walk_std`` is the spread of W between walks).
 
     Returns ``(figures, extras)``: figures is JSON-able per-method metrics
     (plus ``capture`` and ``heldout`` diagnostics); extras holds arrays
     (paths, kinetic feature vectors, beats) for the aggregate figures.
     """
     from .assemble import Library, assemble
-    from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances
+    from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
     from .skeleton import Skeleton
 
     fps = float(pack.manifest["fps"])
@@ -324,7 +405,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float = 0.6, solv
     src = Path(analysis.source)
     audio = src / "audio.mp3" if (src / "audio.mp3").exists() else None
     ctx = ChoreographyContext(pack, bounds, _normalised_music(pack, analysis), analysis.music_raw,
-                              seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam, solver=solver)
+                              seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam, solver=solver,
+                              music_descriptors=heldout_music_descriptors(analysis, bounds))
     library = Library.from_pack(pack)
     skeleton = Skeleton.from_dict(pack.manifest["rig"]["skeleton"])
     mirror = key_mirror_indices(KEY_JOINTS)
@@ -333,6 +415,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float = 0.6, solv
     music_beats = np.asarray(analysis.beat_times, float)
     span = (bounds[0, 0], bounds[-1, 1])
     music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
+    music_int = ctx.music_intensity
+    music_vec = np.asarray(analysis.music_raw, float).mean(axis=1)
 
     # the capture, on the music clock
     cpos = analysis.motion.positions
@@ -344,44 +428,69 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float = 0.6, solv
     c_beats = sync["offset_s"] + sync["scale"] * motion_beats(c_pos, fps) + sync["scale"] * c_frames[inside][0] / fps
     c_acc_p99 = float(np.percentile(peak_accelerations(c_pos, fps), 99))
     c_seams = np.rint(analysis.segment_frames[1:, 0] - c_frames[inside][0]).astype(int)
+    c_seg = np.stack([np.floor(analysis.segment_frames[:, 0]), np.ceil(analysis.segment_frames[:, 1]) + 1],
+                     axis=1).astype(int)
     capture = {"bas": beat_alignment(music_beats, c_beats), "bas_fact": beat_alignment(c_beats, music_beats),
                "skating": foot_skating_ratio(c_pos[:, foot], fps), "accel_p99_mps2": c_acc_p99,
+               "intensity_corr": intensity_correlation(music_int, segment_kinetic_energy(cpos, fps, c_seg)),
+               "structure_corr": structure_agreement(music_vec, segment_motion_vectors(cpos, fps, c_seg)),
                **seam_figures(c_pos, fps, c_seams, c_acc_p99)}
-    extras = {"kinetic": {"capture": kinetic_features(c_pos, fps)}, "paths": {}, "beats": {}}
+    extras = {"kinetic": {"capture": kinetic_features(c_pos, fps)}, "paths": {}, "beats": {},
+              "intensity": {"music": music_int,
+                            "capture": segment_kinetic_energy(cpos, fps, c_seg)}}
     if keep_beats:
         extras["beats"]["music"] = music_beats
         extras["beats"]["capture"] = c_beats
     figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
-               "capture": capture, "methods": {}}
+               "capture": capture, "methods": {}, "balance": dict(ctx.balance)}
     D = ctx.capture_distances
     pct = (np.argsort(np.argsort(D, axis=1), axis=1) / max(ctx.w - 1, 1)) * 100.0
-    for m in methods:
-        t = time.perf_counter()
-        path = np.asarray(m.choose(ctx), dtype=np.int64)
+
+    def path_figures(m, path):
+        path = np.asarray(path, dtype=np.int64)
         if path.shape != (ctx.n,) or path.min() < 0 or path.max() >= ctx.w:
             raise DancekitError(f"method {m.name!r} returned an invalid path; it must give one graph "
                                 f"node in [0, {ctx.w}) per music segment ({ctx.n})")
-        t_choose = time.perf_counter() - t
         motion, _ = assemble(library, skeleton, ctx.nodes[path], bounds, fps=fps)
         spos = motion.positions
         fr = synth_segment_frames(bounds, fps, len(spos))
-        from .distance import segment_key_positions
-
         s_segs = [segment_key_positions(spos[a:b], names) for a, b in fr]
         dist = pair_distances(cap_segs, s_segs, np.arange(ctx.n), np.arange(ctx.n), fps, mirror_indices=mirror)
         s_beats = bounds[0, 0] + motion_beats(spos, fps)
-        figures["methods"][m.name] = {
-            "W": float(dist.mean()),
-            "bas": beat_alignment(music_beats, s_beats), "bas_fact": beat_alignment(s_beats, music_beats),
-            "skating": foot_skating_ratio(spos[:, foot], fps),
-            **seam_figures(spos, fps, fr[1:, 0], c_acc_p99),
-            "coverage": coverage(path, ctx.w),
-            "choice_pct": float(pct[np.arange(ctx.n), path].mean()),
-            "successor_share": successor_share(ctx.nodes[path], pack.library),
-            "choose_s": round(t_choose, 3),
-        }
+        energy = segment_kinetic_energy(spos, fps, fr)
+        f = {"W": float(dist.mean()),
+             "bas": beat_alignment(music_beats, s_beats), "bas_fact": beat_alignment(s_beats, music_beats),
+             "skating": foot_skating_ratio(spos[:, foot], fps),
+             **seam_figures(spos, fps, fr[1:, 0], c_acc_p99),
+             "coverage": coverage(path, ctx.w),
+             "choice_pct": float(pct[np.arange(ctx.n), path].mean()),
+             "successor_share": successor_share(ctx.nodes[path], pack.library),
+             "run_length_beats": run_length_beats(ctx.nodes[path], pack.library),
+             "intensity_corr": intensity_correlation(music_int, energy),
+             "structure_corr": structure_agreement(music_vec, segment_motion_vectors(spos, fps, fr))}
+        return f, spos, s_beats, energy
+
+    for m in methods:
+        n_walks = walks if getattr(m, "stochastic", False) else 1
+        runs = []
+        for k in range(n_walks):
+            ctx.walk = k
+            t = time.perf_counter()
+            path = np.asarray(m.choose(ctx), dtype=np.int64)
+            t_choose = time.perf_counter() - t
+            f, spos, s_beats, energy = path_figures(m, path)
+            f["choose_s"] = round(t_choose, 3)
+            runs.append((f, path, spos, s_beats, energy))
+        ctx.walk = 0
+        f = {k: float(np.mean([r[0][k] for r in runs])) for k in runs[0][0]}
+        f["choose_s"] = round(f["choose_s"], 3)
+        f["W_walk_std"] = float(np.std([r[0]["W"] for r in runs], ddof=1)) if n_walks > 1 else 0.0
+        f["walks"] = n_walks
+        figures["methods"][m.name] = f
+        _, path, spos, s_beats, energy = runs[0]
         extras["paths"][m.name] = path
         extras["kinetic"][m.name] = kinetic_features(spos, fps)
+        extras["intensity"][m.name] = energy
         if keep_beats:
             extras["beats"][m.name] = s_beats
     ms = figures["methods"]
@@ -438,9 +547,10 @@ def resolve_methods(methods) -> list:
 
 
 def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "random"), folds: int | None = None,
-             test_paths=None, plots_dir=None, seed: int = 0, progress=None, learner: str = "ridge",
-             learner_params: dict | None = None, lam: float = 0.6, solver: str = "cpu",
-             unit: str = "beat", negative_ratio: float = 4.0) -> dict:
+             test_paths=None, plots_dir=None, seed: int = 0, progress=None, learner: str | None = None,
+             learner_params: dict | None = None, lam: float | None = None, solver: str = "cpu",
+             unit: str = "beat", negative_ratio: float = 4.0, rating: str = "descriptors",
+             sync_method: str = "beats", walks: int = N_WALKS) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -457,8 +567,13 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     seed : seeds the pack builds, the song choice and every method
     progress : callable ``(stage: str, done: int, total: int)`` or None
     learner, learner_params : the packs' learner (default ``ridge``: the
-        fastest, and as accurate as ``boosted`` under eq. 2 on tang2018)
-    lam, solver : the synthesis objective's settings
+        fastest, and for the paper's rating as accurate as ``boosted`` under
+        eq. 2 on tang2018)
+    rating : the packs' rating, ``descriptors`` or ``paper`` (:func:`dancekit.build.build_pack`)
+    sync_method : the motion-to-music clock of every take
+    lam, solver : the synthesis objective's settings (``lam`` None: each
+        pack's cross-validated lambda and successor cost)
+    walks : independent walks averaged for the stochastic baselines
 
     Returns
     -------
@@ -477,12 +592,21 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     data_paths = [Path(p) for p in data_paths]
     if not data_paths:
         raise ArgumentError("eval needs take folders of one genre (DATA...)")
+    if walks < 1:
+        raise ArgumentError(f"walks must be at least 1, got {walks}")
     rng = np.random.default_rng(seed)
+    if test_paths:
+        overlap = {p.resolve() for p in data_paths} & {Path(p).resolve() for p in test_paths}
+        if overlap:
+            raise ArgumentError("these takes are both training and test data: "
+                                + ", ".join(sorted(p.name for p in overlap))
+                                + "; give each take once, either in DATA or after --test")
+    learner = learner or "ridge"
     t = time.perf_counter()
     analyses = {}
     all_paths = data_paths + [Path(p) for p in (test_paths or [])]
     for k, p in enumerate(all_paths):
-        got = analyse_path(p, unit=unit, genre=genre)
+        got = analyse_path(p, unit=unit, genre=genre, sync_method=sync_method)
         if len(got) != 1 or not got[0].has_music:
             raise DancekitError(f"{p}: eval needs one take with music per path")
         analyses[p] = got[0]
@@ -511,7 +635,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             if shared_pack is None or not test_paths:
                 out = Path(tmp) / f"fold{k}"
                 summary = build_pack(train, genre, out, learner=learner, seed=seed, unit=unit,
-                                     negative_ratio=negative_ratio, learner_params=learner_params)
+                                     negative_ratio=negative_ratio, learner_params=learner_params,
+                                     rating=rating, sync_method=sync_method, solver=solver)
                 pack = load_pack(out)
                 accuracies.append(summary["accuracy"])
                 if test_paths:
@@ -522,7 +647,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             build_s.append(b)
             t = time.perf_counter()
             figures, extras = evaluate_song(pack, analyses[test], methods, seed=seed + k, lam=lam, solver=solver,
-                                            keep_beats=(k == 0))
+                                            keep_beats=(k == 0), walks=walks)
+            figures["train_takes"] = [Path(p).name for p in train]
             figures["build_s"] = round(b, 2)
             figures["eval_s"] = round(time.perf_counter() - t, 2)
             per_song.append(figures)
@@ -530,8 +656,10 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         tick("folds", len(plans), len(plans))
     result = aggregate(per_song, extras_all, [m.name for m in methods], accuracies)
     result.update(genre=genre, protocol=protocol, folds=len(plans),
-                  train_takes=[str(p) for p in data_paths], songs=[f["song"] for f in per_song])
+                  train_takes=[str(p) for p in data_paths], songs=[f["song"] for f in per_song],
+                  test_takes=[str(tp) for tp, _ in plans])
     result["settings"] = {
+        "rating": rating, "sync": sync_method, "walks": walks,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
         "unit": unit, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,
@@ -557,7 +685,8 @@ def aggregate(per_song: list[dict], extras: list[dict], method_names: list[str],
         summary[name] = {k: _mean_std([s["methods"][name].get(k, np.nan) for s in per_song])
                          for k in PER_SONG_METRICS}
     capture = {k: _mean_std([s["capture"][k] for s in per_song])
-               for k in ("bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio")}
+               for k in ("bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio", "intensity_corr",
+                         "structure_corr")}
     wilcoxon = {}
     if "dancekit" in method_names:
         for name in method_names:
@@ -565,7 +694,10 @@ def aggregate(per_song: list[dict], extras: list[dict], method_names: list[str],
                 continue
             wilcoxon[name] = {k: paired_wilcoxon([s["methods"][name].get(k, np.nan) for s in per_song],
                                                  [s["methods"]["dancekit"].get(k, np.nan) for s in per_song])
-                              for k in ("W", "bas", "bas_fact", "skating")}
+                              for k in ("W", "bas", "bas_fact", "skating", "intensity_corr", "structure_corr")}
+        wilcoxon["capture"] = {k: paired_wilcoxon([s["capture"][k] for s in per_song],
+                                                  [s["methods"]["dancekit"][k] for s in per_song])
+                               for k in ("intensity_corr", "structure_corr", "bas")}
     # diversity: standardise over every dance of every method and the captures
     vecs = {name: np.stack([e["kinetic"][name] for e in extras]) for name in method_names + ["capture"]}
     pool = np.concatenate(list(vecs.values()))
@@ -610,23 +742,38 @@ def _p(p) -> str:
 def format_table(result: dict) -> str:
     """The evaluation as markdown: one row per method plus the captured dance."""
     s, w = result["summary"], result.get("wilcoxon", {})
-    head = ("| method | W (m) | G | p(W) | BAS | p(BAS) | BAS-FACT | skating | seams > p99 | seam acc / p99 "
-            "| coverage (pooled) | choice pct | take replay | diversity |")
+    head = ("| method | W (m) | G | p(W) | BAS | p(BAS) | BAS-FACT | intensity corr | p(int) | structure corr "
+            "| skating | seams > p99 | seam acc / p99 | coverage (pooled) | choice pct | take replay | run (beats) "
+            "| diversity |")
+    settings = result.get("settings", {})
     lines = [f"**{result.get('genre', '')}**: {result.get('protocol', '')}, {result.get('folds', len(result['per_song']))} "
-             f"held-out songs; learner {result.get('settings', {}).get('learner', '?')}; "
-             f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 14]
+             f"held-out songs; rating {settings.get('rating', '?')}, learner {settings.get('learner', '?')}, "
+             f"clock {settings.get('sync', '?')}; random and sms: mean of {settings.get('walks', 1)} walks per song; "
+             f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 18]
     for name in result["methods"]:
         m = s[name]
         pw = w.get(name, {})
+        walk = m.get("W_walk_std") or {}
+        spread = f" (walks ± {walk['mean']:.3f})" if walk.get("mean") else ""
         lines.append(
-            f"| {name}{' (ref)' if name == 'oracle' else ''} | {_fmt(m['W'])} | {_fmt(m['G'], 2)} | {_p(pw.get('W'))} "
-            f"| {_fmt(m['bas'])} | {_p(pw.get('bas'))} | {_fmt(m['bas_fact'])} | {_fmt(m['skating'])} "
+            f"| {name}{' (ref)' if name == 'oracle' else ''} | {_fmt(m['W'])}{spread} | {_fmt(m['G'], 2)} | {_p(pw.get('W'))} "
+            f"| {_fmt(m['bas'])} | {_p(pw.get('bas'))} | {_fmt(m['bas_fact'])} "
+            f"| {_fmt(m.get('intensity_corr'))} | {_p(pw.get('intensity_corr'))} | {_fmt(m.get('structure_corr'))} "
+            f"| {_fmt(m['skating'])} "
             f"| {_fmt(m['seam_over_p99'], 2)} | {_fmt(m['seam_accel_ratio'], 2)} "
-            f"| {result['coverage_pooled'][name]:.3f} | {_fmt(m['choice_pct'], 1)} | {_fmt(m.get('successor_share'), 2)} | {result['diversity'][name]:.2f} |")
+            f"| {result['coverage_pooled'][name]:.3f} | {_fmt(m['choice_pct'], 1)} | {_fmt(m.get('successor_share'), 2)} "
+            f"| {_fmt(m.get('run_length_beats'), 1)} | {result['diversity'][name]:.2f} |")
     c = result["capture_summary"]
-    lines.append(f"| captured dance | 0 | - | - | {_fmt(c['bas'])} | - | {_fmt(c['bas_fact'])} | {_fmt(c['skating'])} "
-                 f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - | 1 "
+    pc = w.get("capture", {})
+    lines.append(f"| captured dance | 0 | - | - | {_fmt(c['bas'])} | {_p(pc.get('bas'))} | {_fmt(c['bas_fact'])} "
+                 f"| {_fmt(c.get('intensity_corr'))} | {_p(pc.get('intensity_corr'))} | {_fmt(c.get('structure_corr'))} "
+                 f"| {_fmt(c['skating'])} "
+                 f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - | 1 | - "
                  f"| {result['diversity']['capture']:.2f} |")
+    lines += ["", "Test takes: " + ", ".join(Path(t).name for t in result.get("test_takes", [])),
+              "Training takes: " + (", ".join(Path(t).name for t in result.get("train_takes", []))
+                                    + (" (each fold leaves its test take out)"
+                                       if result.get("protocol") == "leave-one-song-out" else ""))]
     acc = result.get("learner_accuracy", {})
     if acc:
         lines += ["", "Learner accuracy (eq. 2, 10-fold CV in each fold's pack): " +

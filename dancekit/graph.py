@@ -177,3 +177,27 @@ def build_graph(T: np.ndarray, successors: np.ndarray, keep_quantile: float = 0.
     inside = (remap[src] >= 0) & (remap[dst] >= 0)
     costs = T[np.ix_(nodes, nodes)].astype(np.float32)
     return MotionGraph(nodes, costs, remap[src[inside]], remap[dst[inside]], threshold)
+
+
+def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: np.ndarray) -> np.ndarray:
+    """``(W, W)`` bool: node ``b`` plays on from node ``a`` in the same take (contiguous frames).
+
+    Parameters
+    ----------
+    nodes : (W,) segment index of each graph node
+    segment_take : (S,) take of each segment
+    segment_frames : (S, 2) start and end frame of each segment
+    """
+    nodes = np.asarray(nodes, dtype=np.int64)
+    W = len(nodes)
+    pos = np.full(len(segment_take) + 1, -1, dtype=np.int64)
+    pos[nodes] = np.arange(W)
+    nxt = nodes + 1
+    valid = nxt < len(segment_take)
+    nb = np.where(valid, nxt, 0)
+    ok = valid & (segment_take[nb] == segment_take[nodes]) \
+        & (np.abs(segment_frames[nb, 0] - segment_frames[nodes, 1]) < 0.5) & (pos[nb] >= 0)
+    M = np.zeros((W, W), dtype=bool)
+    a = np.flatnonzero(ok)
+    M[a, pos[nb[a]]] = True
+    return M

@@ -102,7 +102,12 @@ class ChoreographyContext:
     capture_segments : list of (F_j, K, 3) root-relative key-joint positions
         (metres) of the captured dance to this song, one per music segment;
         only the ``oracle`` reads it
-    lam, g, solver : the synthesis objective's settings
+    lam, g, solver : the synthesis objective's settings (``lam`` None: the
+        pack's cross-validated lambda, and its natural-successor cost)
+    music_descriptors : the song's per-segment music descriptors
+        (:func:`dancekit.score.music_descriptors`), for descriptor-rating packs
+    walk : which of several independent walks a stochastic method draws
+        (seeds its generator with the song's seed)
     """
 
     pack: object
@@ -112,9 +117,11 @@ class ChoreographyContext:
     seed: int = 0
     audio_path: Path | None = None
     capture_segments: list | None = None
-    lam: float = 0.6
+    lam: float | None = None
     g: float | None = 0.86
     solver: str = "cpu"
+    music_descriptors: dict | None = None
+    walk: int = 0
     cache: dict = field(default_factory=dict)
 
     # -- shared, lazily computed -----------------------------------------
@@ -140,10 +147,27 @@ class ChoreographyContext:
         return np.asarray(self.pack.graph["costs"], dtype=np.float32)
 
     @cached_property
+    def balance(self) -> dict:
+        """The pack's ``lambda``, ``successor_cost`` and ``music_weight`` (``lam`` overrides lambda)."""
+        from .pack import synthesis_defaults
+
+        b = synthesis_defaults(self.pack.manifest)
+        if self.lam is not None:
+            b["lambda"] = float(self.lam)
+        return b
+
+    @cached_property
     def transitions(self):
+        from .graph import successor_mask
         from .solve import Transitions
 
-        return Transitions.dense(self.costs)
+        c = self.costs.copy()
+        np.fill_diagonal(c, np.inf)  # a segment does not follow itself (as in synth)
+        if self.balance["successor_cost"] > 0:
+            L = self.pack.library
+            c = c + np.float32(self.balance["successor_cost"]) * successor_mask(
+                self.nodes, L["segment_take"], L["segment_frames"]).astype(np.float32)
+        return Transitions.dense(c)
 
     @cached_property
     def out_edges(self) -> tuple[np.ndarray, np.ndarray]:
@@ -158,10 +182,9 @@ class ChoreographyContext:
     @cached_property
     def scores(self) -> np.ndarray:
         """The learned rating ``R (n, w)`` (lower is better)."""
-        from .score import score_matrix
+        from .score import pack_scores
 
-        motion_f = self.pack.features["motion_features"][self.nodes]
-        return score_matrix(self.pack.model, motion_f, self.music_features, self.pack.selected)
+        return pack_scores(self.pack, self.nodes, self.music_features, self.music_descriptors)
 
     @cached_property
     def take_positions(self) -> list[np.ndarray]:
@@ -262,14 +285,14 @@ class ChoreographyContext:
 
     def rng(self, salt: str) -> np.random.Generator:
         """A generator seeded by the context's seed and a method name."""
-        return np.random.default_rng([int(self.seed), *map(ord, salt)])
+        return np.random.default_rng([int(self.seed), int(self.walk), *map(ord, salt)])
 
     def solve(self, R: np.ndarray) -> np.ndarray:
         """Path ``(n,)`` minimising eq. 3 with rating ``R (n, w)``."""
         from .plugins import host
         from .solve import solve
 
-        res = solve(np.ascontiguousarray(R, dtype=np.float32), self.transitions, lam=self.lam, pins={},
+        res = solve(np.ascontiguousarray(R, dtype=np.float32), self.transitions, lam=self.balance["lambda"], pins={},
                     solver=host().get("solver", self.solver), g=self.g)
         return np.asarray(res.path, dtype=np.int64)
 
@@ -292,6 +315,7 @@ class SmoothestMethod(Method):
 
     name = "sms"
     description = "smoothness only: uniform pick among the 1 % cheapest transitions"
+    stochastic = True
     respects_graph = False
     needs_capture = False
 
@@ -342,6 +366,7 @@ class RandomWalkMethod(Method):
 
     name = "random"
     description = "graph-respecting random walk, uniform over kept out-edges"
+    stochastic = True
     respects_graph = True
     needs_capture = False
 

@@ -260,10 +260,40 @@ def check_arrays(pack: GenrePack, where) -> None:
         e = G[k]
         if e.size and (e.min() < 0 or e.max() >= W):
             bad(f"graph {k} point outside the graph")
-    sel = np.asarray(pack.manifest["selected_coefficients"])
     n_in = getattr(pack.model, "n_features_in_", None) if pack.model is not None else None
+    if rating_kind(pack.manifest) == "descriptors":
+        from .descriptors import DESCRIPTOR_NAMES
+
+        for k in DESCRIPTOR_ARRAYS:
+            if k not in Fe or Fe[k].shape != (S,) or (Fe[k].dtype.kind == "f" and not np.isfinite(Fe[k]).all()):
+                bad(f"feature array {k!r} is missing or not one finite value per segment")
+        if n_in is not None and n_in != len(DESCRIPTOR_NAMES):
+            bad(f"the model takes {n_in} descriptors but the rating has {len(DESCRIPTOR_NAMES)}")
+        return
+    sel = np.asarray(pack.manifest["selected_coefficients"])
     if n_in is not None and n_in != len(sel):
         bad(f"the model takes {n_in} coefficients but the manifest selects {len(sel)}")
+
+
+DESCRIPTOR_ARRAYS = ("motion_prior_z", "motion_intensity_rank", "segment_duration_s", "segment_bar_phase")
+
+
+def rating_kind(manifest: dict) -> str:
+    """``descriptors`` or ``paper`` (packs from before the descriptor rating are ``paper``)."""
+    r = manifest.get("rating")
+    return r.get("kind", "paper") if isinstance(r, dict) else "paper"
+
+
+def synthesis_defaults(manifest: dict) -> dict:
+    """The pack's cross-validated ``lambda``, ``successor_cost`` and ``music_weight``."""
+    from .solve import DEFAULT_LAMBDA
+
+    r = manifest.get("rating") if isinstance(manifest.get("rating"), dict) else {}
+    def num(k, d):
+        v = r.get(k, d)
+        return float(v) if isinstance(v, (int, float)) and np.isfinite(v) and v >= 0 else d
+    return {"lambda": num("lambda", DEFAULT_LAMBDA), "successor_cost": num("successor_cost", 0.0),
+            "music_weight": num("music_weight", 0.0)}
 
 
 # -- discovery -------------------------------------------------------------

@@ -36,3 +36,52 @@ def score_matrix(model, motion_feats: np.ndarray, music_feats: np.ndarray, selec
         R[row:row + k] = model.predict(block.reshape(k * W, -1)).reshape(k, W)
         row += k
     return np.clip(R, 0.0, 1.0)  # labels live in [0, 1]; division gaps assume it
+
+
+def music_descriptors(music_raw: np.ndarray, bounds: np.ndarray, beat_times=None, downbeats=None,
+                      beats_per_bar=None, unit: str = "beat") -> dict:
+    """Per-segment music descriptors ``(n,)`` of a song for the descriptor rating.
+
+    Parameters
+    ----------
+    music_raw : (n, 6, 38) raw music features of the song's segments
+    bounds : (n, 2) seconds, the segments
+    beat_times, downbeats, beats_per_bar : the song's beats (bar phase; -1 where unknown)
+    unit : ``beat`` or ``bar`` (bar segments all start on a downbeat)
+    """
+    from .descriptors import music_intensity, segment_bar_phase
+
+    b = np.asarray(bounds, dtype=float)
+    if unit == "bar":
+        phase = np.zeros(len(b), dtype=np.int64)
+    elif beat_times is None:
+        phase = np.full(len(b), -1, dtype=np.int64)
+    else:
+        phase = segment_bar_phase(b[:, 0], beat_times, downbeats, beats_per_bar)
+    return {"intensity_rank": music_intensity(music_raw), "duration_s": b[:, 1] - b[:, 0], "bar_phase": phase}
+
+
+def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | None = None,
+                music_weight: float | None = None, backend: str = "numpy") -> np.ndarray:
+    """The rating ``R (n, W)`` of a pack's graph nodes, by the pack's kind of rating.
+
+    ``paper`` packs: :func:`score_matrix` over the selected correlation
+    coefficients. ``descriptors`` packs: :func:`dancekit.descriptors.descriptor_scores`
+    with the music descriptors ``music`` (:func:`music_descriptors`) and the
+    pack's cross-validated music weight unless ``music_weight`` is given.
+    """
+    from .pack import rating_kind, synthesis_defaults
+
+    nodes = np.asarray(nodes, dtype=np.int64)
+    if rating_kind(pack.manifest) != "descriptors":
+        return score_matrix(pack.model, pack.features["motion_features"][nodes], music_feats, pack.selected,
+                            backend=backend)
+    from .descriptors import descriptor_scores
+
+    if music is None:
+        raise ArgumentError("a descriptor-rating pack needs the music's descriptors")
+    F = pack.features
+    motion = {"prior_z": F["motion_prior_z"][nodes], "intensity_rank": F["motion_intensity_rank"][nodes],
+              "duration_s": F["segment_duration_s"][nodes], "bar_phase": F["segment_bar_phase"][nodes]}
+    mw = synthesis_defaults(pack.manifest)["music_weight"] if music_weight is None else float(music_weight)
+    return descriptor_scores(pack.model, motion, music, music_weight=mw)

@@ -49,6 +49,8 @@ class SyncResult:
     at_limit : bool, the best grid point lies on the edge of the search
         (scale at ``1 +- max_scale_dev`` or offset at ``+- max_offset``):
         the estimate is suspect; a caller may fall back to a genre median
+    confidence : float, how clearly the objective singles out the estimate
+        (:func:`estimate_beat_sync`; NaN for the envelope alignment)
     """
 
     scale: float
@@ -56,6 +58,7 @@ class SyncResult:
     score: float
     score_identity: float
     at_limit: bool = False
+    confidence: float = float("nan")
 
     @property
     def gain(self) -> float:
@@ -283,3 +286,178 @@ def estimate_sync(kinetic: np.ndarray, fps: float, onset_env: np.ndarray, onset_
     at_limit = bool(i in (0, len(scales) - 1) or j in (0, r.shape[1] - 1))
     return SyncResult(scale=scale, offset=offset, score=float(r[i, j]),
                       score_identity=float(r[i1, j1]), at_limit=at_limit)
+
+
+# -- beat-level clock --------------------------------------------------------------
+#: Gaussian smoothing of the kinetic velocity before its minima are taken
+#: (Bailando: 5 frames at 60 fps).
+BEAT_SMOOTH_S = 5.0 / 60.0
+#: Moving average removed from the kinetic velocity before it is sampled at
+#: the beats, seconds (slow changes of effort are not beats).
+BEAT_DETREND_S = 2.0
+#: Soft prior on the offset: the objective is raised by
+#: ``OFFSET_PRIOR_WEIGHT * ((offset - initial_offset) / OFFSET_PRIOR_S)^2``,
+#: so of the near-equal optima one beat apart the one nearest to the
+#: capture's own start wins.
+OFFSET_PRIOR_S = 0.5
+OFFSET_PRIOR_WEIGHT = 0.02
+#: Below this confidence (depth of the optimum in standard deviations of the
+#: objective over the search grid) a take's clock is not trusted and a
+#: caller falls back to the genre's median scale (:func:`dancekit.corpus.resync_outliers`).
+MIN_SYNC_CONFIDENCE = 2.0
+
+
+def beat_speed_profile(positions: np.ndarray, fps: float, smooth_seconds: float = BEAT_SMOOTH_S,
+                       detrend_seconds: float = BEAT_DETREND_S) -> np.ndarray:
+    """Standardised, detrended kinetic velocity: low where the dancer marks a beat.
+
+    Mean joint speed per frame (the velocity whose minima are the motion
+    beats of the beat alignment score), Gaussian-smoothed, minus its
+    ``detrend_seconds`` moving average, divided by its standard deviation.
+
+    Parameters
+    ----------
+    positions : ndarray, (F, J, 3) metres
+    fps : float, frames per second
+
+    Returns
+    -------
+    ndarray, (F,) dimensionless (zero mean, unit variance)
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    if p.ndim != 3 or p.shape[-1] != 3:
+        raise ArgumentError(f"positions must be (frames, joints, 3), got shape {p.shape}")
+    if len(p) < 3:
+        return np.zeros(len(p))
+    v = np.linalg.norm(np.gradient(p, axis=0), axis=2).mean(axis=1) * fps
+    if smooth_seconds > 0:
+        v = gaussian_filter1d(v, smooth_seconds * fps, mode="nearest")
+    v = _highpass(v, fps, detrend_seconds)
+    sd = v.std()
+    return v / sd if sd > 1e-12 else np.zeros_like(v)
+
+
+def _beat_objective(profile: np.ndarray, fps: float, beat_times: np.ndarray, scales: np.ndarray,
+                    offsets: np.ndarray) -> np.ndarray:
+    """Mean of ``profile`` at the music beats mapped into motion time, ``(S, O)``.
+
+    Beats outside the motion are left out; a clock that keeps fewer than
+    half of the beats the best clock keeps counts as +inf.
+    """
+    dur = (len(profile) - 1) / fps
+    grid = np.arange(len(profile)) / fps
+    out = np.empty((len(scales), len(offsets)))
+    counts = np.empty_like(out)
+    for i, sc in enumerate(scales):
+        mt = (beat_times[None, :] - offsets[:, None]) / sc
+        ok = (mt >= 0) & (mt <= dur)
+        val = np.interp(mt, grid, profile)
+        counts[i] = ok.sum(axis=1)
+        out[i] = np.where(ok, val, 0.0).sum(axis=1) / np.maximum(counts[i], 1)
+    out[counts < 0.5 * counts.max()] = np.inf
+    return out
+
+
+def estimate_beat_sync(profile: np.ndarray, fps: float, beat_times, initial_offset: float = 0.0,
+                       scale_centre: float = 1.0, max_scale_dev: float = 0.03, max_offset: float = 1.0,
+                       scale_step: float = 0.0005, offset_step: float = 0.01,
+                       prior_weight: float = OFFSET_PRIOR_WEIGHT, prior_s: float = OFFSET_PRIOR_S) -> SyncResult:
+    """Estimate ``music_seconds = offset + scale * motion_seconds`` from the beats.
+
+    Dancers slow down on the beat: the clock is the one that puts the music's
+    beats where the dancer's kinetic velocity is lowest. Over a grid of
+    ``scale`` in ``scale_centre +- max_scale_dev`` and ``offset`` in
+    ``initial_offset +- max_offset``, the objective is the mean of the
+    standardised velocity (:func:`beat_speed_profile`) at the music beats
+    mapped into motion time, plus a soft prior on the offset
+    (:data:`OFFSET_PRIOR_WEIGHT`); the best point is refined on a grid ten
+    times finer around it.
+
+    Parameters
+    ----------
+    profile : ndarray, (F,) :func:`beat_speed_profile` of the motion
+    fps : float, motion frames per second (nominal)
+    beat_times : array_like, (B,) music seconds of the song's beats
+    initial_offset : float, music seconds where the dance is believed to start
+    scale_centre, max_scale_dev, max_offset, scale_step, offset_step : the search grid
+    prior_weight, prior_s : the offset prior
+
+    Returns
+    -------
+    SyncResult
+        ``score`` is minus the objective at the estimate (higher is better),
+        ``score_identity`` the same at scale 1 and the initial offset, and
+        ``confidence`` the depth of the optimum: (median - best) / standard
+        deviation of the objective over the grid (:data:`MIN_SYNC_CONFIDENCE`).
+    """
+    v = np.asarray(profile, dtype=np.float64)
+    bt = np.sort(np.asarray(beat_times, dtype=np.float64).ravel())
+    if len(v) < 4 or len(bt) < 4:
+        raise ArgumentError("estimate_beat_sync needs at least 4 motion frames and 4 music beats")
+    if not 0 <= max_scale_dev < 0.5 or max_offset < 0 or scale_step <= 0 or offset_step <= 0:
+        raise ArgumentError("max_scale_dev must be in [0, 0.5), max_offset >= 0, steps > 0")
+    n_s = int(round(max_scale_dev / scale_step))
+    n_o = int(round(max_offset / offset_step))
+    scales = scale_centre + scale_step * np.arange(-n_s, n_s + 1)
+    offsets = initial_offset + offset_step * np.arange(-n_o, n_o + 1)
+    prior = lambda o: prior_weight * ((o - initial_offset) / prior_s) ** 2  # noqa: E731
+    obj = _beat_objective(v, fps, bt, scales, offsets)
+    total = obj + prior(offsets)[None, :]
+    i, j = np.unravel_index(int(np.argmin(total)), total.shape)
+    at_limit = bool((n_s > 0 and i in (0, len(scales) - 1)) or (n_o > 0 and j in (0, len(offsets) - 1)))
+    finite = obj[np.isfinite(obj)]
+    sd = finite.std() if finite.size > 1 else 0.0
+    confidence = float((np.median(finite) - obj[i, j]) / sd) if sd > 1e-12 else 0.0
+    # refine around the best point
+    fs = scales[i] + scale_step / 10 * np.arange(-10, 11)
+    fo = offsets[j] + offset_step / 10 * np.arange(-10, 11)
+    fs = fs[np.abs(fs - scale_centre) <= max_scale_dev + 1e-12]
+    fo = fo[np.abs(fo - initial_offset) <= max_offset + 1e-12]
+    fine = _beat_objective(v, fps, bt, fs, fo) + prior(fo)[None, :]
+    a, b = np.unravel_index(int(np.argmin(fine)), fine.shape)
+    scale, offset = float(fs[a]), float(fo[b])
+    best = float(_beat_objective(v, fps, bt, np.array([scale]), np.array([offset]))[0, 0])
+    ident = float(_beat_objective(v, fps, bt, np.array([1.0]), np.array([float(initial_offset)]))[0, 0])
+    return SyncResult(scale=scale, offset=offset, score=-best, score_identity=-ident, at_limit=at_limit,
+                      confidence=confidence)
+
+
+def capture_beat_alignment(positions: np.ndarray, fps: float, beat_times, scale: float, offset: float,
+                           sigma_s: float = 3.0 / 60.0) -> float:
+    """Beat alignment score (Bailando) of a capture on its music under a clock.
+
+    Mean over the music beats inside the danced span of
+    ``exp(-d^2 / (2 sigma^2))``, ``d`` the distance to the nearest motion
+    beat (local minimum of the smoothed kinetic velocity, found on a 60 fps
+    grid), motion beats mapped to music time by ``offset + scale * t``.
+
+    Parameters
+    ----------
+    positions : ndarray, (F, J, 3) metres
+    fps : float
+    beat_times : array_like, (B,) music seconds
+    scale, offset : the clock
+
+    Returns
+    -------
+    float in [0, 1]
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    if len(p) < 3:
+        return 0.0
+    v = np.linalg.norm(np.gradient(p, axis=0), axis=2).mean(axis=1) * fps
+    t = np.arange(len(v)) / fps
+    t60 = np.arange(0.0, t[-1], 1.0 / 60.0)
+    v60 = gaussian_filter1d(np.interp(t60, t, v), BEAT_SMOOTH_S * 60.0, mode="nearest")
+    m = np.flatnonzero((v60[1:-1] < v60[:-2]) & (v60[1:-1] <= v60[2:])) + 1
+    if m.size == 0:
+        return 0.0
+    motion = offset + scale * t60[m]
+    bt = np.asarray(beat_times, dtype=np.float64).ravel()
+    bt = bt[(bt >= offset) & (bt <= offset + scale * t[-1])]
+    if bt.size == 0:
+        return 0.0
+    motion = np.sort(motion)
+    k = np.clip(np.searchsorted(motion, bt), 1, max(len(motion) - 1, 1))
+    d = np.minimum(np.abs(bt - motion[k - 1]), np.abs(bt - motion[np.minimum(k, len(motion) - 1)]))
+    return float(np.exp(-0.5 * (d / sigma_s) ** 2).mean())

@@ -77,15 +77,19 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None):
     return beats, bounds
 
 
-def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float = 0.6,
+def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float | None = None,
                pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None) -> SynthResult:
     """Choreograph ``music`` (a path) with ``pack``; see the module docstring."""
     from .pairs import windows
     from .solve import Transitions, solve
 
-    if lam < 0 or not np.isfinite(lam):
-        raise ArgumentError(f"--lambda must be >= 0, got {lam}")
+    from .pack import synthesis_defaults
+
+    balance = synthesis_defaults(pack.manifest)
+    lam = balance["lambda"] if lam is None else lam
+    if not (0 <= lam <= 1e6) or not np.isfinite(lam):
+        raise ArgumentError(f"--lambda must be between 0 and 1e6, got {lam}")
     if not (1 <= fps <= 240):
         raise ArgumentError(f"--fps must be between 1 and 240, got {fps}")
     if not (0 < blend_seconds <= 5) or not np.isfinite(blend_seconds):
@@ -106,19 +110,25 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     pin_map = parse_pins(pins or [], bounds, len(nodes))  # before the expensive stages
     t = time.perf_counter()
     tick("features")
-    music_f = normalise(music_features(audio.samples, audio.sample_rate, windows(bounds)),
-                        pack.features["music_range"])
-    motion_f = pack.features["motion_features"][nodes]
+    music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
+    music_f = normalise(music_raw, pack.features["music_range"])
+    from .score import music_descriptors, pack_scores
+
+    music_d = music_descriptors(music_raw, bounds, beats.times, beats.downbeats, beats.beats_per_bar,
+                                unit=pack.manifest["unit"])
     timings["features_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("score matrix")
-    from .score import score_matrix
-
-    R = score_matrix(pack.model, motion_f, music_f, pack.selected, backend=score_backend)
+    R = pack_scores(pack, nodes, music_f, music_d, backend=score_backend)
     timings["score_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
     costs = pack.graph["costs"]
+    if balance["successor_cost"] > 0:
+        from .graph import successor_mask
+
+        costs = costs + np.float32(balance["successor_cost"]) * successor_mask(
+            nodes, pack.library["segment_take"], pack.library["segment_frames"]).astype(np.float32)
     if graph == "sparse":
         trans = Transitions.sparse(pack.graph["edge_sources"], pack.graph["edge_targets"],
                                    costs[pack.graph["edge_sources"], pack.graph["edge_targets"]], len(nodes))
@@ -150,7 +160,8 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                        result.path, segs, float(result.cost), {k: round(v, 4) for k, v in timings.items()},
                        {"seams": seams, "fixed": {int(k): int(v) for k, v in result.fixed.items()},
                         "parts": len(result.parts), "music_segments": int(len(bounds)),
-                        "library_segments": int(len(nodes)), "solver": solver,
+                        "library_segments": int(len(nodes)), "solver": solver, "lambda": lam,
+                        "successor_cost": balance["successor_cost"], "music_weight": balance["music_weight"],
                         "score_mean": float(R.mean())}, audio.path)
 
 

@@ -1,0 +1,122 @@
+"""Balance of the synthesis objective, chosen by cross-validation at build time.
+
+Eq. 3 weighs the rating against the transition costs with ``lambda``; the
+motion graph makes a take's natural successor free, which, with a flat
+rating, makes the optimum replay captured takes. Both, and the weight of the
+music-intensity term of the descriptor rating (:mod:`dancekit.descriptors`),
+are chosen here on held-out takes of the training data, with the same exact
+solver that ``synth`` uses:
+
+for each held-out take, the rating is computed as if the take were new (its
+own segments are excluded from the candidates and from the motion prior),
+the DP is solved for every grid point, and the held-out synthesis error
+``W`` (mean ``Dist_m`` between the captured and the chosen segments; the
+distances come from the build's prior matrix, so nothing is recomputed) is
+averaged over the held-out takes.
+
+Choice: among the grid points whose paths are smooth (mean transition cost
+along the path at most :data:`MAX_TRANSITION` typical cheapest jumps) and
+not replays (share of natural-successor transitions at most
+:data:`MAX_REPLAY`), the lowest ``W`` with no music weight; then, at that
+``lambda`` and successor cost, the largest music weight whose ``W`` is
+within :data:`MUSIC_TOLERANCE` of it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ArgumentError
+
+LAMBDA_GRID = (0.003, 0.01, 0.03, 0.1, 0.3, 1.0)
+#: Successor costs, in units of the typical cheapest jump (the median over
+#: nodes of the cheapest transition that is not a natural successor).
+SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
+MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
+#: The largest music weight whose held-out W is within this share of the best W is used.
+MUSIC_TOLERANCE = 0.02
+#: A dance whose transitions mostly play captured takes on is a replay, not a
+#: choreography: grid points whose share of natural-successor transitions is
+#: above this are not chosen (unless no point meets it).
+MAX_REPLAY = 0.6
+#: Smooth enough: the mean transition cost along the path at most this many
+#: typical cheapest jumps.
+MAX_TRANSITION = 1.0
+HELDOUT_TAKES = 6
+
+
+def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.ndarray,
+                 successor: np.ndarray) -> dict:
+    """W, mean transition cost and take-replay share of one path.
+
+    Parameters
+    ----------
+    path_nodes : (n,) int, graph node per music segment
+    truth_distances : (n, W) metres, ``Dist_m`` of captured segment j to node u
+    costs : (W, W) transition costs (without the successor cost)
+    successor : (W, W) bool, natural successors
+    """
+    p = np.asarray(path_nodes, dtype=np.int64)
+    n = len(p)
+    w = float(truth_distances[np.arange(n), p].mean())
+    if n < 2:
+        return {"W": w, "transition": 0.0, "replay": 0.0}
+    a, b = p[:-1], p[1:]
+    return {"W": w, "transition": float(costs[a, b].mean()), "replay": float(successor[a, b].mean())}
+
+
+def choose_balance(rate, truths: list[tuple[np.ndarray, np.ndarray]], costs: np.ndarray, successor: np.ndarray,
+                   threshold: float, solver, lambdas=LAMBDA_GRID, successor_costs=SUCCESSOR_COST_GRID,
+                   music_weights=MUSIC_WEIGHT_GRID) -> dict:
+    """Choose ``lambda``, the successor cost and the music weight on held-out takes.
+
+    Parameters
+    ----------
+    rate : callable ``(k, music_weight) -> R (n_k, W)``, the rating of held-out take ``k``
+        (its own nodes already made unreachable)
+    truths : list of ``(truth_distances (n_k, W), unused)`` per held-out take
+    costs : (W, W) float32 dense transition costs (diagonal inf), successors at 0
+    successor : (W, W) bool, natural successors
+    threshold : float, the typical cheapest jump (> 0; the unit of the successor
+        costs and of the smoothness limit)
+    solver : a solver object (``dancekit.solve.solve``'s ``solver``)
+
+    Returns
+    -------
+    dict: ``lambda``, ``successor_cost`` (absolute), ``successor_cost_rel``,
+    ``music_weight``, ``table`` (a row per grid point: mean W, transition,
+    replay over the held-out takes) and ``heldout_takes``.
+    """
+    from .solve import Transitions, solve
+
+    if not truths:
+        raise ArgumentError("balance needs at least one held-out take")
+    scale = float(threshold) if threshold > 0 else 1.0
+    rows = []
+    ratings = {(k, mw): np.ascontiguousarray(rate(k, mw), dtype=np.float32)
+               for k in range(len(truths)) for mw in music_weights}
+    for c in successor_costs:
+        C = costs.astype(np.float32, copy=True)
+        C[successor] += np.float32(c * scale)
+        trans = Transitions.dense(C)
+        for lam in lambdas:
+            for mw in music_weights:
+                figs = []
+                for k, (D, _) in enumerate(truths):
+                    res = solve(ratings[(k, mw)], trans, lam=lam, pins={}, solver=solver, g=None)
+                    figs.append(path_figures(np.asarray(res.path), D, costs, successor))
+                rows.append({"lambda": lam, "successor_cost_rel": c, "music_weight": mw,
+                             **{f: float(np.mean([x[f] for x in figs])) for f in ("W", "transition", "replay")}})
+    smooth = [r for r in rows if r["transition"] <= MAX_TRANSITION * scale and r["replay"] <= MAX_REPLAY] or \
+        [r for r in rows if r["transition"] <= MAX_TRANSITION * scale] or \
+        [max(rows, key=lambda r: (r["lambda"], -r["W"]))]
+    best_w = min(r["W"] for r in smooth if r["music_weight"] == 0) if any(
+        r["music_weight"] == 0 for r in smooth) else min(r["W"] for r in smooth)
+    base = min((r for r in smooth if r["music_weight"] == 0), key=lambda r: r["W"],
+               default=min(smooth, key=lambda r: r["W"]))
+    same = [r for r in smooth if r["lambda"] == base["lambda"]
+            and r["successor_cost_rel"] == base["successor_cost_rel"]
+            and r["W"] <= best_w * (1 + MUSIC_TOLERANCE)]
+    pick = max(same, key=lambda r: r["music_weight"]) if same else base
+    return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
+            "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
+            "W": pick["W"], "table": rows}

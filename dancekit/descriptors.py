@@ -1,0 +1,171 @@
+"""The descriptor rating: how well a library segment suits a music segment,
+from per-segment descriptors instead of the paper's correlation coefficients.
+
+Measured on tang2018 (leave one song out), the paper's 5016 correlation
+coefficients carry no usable signal: the learned rating's Spearman
+correlation with the true ``Dist_m`` is 0.01-0.06 and its eq.-2 accuracy is
+below a constant. What does carry signal is how *typical* a library segment
+is of the genre: its mean ``Dist_m`` to the segments other dancers danced
+(the motion prior, Spearman about 0.55-0.59 with the held-out ``Dist_m``).
+The rating here is a regression of the eq.-1 label on a few descriptors of a
+(music segment, library segment) pair, :data:`DESCRIPTOR_NAMES`:
+
+``motion_prior``
+    The library segment's mean ``Dist_m`` (metres) to the reference music
+    segments of *other* takes, standardised over the library.
+``intensity_mismatch``
+    ``|I_music(j) - I_motion(u)|``: the music segment's loudness rank within
+    its song against the library segment's kinetic-intensity rank (mean joint
+    speed) within the library, both in [0, 1].
+``tempo_mismatch``
+    ``|log(d_music / d_motion)|``: how far the segment must be time-warped.
+``bar_phase_mismatch``
+    1 when both segments' positions in the bar are known and differ, 0 when
+    they agree, 0.5 when either is unknown.
+
+A learner plugin (ridge by default) fits the label on these; the synthesis
+rating adds ``music_weight * intensity_mismatch`` on top (chosen at build
+time, see :mod:`dancekit.balance`), so the dance's intensity follows the
+music's even where the captures' own per-beat link is weak.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ArgumentError
+
+DESCRIPTOR_NAMES = ("motion_prior", "intensity_mismatch", "tempo_mismatch", "bar_phase_mismatch")
+#: At most this many reference music segments enter the motion prior (a
+#: seeded sample beyond it), so the prior costs O(S) distances per segment.
+PRIOR_REFERENCES = 2000
+
+
+def normalised_rank(x) -> np.ndarray:
+    """Ranks of ``x (N,)`` scaled to [0, 1] (ties share their mean rank; 0.5 for N < 2)."""
+    from scipy.stats import rankdata
+
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2:
+        return np.full(len(x), 0.5)
+    return (rankdata(x) - 1.0) / (len(x) - 1.0)
+
+
+def music_intensity(music_raw: np.ndarray) -> np.ndarray:
+    """Loudness rank ``(P,)`` in [0, 1] of each segment of one song.
+
+    ``music_raw (P, 6, 38)`` raw music features of the song's segments; the
+    loudness is the RMS-energy feature, mean over the six windows.
+    """
+    from .feature.music import MUSIC_FEATURE_NAMES
+
+    m = np.asarray(music_raw, dtype=float)
+    if m.ndim != 3 or m.shape[2] != len(MUSIC_FEATURE_NAMES):
+        raise ArgumentError(f"music features must be (P, windows, {len(MUSIC_FEATURE_NAMES)}), got {m.shape}")
+    return normalised_rank(m[:, :, MUSIC_FEATURE_NAMES.index("rms_energy")].mean(axis=1))
+
+
+def motion_prior(distances: np.ndarray, segment_take: np.ndarray, reference_take: np.ndarray) -> np.ndarray:
+    """Mean ``Dist_m`` of each library segment to the references of other takes.
+
+    Parameters
+    ----------
+    distances : (S, R) metres, ``Dist_m`` of library segment s to reference r
+    segment_take : (S,) int, take of each library segment
+    reference_take : (R,) int, take of each reference segment
+
+    Returns
+    -------
+    (S,) metres; a segment whose take holds every reference gets the mean
+    over all references.
+    """
+    D = np.asarray(distances, dtype=float)
+    st = np.asarray(segment_take, dtype=np.int64)
+    rt = np.asarray(reference_take, dtype=np.int64)
+    if D.shape != (len(st), len(rt)):
+        raise ArgumentError(f"distances must be (S, R) = ({len(st)}, {len(rt)}), got {D.shape}")
+    takes = np.unique(np.concatenate([st, rt]))
+    per_take_sum = np.stack([D[:, rt == t].sum(axis=1) for t in takes], axis=1)  # (S, T)
+    per_take_n = np.array([(rt == t).sum() for t in takes], dtype=float)
+    own = np.searchsorted(takes, st)
+    total, n = per_take_sum.sum(axis=1), per_take_n.sum()
+    rest_n = n - per_take_n[own]
+    rest = total - per_take_sum[np.arange(len(st)), own]
+    return np.where(rest_n > 0, rest / np.maximum(rest_n, 1), total / max(n, 1))
+
+
+def pair_descriptors(motion_prior_z: np.ndarray, motion_intensity_rank: np.ndarray,
+                     motion_duration_s: np.ndarray, motion_bar_phase: np.ndarray,
+                     music_intensity_rank: np.ndarray, music_duration_s: np.ndarray,
+                     music_bar_phase: np.ndarray, music_idx: np.ndarray, motion_idx: np.ndarray) -> np.ndarray:
+    """Descriptor rows ``(N, 4)`` of pairs (music segment ``music_idx[k]``, library segment ``motion_idx[k]``).
+
+    Parameters
+    ----------
+    motion_prior_z, motion_intensity_rank, motion_duration_s, motion_bar_phase : (W,)
+        per library segment (bar phase: beat index in the bar, -1 unknown)
+    music_intensity_rank, music_duration_s, music_bar_phase : (n,) per music segment
+    music_idx, motion_idx : (N,) int
+
+    Returns
+    -------
+    (N, 4) float64 in the order of :data:`DESCRIPTOR_NAMES`
+    """
+    j = np.asarray(music_idx, dtype=np.int64)
+    u = np.asarray(motion_idx, dtype=np.int64)
+    pm, pu = np.asarray(music_bar_phase)[j], np.asarray(motion_bar_phase)[u]
+    known = (pm >= 0) & (pu >= 0)
+    phase = np.where(known, (pm != pu).astype(float), 0.5)
+    dm = np.maximum(np.asarray(music_duration_s, dtype=float)[j], 1e-3)
+    du = np.maximum(np.asarray(motion_duration_s, dtype=float)[u], 1e-3)
+    return np.column_stack([np.asarray(motion_prior_z, dtype=float)[u],
+                            np.abs(np.asarray(music_intensity_rank, dtype=float)[j]
+                                   - np.asarray(motion_intensity_rank, dtype=float)[u]),
+                            np.abs(np.log(dm / du)), phase])
+
+
+def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.0,
+                      chunk: int = 64) -> np.ndarray:
+    """The rating ``R (n, W)`` float32 of every music segment against every library segment.
+
+    Parameters
+    ----------
+    model : a fitted learner on :data:`DESCRIPTOR_NAMES` (``predict(X (N, 4))``)
+    motion : dict of (W,) arrays ``prior_z``, ``intensity_rank``, ``duration_s``, ``bar_phase``
+    music : dict of (n,) arrays ``intensity_rank``, ``duration_s``, ``bar_phase``
+    music_weight : float, added weight on ``intensity_mismatch``
+
+    Returns
+    -------
+    (n, W) float32, clipped to [0, 1]; lower is a better match
+    """
+    W = len(motion["prior_z"])
+    n = len(music["intensity_rank"])
+    R = np.empty((n, W), dtype=np.float32)
+    cols = np.arange(W)
+    for s in range(0, n, chunk):
+        rows = np.arange(s, min(n, s + chunk))
+        jj = np.repeat(rows, W)
+        uu = np.tile(cols, len(rows))
+        X = pair_descriptors(motion["prior_z"], motion["intensity_rank"], motion["duration_s"], motion["bar_phase"],
+                             music["intensity_rank"], music["duration_s"], music["bar_phase"], jj, uu)
+        r = model.predict(X) + music_weight * X[:, 1]
+        R[rows] = r.reshape(len(rows), W)
+    return np.clip(R, 0.0, 1.0)
+
+
+def segment_bar_phase(bounds_start_s: np.ndarray, beat_times: np.ndarray, downbeats, beats_per_bar) -> np.ndarray:
+    """Beat index within the bar ``(P,)`` of each segment's first beat, -1 where unknown.
+
+    Parameters
+    ----------
+    bounds_start_s : (P,) seconds, segment starts (on beats)
+    beat_times : (B,) seconds
+    downbeats : indices into ``beat_times`` of bar starts, or None
+    beats_per_bar : int or None
+    """
+    s = np.asarray(bounds_start_s, dtype=float)
+    if downbeats is None or len(downbeats) == 0 or not beats_per_bar:
+        return np.full(len(s), -1, dtype=np.int64)
+    bt = np.asarray(beat_times, dtype=float)
+    idx = np.clip(np.searchsorted(bt, s - 1e-6), 0, max(len(bt) - 1, 0))
+    return ((idx - int(downbeats[0])) % int(beats_per_bar)).astype(np.int64)
