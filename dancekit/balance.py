@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import ArgumentError
 
-LAMBDA_GRID = (0.003, 0.01, 0.03, 0.1, 0.3, 1.0)
+LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 #: Successor costs, in units of the typical cheapest jump (the median over
 #: nodes of the cheapest transition that is not a natural successor).
 SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
@@ -40,7 +40,7 @@ MUSIC_TOLERANCE = 0.02
 MAX_REPLAY = 0.6
 #: Smooth enough: the mean transition cost along the path at most this many
 #: typical cheapest jumps.
-MAX_TRANSITION = 1.0
+MAX_TRANSITION = 2.0
 HELDOUT_TAKES = 6
 
 

@@ -113,7 +113,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                motion_only: tuple = (), use_cache: bool = True, progress=None,
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
-               sync_method: str = "beats", solver: str = "cpu") -> dict:
+               sync_method: str = "beats", solver: str = "cpu", segment_distances=None) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -131,6 +131,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         or ``paper`` (the paper's correlation coefficients, mRMR and learner)
     learner : the regressor (default ``ridge`` for descriptors, ``boosted`` for paper)
     sync_method : the motion-to-music clock (:data:`dancekit.corpus.SYNC_METHODS`)
+    segment_distances : callable ``(library, idx_a, idx_b) -> Dist_m (N,)`` metres
+        between the library's segments, or None to compute them
+        (:class:`dancekit.distance.SegmentDistanceTable` shares them between builds)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -188,13 +191,20 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     if P < 10:
         raise DancekitError(f"only {P} motion-music pairs were cut; give longer or more takes")
     seg_pos = segment_positions(library)
+
+    def dist_fn(ia, ib):
+        if segment_distances is not None:
+            d = segment_distances(library, ia, ib)
+            if d is not None:
+                return np.asarray(d, dtype=np.float64)
+        return pair_distances(seg_pos, seg_pos, ia, ib, PACK_FPS, mirror_indices=key_mirror_indices(KEY_JOINTS))
+
     seg_take_all = np.concatenate([np.full(len(a.segment_frames), t) for t, a in enumerate(library)])
     has_music_all = np.concatenate([np.full(len(a.segment_frames), a.has_music) for a in library])
     if rating == "paper":
         with st.stage("labels"):
             neg_i, neg_j = negative_pairs(pair_genre, negative_ratio, rng)
-            dist = pair_distances(seg_pos, seg_pos, neg_i, neg_j, PACK_FPS,
-                                  mirror_indices=key_mirror_indices(KEY_JOINTS))
+            dist = dist_fn(neg_i, neg_j)
             motion_idx = np.concatenate([np.arange(P), neg_i])
             music_idx = np.concatenate([np.arange(P), neg_j])
             y = np.concatenate([np.zeros(P), labels(dist)]).astype(np.float64)
@@ -232,7 +242,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         heldout = np.sort(rng.choice(music_ids, size=min(HELDOUT_TAKES, len(music_ids)), replace=False)) \
             if len(music_ids) >= 3 else np.zeros(0, dtype=np.int64)
         with st.stage("prior"):
-            tr = descriptor_training(library, seg_pos, seg_take_all, has_music_all, rng, heldout)
+            tr = descriptor_training(library, dist_fn, seg_take_all, has_music_all, rng, heldout)
         with st.stage("learner"):
             from .rating import accuracy_table
 
@@ -407,7 +417,7 @@ def _leave_out_prior(per_take_sum: np.ndarray, per_take_n: np.ndarray, u: np.nda
     return np.where(n > 0, total / np.maximum(n, 1), per_take_sum[u].sum(axis=1) / max(per_take_n.sum(), 1))
 
 
-def descriptor_training(library: list, seg_pos: list, seg_take: np.ndarray, has_music: np.ndarray,
+def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music: np.ndarray,
                         rng: np.random.Generator, heldout: np.ndarray):
     """Everything the descriptor rating is fitted and balanced on.
 
@@ -422,8 +432,7 @@ def descriptor_training(library: list, seg_pos: list, seg_take: np.ndarray, has_
     S = len(seg_take)
     refs = reference_segments(seg_take, has_music, rng, keep_takes=heldout)
     ii, rr = np.meshgrid(np.arange(S), refs, indexing="ij")
-    D = pair_distances(seg_pos, seg_pos, ii.ravel(), rr.ravel(), PACK_FPS,
-                       mirror_indices=key_mirror_indices(KEY_JOINTS)).reshape(S, len(refs))
+    D = dist_fn(ii.ravel(), rr.ravel()).reshape(S, len(refs))
     ref_take = seg_take[refs]
     prior = motion_prior(D, seg_take, ref_take)
     mu, sd = float(prior.mean()), float(prior.std()) or 1.0

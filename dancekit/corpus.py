@@ -316,7 +316,9 @@ def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre:
             if a.info.get("sync") and a.info["sync"].get("estimated") and trusted_sync(a.info["sync"])]
     if len(good) < 2:
         return analyses, []
-    median = float(np.median(good))
+    # rounded, so that builds over slightly different sets of takes (evaluation folds)
+    # ask for the same prior and share the cached analysis
+    median = round(float(np.median(good)), 3)
     out, redone = [], []
     for a, p in zip(analyses, paths):
         s = a.info.get("sync")

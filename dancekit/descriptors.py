@@ -37,7 +37,7 @@ from .errors import ArgumentError
 DESCRIPTOR_NAMES = ("motion_prior", "intensity_mismatch", "tempo_mismatch", "bar_phase_mismatch")
 #: At most this many reference music segments enter the motion prior (a
 #: seeded sample beyond it), so the prior costs O(S) distances per segment.
-PRIOR_REFERENCES = 2000
+PRIOR_REFERENCES = 1200
 
 
 def normalised_rank(x) -> np.ndarray:

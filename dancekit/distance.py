@@ -455,3 +455,56 @@ def labels(dist, scale: float = LABEL_SCALE_M) -> np.ndarray:
     if not scale > 0:
         raise ArgumentError(f"label scale must be positive metres, got {scale}")
     return 1.0 - np.exp(-np.asarray(dist, dtype=float) / float(scale))
+
+
+class SegmentDistanceTable:
+    """``Dist_m`` between every two segments of a fixed set of takes, computed once.
+
+    For leave-one-song-out evaluation, where every fold's pack needs
+    distances between segments of the same takes: the table is filled once
+    (the upper triangle, in parallel) and each fold reads it through
+    :meth:`__call__`, the signature :func:`dancekit.build.build_pack` takes as
+    ``segment_distances``.
+
+    Parameters
+    ----------
+    analyses : list of :class:`dancekit.corpus.TakeAnalysis` (names unique)
+    fps : frames per second of their motions
+    """
+
+    def __init__(self, analyses, fps: float):
+        from .build import segment_positions
+
+        names = [a.name for a in analyses]
+        if len(set(names)) != len(names):
+            raise ArgumentError("segment distance table: take names must be unique")
+        self.start, self.frames = {}, {}
+        n = 0
+        for a in analyses:
+            self.start[a.name] = n
+            self.frames[a.name] = np.asarray(a.segment_frames, dtype=float).copy()
+            n += len(a.segment_frames)
+        segs = segment_positions(analyses)
+        ia, ib = np.triu_indices(n)
+        d = pair_distances(segs, segs, ia, ib, fps, mirror_indices=key_mirror_indices(KEY_JOINTS))
+        self.table = np.zeros((n, n), dtype=np.float64)
+        self.table[ia, ib] = d
+        self.table[ib, ia] = d
+
+    def covers(self, library) -> bool:
+        """Whether every take of ``library`` is in the table with the same segments."""
+        return all(a.name in self.frames and self.frames[a.name].shape == np.shape(a.segment_frames)
+                   and np.array_equal(self.frames[a.name], a.segment_frames) for a in library)
+
+    def global_index(self, library) -> np.ndarray:
+        """Global row of every segment of ``library`` (takes in the table), ``(S,)``."""
+        if not self.covers(library):
+            raise ArgumentError("the library holds takes (or segmentations) the segment distance table lacks")
+        return np.concatenate([self.start[a.name] + np.arange(len(a.segment_frames)) for a in library])
+
+    def __call__(self, library, idx_a: np.ndarray, idx_b: np.ndarray) -> np.ndarray:
+        """``Dist_m (N,)`` between library segments ``idx_a[k]`` and ``idx_b[k]``; None when not covered."""
+        if not self.covers(library):
+            return None
+        g = self.global_index(library)
+        return self.table[g[np.asarray(idx_a)], g[np.asarray(idx_b)]]

@@ -611,6 +611,12 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             raise DancekitError(f"{p}: eval needs one take with music per path")
         analyses[p] = got[0]
         tick("analyse takes", k + 1, len(all_paths))
+    # takes whose clock is not trusted get the genre-median scale, as build-pack does
+    from .corpus import resync_outliers
+
+    fixed, _ = resync_outliers([analyses[p] for p in all_paths], all_paths, unit, genre,
+                               sync_method=sync_method)
+    analyses = dict(zip(all_paths, fixed))
     t_analyse = time.perf_counter() - t
     if test_paths:
         protocol = "train/test"
@@ -626,6 +632,13 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         if folds and folds < len(data_paths):
             order = sorted(rng.choice(len(data_paths), size=int(folds), replace=False).tolist())
         plans = [(data_paths[i], [p for p in data_paths if p != data_paths[i]]) for i in order]
+    from .distance import SegmentDistanceTable
+
+    t = time.perf_counter()
+    tick("segment distances", 0, 1)
+    table = SegmentDistanceTable([analyses[p] for p in data_paths], 30.0) if not test_paths else None
+    tick("segment distances", 1, 1)
+    t_table = time.perf_counter() - t
     per_song, extras_all, accuracies, build_s = [], [], [], []
     shared_pack = None
     with tempfile.TemporaryDirectory(prefix="dancekit-eval-") as tmp:
@@ -636,7 +649,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                 out = Path(tmp) / f"fold{k}"
                 summary = build_pack(train, genre, out, learner=learner, seed=seed, unit=unit,
                                      negative_ratio=negative_ratio, learner_params=learner_params,
-                                     rating=rating, sync_method=sync_method, solver=solver)
+                                     rating=rating, sync_method=sync_method, solver=solver,
+                                     segment_distances=table)
                 pack = load_pack(out)
                 accuracies.append(summary["accuracy"])
                 if test_paths:
@@ -668,7 +682,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         "seam_radius_frames": SEAM_RADIUS_FRAMES,
         "descriptions": {m.name: getattr(m, "description", "") for m in methods},
     }
-    result["timings_s"] = {"analyse": round(t_analyse, 2), "build_total": round(sum(build_s), 2),
+    result["timings_s"] = {"analyse": round(t_analyse, 2), "segment_distances": round(t_table, 2), "build_total": round(sum(build_s), 2),
                            "eval_total": round(sum(f["eval_s"] for f in per_song), 2),
                            "total": round(time.perf_counter() - t_all, 2)}
     if plots_dir is not None:
