@@ -156,8 +156,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         from concurrent.futures import ThreadPoolExecutor
 
         def analyse(p):
+            if isinstance(p, TakeAnalysis):  # analysed already (evaluation folds)
+                return [p]
             if isinstance(p, Take):  # takes made in memory (the starter material)
-                a = analyse_take(p, unit=unit)
+                a = analyse_take(p, unit=unit, sync_method=sync_method)
                 a.genre = a.genre or genre
                 return [a]
             return analyse_path(p, unit=unit, genre=genre, use_cache=use_cache, sync_method=sync_method)
@@ -315,7 +317,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                     "motion_prior_z": tr["prior_z"].astype(np.float32),
                     "motion_intensity_rank": tr["intensity_rank"].astype(np.float32),
                     "segment_duration_s": tr["duration_s"].astype(np.float32),
-                    "segment_bar_phase": tr["bar_phase"].astype(np.int64)}),
+                    "segment_bar_phase": tr["bar_phase"].astype(np.int64),
+                    "reference_distances": tr["distances"].astype(np.float16),
+                    "reference_music": tr["ref_music"].astype(np.float32)}),
             },
             "graph.npz": {
                 "nodes": graph.nodes.astype(np.int64),
@@ -427,7 +431,8 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     prior's mean/std, and the training rows ``X (N, 4)``, ``y (N,)``,
     ``row_music_take``, ``row_motion_take``.
     """
-    from .descriptors import motion_prior, music_intensity, normalised_rank, pair_descriptors
+    from .descriptors import (motion_prior, music_intensity, neighbour_weights, normalised_rank, pair_descriptors,
+                              song_music_vectors)
 
     S = len(seg_take)
     refs = reference_segments(seg_take, has_music, rng, keep_takes=heldout)
@@ -446,6 +451,11 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     m_int = np.concatenate([music_intensity(a.music_raw) if a.has_music else np.full(len(a.segment_frames), 0.5)
                             for a in library])
     intensity_rank = normalised_rank(speed)
+    # music neighbours: each reference's neighbours among the references of other takes
+    ref_music = np.concatenate([song_music_vectors(a.music_raw) if a.has_music else
+                                np.zeros((len(a.segment_frames), 38)) for a in library])[refs]
+    nb = neighbour_weights(ref_music, ref_music, exclude=ref_take[:, None] == ref_take[None, :])
+    nbr_z = ((nb @ D.T) - mu) / sd  # (R, S)
     # training rows: each reference music segment k against library segments of other takes
     k = np.repeat(refs, ROWS_PER_REFERENCE)
     r_of_k = np.repeat(np.arange(len(refs)), ROWS_PER_REFERENCE)
@@ -453,13 +463,16 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     ok = seg_take[u] != seg_take[k]
     k, r_of_k, u = k[ok], r_of_k[ok], u[ok]
     row_prior = _leave_out_prior(per_take_sum, per_take_n, u, seg_take[k], seg_take[u])
-    X = pair_descriptors(np.zeros(S), intensity_rank, duration, phase, m_int, duration, phase, k, u)
+    nbr_full = np.zeros((S, S), dtype=np.float32)
+    nbr_full[refs] = nbr_z
+    X = pair_descriptors(np.zeros(S), intensity_rank, duration, phase, m_int, duration, phase, k, u, nbr_full)
     X[:, 0] = (row_prior - mu) / sd
     y = labels(D[u, r_of_k])
     return {"refs": refs, "distances": D, "ref_take": ref_take, "per_take_sum": per_take_sum,
             "per_take_n": per_take_n, "prior_mean_m": mu, "prior_std_m": sd, "prior_z": (prior - mu) / sd,
             "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
             "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
+            "ref_music": ref_music, "neighbours_z": nbr_full,
             "row_motion_take": seg_take[u]}
 
 
@@ -499,7 +512,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         pz[nodes] = (prior_t - tr["prior_mean_m"]) / tr["prior_std_m"]
         jj, uu = np.meshgrid(refs[r_idx], nodes, indexing="ij")
         X = pair_descriptors(pz, tr["intensity_rank"], tr["duration_s"], tr["bar_phase"], tr["music_intensity"],
-                             tr["duration_s"], tr["bar_phase"], jj.ravel(), uu.ravel())
+                             tr["duration_s"], tr["bar_phase"], jj.ravel(), uu.ravel(), tr["neighbours_z"])
         base = model.predict(X).reshape(len(r_idx), W)
         mis = X[:, 1].reshape(len(r_idx), W)
         own = seg_take[nodes] == t

@@ -82,6 +82,12 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
         if "mapping" in t:
             mapped = {k: v for k, v in t["mapping"].items() if v}
             typer.echo("  mapping: " + ", ".join(f"{k}->{v}" for k, v in mapped.items()))
+    s = d.get("sync")
+    if s:
+        conf = s.get("confidence")
+        typer.echo(f"  clock: music = {s['offset_s']:+.3f} s + {s['scale']:.4f} x motion ({s['method']}"
+                   + (f", confidence {conf:.2f}" if conf is not None else "") + (", at the search limit" if s["at_limit"] else "")
+                   + f"); capture's beat alignment (BAS) {s['bas_raw']:.3f} under the raw clock, {s['bas']:.3f} under this one")
 
 
 @contextmanager
@@ -427,8 +433,9 @@ def preview_cmd(clip: Path = typer.Argument(..., help="A clip: .npz/.bvh, or .gl
 
 
 @app.command("eval")
-def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or folders of takes."),
-             genre: str = typer.Option(..., help="Genre to evaluate."),
+def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with music, or folders of takes."),
+             genre: Optional[str] = typer.Option(None, help="Genre to evaluate (required with DATA)."),
+             starter: int = typer.Option(0, "--starter", help="Evaluate on this many generated starter songs instead of DATA (a known answer: the scripted move families)."),
              methods: str = typer.Option("dancekit,sms,rhythm,random", help="Comma-separated methods."),
              folds: Optional[int] = typer.Option(None, help="Evaluate this many held-out songs (default: all)."),
              test: List[Path] = typer.Option([], "--test", help="Evaluate a pack trained on DATA against these takes (several paths may follow one --test)."),
@@ -444,14 +451,30 @@ def eval_cmd(data: List[Path] = typer.Argument(..., help="Takes with music, or f
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
     from .evaluate import evaluate, format_table
 
-    takes, _ = expand_takes(data, genre)
-    test_takes = expand_takes(test, genre)[0] if test else None
-    if not takes:
-        raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
+    known = None
+    if starter:
+        if data or test:
+            raise DancekitError("give either DATA (and --test) or --starter N, not both")
+        if not 3 <= starter <= 60:
+            raise DancekitError(f"--starter must be between 3 and 60 songs, got {starter}")
+        from .starter.choreographer import beat_families, starter_takes
+
+        takes = starter_takes(n_songs=starter, seed=seed)
+        for tk in takes:
+            tk.report["time_mapping_known"] = True
+        known = {tk.name: beat_families(tk.report) for tk in takes}
+        genre, test_takes = "starter", None
+    else:
+        if not data or not genre:
+            raise DancekitError("eval needs DATA and --genre (or --starter N)")
+        takes, _ = expand_takes(data, genre)
+        test_takes = expand_takes(test, genre)[0] if test else None
+        if not takes:
+            raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
     with _progress(not as_json) as progress:
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                           test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
-                          learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks)
+                          learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
     from .clip import write_atomic

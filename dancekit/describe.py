@@ -58,8 +58,25 @@ def describe_motion(path, importer: str | None = None, **options) -> dict:
     return result
 
 
+def describe_sync(path) -> dict | None:
+    """The motion-to-music clock of a take with music: scale, offset, confidence and the
+    capture's beat alignment under the raw clock and the chosen one (None without music)."""
+    from .corpus import analyse_path
+
+    got = analyse_path(path)
+    if len(got) != 1 or not got[0].has_music or not got[0].info.get("sync"):
+        return None
+    s = got[0].info["sync"]
+    return {k: s.get(k) for k in ("scale", "offset_s", "confidence", "method", "at_limit", "bas_raw", "bas",
+                                  "estimated")} | {"tempo_bpm": got[0].info.get("tempo_bpm"),
+                                                  "beats_per_bar": got[0].info.get("beats_per_bar")}
+
+
 def describe(path, importer: str | None = None, **options) -> dict:
     p = require_file(path, "file or folder")
     if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES and importer is None:
         return describe_audio(p)
-    return describe_motion(p, importer, **options)
+    d = describe_motion(p, importer, **options)
+    if p.is_dir() and len(d["takes"]) == 1 and any(f.suffix.lower() in AUDIO_SUFFIXES for f in p.iterdir()):
+        d["sync"] = describe_sync(p)
+    return d

@@ -22,6 +22,11 @@ The rating here is a regression of the eq.-1 label on a few descriptors of a
 ``bar_phase_mismatch``
     1 when both segments' positions in the bar are known and differ, 0 when
     they agree, 0.5 when either is unknown.
+``music_neighbours``
+    The library segment's mean ``Dist_m`` to the motions that were danced to
+    the :data:`NEIGHBOURS` training music segments most like this one (music
+    features, standardised within each song), standardised like the prior:
+    music that sounds alike asks for motion alike.
 
 A learner plugin (ridge by default) fits the label on these; the synthesis
 rating adds ``music_weight * intensity_mismatch`` on top (chosen at build
@@ -34,7 +39,10 @@ import numpy as np
 
 from .errors import ArgumentError
 
-DESCRIPTOR_NAMES = ("motion_prior", "intensity_mismatch", "tempo_mismatch", "bar_phase_mismatch")
+DESCRIPTOR_NAMES = ("motion_prior", "intensity_mismatch", "tempo_mismatch", "bar_phase_mismatch",
+                    "music_neighbours")
+#: Music neighbours per music segment for the ``music_neighbours`` descriptor.
+NEIGHBOURS = 24
 #: At most this many reference music segments enter the motion prior (a
 #: seeded sample beyond it), so the prior costs O(S) distances per segment.
 PRIOR_REFERENCES = 1200
@@ -93,10 +101,38 @@ def motion_prior(distances: np.ndarray, segment_take: np.ndarray, reference_take
     return np.where(rest_n > 0, rest / np.maximum(rest_n, 1), total / max(n, 1))
 
 
+def song_music_vectors(music_raw: np.ndarray) -> np.ndarray:
+    """Per-segment music vectors ``(P, 38)`` of one song: window means, standardised within the song."""
+    m = np.asarray(music_raw, dtype=float).mean(axis=1)
+    sd = m.std(axis=0)
+    return (m - m.mean(axis=0)) / np.where(sd > 1e-12, sd, 1.0)
+
+
+def neighbour_weights(query: np.ndarray, references: np.ndarray, k: int = NEIGHBOURS,
+                      exclude: np.ndarray | None = None) -> np.ndarray:
+    """``(n, R)`` averaging weights over each query's ``k`` nearest references (Euclidean).
+
+    ``exclude (n, R)`` bool, optional: references a query may not use (its own take).
+    """
+    from scipy.spatial.distance import cdist
+
+    d = cdist(np.asarray(query, dtype=float), np.asarray(references, dtype=float))
+    if exclude is not None:
+        d[exclude] = np.inf
+    k = int(min(k, d.shape[1]))
+    idx = np.argpartition(d, k - 1, axis=1)[:, :k]
+    W = np.zeros_like(d)
+    rows = np.arange(len(d))[:, None]
+    ok = np.isfinite(d[rows, idx])
+    W[rows, idx] = ok
+    return W / np.maximum(W.sum(axis=1, keepdims=True), 1)
+
+
 def pair_descriptors(motion_prior_z: np.ndarray, motion_intensity_rank: np.ndarray,
                      motion_duration_s: np.ndarray, motion_bar_phase: np.ndarray,
                      music_intensity_rank: np.ndarray, music_duration_s: np.ndarray,
-                     music_bar_phase: np.ndarray, music_idx: np.ndarray, motion_idx: np.ndarray) -> np.ndarray:
+                     music_bar_phase: np.ndarray, music_idx: np.ndarray, motion_idx: np.ndarray,
+                     neighbours_z: np.ndarray | None = None) -> np.ndarray:
     """Descriptor rows ``(N, 4)`` of pairs (music segment ``music_idx[k]``, library segment ``motion_idx[k]``).
 
     Parameters
@@ -105,10 +141,11 @@ def pair_descriptors(motion_prior_z: np.ndarray, motion_intensity_rank: np.ndarr
         per library segment (bar phase: beat index in the bar, -1 unknown)
     music_intensity_rank, music_duration_s, music_bar_phase : (n,) per music segment
     music_idx, motion_idx : (N,) int
+    neighbours_z : (n, W) standardised music-neighbour distances (0 when None)
 
     Returns
     -------
-    (N, 4) float64 in the order of :data:`DESCRIPTOR_NAMES`
+    (N, 5) float64 in the order of :data:`DESCRIPTOR_NAMES`
     """
     j = np.asarray(music_idx, dtype=np.int64)
     u = np.asarray(motion_idx, dtype=np.int64)
@@ -120,7 +157,8 @@ def pair_descriptors(motion_prior_z: np.ndarray, motion_intensity_rank: np.ndarr
     return np.column_stack([np.asarray(motion_prior_z, dtype=float)[u],
                             np.abs(np.asarray(music_intensity_rank, dtype=float)[j]
                                    - np.asarray(motion_intensity_rank, dtype=float)[u]),
-                            np.abs(np.log(dm / du)), phase])
+                            np.abs(np.log(dm / du)), phase,
+                            np.zeros(len(j)) if neighbours_z is None else np.asarray(neighbours_z)[j, u]])
 
 
 def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.0,
@@ -131,7 +169,8 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
     ----------
     model : a fitted learner on :data:`DESCRIPTOR_NAMES` (``predict(X (N, 4))``)
     motion : dict of (W,) arrays ``prior_z``, ``intensity_rank``, ``duration_s``, ``bar_phase``
-    music : dict of (n,) arrays ``intensity_rank``, ``duration_s``, ``bar_phase``
+    music : dict of (n,) arrays ``intensity_rank``, ``duration_s``, ``bar_phase`` and
+        ``neighbours_z (n, W)``
     music_weight : float, added weight on ``intensity_mismatch``
 
     Returns
@@ -147,7 +186,8 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
         jj = np.repeat(rows, W)
         uu = np.tile(cols, len(rows))
         X = pair_descriptors(motion["prior_z"], motion["intensity_rank"], motion["duration_s"], motion["bar_phase"],
-                             music["intensity_rank"], music["duration_s"], music["bar_phase"], jj, uu)
+                             music["intensity_rank"], music["duration_s"], music["bar_phase"], jj, uu,
+                             music.get("neighbours_z"))
         r = model.predict(X) + music_weight * X[:, 1]
         R[rows] = r.reshape(len(rows), W)
     return np.clip(R, 0.0, 1.0)

@@ -91,7 +91,8 @@ FOOT_JOINTS = ("LeftToes", "RightToes")
 REFERENCE = ("random", "oracle")
 PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio",
                     "coverage", "choice_pct", "successor_share", "run_length_beats", "intensity_corr",
-                    "structure_corr", "W_walk_std")
+                    "structure_corr", "W_walk_std", "family_match", "family_chance", "family_odds",
+                    "family_odds_chance")
 #: Independent walks averaged for a stochastic method (random, sms).
 N_WALKS = 10
 
@@ -372,19 +373,63 @@ def _mean_std(x) -> dict:
     return {"mean": float(x.mean()), "std": float(x.std(ddof=1)) if x.size > 1 else 0.0, "n": int(x.size)}
 
 
+def _families_at(answer: dict, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Family and section of the scripted beat nearest to each time ``(n,)`` seconds."""
+    bt = answer["beat_times"]
+    i = np.clip(np.searchsorted(bt, np.asarray(times) - 1e-6), 0, len(bt) - 1)
+    j = np.clip(i - 1, 0, len(bt) - 1)
+    i = np.where(np.abs(bt[j] - times) < np.abs(bt[i] - times), j, i)
+    return answer["family"][i], answer["section"][i]
+
+
+def family_figures(known: dict, song: str, bounds: np.ndarray, pack, nodes: np.ndarray, path: np.ndarray) -> dict:
+    """How often a path dances the scripted move family (generated takes, a known answer).
+
+    ``family_match``: share of music segments whose chosen library segment
+    is of the family the scripted choreographer danced on that beat;
+    ``family_chance``: the same for a library segment drawn at random (the
+    share of the library in that family, averaged over the beats);
+    ``family_odds``: mean odds of the chosen segment's family under the
+    script's odds for the beat's section kind (:data:`FAMILY_ODDS`), and
+    ``family_odds_chance`` the same at random.
+    """
+    from .starter.choreographer import FAMILY_ODDS
+
+    truth, section = _families_at(known[song], bounds[:, 0])
+    takes = pack.manifest["takes"]
+    L = pack.library
+    lib_fam = np.empty(len(nodes), dtype=object)
+    fps = float(pack.manifest["fps"])
+    for t in np.unique(L["segment_take"][nodes]):
+        sel = np.flatnonzero(L["segment_take"][nodes] == t)
+        name = takes[int(t)]["name"]
+        if name not in known:
+            lib_fam[sel] = ""
+            continue
+        lib_fam[sel] = _families_at(known[name], L["segment_frames"][nodes[sel], 0] / fps)[0]
+    chosen = lib_fam[np.asarray(path)]
+    fams = sorted({f for f in lib_fam if f})
+    share = {f: float(np.mean(lib_fam == f)) for f in fams}
+    odds = np.array([FAMILY_ODDS.get(k, {}).get(f, 0.0) for k, f in zip(section, chosen)])
+    odds_chance = np.array([sum(share.get(f, 0.0) * p for f, p in FAMILY_ODDS.get(k, {}).items()) for k in section])
+    return {"family_match": float(np.mean(chosen == truth)),
+            "family_chance": float(np.mean([share.get(f, 0.0) for f in truth])),
+            "family_odds": float(odds.mean()), "family_odds_chance": float(odds_chance.mean())}
+
+
 def heldout_music_descriptors(analysis, bounds: np.ndarray) -> dict:
     """Music descriptors of a held-out take's segments (as the descriptor rating reads them)."""
-    from .descriptors import music_intensity
+    from .descriptors import music_intensity, song_music_vectors
 
     phase = analysis.info.get("segment_bar_phase")
     phase = np.asarray(phase if phase is not None and len(phase) == len(bounds) else [-1] * len(bounds),
                        dtype=np.int64)
     return {"intensity_rank": music_intensity(analysis.music_raw), "duration_s": bounds[:, 1] - bounds[:, 0],
-            "bar_phase": phase}
+            "bar_phase": phase, "music_vectors": song_music_vectors(analysis.music_raw)}
 
 
 def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = None, solver: str = "cpu",
-                  keep_beats: bool = False, walks: int = N_WALKS) -> tuple[dict, dict]:
+                  keep_beats: bool = False, walks: int = N_WALKS, known: dict | None = None) -> tuple[dict, dict]:
     """Every method on one held-out take.
 
     Stochastic methods (``random``, ``sms``) are run ``walks`` times with
@@ -468,6 +513,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
              "run_length_beats": run_length_beats(ctx.nodes[path], pack.library),
              "intensity_corr": intensity_correlation(music_int, energy),
              "structure_corr": structure_agreement(music_vec, segment_motion_vectors(spos, fps, fr))}
+        if known is not None:
+            f.update(family_figures(known, analysis.name, bounds, pack, ctx.nodes, path))
         return f, spos, s_beats, energy
 
     for m in methods:
@@ -550,7 +597,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              test_paths=None, plots_dir=None, seed: int = 0, progress=None, learner: str | None = None,
              learner_params: dict | None = None, lam: float | None = None, solver: str = "cpu",
              unit: str = "beat", negative_ratio: float = 4.0, rating: str = "descriptors",
-             sync_method: str = "beats", walks: int = N_WALKS) -> dict:
+             sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -574,6 +621,10 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     lam, solver : the synthesis objective's settings (``lam`` None: each
         pack's cross-validated lambda and successor cost)
     walks : independent walks averaged for the stochastic baselines
+    known : the scripted answer of generated takes, name ->
+        :func:`dancekit.starter.choreographer.beat_families` (``data_paths``
+        may then hold :class:`dancekit.take.Take` objects); adds the family
+        figures (:func:`family_figures`)
 
     Returns
     -------
@@ -589,54 +640,63 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     tick = progress or (lambda stage, done, total: None)
     t_all = time.perf_counter()
     methods = resolve_methods(methods)
-    data_paths = [Path(p) for p in data_paths]
+    from .take import Take
+
+    data_paths = [p if isinstance(p, Take) else Path(p) for p in data_paths]
+    test_paths = [p if isinstance(p, Take) else Path(p) for p in (test_paths or [])]
     if not data_paths:
         raise ArgumentError("eval needs take folders of one genre (DATA...)")
     if walks < 1:
         raise ArgumentError(f"walks must be at least 1, got {walks}")
     rng = np.random.default_rng(seed)
     if test_paths:
-        overlap = {p.resolve() for p in data_paths} & {Path(p).resolve() for p in test_paths}
+        key = lambda p: p.name if isinstance(p, Take) else str(p.resolve())  # noqa: E731
+        overlap = {key(p) for p in data_paths} & {key(p) for p in test_paths}
         if overlap:
             raise ArgumentError("these takes are both training and test data: "
-                                + ", ".join(sorted(p.name for p in overlap))
+                                + ", ".join(sorted(Path(o).name for o in overlap))
                                 + "; give each take once, either in DATA or after --test")
     learner = learner or "ridge"
     t = time.perf_counter()
-    analyses = {}
-    all_paths = data_paths + [Path(p) for p in (test_paths or [])]
-    for k, p in enumerate(all_paths):
-        got = analyse_path(p, unit=unit, genre=genre, sync_method=sync_method)
+    items = data_paths + test_paths
+    analysed = []
+    for k, p in enumerate(items):
+        if isinstance(p, Take):
+            from .corpus import analyse_take
+
+            got = [analyse_take(p, unit=unit, sync_method=sync_method)]
+            got[0].genre = genre
+        else:
+            got = analyse_path(p, unit=unit, genre=genre, sync_method=sync_method)
         if len(got) != 1 or not got[0].has_music:
             raise DancekitError(f"{p}: eval needs one take with music per path")
-        analyses[p] = got[0]
-        tick("analyse takes", k + 1, len(all_paths))
+        analysed.append(got[0])
+        tick("analyse takes", k + 1, len(items))
     # takes whose clock is not trusted get the genre-median scale, as build-pack does
     from .corpus import resync_outliers
 
-    fixed, _ = resync_outliers([analyses[p] for p in all_paths], all_paths, unit, genre,
-                               sync_method=sync_method)
-    analyses = dict(zip(all_paths, fixed))
+    analysed, _ = resync_outliers(analysed, items, unit, genre, sync_method=sync_method)
     t_analyse = time.perf_counter() - t
+    n_data = len(data_paths)
     if test_paths:
         protocol = "train/test"
-        tests = [Path(p) for p in test_paths]
+        tests = list(range(n_data, len(items)))
         if folds:
             tests = tests[:folds]
-        plans = [(tp, data_paths) for tp in tests]
+        plans = [(i, list(range(n_data))) for i in tests]
     else:
         protocol = "leave-one-song-out"
-        if len(data_paths) < 3:
+        if n_data < 3:
             raise ArgumentError("leave-one-song-out needs at least 3 takes (2 to train on)")
-        order = list(range(len(data_paths)))
-        if folds and folds < len(data_paths):
-            order = sorted(rng.choice(len(data_paths), size=int(folds), replace=False).tolist())
-        plans = [(data_paths[i], [p for p in data_paths if p != data_paths[i]]) for i in order]
+        order = list(range(n_data))
+        if folds and folds < n_data:
+            order = sorted(rng.choice(n_data, size=int(folds), replace=False).tolist())
+        plans = [(i, [j for j in range(n_data) if j != i]) for i in order]
     from .distance import SegmentDistanceTable
 
     t = time.perf_counter()
     tick("segment distances", 0, 1)
-    table = SegmentDistanceTable([analyses[p] for p in data_paths], 30.0) if not test_paths else None
+    table = SegmentDistanceTable(analysed[:n_data], 30.0) if not test_paths else None
     tick("segment distances", 1, 1)
     t_table = time.perf_counter() - t
     per_song, extras_all, accuracies, build_s = [], [], [], []
@@ -647,8 +707,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             t = time.perf_counter()
             if shared_pack is None or not test_paths:
                 out = Path(tmp) / f"fold{k}"
-                summary = build_pack(train, genre, out, learner=learner, seed=seed, unit=unit,
-                                     negative_ratio=negative_ratio, learner_params=learner_params,
+                summary = build_pack([analysed[j] for j in train], genre, out, learner=learner, seed=seed,
+                                     unit=unit, negative_ratio=negative_ratio, learner_params=learner_params,
                                      rating=rating, sync_method=sync_method, solver=solver,
                                      segment_distances=table)
                 pack = load_pack(out)
@@ -660,9 +720,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             b = time.perf_counter() - t
             build_s.append(b)
             t = time.perf_counter()
-            figures, extras = evaluate_song(pack, analyses[test], methods, seed=seed + k, lam=lam, solver=solver,
-                                            keep_beats=(k == 0), walks=walks)
-            figures["train_takes"] = [Path(p).name for p in train]
+            figures, extras = evaluate_song(pack, analysed[test], methods, seed=seed + k, lam=lam, solver=solver,
+                                            keep_beats=(k == 0), walks=walks, known=known)
+            figures["train_takes"] = [analysed[j].name for j in train]
             figures["build_s"] = round(b, 2)
             figures["eval_s"] = round(time.perf_counter() - t, 2)
             per_song.append(figures)
@@ -670,8 +730,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         tick("folds", len(plans), len(plans))
     result = aggregate(per_song, extras_all, [m.name for m in methods], accuracies)
     result.update(genre=genre, protocol=protocol, folds=len(plans),
-                  train_takes=[str(p) for p in data_paths], songs=[f["song"] for f in per_song],
-                  test_takes=[str(tp) for tp, _ in plans])
+                  train_takes=[str(p) if not isinstance(p, Take) else p.name for p in data_paths],
+                  songs=[f["song"] for f in per_song],
+                  test_takes=[analysed[tp].name for tp, _ in plans])
     result["settings"] = {
         "rating": rating, "sync": sync_method, "walks": walks,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
@@ -784,6 +845,11 @@ def format_table(result: dict) -> str:
                  f"| {_fmt(c['skating'])} "
                  f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - | 1 | - "
                  f"| {result['diversity']['capture']:.2f} |")
+    if s.get("dancekit", {}).get("family_match", {}).get("mean") is not None:
+        lines += ["", "Known answer (scripted move families): " + "; ".join(
+            f"{name} match {s[name]['family_match']['mean']:.3f} (chance {s[name]['family_chance']['mean']:.3f}), "
+            f"section odds {s[name]['family_odds']['mean']:.3f} (chance {s[name]['family_odds_chance']['mean']:.3f})"
+            for name in result["methods"] if s[name].get("family_match", {}).get("mean") is not None)]
     lines += ["", "Test takes: " + ", ".join(Path(t).name for t in result.get("test_takes", [])),
               "Training takes: " + (", ".join(Path(t).name for t in result.get("train_takes", []))
                                     + (" (each fold leaves its test take out)"

@@ -267,6 +267,11 @@ def check_arrays(pack: GenrePack, where) -> None:
         for k in DESCRIPTOR_ARRAYS:
             if k not in Fe or Fe[k].shape != (S,) or (Fe[k].dtype.kind == "f" and not np.isfinite(Fe[k]).all()):
                 bad(f"feature array {k!r} is missing or not one finite value per segment")
+        R = Fe.get("reference_distances")
+        M = Fe.get("reference_music")
+        if R is None or M is None or R.ndim != 2 or R.shape[0] != S or M.shape != (R.shape[1], 38) \
+                or not np.isfinite(R).all() or not np.isfinite(M).all():
+            bad("reference distances or reference music are missing, of the wrong shape or not finite")
         if n_in is not None and n_in != len(DESCRIPTOR_NAMES):
             bad(f"the model takes {n_in} descriptors but the rating has {len(DESCRIPTOR_NAMES)}")
         return

@@ -58,7 +58,10 @@ def music_descriptors(music_raw: np.ndarray, bounds: np.ndarray, beat_times=None
         phase = np.full(len(b), -1, dtype=np.int64)
     else:
         phase = segment_bar_phase(b[:, 0], beat_times, downbeats, beats_per_bar)
-    return {"intensity_rank": music_intensity(music_raw), "duration_s": b[:, 1] - b[:, 0], "bar_phase": phase}
+    from .descriptors import song_music_vectors
+
+    return {"intensity_rank": music_intensity(music_raw), "duration_s": b[:, 1] - b[:, 0], "bar_phase": phase,
+            "music_vectors": song_music_vectors(music_raw)}
 
 
 def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | None = None,
@@ -81,6 +84,13 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
     if music is None:
         raise ArgumentError("a descriptor-rating pack needs the music's descriptors")
     F = pack.features
+    if "neighbours_z" not in music and "music_vectors" in music:
+        from .descriptors import neighbour_weights
+
+        prior = pack.manifest["rating"]["prior"]
+        nb = neighbour_weights(music["music_vectors"], F["reference_music"])
+        D = F["reference_distances"][nodes].astype(np.float64)  # (W, R)
+        music = dict(music, neighbours_z=((nb @ D.T) - prior["mean_m"]) / prior["std_m"])
     motion = {"prior_z": F["motion_prior_z"][nodes], "intensity_rank": F["motion_intensity_rank"][nodes],
               "duration_s": F["segment_duration_s"][nodes], "bar_phase": F["segment_bar_phase"][nodes]}
     mw = synthesis_defaults(pack.manifest)["music_weight"] if music_weight is None else float(music_weight)

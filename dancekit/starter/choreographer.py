@@ -233,3 +233,21 @@ def starter_takes(n_songs: int = 6, seconds: float = 45.0, seed: int = 0,
         takes.append(Take(name, motion, Audio(song.samples, sample_rate, path=None), genre="starter",
                           time_offset=0.0, time_scale=1.0, report=report))
     return takes
+
+
+def beat_families(report: dict) -> dict:
+    """The scripted answer of a starter take, per beat.
+
+    ``report`` is a starter take's report (:func:`starter_takes`). Returns
+    ``beat_times (B,)`` seconds, ``family (B,)`` the move family danced from
+    each beat (``""`` after the last step) and ``section (B,)`` the section
+    kind each beat lies in.
+    """
+    bt = np.asarray(report["beat_times"], dtype=float)
+    family = np.full(len(bt), "", dtype=object)
+    for name, start, beats, _ in report["moves"]:
+        family[int(start):int(start) + int(beats)] = MOVES[name].family
+    section = np.full(len(bt), "", dtype=object)
+    for kind, t0, t1, *_ in report["sections"]:
+        section[(bt >= float(t0) - 1e-6) & (bt < float(t1) - 1e-6)] = kind
+    return {"beat_times": bt, "family": family, "section": section}
