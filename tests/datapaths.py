@@ -19,7 +19,7 @@ def data_dir(*parts: str) -> Path:
     p = root.joinpath(*parts)
     if not p.exists():
         msg = f"shared data {p} is missing; set DANCEKIT_DATA to the data folder"
-        if os.environ.get("CI", "").lower() == "true":
+        if os.environ.get("CI", "").lower() in ("true", "1"):
             pytest.fail(msg)
         pytest.skip(msg)
     return p

@@ -173,7 +173,7 @@ def test_plugin_registers_every_method():
 @pytest.fixture(scope="module")
 def waltz_takes():
     root = data_dir("tang2018")
-    return [root / f"DANCE_W_{k}" for k in (1, 3, 10)]
+    return [root / f"DANCE_W_{k}" for k in (1, 3, 10, 23, 24)]
 
 
 def test_real_waltz_evaluation(waltz_takes, tmp_path):
@@ -182,13 +182,17 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
     from dancekit.pack import load_pack
     from dancekit.solve import objective
 
-    build_pack(waltz_takes[:2], "waltz", tmp_path / "pack", learner="ridge")
+    build_pack(waltz_takes[1:], "waltz", tmp_path / "pack", learner="ridge")
     pack = load_pack(tmp_path / "pack")
-    held = analyse_path(waltz_takes[2], genre="waltz")[0]
+    held = analyse_path(waltz_takes[0], genre="waltz")[0]
     methods = ev.resolve_methods(["dancekit", "sms", "rhythm"])
-    figures, extras = ev.evaluate_song(pack, held, methods, seed=0)
+    figures, extras = ev.evaluate_song(pack, held, methods, seed=0, walks=3)
     ms = figures["methods"]
     assert ms["oracle"]["G"] == pytest.approx(1.0) and ms["random"]["G"] == pytest.approx(0.0)
+    # the claim: on a song the pack never saw, ours is closer to the real dance than random walks
+    assert ms["dancekit"]["G"] > 0.05, ms["dancekit"]
+    assert ms["random"]["walks"] == 3 and ms["random"]["W_walk_std"] > 0
+    assert figures["heldout"]["spearman_R_vs_dist"] > 0.3  # the rating ranks the library by the true Dist_m
     assert ms["oracle"]["W"] < ms["random"]["W"]
     assert ms["oracle"]["choice_pct"] == 0.0
     for name, f in ms.items():
@@ -197,8 +201,10 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
     assert figures["n_segments"] == len(held.segment_frames)
     # ours is optimal for its own objective: no other path scores lower
     bounds = ev.music_bounds_of(held)
-    ctx = me.ChoreographyContext(pack, bounds, ev._normalised_music(pack, held), held.music_raw)
-    own = [objective(ctx.scores, ctx.costs, 0.6, extras["paths"][n]) for n in ms]
+    ctx = me.ChoreographyContext(pack, bounds, ev._normalised_music(pack, held), held.music_raw,
+                                 music_descriptors=ev.heldout_music_descriptors(held, bounds))
+    own = [objective(ctx.scores, ctx.transitions, ctx.balance["lambda"], extras["paths"][n]) for n in ms
+           if n != "random"]
     assert own[0] <= min(own) + 1e-3
     # graph-respecting random walk
     src, dst = pack.graph["edge_sources"], pack.graph["edge_targets"]

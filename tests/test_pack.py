@@ -24,13 +24,17 @@ def test_summary_and_manifest(small_pack):
     out, summary = small_pack
     assert summary["music_takes"] == 2 and summary["pairs"] > 50
     for s in summary["sync"].values():
-        assert 0.97 <= s["scale"] <= 1.03
+        # the beat clock lands inside its search (not on the edge) and on the capture's known drift
+        assert not s["at_limit"] and 1.0 <= s["scale"] <= 1.025, s
+        assert s["method"] == "beats" and s["confidence"] >= 2.0
+        assert s["bas"] > s["bas_raw"]  # these two takes' motion beats meet the music better than raw
     m = json.loads((out / "pack.json").read_text())
     jsonschema.validate(m, load_schema("pack.schema.json"))
     assert m["genre"] == "waltz" and m["learner"]["name"] == "ridge"
     assert set(m["files"]) >= {"library.npz", "features.npz", "graph.npz", "model.npz", "model.json"}
-    assert len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
-    assert "ridge" in m["accuracy"] and 0 < m["accuracy"]["ridge"] <= 1
+    assert m["rating"]["kind"] == "descriptors" and summary["selected_coefficients"] == 0
+    # the rating beats the constant predictor under take-grouped cross-validation (eq. 2)
+    assert m["accuracy"]["ridge"] > m["accuracy"]["constant"] + 0.005, m["accuracy"]
 
 
 def test_loads_agree_and_graph_keeps_successors(small_pack):
@@ -38,7 +42,9 @@ def test_loads_agree_and_graph_keeps_successors(small_pack):
     pack = load_pack(out)
     W = pack.n_segments
     assert pack.graph["costs"].shape == (W, W)
-    X = np.random.default_rng(0).uniform(-1, 1, size=(50, len(pack.selected)))
+    from dancekit.descriptors import DESCRIPTOR_NAMES
+
+    X = np.random.default_rng(0).uniform(-1, 1, size=(50, len(DESCRIPTOR_NAMES)))
     again = load_pack(out)
     np.testing.assert_array_equal(pack.model.predict(X), again.model.predict(X))
     # The graph keeps natural successors: playing a take on costs nothing.
@@ -202,3 +208,21 @@ def test_bad_min_motion_fails_before_any_work(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "--min-motion" in err and len(err.strip().splitlines()) == 1, err
     assert not out.exists()
+
+
+def test_paper_rating_stays_selectable(tmp_path):
+    """The paper-faithful rating (correlation coefficients, mRMR, learner) still builds and scores."""
+    from dancekit.build import build_pack
+    from dancekit.score import pack_scores
+
+    root = data_dir("tang2018")
+    out = tmp_path / "paper"
+    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3,
+                         rating="paper")
+    m = json.loads((out / "pack.json").read_text())
+    assert m["rating"]["kind"] == "paper" and len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
+    pack = load_pack(out)
+    nodes = pack.graph["nodes"][:20]
+    music = pack.features["motion_features"][:5, :, :38] * 0 + 0.5  # any normalised music features
+    R = pack_scores(pack, nodes, music)
+    assert R.shape == (5, 20) and np.isfinite(R).all()
