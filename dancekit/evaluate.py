@@ -797,7 +797,12 @@ def aggregate(per_song: list[dict], extras: list[dict], method_names: list[str],
     if extras and extras[0]["beats"]:
         b = extras[0]["beats"]
         timeline = {"song": per_song[0]["song"], **{k: np.asarray(v).round(4).tolist() for k, v in b.items()}}
+    intensity_timeline = None
+    if extras and extras[0].get("intensity"):
+        intensity_timeline = {"song": per_song[0]["song"],
+                              **{k: np.asarray(v, float).round(5).tolist() for k, v in extras[0]["intensity"].items()}}
     return {"methods": method_names, "per_song": per_song, "summary": summary, "capture_summary": capture,
+            "intensity_timeline": intensity_timeline,
             "wilcoxon": wilcoxon, "diversity": div, "coverage_pooled": pooled,
             "learner_accuracy": {k: _mean_std(v) for k, v in acc.items()},
             "heldout_learner": {k: _mean_std(v) for k, v in heldout.items()}, "timeline": timeline}

@@ -6,7 +6,15 @@
   directions) per method, mean with a standard-deviation bar, the captured
   dances' score as a reference line;
 * ``beat_timeline.png``: for the first held-out song, music beats against
-  the motion beats (kinetic-velocity minima) of the capture and of ours.
+  the motion beats (kinetic-velocity minima) of the capture and of ours;
+* ``music_following.png``: does the dance follow the music? Per method the
+  per-beat correlation of music intensity with motion intensity (kinetic
+  energy) and the structure agreement (correlation of the music's and the
+  motion's beat-level self-similarity), mean with a standard-deviation bar,
+  the captured dances' figures as reference lines;
+* ``intensity_timeline.png``: for the first held-out song, music intensity
+  and the motion energy of the capture and of ours per music segment
+  (each standardised).
 """
 from __future__ import annotations
 
@@ -88,6 +96,44 @@ def plot_beat_timeline(timeline: dict, path, seconds: float = 20.0) -> Path:
     return _save(plt, fig, path)
 
 
+def plot_music_following(result: dict, path) -> Path:
+    """Intensity correlation and structure agreement per method, captured dances as reference."""
+    plt = _pyplot()
+    names = [n for n in result["methods"] if result["summary"][n].get("intensity_corr", {}).get("mean") is not None]
+    x = np.arange(len(names))
+    fig, ax = plt.subplots(figsize=(max(5, 1.1 * len(names) + 2), 4))
+    for off, key, label, ls in ((-0.18, "intensity_corr", "intensity correlation (per beat)", "--"),
+                                (0.18, "structure_corr", "structure agreement (self-similarity)", ":")):
+        m = [result["summary"][n][key]["mean"] for n in names]
+        s = [result["summary"][n][key]["std"] for n in names]
+        ax.bar(x + off, m, 0.36, yerr=s, label=label, capsize=3)
+        ref = result["capture_summary"].get(key, {}).get("mean")
+        if ref is not None:
+            ax.axhline(ref, ls=ls, color="k", lw=1)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xticks(x, names)
+    ax.set_ylabel("correlation")
+    ax.set_title(f"{result.get('genre', '')}: does the dance follow the music? (lines: captured dances)")
+    ax.legend(fontsize=8)
+    return _save(plt, fig, path)
+
+
+def plot_intensity_timeline(timeline: dict, path) -> Path:
+    """Music intensity and motion energy per music segment, first held-out song."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(10, 3))
+    for key, label, color in (("music", "music intensity", "k"), ("capture", "capture energy", "C0"),
+                              ("dancekit", "ours energy", "C3")):
+        v = np.asarray(timeline.get(key, []), dtype=float)
+        if v.size:
+            ax.plot((v - v.mean()) / (v.std() or 1.0), color=color, lw=1.2, label=label)
+    ax.set_xlabel("music segment (beat)")
+    ax.set_ylabel("standardised")
+    ax.set_title(f"{timeline.get('song', '')}: music intensity and motion energy")
+    ax.legend(fontsize=8, ncol=3)
+    return _save(plt, fig, path)
+
+
 def write_plots(result: dict, plots_dir) -> list[Path]:
     """Write the three plots into ``plots_dir`` (created); returns their paths."""
     d = Path(plots_dir)
@@ -95,4 +141,8 @@ def write_plots(result: dict, plots_dir) -> list[Path]:
     out = [plot_w_per_song(result, d / "w_per_song.png"), plot_bas(result, d / "bas_per_method.png")]
     if result.get("timeline"):
         out.append(plot_beat_timeline(result["timeline"], d / "beat_timeline.png"))
+    if any(result["summary"][n].get("intensity_corr", {}).get("mean") is not None for n in result["methods"]):
+        out.append(plot_music_following(result, d / "music_following.png"))
+    if result.get("intensity_timeline"):
+        out.append(plot_intensity_timeline(result["intensity_timeline"], d / "intensity_timeline.png"))
     return out

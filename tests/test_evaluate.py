@@ -223,8 +223,10 @@ def test_real_leave_one_out_table_and_plots(waltz_takes, tmp_path):
     for name in result["methods"]:
         assert f"| {name}" in table
     assert "captured dance" in table
-    assert {p.rsplit("/", 1)[-1] for p in result["plots"]} == {"w_per_song.png", "bas_per_method.png",
-                                                                 "beat_timeline.png"}
+    assert {p.rsplit("/", 1)[-1] for p in result["plots"]} == {
+        "w_per_song.png", "bas_per_method.png", "beat_timeline.png", "music_following.png", "intensity_timeline.png"}
+    assert result["test_takes"] == [result["per_song"][0]["song"]]
+    assert result["per_song"][0]["song"] not in result["per_song"][0]["train_takes"]
     for p in result["plots"]:
         assert open(p, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     assert "ridge" in result["learner_accuracy"]
@@ -236,3 +238,15 @@ def test_successor_share_counts_contiguous_steps_only():
     # 0->1 and 1->2 play take 0 on; 2->3 changes take; 3->4 has a gap of 2 frames
     assert ev.successor_share(np.array([0, 1, 2, 3, 4]), lib) == pytest.approx(0.5)
     assert ev.successor_share(np.array([2, 1, 0]), lib) == 0.0
+
+
+def test_random_walks_do_not_depend_on_the_other_methods_or_their_order():
+    """Each method draws from its own generator (seed, walk, name): running sms first changes nothing."""
+    ctx, _ = synthetic_context()
+    alone = [me.RandomWalkMethod().choose(ctx) for ctx.walk in range(3)]
+    ctx2, _ = synthetic_context()
+    me.SmoothestMethod().choose(ctx2)
+    after_sms = [me.RandomWalkMethod().choose(ctx2) for ctx2.walk in range(3)]
+    for a, b in zip(alone, after_sms):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(alone[0], alone[1])  # the walks are independent draws

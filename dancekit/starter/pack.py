@@ -22,7 +22,7 @@ def build_starter_pack(out=STARTER_DIR, progress=None) -> dict:
     takes = starter_takes(seed=SEED)
     for take in takes:
         take.report["time_mapping_known"] = True
-    return build_pack(takes, "starter", Path(out), name="starter", learner="boosted", seed=SEED,
+    return build_pack(takes, "starter", Path(out), name="starter", learner="ridge", seed=SEED,
                       negative_ratio=3.0, use_cache=False, progress=progress, created=CREATED,
                       description="dancekit's own starter pack: keyed moves danced by a scripted "
                                   "choreographer to synthesised music (no captured data).")

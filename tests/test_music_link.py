@@ -1,0 +1,109 @@
+"""The music-to-motion link: the beat clock, the descriptor rating's parts, the eval's new figures."""
+import numpy as np
+import pytest
+
+from dancekit import evaluate as ev
+from dancekit.cli import main, spread_multi_options
+from dancekit.descriptors import motion_prior, neighbour_weights, pair_descriptors, segment_bar_phase
+from dancekit.sync import beat_speed_profile, estimate_beat_sync
+
+
+def _dancer(beat_times, fps, scale, offset, seconds):
+    """Positions (F, 2, 3) of a 'dancer' who slows to a stop on every beat, on a clock (scale, offset)."""
+    t = np.arange(int(seconds * fps)) / fps
+    music_t = offset + scale * t
+    # phase within the beat: speed ~ sin^2, zero on the beats
+    idx = np.clip(np.searchsorted(beat_times, music_t) - 1, 0, len(beat_times) - 2)
+    ph = (music_t - beat_times[idx]) / (beat_times[idx + 1] - beat_times[idx])
+    speed = np.sin(np.pi * ph) ** 2 + 0.05
+    x = np.cumsum(speed) / fps
+    p = np.zeros((len(t), 2, 3))
+    p[:, 0, 0] = x
+    p[:, 1, 0] = x + 0.1
+    p[:, 1, 1] = 1.0
+    return p
+
+
+@pytest.mark.parametrize("scale,offset", [(1.013, 2.30), (0.985, 1.70), (1.0, 2.0)])
+def test_beat_clock_recovers_scale_and_offset(scale, offset):
+    fps = 30.0
+    rng = np.random.default_rng(1)
+    beat_times = np.cumsum(np.full(200, 0.7) + rng.normal(0, 0.01, 200))  # a waltz-like, slightly uneven pulse
+    pos = _dancer(beat_times, fps, scale, offset, 90.0)
+    s = estimate_beat_sync(beat_speed_profile(pos, fps), fps, beat_times, initial_offset=2.0)
+    assert s.scale == pytest.approx(scale, abs=0.001)
+    assert s.offset == pytest.approx(offset, abs=0.02)
+    assert not s.at_limit and s.confidence > 2.0
+
+
+def test_beat_clock_on_a_dancer_without_pulse_has_low_confidence():
+    fps = 30.0
+    beat_times = np.arange(0, 120, 0.6)
+    rng = np.random.default_rng(0)
+    pos = np.cumsum(rng.normal(0, 0.01, size=(int(60 * fps), 3, 3)), axis=0)
+    s = estimate_beat_sync(beat_speed_profile(pos, fps), fps, beat_times, initial_offset=1.0)
+    rhythmic = _dancer(beat_times, fps, 1.0, 1.0, 60.0)
+    good = estimate_beat_sync(beat_speed_profile(rhythmic, fps), fps, beat_times, initial_offset=1.0)
+    assert s.confidence < good.confidence
+
+
+def test_motion_prior_leaves_the_segments_own_take_out():
+    D = np.array([[0.0, 1.0, 3.0],
+                  [1.0, 0.0, 5.0],
+                  [2.0, 4.0, 0.0]])
+    take = np.array([0, 0, 1])
+    # segment 0 (take 0): only reference 2 (take 1) counts -> 3; segment 2 (take 1): refs 0, 1 -> 3
+    np.testing.assert_allclose(motion_prior(D, take, take), [3.0, 5.0, 3.0])
+
+
+def test_pair_descriptors_and_bar_phase():
+    phase = segment_bar_phase(np.array([0.0, 1.0, 2.0, 3.0]), np.arange(8.0), [1, 4, 7], 3)
+    np.testing.assert_array_equal(phase, [2, 0, 1, 2])
+    assert (segment_bar_phase(np.array([0.5]), np.arange(4.0), None, None) == -1).all()
+    X = pair_descriptors(np.array([1.5, -0.5]), np.array([0.0, 1.0]), np.array([0.5, 1.0]), np.array([0, -1]),
+                         np.array([1.0]), np.array([0.5]), np.array([1]), np.array([0, 0]), np.array([0, 1]),
+                         neighbours_z=np.array([[0.2, 0.7]]))
+    np.testing.assert_allclose(X, [[1.5, 1.0, 0.0, 1.0, 0.2], [-0.5, 0.0, np.log(2.0), 0.5, 0.7]])
+
+
+def test_neighbour_weights_average_the_nearest_and_respect_exclusions():
+    ref = np.array([[0.0], [1.0], [2.0], [10.0]])
+    W = neighbour_weights(np.array([[0.1], [9.0]]), ref, k=2)
+    np.testing.assert_allclose(W, [[0.5, 0.5, 0, 0], [0, 0, 0.5, 0.5]])
+    W = neighbour_weights(np.array([[0.1]]), ref, k=2, exclude=np.array([[True, False, False, False]]))
+    np.testing.assert_allclose(W, [[0, 0.5, 0.5, 0]])
+
+
+def test_intensity_and_structure_figures():
+    a = np.array([0.1, 0.5, 0.9, 0.3, 0.7])
+    assert ev.intensity_correlation(a, 2 * a + 1) == pytest.approx(1.0)
+    assert ev.intensity_correlation(a, -a) == pytest.approx(-1.0)
+    assert ev.intensity_correlation(a, np.ones(5)) == 0.0
+    rng = np.random.default_rng(0)
+    music = rng.normal(size=(30, 4))
+    assert ev.structure_agreement(music, music * 3 + 1) == pytest.approx(1.0)
+    assert abs(ev.structure_agreement(music, rng.normal(size=(30, 6)))) < 0.3
+
+
+def test_run_length_counts_runs_of_one_take():
+    lib = {"segment_take": np.array([0, 0, 0, 1, 1]),
+           "segment_frames": np.array([[0, 10], [10, 20], [20, 30], [0, 10], [10, 20.0]])}
+    assert ev.run_length_beats(np.array([0, 1, 2, 3, 4]), lib) == pytest.approx(2.5)  # runs 0-1-2, 3-4
+    assert ev.run_length_beats(np.array([2, 0, 4]), lib) == pytest.approx(1.0)
+
+
+def test_test_option_takes_several_paths():
+    argv = ["eval", "A", "B", "--genre", "waltz", "--test", "C", "D", "E", "--json"]
+    assert spread_multi_options(argv) == ["eval", "A", "B", "--genre", "waltz", "--test", "C", "--test", "D",
+                                          "--test", "E", "--json"]
+
+
+def test_eval_refuses_a_take_in_training_and_test(tmp_path, capsys):
+    from tests.datapaths import data_dir
+
+    root = data_dir("tang2018")
+    code = main(["eval", str(root / "DANCE_C_2"), str(root / "DANCE_C_4"), "--genre", "cha-cha",
+                 "--test", str(root / "DANCE_C_6"), str(root / "DANCE_C_4"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and "DANCE_C_4" in err and "both training and test" in err, err
+    assert not (tmp_path / "o").exists()
