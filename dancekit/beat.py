@@ -171,6 +171,16 @@ def _support(ac: np.ndarray, frame_rate: float, tempi: np.ndarray) -> np.ndarray
     return np.maximum(ac[idx].max(axis=1), 0.0)
 
 
+def triple_subdivision(ac: np.ndarray, frame_rate: float, tempo_bpm: float, margin: float = 1.2) -> bool:
+    """Whether the beat at ``tempo_bpm`` divides in three rather than two.
+
+    True when the onset autocorrelation ``ac`` at a third of the beat period
+    is more than ``margin`` times its value at half the period.
+    """
+    third, half = _support(ac, frame_rate, np.array([3.0 * tempo_bpm, 2.0 * tempo_bpm]))
+    return bool(third > margin * max(half, 1e-6))
+
+
 def choose_tempo(env: np.ndarray, frame_rate: float, librosa_tempo_bpm: float,
                  tempo_hint_bpm: float | None = None,
                  prefer_periods_seconds=None):
@@ -181,7 +191,10 @@ def choose_tempo(env: np.ndarray, frame_rate: float, librosa_tempo_bpm: float,
     candidate's *support* is the music's normalised onset autocorrelation at
     its beat period.
 
-    * ``tempo_hint_bpm`` given: the candidate nearest to it in log ratio.
+    * ``tempo_hint_bpm`` given (a pack's tempo, for new music): among the
+      music's own metrical levels only (1/2, 1, 2 times librosa's tempo, and
+      2/3, 3/2 where :func:`triple_subdivision` holds), the one nearest to
+      the hint in log ratio, so every step falls on a music beat.
     * ``prefer_periods_seconds`` given (the dancer's own dominant periods,
       strongest first, from :func:`dancekit.sync.motion_periods`): score =
       support x agreement x range, where agreement is the best, over periods
@@ -214,7 +227,11 @@ def choose_tempo(env: np.ndarray, frame_rate: float, librosa_tempo_bpm: float,
     in_range = (cands >= lo) & (cands <= hi)
 
     if tempo_hint_bpm is not None:
-        scores = -np.abs(np.log(cands / float(tempo_hint_bpm)))
+        # only the music's own metrical levels: the beat, half and double (2/3 and 3/2
+        # where the beat divides in three); the hint picks among them
+        levels = np.array([0.5, 1.0, 2.0] + ([2.0 / 3.0, 1.5] if triple_subdivision(ac, frame_rate, t0) else []))
+        own = np.array([any(np.isclose(c, t0 * r) for r in levels) for c in cands])
+        scores = np.where(own, -np.abs(np.log(cands / float(tempo_hint_bpm))), -np.inf)
         return float(cands[int(np.argmax(scores))]), cands, scores
     if periods is not None:
         beat = 60.0 / cands

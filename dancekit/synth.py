@@ -162,6 +162,11 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                         "parts": len(result.parts), "music_segments": int(len(bounds)),
                         "library_segments": int(len(nodes)), "solver": solver, "lambda": lam,
                         "successor_cost": balance["successor_cost"], "music_weight": balance["music_weight"],
+                        "tempo": {"librosa_bpm": round(float(beats.info.get("librosa_tempo_bpm", float("nan"))), 3),
+                                  "candidates_bpm": [round(float(c), 3) for c in beats.info.get("tempo_candidates", [])],
+                                  "allowed": [bool(np.isfinite(x)) for x in beats.info.get("tempo_scores", [])],
+                                  "pack_bpm": pack.manifest.get("tempo_bpm_median"),
+                                  "chosen_bpm": round(float(beats.tempo_bpm), 3)},
                         "score_mean": float(R.mean())}, audio.path)
 
 

@@ -40,5 +40,8 @@ def test_rebuild_matches_the_committed_pack(rebuilt):
         assert set(A) == set(B)
         for k in A:
             np.testing.assert_allclose(A[k], B[k], rtol=1e-5, atol=1e-6, err_msg=f"{part}:{k}")
-    X = np.random.default_rng(0).uniform(-1, 1, size=(200, len(committed.selected)))
+    assert committed.manifest["rating"] == fresh.manifest["rating"]
+    n_in = committed.model.n_features_in_
+    assert n_in == fresh.model.n_features_in_
+    X = np.random.default_rng(0).uniform(-1, 1, size=(200, n_in))
     np.testing.assert_allclose(committed.model.predict(X), fresh.model.predict(X), atol=1e-4)
