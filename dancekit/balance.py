@@ -15,7 +15,7 @@ distances come from the build's prior matrix, so nothing is recomputed) is
 averaged over the held-out takes.
 
 Choice: among the grid points whose paths are smooth (mean transition cost
-along the path at most :data:`MAX_TRANSITION` typical cheapest jumps) and
+along the path at most :data:`MAX_TRANSITION` good jumps) and
 not replays (share of natural-successor transitions at most
 :data:`MAX_REPLAY`), the lowest ``W`` with no music weight; then, at that
 ``lambda`` and successor cost, the largest music weight whose ``W`` is
@@ -28,8 +28,8 @@ import numpy as np
 from .errors import ArgumentError
 
 LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
-#: Successor costs, in units of the typical cheapest jump (the median over
-#: nodes of the cheapest transition that is not a natural successor).
+#: Successor costs, in units of a good jump (the 1 % quantile of the costs of
+#: transitions that are not natural successors, :data:`dancekit.build.JUMP_QUANTILE`).
 SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
 MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
 #: The largest music weight whose held-out W is within this share of the best W is used.
@@ -38,9 +38,8 @@ MUSIC_TOLERANCE = 0.02
 #: choreography: grid points whose share of natural-successor transitions is
 #: above this are not chosen (unless no point meets it).
 MAX_REPLAY = 0.6
-#: Smooth enough: the mean transition cost along the path at most this many
-#: typical cheapest jumps.
-MAX_TRANSITION = 2.0
+#: Smooth enough: the mean transition cost along the path at most this many good jumps.
+MAX_TRANSITION = 1.0
 HELDOUT_TAKES = 6
 
 
@@ -76,7 +75,7 @@ def choose_balance(rate, truths: list[tuple[np.ndarray, np.ndarray]], costs: np.
     truths : list of ``(truth_distances (n_k, W), unused)`` per held-out take
     costs : (W, W) float32 dense transition costs (diagonal inf), successors at 0
     successor : (W, W) bool, natural successors
-    threshold : float, the typical cheapest jump (> 0; the unit of the successor
+    threshold : float, a good jump's cost (> 0; the unit of the successor
         costs and of the smoothness limit)
     solver : a solver object (``dancekit.solve.solve``'s ``solver``)
 

@@ -252,12 +252,15 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                 return make_learner(learner_cls, seed, learner_params)
 
             model = make().fit(tr["X"], tr["y"])
-            factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median"),
-                         "prior only": lambda: _FirstColumn(make)}
+            factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median")}
             n_groups = len(np.unique(tr["row_music_take"]))
             accuracy = accuracy_table(factories, tr["X"], tr["y"], folds=min(10, n_groups), seed=seed,
                                       groups=tr["row_music_take"]) if n_groups >= 2 else \
-                {learner: None, "constant": None, "prior only": None}
+                {learner: None, "constant": None}
+            if n_groups >= 2:  # the motion prior alone, for comparison (not used by the rating)
+                accuracy["prior only"] = accuracy_table({"p": lambda: _FirstColumn(make)}, tr["X_all"], tr["y"],
+                                                        folds=min(10, n_groups), seed=seed,
+                                                        groups=tr["row_music_take"])["p"]
             selected, history, order_method = np.zeros(0, dtype=np.int64), [], "descriptors"
             P, neg_i, y = int(has_music_all.sum()), tr["y"], tr["y"]
     with st.stage("graph"):
@@ -385,6 +388,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
 # -- the descriptor rating (default) ---------------------------------------------------
 RATINGS = ("descriptors", "paper")
 ROWS_PER_REFERENCE = 24  # library segments paired with each reference music segment in training
+#: The balance's unit of transition cost: this quantile of the graph's jumps
+#: (transitions that are not natural successors), "a good jump" of this library.
+JUMP_QUANTILE = 0.01
 
 
 def reference_segments(segment_take: np.ndarray, has_music: np.ndarray, rng: np.random.Generator,
@@ -468,7 +474,11 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     X = pair_descriptors(np.zeros(S), intensity_rank, duration, phase, m_int, duration, phase, k, u, nbr_full)
     X[:, 0] = (row_prior - mu) / sd
     y = labels(D[u, r_of_k])
-    return {"refs": refs, "distances": D, "ref_take": ref_take, "per_take_sum": per_take_sum,
+    from .descriptors import descriptor_columns
+
+    X_all = X
+    X = X_all[:, descriptor_columns()]
+    return {"X_all": X_all, "refs": refs, "distances": D, "ref_take": ref_take, "per_take_sum": per_take_sum,
             "per_take_n": per_take_n, "prior_mean_m": mu, "prior_std_m": sd, "prior_z": (prior - mu) / sd,
             "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
             "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
@@ -513,7 +523,9 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         jj, uu = np.meshgrid(refs[r_idx], nodes, indexing="ij")
         X = pair_descriptors(pz, tr["intensity_rank"], tr["duration_s"], tr["bar_phase"], tr["music_intensity"],
                              tr["duration_s"], tr["bar_phase"], jj.ravel(), uu.ravel(), tr["neighbours_z"])
-        base = model.predict(X).reshape(len(r_idx), W)
+        from .descriptors import descriptor_columns
+
+        base = model.predict(X[:, descriptor_columns()]).reshape(len(r_idx), W)
         mis = X[:, 1].reshape(len(r_idx), W)
         own = seg_take[nodes] == t
         truth = D[nodes][:, r_idx].T  # (n_t, W)
@@ -527,8 +539,8 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         R[:, own] = np.inf
         return R
 
-    jump = np.where(succ, np.inf, costs).min(axis=1)
-    jump = float(np.median(jump[np.isfinite(jump)])) if np.isfinite(jump).any() else 1.0
+    off = costs[~succ & np.isfinite(costs) & (costs > 0)]
+    jump = float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
     out = choose_balance(rate, [(c[3], None) for c in cases], costs, succ, jump, solver)
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]
@@ -558,7 +570,10 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
 
     if rating == "paper":
         return {"kind": "paper", "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0}
+    from .descriptors import RATING_DESCRIPTORS
+
     entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES),
+             "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
                        "std_m": round(tr["prior_std_m"], 6)},
              "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0, "balance": None}

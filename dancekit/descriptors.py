@@ -43,6 +43,22 @@ DESCRIPTOR_NAMES = ("motion_prior", "intensity_mismatch", "tempo_mismatch", "bar
                     "music_neighbours")
 #: Music neighbours per music segment for the ``music_neighbours`` descriptor.
 NEIGHBOURS = 24
+#: The descriptors the rating's learner sees. The motion prior is left out:
+#: alone it is the best single predictor of ``Dist_m`` (held-out Spearman
+#: 0.59 on waltz), but a rating built on it dances the same few "average"
+#: segments to any music (9 distinct segments in a 211-beat song, beat
+#: alignment 0.035 against the capture's 0.133); the music neighbours carry
+#: nearly as much (leave-one-song-out greedy G 0.29 against 0.32) and follow
+#: the music (25 times more distinct segments).
+RATING_DESCRIPTORS = ("music_neighbours", "intensity_mismatch", "tempo_mismatch", "bar_phase_mismatch")
+
+
+def descriptor_columns(names=RATING_DESCRIPTORS) -> np.ndarray:
+    """Column indices of ``names`` in :func:`pair_descriptors`' output."""
+    unknown = [n for n in names if n not in DESCRIPTOR_NAMES]
+    if unknown or not names:
+        raise ArgumentError(f"unknown rating descriptors {unknown}; use some of {', '.join(DESCRIPTOR_NAMES)}")
+    return np.array([DESCRIPTOR_NAMES.index(n) for n in names], dtype=np.int64)
 #: At most this many reference music segments enter the motion prior (a
 #: seeded sample beyond it), so the prior costs O(S) distances per segment.
 PRIOR_REFERENCES = 1200
@@ -162,7 +178,7 @@ def pair_descriptors(motion_prior_z: np.ndarray, motion_intensity_rank: np.ndarr
 
 
 def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.0,
-                      chunk: int = 64) -> np.ndarray:
+                      chunk: int = 64, columns=None) -> np.ndarray:
     """The rating ``R (n, W)`` float32 of every music segment against every library segment.
 
     Parameters
@@ -172,6 +188,7 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
     music : dict of (n,) arrays ``intensity_rank``, ``duration_s``, ``bar_phase`` and
         ``neighbours_z (n, W)``
     music_weight : float, added weight on ``intensity_mismatch``
+    columns : the descriptor columns the model takes (default :data:`RATING_DESCRIPTORS`)
 
     Returns
     -------
@@ -179,6 +196,7 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
     """
     W = len(motion["prior_z"])
     n = len(music["intensity_rank"])
+    use = descriptor_columns() if columns is None else np.asarray(columns, dtype=np.int64)
     R = np.empty((n, W), dtype=np.float32)
     cols = np.arange(W)
     for s in range(0, n, chunk):
@@ -188,7 +206,7 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
         X = pair_descriptors(motion["prior_z"], motion["intensity_rank"], motion["duration_s"], motion["bar_phase"],
                              music["intensity_rank"], music["duration_s"], music["bar_phase"], jj, uu,
                              music.get("neighbours_z"))
-        r = model.predict(X) + music_weight * X[:, 1]
+        r = model.predict(X[:, use]) + music_weight * X[:, 1]
         R[rows] = r.reshape(len(rows), W)
     return np.clip(R, 0.0, 1.0)
 

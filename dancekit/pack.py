@@ -272,8 +272,11 @@ def check_arrays(pack: GenrePack, where) -> None:
         if R is None or M is None or R.ndim != 2 or R.shape[0] != S or M.shape != (R.shape[1], 38) \
                 or not np.isfinite(R).all() or not np.isfinite(M).all():
             bad("reference distances or reference music are missing, of the wrong shape or not finite")
-        if n_in is not None and n_in != len(DESCRIPTOR_NAMES):
-            bad(f"the model takes {n_in} descriptors but the rating has {len(DESCRIPTOR_NAMES)}")
+        used = pack.manifest["rating"].get("descriptors_used") or list(DESCRIPTOR_NAMES)
+        if not isinstance(used, list) or not used or any(u not in DESCRIPTOR_NAMES for u in used):
+            bad("the rating's descriptors_used are not known descriptors")
+        if n_in is not None and n_in != len(used):
+            bad(f"the model takes {n_in} descriptors but the rating uses {len(used)}")
         return
     sel = np.asarray(pack.manifest["selected_coefficients"])
     if n_in is not None and n_in != len(sel):

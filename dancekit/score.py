@@ -94,4 +94,7 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
     motion = {"prior_z": F["motion_prior_z"][nodes], "intensity_rank": F["motion_intensity_rank"][nodes],
               "duration_s": F["segment_duration_s"][nodes], "bar_phase": F["segment_bar_phase"][nodes]}
     mw = synthesis_defaults(pack.manifest)["music_weight"] if music_weight is None else float(music_weight)
-    return descriptor_scores(pack.model, motion, music, music_weight=mw)
+    from .descriptors import descriptor_columns
+
+    names = pack.manifest["rating"].get("descriptors_used") or list(pack.manifest["rating"]["descriptors"])
+    return descriptor_scores(pack.model, motion, music, music_weight=mw, columns=descriptor_columns(tuple(names)))

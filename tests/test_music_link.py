@@ -107,3 +107,28 @@ def test_eval_refuses_a_take_in_training_and_test(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "DANCE_C_4" in err and "both training and test" in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_balance_prefers_low_w_among_smooth_non_replay_paths():
+    """Two kinds of node: 'good' ones (low true distance, rated low) joined by costly jumps, and a
+    chain of natural successors that is free to play. The balance must not pick the replay."""
+    from dancekit.balance import MAX_REPLAY, choose_balance
+    from dancekit.plugins import host
+
+    n, w = 12, 8
+    truth = np.full((n, w), 0.5)
+    truth[:, :4] = 0.2  # nodes 0-3 are what the dancer did
+    R = np.where(truth < 0.3, 0.40, 0.55)
+    costs = np.full((w, w), 1.0, dtype=np.float32)
+    np.fill_diagonal(costs, np.inf)
+    succ = np.zeros((w, w), dtype=bool)
+    for a in range(4, 7):  # 4 -> 5 -> 6 -> 7 -> 4: a free replay loop of bad nodes
+        succ[a, a + 1] = True
+    succ[7, 4] = True
+    costs[succ] = 0.0
+    out = choose_balance(lambda k, mw: R.copy(), [(truth, None)], costs, succ, 1.0, host().get("solver", "numpy"),
+                         lambdas=(0.01, 10.0), successor_costs=(0.0,), music_weights=(0.0, 0.05))
+    rows = {(r["lambda"], r["music_weight"]): r for r in out["table"]}
+    assert rows[(10.0, 0.0)]["replay"] == 1.0 and rows[(10.0, 0.0)]["W"] == pytest.approx(0.5)
+    assert rows[(0.01, 0.0)]["W"] == pytest.approx(0.2) and rows[(0.01, 0.0)]["replay"] <= MAX_REPLAY
+    assert out["lambda"] == 0.01 and out["W"] == pytest.approx(0.2)

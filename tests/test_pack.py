@@ -44,7 +44,7 @@ def test_loads_agree_and_graph_keeps_successors(small_pack):
     assert pack.graph["costs"].shape == (W, W)
     from dancekit.descriptors import DESCRIPTOR_NAMES
 
-    X = np.random.default_rng(0).uniform(-1, 1, size=(50, len(DESCRIPTOR_NAMES)))
+    X = np.random.default_rng(0).uniform(-1, 1, size=(50, pack.model.n_features_in_))
     again = load_pack(out)
     np.testing.assert_array_equal(pack.model.predict(X), again.model.predict(X))
     # The graph keeps natural successors: playing a take on costs nothing.
