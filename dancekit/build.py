@@ -321,6 +321,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                     "motion_intensity_rank": tr["intensity_rank"].astype(np.float32),
                     "segment_duration_s": tr["duration_s"].astype(np.float32),
                     "segment_bar_phase": tr["bar_phase"].astype(np.int64),
+                    "segment_beat_alignment": tr["beat_alignment"].astype(np.float32),
                     "reference_distances": tr["distances"].astype(np.float16),
                     "reference_music": tr["ref_music"].astype(np.float32)}),
             },
@@ -457,6 +458,10 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     m_int = np.concatenate([music_intensity(a.music_raw) if a.has_music else np.full(len(a.segment_frames), 0.5)
                             for a in library])
     intensity_rank = normalised_rank(speed)
+    from .descriptors import segment_beat_alignment
+
+    beat_align = np.concatenate([segment_beat_alignment(a.motion.positions, PACK_FPS, a.segment_frames)
+                                 for a in library])
     # music neighbours: each reference's neighbours among the references of other takes
     ref_music = np.concatenate([song_music_vectors(a.music_raw) if a.has_music else
                                 np.zeros((len(a.segment_frames), 38)) for a in library])[refs]
@@ -482,7 +487,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
             "per_take_n": per_take_n, "prior_mean_m": mu, "prior_std_m": sd, "prior_z": (prior - mu) / sd,
             "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
             "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
-            "ref_music": ref_music, "neighbours_z": nbr_full,
+            "ref_music": ref_music, "neighbours_z": nbr_full, "beat_alignment": beat_align,
             "row_motion_take": seg_take[u]}
 
 
@@ -533,9 +538,13 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         spearman_prior[int(t)] = row_spearman(np.broadcast_to(pz[nodes][~own], truth[:, ~own].shape), truth[:, ~own])
         cases.append((base, mis, own, truth))
 
+    from .descriptors import BEAT_WEIGHT
+
+    off_beat = BEAT_WEIGHT * (1.0 - tr["beat_alignment"][nodes])[None, :]
+
     def rate(k, mw):
         base, mis, own, _ = cases[k]
-        R = np.clip(base + mw * mis, 0.0, 1.0)
+        R = np.clip(base + mw * mis + off_beat, 0.0, 1.0)
         R[:, own] = np.inf
         return R
 
@@ -570,9 +579,9 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
 
     if rating == "paper":
         return {"kind": "paper", "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0}
-    from .descriptors import RATING_DESCRIPTORS
+    from .descriptors import BEAT_WEIGHT, RATING_DESCRIPTORS
 
-    entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES),
+    entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES), "beat_weight": BEAT_WEIGHT,
              "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
                        "std_m": round(tr["prior_std_m"], 6)},

@@ -178,7 +178,7 @@ def pair_descriptors(motion_prior_z: np.ndarray, motion_intensity_rank: np.ndarr
 
 
 def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.0,
-                      chunk: int = 64, columns=None) -> np.ndarray:
+                      chunk: int = 64, columns=None, beat_weight: float = 0.0) -> np.ndarray:
     """The rating ``R (n, W)`` float32 of every music segment against every library segment.
 
     Parameters
@@ -189,6 +189,7 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
         ``neighbours_z (n, W)``
     music_weight : float, added weight on ``intensity_mismatch``
     columns : the descriptor columns the model takes (default :data:`RATING_DESCRIPTORS`)
+    beat_weight : weight of ``1 - motion["beat_alignment"]`` (if given)
 
     Returns
     -------
@@ -207,8 +208,45 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
                              music["intensity_rank"], music["duration_s"], music["bar_phase"], jj, uu,
                              music.get("neighbours_z"))
         r = model.predict(X[:, use]) + music_weight * X[:, 1]
+        if beat_weight and "beat_alignment" in motion:
+            r = r + beat_weight * (1.0 - np.asarray(motion["beat_alignment"], dtype=float)[uu])
         R[rows] = r.reshape(len(rows), W)
     return np.clip(R, 0.0, 1.0)
+
+
+#: Weight (label units) of ``1 - a(u)``, the library segment's own beat alignment
+#: (:func:`segment_beat_alignment`), added to the rating: a segment whose
+#: dancer does not slow at its boundaries puts no motion beat on the music's beat.
+#: Measured on 6 held-out waltz songs: weight 0 -> BAS 0.064, G 0.229; 0.02 ->
+#: 0.105, 0.224; 0.05 -> 0.224, 0.212 (the captures' BAS on those songs 0.149).
+BEAT_WEIGHT = 0.05
+BEAT_ALIGN_SIGMA_S = 0.1
+
+
+def segment_beat_alignment(positions: np.ndarray, fps: float, segment_frames: np.ndarray) -> np.ndarray:
+    """``a(u) (S,)`` in [0, 1]: how close each segment's two boundaries lie to the take's kinetic minima.
+
+    Mean over both ends of ``exp(-d^2 / (2 sigma^2))``, ``d`` seconds from the
+    boundary to the nearest local minimum of the take's smoothed mean joint
+    speed (sigma :data:`BEAT_ALIGN_SIGMA_S`).
+
+    Parameters
+    ----------
+    positions : (F, J, 3) metres, the take
+    fps : frames per second
+    segment_frames : (S, 2) boundary frames
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    p = np.asarray(positions, dtype=float)
+    v = np.linalg.norm(np.gradient(p, axis=0), axis=-1).mean(axis=1) * fps if len(p) > 1 else np.zeros(len(p))
+    v = gaussian_filter1d(v, 2.5, mode="nearest") if len(v) > 2 else v
+    m = np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1 if len(v) > 2 else np.zeros(0, int)
+    f = np.asarray(segment_frames, dtype=float)
+    if m.size == 0:
+        return np.zeros(len(f))
+    d = np.abs(f[..., None] - m[None, None, :].astype(float)).min(axis=-1) / fps
+    return np.exp(-0.5 * (d / BEAT_ALIGN_SIGMA_S) ** 2).mean(axis=1)
 
 
 def segment_bar_phase(bounds_start_s: np.ndarray, beat_times: np.ndarray, downbeats, beats_per_bar) -> np.ndarray:

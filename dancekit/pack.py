@@ -301,7 +301,7 @@ def synthesis_defaults(manifest: dict) -> dict:
         v = r.get(k, d)
         return float(v) if isinstance(v, (int, float)) and np.isfinite(v) and v >= 0 else d
     return {"lambda": num("lambda", DEFAULT_LAMBDA), "successor_cost": num("successor_cost", 0.0),
-            "music_weight": num("music_weight", 0.0)}
+            "music_weight": num("music_weight", 0.0), "beat_weight": num("beat_weight", 0.0)}
 
 
 # -- discovery -------------------------------------------------------------

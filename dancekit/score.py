@@ -93,8 +93,12 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
         music = dict(music, neighbours_z=((nb @ D.T) - prior["mean_m"]) / prior["std_m"])
     motion = {"prior_z": F["motion_prior_z"][nodes], "intensity_rank": F["motion_intensity_rank"][nodes],
               "duration_s": F["segment_duration_s"][nodes], "bar_phase": F["segment_bar_phase"][nodes]}
+    if "segment_beat_alignment" in F:
+        motion["beat_alignment"] = F["segment_beat_alignment"][nodes]
     mw = synthesis_defaults(pack.manifest)["music_weight"] if music_weight is None else float(music_weight)
     from .descriptors import descriptor_columns
 
     names = pack.manifest["rating"].get("descriptors_used") or list(pack.manifest["rating"]["descriptors"])
-    return descriptor_scores(pack.model, motion, music, music_weight=mw, columns=descriptor_columns(tuple(names)))
+    bw = synthesis_defaults(pack.manifest)["beat_weight"]
+    return descriptor_scores(pack.model, motion, music, music_weight=mw, columns=descriptor_columns(tuple(names)),
+                             beat_weight=bw)
