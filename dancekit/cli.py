@@ -226,7 +226,13 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
     typer.echo(f"{m['name']} ({m['genre']}), format {m['format_version']}, dancekit {m['dancekit_version']}, {d}")
     typer.echo(f"  unit {m['unit']}, {m['fps']:g} fps, {len(m['takes'])} takes, graph {m['graph']['nodes']} nodes "
                f"/ {m['graph']['edges']} edges")
-    typer.echo(f"  learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
+    r = m.get("rating") if isinstance(m.get("rating"), dict) else {"kind": "paper"}
+    if r.get("kind") == "descriptors":
+        typer.echo(f"  rating descriptors ({', '.join(r.get('descriptors_used') or r.get('descriptors') or [])}), "
+                   f"learner {m['learner']['name']}; lambda {r.get('lambda')}, successor cost "
+                   f"{r.get('successor_cost')}, music weight {r.get('music_weight')}, beat weight {r.get('beat_weight')}")
+    else:
+        typer.echo(f"  rating paper, learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
     typer.echo("  accuracy: " + ", ".join(f"{k} {v}" for k, v in m["accuracy"].items()))
     for t in m["takes"]:
         s = t.get("sync") or {}
