@@ -63,7 +63,7 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
     return {"W": w, "transition": float(costs[a, b].mean()), "replay": float(successor[a, b].mean())}
 
 
-def choose_balance(rate, truths: list[tuple[np.ndarray, np.ndarray]], costs: np.ndarray, successor: np.ndarray,
+def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor: np.ndarray,
                    threshold: float, solver, lambdas=LAMBDA_GRID, successor_costs=SUCCESSOR_COST_GRID,
                    music_weights=MUSIC_WEIGHT_GRID) -> dict:
     """Choose ``lambda``, the successor cost and the music weight on held-out takes.
@@ -72,7 +72,7 @@ def choose_balance(rate, truths: list[tuple[np.ndarray, np.ndarray]], costs: np.
     ----------
     rate : callable ``(k, music_weight) -> R (n_k, W)``, the rating of held-out take ``k``
         (its own nodes already made unreachable)
-    truths : list of ``(truth_distances (n_k, W), unused)`` per held-out take
+    truths : list of ``truth_distances (n_k, W)`` metres per held-out take
     costs : (W, W) float32 dense transition costs (diagonal inf), successors at 0
     successor : (W, W) bool, natural successors
     threshold : float, a good jump's cost (> 0; the unit of the successor
@@ -100,7 +100,7 @@ def choose_balance(rate, truths: list[tuple[np.ndarray, np.ndarray]], costs: np.
         for lam in lambdas:
             for mw in music_weights:
                 figs = []
-                for k, (D, _) in enumerate(truths):
+                for k, D in enumerate(truths):
                     res = solve(ratings[(k, mw)], trans, lam=lam, pins={}, solver=solver, g=None)
                     figs.append(path_figures(np.asarray(res.path), D, costs, successor))
                 rows.append({"lambda": lam, "successor_cost_rel": c, "music_weight": mw,
@@ -108,14 +108,11 @@ def choose_balance(rate, truths: list[tuple[np.ndarray, np.ndarray]], costs: np.
     smooth = [r for r in rows if r["transition"] <= MAX_TRANSITION * scale and r["replay"] <= MAX_REPLAY] or \
         [r for r in rows if r["transition"] <= MAX_TRANSITION * scale] or \
         [max(rows, key=lambda r: (r["lambda"], -r["W"]))]
-    best_w = min(r["W"] for r in smooth if r["music_weight"] == 0) if any(
-        r["music_weight"] == 0 for r in smooth) else min(r["W"] for r in smooth)
-    base = min((r for r in smooth if r["music_weight"] == 0), key=lambda r: r["W"],
-               default=min(smooth, key=lambda r: r["W"]))
+    base = min([r for r in smooth if r["music_weight"] == 0] or smooth, key=lambda r: r["W"])
     same = [r for r in smooth if r["lambda"] == base["lambda"]
             and r["successor_cost_rel"] == base["successor_cost_rel"]
-            and r["W"] <= best_w * (1 + MUSIC_TOLERANCE)]
-    pick = max(same, key=lambda r: r["music_weight"]) if same else base
+            and r["W"] <= base["W"] * (1 + MUSIC_TOLERANCE)]
+    pick = max(same, key=lambda r: r["music_weight"])  # base is among them
     return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
             "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
             "W": pick["W"], "table": rows}

@@ -262,7 +262,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                                                         folds=min(10, n_groups), seed=seed,
                                                         groups=tr["row_music_take"])["p"]
             selected, history, order_method = np.zeros(0, dtype=np.int64), [], "descriptors"
-            P, neg_i, y = int(has_music_all.sum()), tr["y"], tr["y"]
+            P = int(has_music_all.sum())
     with st.stage("graph"):
         ends, starts, succ = [], [], []
         offset = 0
@@ -361,8 +361,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             "selection_order": order_method,
             "learner": {"name": learner, "params": model.get_params() if hasattr(model, "get_params") else {}},
             "accuracy": {k: (None if v is None else round(float(v), 4)) for k, v in accuracy.items()},
-            "training": {"pairs": int(P), "negatives": int(len(neg_i)), "negative_ratio": negative_ratio,
-                         "seed": seed, "label_mean": float(y[P:].mean())},
+            "training": ({"pairs": int(P), "negatives": int(len(neg_i)), "negative_ratio": negative_ratio,
+                          "seed": seed, "label_mean": float(y[P:].mean())} if rating == "paper" else
+                         {"pairs": int(P), "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
+                          "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean())}),
             "graph": {"nodes": int(len(graph.nodes)), "edges": int(len(graph.edge_sources)),
                       "segments_before_pruning": int(len(T)), "threshold": float(graph.threshold),
                       "velocity_weight": graph_velocity_weight, "keep_quantile": keep_quantile,
@@ -474,9 +476,9 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     ok = seg_take[u] != seg_take[k]
     k, r_of_k, u = k[ok], r_of_k[ok], u[ok]
     row_prior = _leave_out_prior(per_take_sum, per_take_n, u, seg_take[k], seg_take[u])
-    nbr_full = np.zeros((S, S), dtype=np.float32)
-    nbr_full[refs] = nbr_z
-    X = pair_descriptors(np.zeros(S), intensity_rank, duration, phase, m_int, duration, phase, k, u, nbr_full)
+    # music rows are references (r_of_k), motion columns library segments (u)
+    X = pair_descriptors(np.zeros(S), intensity_rank, duration, phase, m_int[refs], duration[refs], phase[refs],
+                         r_of_k, u, nbr_z)
     X[:, 0] = (row_prior - mu) / sd
     y = labels(D[u, r_of_k])
     from .descriptors import descriptor_columns
@@ -487,7 +489,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
             "per_take_n": per_take_n, "prior_mean_m": mu, "prior_std_m": sd, "prior_z": (prior - mu) / sd,
             "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
             "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
-            "ref_music": ref_music, "neighbours_z": nbr_full, "beat_alignment": beat_align,
+            "ref_music": ref_music, "neighbours_z": nbr_z.astype(np.float32), "beat_alignment": beat_align,
             "row_motion_take": seg_take[u]}
 
 
@@ -525,9 +527,9 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         prior_t = _leave_out_prior(tr["per_take_sum"], tr["per_take_n"], nodes, np.full(W, t), seg_take[nodes])
         pz = np.zeros(len(seg_take))
         pz[nodes] = (prior_t - tr["prior_mean_m"]) / tr["prior_std_m"]
-        jj, uu = np.meshgrid(refs[r_idx], nodes, indexing="ij")
-        X = pair_descriptors(pz, tr["intensity_rank"], tr["duration_s"], tr["bar_phase"], tr["music_intensity"],
-                             tr["duration_s"], tr["bar_phase"], jj.ravel(), uu.ravel(), tr["neighbours_z"])
+        jj, uu = np.meshgrid(r_idx, nodes, indexing="ij")
+        X = pair_descriptors(pz, tr["intensity_rank"], tr["duration_s"], tr["bar_phase"], tr["music_intensity"][refs],
+                             tr["duration_s"][refs], tr["bar_phase"][refs], jj.ravel(), uu.ravel(), tr["neighbours_z"])
         from .descriptors import descriptor_columns
 
         base = model.predict(X[:, descriptor_columns()]).reshape(len(r_idx), W)
@@ -550,7 +552,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
 
     off = costs[~succ & np.isfinite(costs) & (costs > 0)]
     jump = float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
-    out = choose_balance(rate, [(c[3], None) for c in cases], costs, succ, jump, solver)
+    out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver)
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]
     out["heldout_spearman"] = spearman

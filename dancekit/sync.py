@@ -324,15 +324,10 @@ def beat_speed_profile(positions: np.ndarray, fps: float, smooth_seconds: float 
     -------
     ndarray, (F,) dimensionless (zero mean, unit variance)
     """
-    p = np.asarray(positions, dtype=np.float64)
-    if p.ndim != 3 or p.shape[-1] != 3:
-        raise ArgumentError(f"positions must be (frames, joints, 3), got shape {p.shape}")
-    if len(p) < 3:
-        return np.zeros(len(p))
-    v = np.linalg.norm(np.gradient(p, axis=0), axis=2).mean(axis=1) * fps
-    if smooth_seconds > 0:
-        v = gaussian_filter1d(v, smooth_seconds * fps, mode="nearest")
-    v = _highpass(v, fps, detrend_seconds)
+    if np.ndim(positions) == 3 and len(positions) < 3:
+        return np.zeros(len(positions))
+    # summed over the joints (kinetic_envelope): the scale goes with the standardisation
+    v = _highpass(kinetic_envelope(positions, fps, smooth_seconds), fps, detrend_seconds)
     sd = v.std()
     return v / sd if sd > 1e-12 else np.zeros_like(v)
 
@@ -442,10 +437,9 @@ def capture_beat_alignment(positions: np.ndarray, fps: float, beat_times, scale:
     -------
     float in [0, 1]
     """
-    p = np.asarray(positions, dtype=np.float64)
-    if len(p) < 3:
+    if len(positions) < 3:
         return 0.0
-    v = np.linalg.norm(np.gradient(p, axis=0), axis=2).mean(axis=1) * fps
+    v = kinetic_envelope(positions, fps, 0.0)  # minima are the same for the sum and the mean
     t = np.arange(len(v)) / fps
     t60 = np.arange(0.0, t[-1], 1.0 / 60.0)
     v60 = gaussian_filter1d(np.interp(t60, t, v), BEAT_SMOOTH_S * 60.0, mode="nearest")

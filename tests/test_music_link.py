@@ -126,7 +126,7 @@ def test_balance_prefers_low_w_among_smooth_non_replay_paths():
         succ[a, a + 1] = True
     succ[7, 4] = True
     costs[succ] = 0.0
-    out = choose_balance(lambda k, mw: R.copy(), [(truth, None)], costs, succ, 1.0, host().get("solver", "numpy"),
+    out = choose_balance(lambda k, mw: R.copy(), [truth], costs, succ, 1.0, host().get("solver", "numpy"),
                          lambdas=(0.01, 10.0), successor_costs=(0.0,), music_weights=(0.0, 0.05))
     rows = {(r["lambda"], r["music_weight"]): r for r in out["table"]}
     assert rows[(10.0, 0.0)]["replay"] == 1.0 and rows[(10.0, 0.0)]["W"] == pytest.approx(0.5)

@@ -223,6 +223,6 @@ def test_paper_rating_stays_selectable(tmp_path):
     assert m["rating"]["kind"] == "paper" and len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
     pack = load_pack(out)
     nodes = pack.graph["nodes"][:20]
-    music = pack.features["motion_features"][:5, :, :38] * 0 + 0.5  # any normalised music features
+    music = np.full((5, 6, 38), 0.5, dtype=np.float32)  # normalised music features
     R = pack_scores(pack, nodes, music)
     assert R.shape == (5, 20) and np.isfinite(R).all()
