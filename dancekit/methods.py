@@ -334,7 +334,10 @@ class SmoothestMethod(Method):
 
     def choose(self, ctx: ChoreographyContext) -> np.ndarray:
         rng = ctx.rng(self.name)
-        cand = self.candidates(ctx)
+        key = ("sms_candidates", self.quantile)
+        if key not in ctx.cache:  # the same for every walk of a song
+            ctx.cache[key] = self.candidates(ctx)
+        cand = ctx.cache[key]
         picks = rng.integers(0, cand.shape[1], size=ctx.n)
         path = np.empty(ctx.n, dtype=np.int64)
         path[0] = rng.integers(0, ctx.w)
