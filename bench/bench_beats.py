@@ -1,10 +1,14 @@
 """Beat fidelity of `dancekit synth` over the shared music (issue 12's measures).
 
 For each song and pack: the clip's beat markers (``beats.json``) against
-librosa's plain ``beat_track`` on the same file: share of markers within
+librosa's plain ``beat_track`` on the same file (``librosa.load`` at its
+default 22.05 kHz, as librosa's own examples): share of markers within
 70 ms of a librosa beat, the median distance, the tempo ratio (clip / librosa),
-the undanced seconds at the start and end (music before the first marker and
-after the last), and the downbeats and beats per bar the markers carry.
+the seconds not covered by the clip at the start and end, the longest span of
+librosa beats with no dance (outside the clip or in an ``idle`` span), the
+beats per bar and downbeats the markers carry, and the share of seams (cuts
+between pieces that do not follow each other in their take) that fall on a
+bar line (within 70 ms of a downbeat marker).
 
     python bench/bench_beats.py --pack PACK [--pack PACK2 ...] [--music FILE ...]
 
@@ -29,12 +33,36 @@ SONGS = [DATA / "music/supertuxkart-data/hacienda.ogg", DATA / "music/supertuxka
 
 def librosa_beats(path: Path):
     import librosa
-    import soundfile as sf
 
-    y, sr = sf.read(str(path), dtype="float32", always_2d=True)
-    y = y.mean(axis=1)
+    y, sr = librosa.load(str(path))
     tempo, frames = librosa.beat.beat_track(y=y, sr=sr, units="time")
     return float(np.atleast_1d(tempo)[0]), np.asarray(frames), len(y) / sr
+
+
+def undanced_span(ref: np.ndarray, dance: list[tuple[float, float]]) -> float:
+    """Longest run (seconds, first to last beat of the run) of reference beats
+    that lie in no dance span."""
+    inside = np.zeros(len(ref), dtype=bool)
+    for a, b in dance:
+        inside |= (ref >= a - 1e-6) & (ref <= b + 1e-6)
+    longest, start = 0.0, None
+    for t, ok in zip(ref, inside):
+        if not ok:
+            start = t if start is None else start
+            longest = max(longest, t - start)
+        else:
+            start = None
+    return longest
+
+
+def seam_times(choreography: dict, offset: float) -> np.ndarray:
+    """Clip-timeline seconds of the seams: where a piece does not continue the previous one in its take."""
+    segs = choreography["segments"]
+    out = []
+    for a, b in zip(segs[:-1], segs[1:]):
+        if not (a["take"] == b["take"] and abs(a["take_frames"][1] - b["take_frames"][0]) < 1e-6):
+            out.append(b["start_s"] - offset)
+    return np.asarray(out)
 
 
 def measure(song: Path, pack: str) -> dict:
@@ -45,24 +73,41 @@ def measure(song: Path, pack: str) -> dict:
             return {"song": song.name, "pack": pack, "error": r.stderr.strip()[-300:]}
         rep = json.loads(r.stdout)
         markers = json.loads(Path(rep["beats"]).read_text())
+        choreo = json.loads(Path(rep["choreography"]).read_text())
     tempo, ref, dur = librosa_beats(song)
-    t = np.asarray(markers["beat_times"], dtype=float) + float(markers.get("audio", {}).get("offset", 0.0))
+    off = float(markers.get("audio", {}).get("offset", 0.0))
+    t = np.asarray(markers["beat_times"], dtype=float) + off
     d = np.abs(t[:, None] - ref[None, :]).min(axis=1) if len(ref) else np.full(len(t), np.inf)
+    clip_end = off + float(rep["duration_s"])
+    spans = markers.get("spans") or [{"start": 0.0, "end": clip_end - off, "kind": "dance"}]
+    dance = [(off + s["start"], off + s["end"]) for s in spans if s["kind"] == "dance"]
+    down = t[np.asarray(markers.get("downbeat_indices", []), dtype=int)] if markers.get("downbeat_indices") else np.zeros(0)
+    seams = seam_times(choreo, 0.0)
+    on_bar = (np.abs(seams[:, None] - down[None, :]).min(axis=1) <= 0.07).mean() if len(seams) and len(down) else None
     return {"song": song.name, "pack": pack, "librosa_bpm": round(tempo, 1), "clip_bpm": round(rep["tempo_bpm"], 1),
             "ratio": round(rep["tempo_bpm"] / tempo, 3), "within_70ms": round(float((d <= 0.07).mean()), 3),
-            "median_ms": round(float(np.median(d) * 1000), 1), "undanced_start_s": round(float(t[0]), 1),
-            "undanced_end_s": round(float(dur - t[-1]), 1), "beats_per_bar": (markers.get("time_signature") or {}).get("beats_per_bar"),
-            "downbeats": len(markers.get("downbeat_indices", []))}
+            "median_ms": round(float(np.median(d) * 1000), 1), "uncovered_start_s": round(off, 1),
+            "uncovered_end_s": round(float(dur - clip_end), 1),
+            "undanced_beat_span_s": round(undanced_span(ref, dance), 1),
+            "idle_s": round(sum(s["end"] - s["start"] for s in spans if s["kind"] == "idle"), 1),
+            "beats_per_bar": (markers.get("time_signature") or {}).get("beats_per_bar"),
+            "downbeats": len(markers.get("downbeat_indices", [])), "seams": int(len(seams)),
+            "seams_on_bar": None if on_bar is None else round(float(on_bar), 3),
+            "sections": len(markers.get("sections", []))}
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pack", action="append", required=True)
     ap.add_argument("--music", action="append", type=Path)
+    ap.add_argument("--json", type=Path, help="Also write the rows as JSON here.")
     a = ap.parse_args()
     rows = [measure(s, p) for p in a.pack for s in (a.music or SONGS)]
-    keys = ["song", "pack", "librosa_bpm", "clip_bpm", "ratio", "within_70ms", "median_ms", "undanced_start_s",
-            "undanced_end_s", "beats_per_bar", "downbeats"]
+    if a.json:
+        a.json.write_text(json.dumps(rows, indent=1))
+    keys = ["song", "pack", "librosa_bpm", "clip_bpm", "ratio", "within_70ms", "median_ms", "uncovered_start_s",
+            "uncovered_end_s", "undanced_beat_span_s", "idle_s", "beats_per_bar", "downbeats", "seams",
+            "seams_on_bar", "sections"]
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:

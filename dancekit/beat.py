@@ -49,8 +49,13 @@ ONSET_LATENCY_SECONDS = 0.013
 #: strength are dropped.
 TRIM_FRACTION = 0.2
 #: Mean Welch t statistic an accent pattern must reach to be reported as
-#: downbeats.
-MIN_DOWNBEAT_T = 3.0
+#: downbeats. Measured on the tang2018 songs at the music's own beat level:
+#: every meter found with t >= 2.5 was the genre's (waltz 3, the others 4;
+#: 24 of 24), while 2.0-2.5 held one wrong one (3 on a waltz tracked in eighths).
+MIN_DOWNBEAT_T = 2.5
+#: A 2-beat bar is reported only when its t exceeds the best 4-beat bar's t
+#: by more than 1 / TWO_OVER_FOUR.
+TWO_OVER_FOUR = 0.75
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,7 +73,11 @@ class Beats:
         maximum over the beats so it lies in [0, 1]
     info : dict
         Diagnostics: ``tempo_candidates`` (BPM), ``tempo_scores``,
-        ``librosa_tempo_bpm``, ``pulse_clarity``, ``downbeat_t``.
+        ``librosa_tempo_bpm``, ``pulse_clarity``, ``downbeat_t``; ``level``
+        (dance tempo / music tempo: 0.5, 1 or 2, or None for a 2/3, 3/4, 4/3
+        or 3/2 level tracked on its own), ``music_beat_times`` (the music's
+        own tracked beats, seconds), ``music_tempo_bpm`` and
+        ``music_beats_per_bar``.
     """
 
     times: np.ndarray
@@ -84,7 +93,7 @@ class Beats:
         return self.times[self.downbeats]
 
 
-def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512):
+def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512, aggregate: str = "mean"):
     """Onset-strength envelope (``librosa.onset.onset_strength``).
 
     Parameters
@@ -92,6 +101,9 @@ def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512)
     samples : ndarray, (N,) mono audio, full scale +-1
     sample_rate : int, Hz
     hop_length : int, samples between envelope frames
+    aggregate : ``mean`` (librosa's default) or ``median`` over frequency
+        bands (what ``librosa.beat.beat_track`` tracks, less swayed by one
+        loud band)
 
     Returns
     -------
@@ -101,7 +113,8 @@ def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512)
     import librosa
 
     y = np.asarray(samples, dtype=np.float32)
-    env = librosa.onset.onset_strength(y=y, sr=sample_rate, hop_length=hop_length)
+    agg = {"mean": np.mean, "median": np.median}[aggregate]
+    env = librosa.onset.onset_strength(y=y, sr=sample_rate, hop_length=hop_length, aggregate=agg)
     return env.astype(np.float64), sample_rate / hop_length
 
 
@@ -303,7 +316,7 @@ def _welch_t(a: np.ndarray, b: np.ndarray) -> float:
     return float((a.mean() - b.mean()) / np.sqrt(va + vb + 1e-12))
 
 
-def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T):
+def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_level: bool = False):
     """Meter and bar phase from accent cues at the beats.
 
     For each meter m in (2, 3, 4) and phase p < m, the beats with
@@ -311,7 +324,12 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T):
     per cue; the cues' t values are averaged. The (m, p) with the largest mean
     t wins. (A true 4 beat accent pattern scores higher at m = 4 than at m = 2,
     and a 2 beat pattern higher at m = 2, because the wrong meter mixes
-    accented and plain beats in one group.)
+    accented and plain beats in one group.) A 2-beat winner gives way to the
+    best 4-beat bar when that reaches :data:`TWO_OVER_FOUR` of its t (a 4/4
+    bar with an accented third beat, as in most popular music, scores
+    nearly as well at m = 2). With ``half_level`` (the beats are every other
+    music beat, so a 4/4 bar is 2 of them) it is the other way round: a
+    4-beat winner gives way to the best 2-beat bar.
 
     Confidence criterion: the winner is reported only if its mean t is at
     least ``min_t`` and there are at least 4 bars' worth of beats (4 m);
@@ -320,6 +338,8 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T):
     Parameters
     ----------
     cues : ndarray, (K, B) accent cues per beat (larger = more accented)
+    min_t : float, confidence threshold
+    half_level : bool, the beats are at half the music's tempo
 
     Returns
     -------
@@ -329,42 +349,54 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T):
     """
     cues = np.atleast_2d(np.asarray(cues, dtype=np.float64))
     n = cues.shape[1]
-    best = (None, None, -np.inf)
+    fits = {}
     for m in (2, 3, 4):
         if n < 4 * m:
             continue
-        for p in range(m):
-            sel = (np.arange(n) % m) == p
-            t = np.mean([_welch_t(c[sel], c[~sel]) for c in cues])
-            if t > best[2]:
-                best = (m, p, t)
-    m, p, t = best
-    if m is None:
+        ts = [np.mean([_welch_t(c[(np.arange(n) % m) == p], c[(np.arange(n) % m) != p]) for c in cues])
+              for p in range(m)]
+        fits[m] = (int(np.argmax(ts)), float(np.max(ts)))
+    if not fits:
         return None, None, float("nan")
+    m = max(fits, key=lambda k: fits[k][1])
+    short, long_ = (4, 2) if half_level else (2, 4)
+    if m == short and long_ in fits and fits[long_][1] >= TWO_OVER_FOUR * fits[short][1]:
+        m = long_
+    p, t = fits[m]
     if t < min_t:
         return None, None, float(t)
     return int(m), int(p), float(t)
 
 
-def _accent_cues(samples, sample_rate, hop_length, frames, env):
-    """(3, B) cues: onset strength, low-band (< ~150 Hz) onset strength, and
-    chroma change from the previous beat interval (harmonies change at bar
-    lines)."""
+def accent_features(samples, sample_rate, hop_length, env):
+    """Frame-level features the accent cues are read from: the onset
+    envelope ``env`` (T,), a low-band (< ~150 Hz) onset envelope (T,) and
+    chroma (12, T). Computed once per song, read at any beat frames by
+    :func:`accent_cues`."""
     import librosa
 
     y = np.asarray(samples, dtype=np.float32)
-    mel = librosa.feature.melspectrogram(y=y, sr=sample_rate, hop_length=hop_length, n_mels=64,
-                                         fmax=min(8000.0, sample_rate / 2))
+    fmax = min(8000.0, sample_rate / 2)
+    mel = librosa.feature.melspectrogram(y=y, sr=sample_rate, hop_length=hop_length, n_mels=64, fmax=fmax)
     logmel = librosa.power_to_db(mel, ref=np.max)
-    mel_f = librosa.mel_frequencies(n_mels=64, fmax=min(8000.0, sample_rate / 2))
-    low = max(int(np.sum(mel_f < 150.0)), 2)
+    low = max(int(np.sum(librosa.mel_frequencies(n_mels=64, fmax=fmax) < 150.0)), 2)
     low_env = librosa.onset.onset_strength(S=logmel[:low], sr=sample_rate, hop_length=hop_length)
-    n = min(len(env), len(low_env))
-    on = _beat_values(env[:n], frames)
-    lo = _beat_values(low_env[:n], frames)
     # tuning=0: a beat-to-beat harmony change needs no tuning estimate (which costs ~1 s)
     chroma = librosa.feature.chroma_stft(y=y, sr=sample_rate, hop_length=hop_length, tuning=0.0)
-    seg = librosa.util.sync(chroma, frames, aggregate=np.mean)  # (12, B+1) segments
+    n = min(len(env), len(low_env), chroma.shape[1])
+    return {"onset": np.asarray(env)[:n], "low": low_env[:n], "chroma": chroma[:, :n]}
+
+
+def accent_cues(features: dict, frames: np.ndarray) -> np.ndarray:
+    """(3, B) standardised accent cues at beat ``frames`` (B,): onset
+    strength, low-band onset strength and the chroma change from the previous
+    beat interval (harmonies change at bar lines)."""
+    import librosa
+
+    frames = np.asarray(frames, dtype=int)
+    on = _beat_values(features["onset"], frames)
+    lo = _beat_values(features["low"], frames)
+    seg = librosa.util.sync(features["chroma"], np.clip(frames, 0, features["chroma"].shape[1]), aggregate=np.mean)
     seg = seg / (np.linalg.norm(seg, axis=0, keepdims=True) + 1e-9)
     # segment i (i>=1) starts at beat i-1; change at beat b = 1 - cos(seg[b], seg[b+1])
     change = 1.0 - np.sum(seg[:, :-1] * seg[:, 1:], axis=0)
@@ -420,30 +452,95 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     clarity = pulse_clarity(env, rate)
     if clarity < MIN_PULSE_CLARITY:
         raise AudioError(f"{no_beats} (pulse clarity {clarity:.1f} < {MIN_PULSE_CLARITY})")
-    t0 = float(librosa.feature.tempo(onset_envelope=env, sr=sample_rate, hop_length=hop_length)[0])
+    # tempo and beats from the median-aggregated envelope, as librosa.beat.beat_track does
+    env_b, _ = onset_envelope(y, sample_rate, hop_length, aggregate="median")
+    t0 = float(librosa.feature.tempo(onset_envelope=env_b, sr=sample_rate, hop_length=hop_length)[0])
     tempo, cands, scores = choose_tempo(env, rate, t0, tempo_hint_bpm, prefer_periods_seconds)
-    tempo = refine_tempo(env, sample_rate, hop_length, tempo)
-    _, frames = librosa.beat.beat_track(onset_envelope=env, sr=sample_rate, hop_length=hop_length,
-                                        bpm=tempo, tightness=tightness, trim=True, units="frames")
-    frames = np.asarray(frames, dtype=int)
+    level = metrical_level(tempo / t0)
+    # the tracker runs at the music's own beat (where it is most reliable) whenever the
+    # dance tempo is a metrical level of it; the dance beats are then every other music
+    # beat (level 1/2), the music beats (1), or those plus the onset peak between them (2)
+    track_bpm = refine_tempo(env_b, sample_rate, hop_length, t0 if level else tempo)
+    frames, times, strength = _tracked(env_b, rate, sample_rate, hop_length, track_bpm, tightness)
     if len(frames) < 2:
         raise AudioError(no_beats)
+    info = {"librosa_tempo_bpm": t0, "tempo_candidates": cands, "tempo_scores": scores,
+            "pulse_clarity": clarity, "level": level, "music_beat_times": times,
+            "music_tempo_bpm": track_bpm if level else None,
+            "music_beats": int(len(frames))}
+    feats = accent_features(y, sample_rate, hop_length, env) if (downbeats or level == 0.5) else None
+    if level == 0.5:
+        # the dance beats are every other music beat: the parity whose bar pattern is
+        # clearer (or, with none, whose beats are more accented)
+        options = [np.asarray(frames[p::2]) for p in (0, 1)]
+        fits = [estimate_downbeats(accent_cues(feats, f), min_t=-np.inf, half_level=True) for f in options]
+        if max(f[2] for f in fits) >= MIN_DOWNBEAT_T:
+            pick = int(np.argmax([f[2] for f in fits]))
+        else:
+            acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
+            pick = int(np.argmax(acc))
+        frames, times, strength = frames[pick::2], times[pick::2], strength[pick::2]
+    elif level == 2.0:
+        frames, times, strength = _double_level(env_b, rate, frames, times, strength)
+    m = phase = None
+    t_best = float("nan")
+    if downbeats and len(frames) >= 2:
+        m, phase, t_best = estimate_downbeats(accent_cues(feats, frames), half_level=level == 0.5)
+    info["downbeat_t"] = t_best
+    down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
+    if len(times) < 2:
+        raise AudioError(no_beats)
+    strength = strength / strength.max() if strength.max() > 0 else np.zeros_like(strength)
+    return Beats(times=np.asarray(times, dtype=np.float64), tempo_bpm=float(track_bpm * (level or 1.0)),
+                 downbeats=np.asarray(down, dtype=int), beats_per_bar=m, strength=strength, info=info)
+
+
+#: Dance-to-music tempo ratios taken from the music's own tracked beats.
+METRICAL_LEVELS = (0.5, 1.0, 2.0)
+
+
+def metrical_level(ratio: float, tolerance: float = 0.02) -> float | None:
+    """The entry of :data:`METRICAL_LEVELS` within ``tolerance`` (log ratio)
+    of ``ratio``, else None (a 2/3, 3/4, 4/3 or 3/2 level, tracked on its own)."""
+    for lv in METRICAL_LEVELS:
+        if abs(np.log(ratio / lv)) <= tolerance:
+            return lv
+    return None
+
+
+def _tracked(env, rate, sample_rate, hop_length, bpm, tightness):
+    """Ellis' tracker at ``bpm`` without librosa's trimming, then the weak
+    leading and trailing beats dropped (:func:`_trim_weak_ends`). Returns
+    frames (B,), latency-corrected times (B,) s and onset strength (B,)."""
+    import librosa
+
+    _, frames = librosa.beat.beat_track(onset_envelope=env, sr=sample_rate, hop_length=hop_length,
+                                        bpm=bpm, tightness=tightness, trim=False, units="frames")
+    frames = np.asarray(frames, dtype=int)
+    if len(frames) < 2:
+        return frames, np.zeros(len(frames)), np.zeros(len(frames))
     latency = ONSET_LATENCY_SECONDS + 0.5 / rate
     times = np.maximum((frames + _peak_offset(env, frames)) / rate - latency, 0.0)
     strength = _beat_values(env, frames, radius=1)
     keep = _trim_weak_ends(strength)
-    frames, times, strength = frames[keep], times[keep], strength[keep]
-    if len(frames) < 2:
-        raise AudioError(no_beats)
-    strength = strength / strength.max() if strength.max() > 0 else np.zeros_like(strength)
-    info = {"librosa_tempo_bpm": t0, "tempo_candidates": cands, "tempo_scores": scores,
-            "pulse_clarity": clarity}
-    m = phase = None
-    t_best = float("nan")
-    if downbeats:
-        cues = _accent_cues(y, sample_rate, hop_length, frames, env)
-        m, phase, t_best = estimate_downbeats(cues)
-    info["downbeat_t"] = t_best
-    down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
-    return Beats(times=np.asarray(times, dtype=np.float64), tempo_bpm=float(tempo),
-                 downbeats=down.astype(int), beats_per_bar=m, strength=strength, info=info)
+    return frames[keep], times[keep], strength[keep]
+
+
+def _double_level(env, rate, frames, times, strength):
+    """The music beats plus, between each two, the onset peak within +-2
+    frames of the midpoint (the midpoint itself where there is no peak).
+    Returns frames, times (s) and strength, each (2B - 1,)."""
+    mid_f = np.round(0.5 * (frames[:-1] + frames[1:])).astype(int)
+    win = np.clip(mid_f[:, None] + np.arange(-2, 3)[None, :], 0, len(env) - 1)
+    peak = win[np.arange(len(mid_f)), np.argmax(env[win], axis=1)]
+    latency = ONSET_LATENCY_SECONDS + 0.5 / rate
+    has_peak = env[peak] > 0
+    mid_t = np.where(has_peak, (peak + _peak_offset(env, peak)) / rate - latency, 0.5 * (times[:-1] + times[1:]))
+    mid_t = np.clip(mid_t, times[:-1] + 1e-3, times[1:] - 1e-3)
+    out_t = np.empty(2 * len(times) - 1)
+    out_t[0::2], out_t[1::2] = times, mid_t
+    out_s = np.empty_like(out_t)
+    out_s[0::2], out_s[1::2] = strength, _beat_values(env, peak, radius=0)
+    out_f = np.empty(len(out_t), dtype=int)
+    out_f[0::2], out_f[1::2] = frames, peak
+    return out_f, out_t, out_s

@@ -15,7 +15,8 @@ from sklearn.dummy import DummyRegressor
 
 from . import rotations as rot
 from .correlations import correlation_names, correlations
-from .corpus import PACK_FPS, TakeAnalysis, analyse_path, analyse_take, pack_skeleton, resync_outliers
+from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_take, choose_unit, cut_bars,
+                     pack_skeleton, resync_outliers)
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
@@ -108,7 +109,7 @@ def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0) -> N
 
 
 def build_pack(paths, genre: str, out, name: str | None = None, learner: str | None = None,
-               unit: str = "beat", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
+               unit: str = "auto", jobs: int | None = None, seed: int = 0, negative_ratio: float = 4.0,
                graph_velocity_weight: float = 0.05, keep_quantile: float = 0.05, min_motion: float = 0.15,
                motion_only: tuple = (), use_cache: bool = True, progress=None,
                learner_params: dict | None = None, created: str | None = None,
@@ -137,8 +138,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
-    if unit not in ("beat", "bar"):
-        raise ArgumentError(f"--unit must be 'beat' or 'bar', got {unit!r}")
+    if unit not in UNITS:
+        raise ArgumentError(f"--unit must be one of {', '.join(UNITS)}, got {unit!r}")
     if rating not in RATINGS:
         raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
     learner = learner or ("ridge" if rating == "descriptors" else "boosted")
@@ -159,10 +160,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             if isinstance(p, TakeAnalysis):  # analysed already (evaluation folds)
                 return [p]
             if isinstance(p, Take):  # takes made in memory (the starter material)
-                a = analyse_take(p, unit=unit, sync_method=sync_method)
+                a = analyse_take(p, unit="beat", sync_method=sync_method)
                 a.genre = a.genre or genre
                 return [a]
-            return analyse_path(p, unit=unit, genre=genre, use_cache=use_cache, sync_method=sync_method)
+            return analyse_path(p, unit="beat", genre=genre, use_cache=use_cache, sync_method=sync_method)
 
         # Per-take analysis is independent: threads (librosa, numpy and numba release the GIL).
         with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
@@ -170,16 +171,24 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                 analyses += found
                 st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
         if len(analyses) == len(paths):
-            analyses, resynced = resync_outliers(analyses, list(paths), unit, genre, use_cache,
+            analyses, resynced = resync_outliers(analyses, list(paths), "beat", genre, use_cache,
                                                  sync_method=sync_method)
+            analyses, bar_clock = align_bars(analyses, list(paths), genre, use_cache, sync_method=sync_method)
         else:
-            resynced = []
+            resynced, bar_clock = [], {"before": None, "shifted": {}}
         music_takes = [a for a in analyses if a.has_music]
         extra = []
         for p in motion_only:
-            extra += analyse_path(p, unit=unit, use_cache=use_cache)
+            extra += analyse_path(p, unit="beat", use_cache=use_cache)
         if not music_takes:
             raise DancekitError("none of the takes has music; build-pack needs takes danced to music")
+        unit, meter = choose_unit(unit, music_takes, bar_clock)
+        if unit == "bar":
+            def bars(a):  # evaluation folds may hand in takes cut in bars already
+                return a if a.info.get("unit") == "bar" else cut_bars(a, meter["meter"], meter["offset"])
+
+            music_takes = [bars(a) for a in music_takes]
+            extra = [bars(a) for a in extra]
         library = music_takes + extra
     with st.stage("features"):
         music_raw = np.concatenate([a.music_raw for a in music_takes])
@@ -351,6 +360,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             "rig": {"name": "canonical-vrm1", "skeleton": skeleton.to_dict()},
             "fps": PACK_FPS,
             "unit": unit,
+            **({"beats_per_bar": int(meter["meter"])} if meter["meter"] else {}),
+            "meter": meter,
             "genres": genres,
             "features": {"music": {"names": list(MUSIC_FEATURE_NAMES)},
                          "motion": {"names": list(MOTION_FEATURE_NAMES), "joints": list(FEATURE_JOINTS)},
@@ -380,6 +391,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(P),
         "segments": int(len(T)), "graph_nodes": int(len(graph.nodes)), "graph_edges": int(len(graph.edge_sources)),
         "still_segments": int(still.sum()),
+        "unit": unit, "meter": meter,
         "sync": {a.name: a.info.get("sync") for a in music_takes},
         "resynced_with_genre_median_scale": resynced,
         "selected_coefficients": int(len(selected)), "selection_order": order_method,
@@ -387,6 +399,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         "timings_s": st.timings,
     }
 
+
+#: Pack units: ``beat``, ``bar`` (the genre's metre, from its takes) or ``auto``
+#: (bars when the dancers' motion period is one or two bars, :func:`dancekit.corpus.genre_meter`).
+UNITS = ("auto", "beat", "bar")
 
 # -- the descriptor rating (default) ---------------------------------------------------
 RATINGS = ("descriptors", "paper")

@@ -146,7 +146,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    learner: Optional[str] = typer.Option(None, help="Learner plugin (default: ridge for the descriptor rating, boosted for the paper's)."),
                    rating: str = typer.Option("descriptors", help="Rating: descriptors (motion prior, intensity, tempo, bar phase) or paper (correlation coefficients, mRMR)."),
                    sync: str = typer.Option("beats", help="Motion-to-music clock: beats (music beats on the dancer's kinetic minima) or envelope (onset cross-correlation)."),
-                   unit: str = typer.Option("beat", help="Segment unit: beat or bar."),
+                   unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
                    min_motion: float = typer.Option(0.15, "--min-motion", help="Leave segments moving slower than this fraction of the median segment out of the graph (0: keep all)."),
@@ -262,6 +262,8 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
               seed: int = typer.Option(0, help="Random seed (recorded; the optimum is deterministic)."),
               name: Optional[str] = typer.Option(None, help="Clip name (default: the music file's stem)."),
               no_mesh: bool = typer.Option(False, "--no-mesh", help="glTF without the proxy body."),
+              start: Optional[float] = typer.Option(None, "--start", help="Dance from this second of the music (default: its start)."),
+              end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")):
     """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json."""
     import time
@@ -282,7 +284,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
     with _progress(not as_json) as progress:
         result = synthesise(music, p, solver=solver, fps=fps, lam=lam, pins=pins, g=gap,
                             score_backend=score_backend, graph=graph, blend_seconds=blend,
-                            progress=lambda s: progress(s, 1, 1))
+                            progress=lambda s: progress(s, 1, 1), start_s=start, end_s=end)
     stem = name or music.stem
     t1 = time.perf_counter()
     report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh)
@@ -452,6 +454,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              learner: Optional[str] = typer.Option(None, help="Learner for the evaluation packs (default ridge)."),
              sync: str = typer.Option("beats", help="Motion-to-music clock: beats or envelope."),
              walks: int = typer.Option(10, help="Independent walks averaged for random and sms."),
+             unit: str = typer.Option("auto", help="Segment unit of the evaluation packs: auto, beat or bar."),
              lam: Optional[float] = typer.Option(None, "--lambda", help="Smoothness weight (default: each pack's cross-validated value)."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
@@ -480,7 +483,8 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
     with _progress(not as_json) as progress:
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                           test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
-                          learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known)
+                          learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
+                          unit=unit)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
     from .clip import write_atomic

@@ -23,10 +23,20 @@ def markers_for(result, fps: float) -> dict:
     segs = [{"start": s["start_s"] - t0, "end": s["end_s"] - t0, "take": s["take"],
              "take_start": s["take_frames"][0] / PACK_FPS, "take_end": s["take_frames"][1] / PACK_FPS}
             for s in result.segments]
+    b = np.asarray(result.bounds, dtype=float)
+    idle = np.zeros(len(b), dtype=bool) if result.idle is None else np.asarray(result.idle, dtype=bool)
+    spans = []
+    for j in range(len(b)):  # runs of dance / idle segments
+        kind = "idle" if idle[j] else "dance"
+        if spans and spans[-1]["kind"] == kind:
+            spans[-1]["end"] = b[j, 1] - t0
+        else:
+            spans.append({"start": b[j, 0] - t0, "end": b[j, 1] - t0, "kind": kind})
+    sections = [{"start": s["start"] - t0, "end": s["end"] - t0, "label": s["label"]} for s in result.sections]
     return build_markers(result.beat_times[idx] - t0, downbeats=down if len(down) else None,
                          tempo_bpm=result.tempo_bpm, beats_per_bar=result.beats_per_bar,
                          strength=result.strength[idx], segments=segs, audio_path=result.audio_path,
-                         audio_offset=t0, fps=fps)
+                         audio_offset=t0, fps=fps, spans=spans, sections=sections)
 
 
 def export_motion(motion, out_path: Path, fmt: str, markers: dict | None, mesh: bool = True,

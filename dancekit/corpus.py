@@ -25,7 +25,7 @@ from .skeleton import Skeleton
 from .take import Take, read_takes
 
 PACK_FPS = 30.0
-ANALYSIS_VERSION = 3
+ANALYSIS_VERSION = 4
 
 
 @dataclass
@@ -142,7 +142,8 @@ SYNC_METHODS = ("beats", "envelope")
 
 
 def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
-                 scale_prior: float | None = None, sync_method: str = "beats") -> TakeAnalysis:
+                 scale_prior: float | None = None, sync_method: str = "beats",
+                 beat_shift: int = 0) -> TakeAnalysis:
     """Beats, sync, pairs, windows and raw features of one take.
 
     ``sync_method``: ``beats`` (default) puts the music's beats on the
@@ -152,6 +153,9 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     ``scale_prior``: search the motion-to-music time scale only within
     ``SCALE_PRIOR_DEV`` of this value (the genre's median, for takes whose own
     estimate was not trusted; the offset is still searched +-1 s).
+    ``beat_shift``: move the estimated clock by this many beats (the beat
+    clock cannot tell whole-beat shifts apart; :func:`align_bars` picks the
+    one that puts the dancer's bar on the music's).
     """
     from .beat import onset_envelope, track_beats
     from .pairs import motion_frames_for, pairs_from_beats, windows
@@ -177,6 +181,8 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     periods = motion_periods(pos, fps)
     beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
                         name=str(audio.path))
+    info["audio_file"] = None if audio.path is None else str(audio.path)
+    info["motion_period_beats"] = (float(periods[0] * beats.tempo_bpm / 60.0) if len(periods) else None)
     prior = {} if scale_prior is None else {"scale_centre": float(scale_prior),
                                             "max_scale_dev": SCALE_PRIOR_DEV}
     if take.report.get("time_mapping_known"):
@@ -190,6 +196,10 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
         env, rate = onset_envelope(audio.samples, audio.sample_rate)
         sync = estimate_sync(kinetic_envelope(pos, fps), fps, env, rate, initial_offset=take.time_offset,
                              **prior)
+    if beat_shift:
+        from dataclasses import replace
+
+        sync = replace(sync, offset=float(sync.offset) + int(beat_shift) * float(np.median(np.diff(beats.times))))
     offset, scale = float(sync.offset), float(sync.scale)  # the caller's Take is left as it was
     span = (offset, offset + scale * (motion.n_frames - 1) / fps)
     inside = (beats.times >= span[0]) & (beats.times <= span[1])
@@ -211,19 +221,147 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
         else np.zeros(len(bounds), dtype=np.int64)
     info.update(tempo_bpm=float(beats.tempo_bpm), beats=int(len(bt)), beats_per_bar=beats.beats_per_bar,
                 downbeat_beats=None if down is None else [int(d) for d in down],
+                bar=_bar_agreement(pos, fps, bt, down, beats.beats_per_bar, offset, scale),
                 segment_bar_phase=[int(x) for x in phase],
                 sync={"scale": float(sync.scale), "offset_s": float(sync.offset),
                       "score": _finite(sync.score), "score_identity": _finite(sync.score_identity),
                       "confidence": _finite(sync.confidence),
                       "at_limit": bool(sync.at_limit), "method": sync_method if estimated else "known",
                       "scale_prior": None if scale_prior is None else float(scale_prior),
-                      "fallback": scale_prior is not None,
+                      "fallback": scale_prior is not None, "beat_shift": int(beat_shift),
                       "bas_raw": capture_beat_alignment(pos, fps, beats.times, 1.0, float(take.time_offset)),
                       "bas": capture_beat_alignment(pos, fps, beats.times, scale, offset),
                       "estimated": estimated})
     source = str(audio.path.parent) if audio.path else str(take.motion.source.get("file", take.name))
     return TakeAnalysis(take.name, take.genre, source, motion,
                         seg, motion_raw, music_raw, bt, info)
+
+
+def _bar_agreement(pos, fps, beat_times, downbeats, beats_per_bar, offset, scale) -> dict | None:
+    """The music's bar phase beside the dancer's own (:func:`dancekit.sync.motion_bar_phase`):
+    ``offset`` = (music phase - motion phase) mod beats per bar, the same on every take of a
+    genre when the downbeats are right. None without a meter."""
+    from .sync import motion_bar_phase
+
+    if not beats_per_bar or downbeats is None or len(downbeats) == 0:
+        return None
+    m = int(beats_per_bar)
+    frames = (np.asarray(beat_times) - offset) / scale * fps
+    motion_phase, t = motion_bar_phase(pos, fps, frames, m)
+    music_phase = int(downbeats[0]) % m
+    return {"beats_per_bar": m, "music_phase": music_phase, "motion_phase": motion_phase,
+            "motion_t": _finite(t),
+            "offset": None if motion_phase is None else int((music_phase - motion_phase) % m)}
+
+
+#: A take's own motion decides its bar phase (:func:`cut_bars`) when the Welch t of its
+#: accented step reaches this.
+MIN_MOTION_BAR_T = 2.0
+
+
+def cut_bars(a: TakeAnalysis, beats_per_bar: int, genre_offset: int | None = None,
+             use_motion: bool = True) -> TakeAnalysis:
+    """A beat-unit analysis re-cut into bars of ``beats_per_bar`` beats.
+
+    The bar phase is, in order of preference: with ``use_motion`` (training
+    takes) the dancer's own accented step (:func:`dancekit.sync.motion_bar_phase`,
+    if its t reaches :data:`MIN_MOTION_BAR_T`) shifted by the genre's
+    ``genre_offset`` (:func:`bar_agreement`); the music's own downbeats when
+    its metre is ``beats_per_bar``; else the first beat. The source is
+    recorded in ``info["bar_source"]`` (``motion``, ``music``, ``none``).
+    Motion-only takes (no music) use their rhythm beats and the motion phase.
+    """
+    from .audio import load_audio
+    from .pairs import motion_frames_for, pairs_from_beats, windows
+    from .sync import motion_bar_phase
+
+    m = int(beats_per_bar)
+    bt = np.asarray(a.beat_times, dtype=float)
+    fps = a.motion.fps
+    pos = a.motion.positions
+    sync = a.info.get("sync") or {}
+    offset, scale = (float(sync["offset_s"]), float(sync["scale"])) if sync else (0.0, 1.0)
+    phase, source = None, "none"
+    if (use_motion or not a.has_music) and (genre_offset is not None or not a.has_music):
+        mp, t = motion_bar_phase(pos, fps, (bt - offset) / scale * fps, m)
+        if mp is not None and (t >= MIN_MOTION_BAR_T or not a.has_music):
+            phase, source = (mp + (genre_offset or 0)) % m, "motion"
+    own = a.info.get("downbeat_beats")
+    if phase is None and a.info.get("beats_per_bar") == m and own:
+        phase, source = int(own[0]) % m, "music"
+    if phase is None:
+        phase = 0
+    down = np.arange(phase, len(bt), m)
+    bounds = pairs_from_beats(bt, unit="bar", downbeats=down)
+    seg = motion_frames_for(bounds, offset, scale, fps) if a.has_music else bounds * fps
+    ok = (seg[:, 0] >= 0) & (seg[:, 1] <= a.motion.n_frames - 1) & (seg[:, 1] - seg[:, 0] >= 3)
+    bounds, seg = bounds[ok], seg[ok]
+    jidx = feature_joint_indices(a.motion.skeleton.names)
+    motion_raw = motion_features(pos, fps, jidx, windows(seg))
+    music_raw = None
+    if a.has_music:
+        audio = load_audio(a.info["audio_file"])
+        music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
+    info = dict(a.info, unit="bar", bar_source=source, beats_per_bar=m,
+                downbeat_beats=[int(d) for d in down], segment_bar_phase=[0] * len(bounds))
+    return TakeAnalysis(a.name, a.genre, a.source, a.motion, seg, motion_raw, music_raw, bt, info)
+
+
+def genre_meter(analyses) -> dict:
+    """The genre's metre as its takes show it: :func:`bar_agreement` plus the
+    median of the dancers' dominant motion period in beats
+    (``motion_period_beats``) and whether bars are the genre's natural unit
+    (``bar_unit``: a metre agreed on by at least half the takes, and a motion
+    period within 10 % of one or two bars)."""
+    agree = bar_agreement(analyses)
+    per = [a.info.get("motion_period_beats") for a in analyses]
+    per = [p for p in per if p]
+    med = float(np.median(per)) if per else None
+    m = agree["meter"]
+    natural = bool(m and agree["share"] >= 0.5 and med is not None
+                   and min(abs(np.log(med / (k * m))) for k in (1, 2)) <= np.log(1.1))
+    return dict(agree, motion_period_beats=None if med is None else round(med, 3), bar_unit=natural)
+
+
+def choose_unit(unit: str, analyses, bar_clock: dict | None = None) -> tuple[str, dict]:
+    """The unit a pack is cut in and the genre's metre (:func:`genre_meter`, with the
+    bar clock's report): ``auto`` becomes ``bar`` where the metre is the dancers'
+    natural unit, else ``beat``.
+
+    Raises
+    ------
+    DancekitError
+        ``bar`` asked for, but no metre was found in the takes' music.
+    """
+    from .errors import DancekitError
+
+    bar_clock = bar_clock or {"before": None, "shifted": {}}
+    meter = dict(genre_meter(analyses), agreement_before_bar_clock=bar_clock["before"],
+                 bar_clock_shifted=bar_clock["shifted"])
+    if unit == "auto":
+        unit = "bar" if meter["bar_unit"] else "beat"
+    if unit == "bar" and not meter["meter"]:
+        raise DancekitError("--unit bar: no metre was found in the takes' music; use --unit beat")
+    return unit, meter
+
+
+def bar_agreement(analyses) -> dict:
+    """Share of takes whose music bar phase agrees with the dancer's: the takes'
+    ``info["bar"]["offset"]`` against the genre's most common (meter, offset).
+
+    Returns ``{"takes", "with_meter", "meter", "offset", "agree", "share"}``;
+    ``share`` counts every take (one without a meter disagrees).
+    """
+    from collections import Counter
+
+    bars = [a.info.get("bar") for a in analyses]
+    keys = Counter((b["beats_per_bar"], b["offset"]) for b in bars if b and b.get("offset") is not None)
+    n = len(bars)
+    if not keys:
+        return {"takes": n, "with_meter": 0, "meter": None, "offset": None, "agree": 0, "share": 0.0}
+    (meter, off), agree = keys.most_common(1)[0]
+    return {"takes": n, "with_meter": int(sum(1 for b in bars if b)), "meter": int(meter), "offset": int(off),
+            "agree": int(agree), "share": round(agree / max(n, 1), 3)}
 
 
 def _save(path: Path, a: TakeAnalysis):
@@ -254,10 +392,11 @@ def _load(path: Path) -> TakeAnalysis:
 
 def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
                  use_cache: bool = True, scale_prior: float | None = None,
-                 sync_method: str = "beats") -> list[TakeAnalysis]:
+                 sync_method: str = "beats", beat_shift: int = 0) -> list[TakeAnalysis]:
     """Import ``path`` and analyse each of its takes, through the cache."""
     path = Path(path)
-    key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior, "sync": sync_method})
+    key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior, "sync": sync_method,
+                             **({"beat_shift": int(beat_shift)} if beat_shift else {})})
     cached = cache_dir() / f"{path.name}-{key}.npz"
     if use_cache and cached.exists():
         try:
@@ -271,7 +410,8 @@ def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | N
     for take in takes:
         if genre:
             take.genre = genre
-        a = analyse_take(take, unit=unit, fps=fps, scale_prior=scale_prior, sync_method=sync_method)
+        a = analyse_take(take, unit=unit, fps=fps, scale_prior=scale_prior, sync_method=sync_method,
+                         beat_shift=beat_shift)
         out.append(a)
     if use_cache and len(out) == 1:
         _save(cached, out[0])
@@ -328,3 +468,64 @@ def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre:
             redone.append(a.name)
         out.append(a)
     return out, redone
+
+
+#: A whole-beat shift of a take's clock is taken only when it costs the beat
+#: objective at most this many standard deviations of the objective over the
+#: offset window (measured on the tang2018 waltzes: shifts of one beat cost
+#: -0.6 to +0.8 sd, i.e. the beat clock cannot tell them apart).
+BAR_SHIFT_TOLERANCE_SD = 1.0
+
+
+def bar_shift_cost(a: TakeAnalysis, k: int) -> float:
+    """The beat objective's change (in sd over the +-1 s offset window) when
+    ``a``'s clock moves by ``k`` beats."""
+    from .sync import _beat_objective, beat_speed_profile
+
+    s = a.info["sync"]
+    bt = np.asarray(a.beat_times, dtype=float)
+    period = float(np.median(np.diff(bt)))
+    prof = beat_speed_profile(a.motion.positions, a.motion.fps)
+    sc = np.array([float(s["scale"])])
+    window = float(s["offset_s"]) + np.arange(-1.0, 1.0 + 1e-9, 0.01)
+    w = _beat_objective(prof, a.motion.fps, bt, sc, window)[0]
+    sd = float(np.std(w[np.isfinite(w)])) if np.isfinite(w).sum() > 1 else 0.0
+    o = _beat_objective(prof, a.motion.fps, bt, sc, float(s["offset_s"]) + period * np.array([0.0, float(k)]))[0]
+    return float((o[1] - o[0]) / sd) if sd > 1e-12 and np.all(np.isfinite(o)) else float("inf")
+
+
+def align_bars(analyses: list[TakeAnalysis], paths: list, genre: str | None, use_cache: bool = True,
+               sync_method: str = "beats") -> tuple[list[TakeAnalysis], dict]:
+    """The bar-level clock: move takes whose dancer's bar sits one beat off the music's.
+
+    The beat clock (:func:`dancekit.sync.estimate_beat_sync`) fixes the
+    offset only up to whole beats (their objectives differ by less than the
+    noise; the offset prior then picks the one nearest the capture's start).
+    A take whose bar offset (music downbeat vs the dancer's accented step,
+    :func:`bar_agreement`) differs from the genre's most common one by one
+    beat, with a clear motion phase (:data:`MIN_MOTION_BAR_T`) and a shift
+    the beat objective allows (:data:`BAR_SHIFT_TOLERANCE_SD`), is
+    re-analysed with its clock moved by that beat.
+
+    Returns the analyses and ``{"before": bar_agreement, "shifted": {take: beats}}``.
+    """
+    before = bar_agreement(analyses)
+    m, o0 = before["meter"], before["offset"]
+    shifted = {}
+    if m is None:
+        return analyses, {"before": before, "shifted": shifted}
+    out = []
+    for a, p in zip(analyses, paths):
+        b = a.info.get("bar")
+        if (b and b.get("offset") is not None and b["beats_per_bar"] == m and b["offset"] != o0
+                and (b.get("motion_t") or 0) >= MIN_MOTION_BAR_T and isinstance(p, (str, Path))
+                and not (a.info.get("sync") or {}).get("beat_shift")):
+            k = (b["offset"] - o0) % m
+            k = k if k <= m // 2 else k - m
+            if abs(k) == 1 and bar_shift_cost(a, k) <= BAR_SHIFT_TOLERANCE_SD:
+                a = analyse_path(p, unit="beat", genre=genre, use_cache=use_cache,
+                                 scale_prior=(a.info.get("sync") or {}).get("scale_prior"),
+                                 sync_method=sync_method, beat_shift=k)[0]
+                shifted[a.name] = int(k)
+        out.append(a)
+    return out, {"before": before, "shifted": shifted}

@@ -596,7 +596,7 @@ def resolve_methods(methods) -> list:
 def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "random"), folds: int | None = None,
              test_paths=None, plots_dir=None, seed: int = 0, progress=None, learner: str | None = None,
              learner_params: dict | None = None, lam: float | None = None, solver: str = "cpu",
-             unit: str = "beat", negative_ratio: float = 4.0, rating: str = "descriptors",
+             unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
@@ -648,6 +648,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         raise ArgumentError("eval needs take folders of one genre (DATA...)")
     if walks < 1:
         raise ArgumentError(f"walks must be at least 1, got {walks}")
+    if unit not in ("auto", "beat", "bar"):
+        raise ArgumentError(f"--unit must be auto, beat or bar, got {unit!r}")
     rng = np.random.default_rng(seed)
     if test_paths:
         key = lambda p: p.name if isinstance(p, Take) else str(p.resolve())  # noqa: E731
@@ -664,10 +666,10 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         if isinstance(p, Take):
             from .corpus import analyse_take
 
-            got = [analyse_take(p, unit=unit, sync_method=sync_method)]
+            got = [analyse_take(p, unit="beat", sync_method=sync_method)]
             got[0].genre = genre
         else:
-            got = analyse_path(p, unit=unit, genre=genre, sync_method=sync_method)
+            got = analyse_path(p, unit="beat", genre=genre, sync_method=sync_method)
         if len(got) != 1 or not got[0].has_music:
             raise DancekitError(f"{p}: eval needs one take with music per path")
         analysed.append(got[0])
@@ -675,9 +677,22 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     # takes whose clock is not trusted get the genre-median scale, as build-pack does
     from .corpus import resync_outliers
 
-    analysed, _ = resync_outliers(analysed, items, unit, genre, sync_method=sync_method)
-    t_analyse = time.perf_counter() - t
+    analysed, _ = resync_outliers(analysed, items, "beat", genre, sync_method=sync_method)
+    from .corpus import align_bars
+
+    analysed, bar_clock = align_bars(analysed, items, genre, sync_method=sync_method)
     n_data = len(data_paths)
+    # bars: the training takes cut at their dancers' bar (as build-pack does, the genre's bar
+    # offset from all the data), the held-out takes at their music's own downbeats only
+    from .corpus import choose_unit, cut_bars
+
+    unit, meter = choose_unit(unit, analysed[:n_data], bar_clock)
+    if unit == "bar":
+        heldout = [cut_bars(a, meter["meter"], use_motion=False) for a in analysed]
+        analysed = [cut_bars(a, meter["meter"], meter["offset"]) for a in analysed]
+    else:
+        heldout = analysed
+    t_analyse = time.perf_counter() - t
     if test_paths:
         protocol = "train/test"
         tests = list(range(n_data, len(items)))
@@ -720,7 +735,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             b = time.perf_counter() - t
             build_s.append(b)
             t = time.perf_counter()
-            figures, extras = evaluate_song(pack, analysed[test], methods, seed=seed + k, lam=lam, solver=solver,
+            figures, extras = evaluate_song(pack, heldout[test], methods, seed=seed + k, lam=lam, solver=solver,
                                             keep_beats=(k == 0), walks=walks, known=known)
             figures["train_takes"] = [analysed[j].name for j in train]
             figures["build_s"] = round(b, 2)
@@ -736,7 +751,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     result["settings"] = {
         "rating": rating, "sync": sync_method, "walks": walks,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
-        "unit": unit, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
+        "unit": unit, "meter": meter, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,
         "skating": {"joints": list(FOOT_JOINTS), "contact_height_m": CONTACT_HEIGHT_M,
                     "contact_vertical_mps": CONTACT_VERTICAL_MPS, "slide_mps": SLIDE_MPS},

@@ -66,7 +66,8 @@ def _downbeat_indices(downbeats, beat_times: np.ndarray, beats_per_bar: int | No
 
 def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
                   beats_per_bar: int | None = None, strength=None, segments=None,
-                  audio_path=None, audio_offset: float = 0.0, fps: float = 30) -> dict:
+                  audio_path=None, audio_offset: float = 0.0, fps: float = 30, spans=None,
+                  sections=None) -> dict:
     """The beat-markers object of a clip.
 
     Parameters
@@ -97,6 +98,10 @@ def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
         Audio time at clip time 0.
     fps : float
         Frame rate of the clip (``beat_frames = round(beat_times * fps)``).
+    spans : sequence of dict or None
+        ``start``, ``end`` (clip seconds), ``kind`` (``dance`` or ``idle``).
+    sections : sequence of dict or None
+        Music sections: ``start``, ``end`` (clip seconds), ``label``.
 
     Returns
     -------
@@ -131,6 +136,11 @@ def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
         "beat_strength": s.tolist(),
         "segments": [_segment(seg) for seg in (segments or [])],
     }
+    if spans is not None:
+        obj["spans"] = [{"start": float(x["start"]), "end": float(x["end"]), "kind": str(x["kind"])} for x in spans]
+    if sections is not None:
+        obj["sections"] = [{"start": float(x["start"]), "end": float(x["end"]), "label": str(x["label"])}
+                           for x in sections]
     if beats_per_bar:
         obj["time_signature"] = {"beats_per_bar": int(beats_per_bar), "beat_unit": 4}
     if audio_path is not None:
@@ -186,7 +196,9 @@ def validate_markers(obj: dict) -> dict:
     d = np.asarray(obj["downbeat_indices"], dtype=int)
     if d.size and (np.any(np.diff(d) <= 0) or d[-1] >= B):
         raise MarkersError(f"beat markers invalid: downbeat_indices must increase and stay below {B}")
-    for i, seg in enumerate(obj["segments"]):
-        if seg["end"] <= seg["start"]:
-            raise MarkersError(f"beat markers invalid: segment {i} ends ({seg['end']}) before it starts ({seg['start']})")
+    for key in ("segments", "spans", "sections"):
+        for i, seg in enumerate(obj.get(key, [])):
+            if seg["end"] <= seg["start"]:
+                raise MarkersError(f"beat markers invalid: {key} {i} ends ({seg['end']}) before it starts "
+                                   f"({seg['start']})")
     return obj

@@ -102,3 +102,24 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
     bw = synthesis_defaults(pack.manifest)["beat_weight"]
     return descriptor_scores(pack.model, motion, music, music_weight=mw, columns=descriptor_columns(tuple(names)),
                              beat_weight=bw)
+
+
+def idle_scores(R: np.ndarray, idle: np.ndarray, pack, nodes: np.ndarray) -> np.ndarray:
+    """``R`` with the idle music segments' rows (the song's start and end where
+    no beat was tracked) replaced by each node's motion-intensity rank in
+    [0, 1], so the DP dances them with the pack's calmest motion. Packs
+    without intensity ranks (``paper`` ratings) keep their rating there.
+
+    Parameters
+    ----------
+    R : (n, W) float32 rating
+    idle : (n,) bool
+    nodes : (W,) library segment of each graph node
+    """
+    idle = np.asarray(idle, dtype=bool)
+    if not idle.any() or "motion_intensity_rank" not in pack.features:
+        return R
+    calm = np.asarray(pack.features["motion_intensity_rank"], dtype=np.float32)[np.asarray(nodes, dtype=np.int64)]
+    out = R.copy()
+    out[idle] = np.clip(calm, 0.0, 1.0)[None, :]
+    return out

@@ -455,3 +455,40 @@ def capture_beat_alignment(positions: np.ndarray, fps: float, beat_times, scale:
     k = np.clip(np.searchsorted(motion, bt), 1, max(len(motion) - 1, 1))
     d = np.minimum(np.abs(bt - motion[k - 1]), np.abs(bt - motion[np.minimum(k, len(motion) - 1)]))
     return float(np.exp(-0.5 * (d / sigma_s) ** 2).mean())
+
+
+def motion_bar_phase(positions: np.ndarray, fps: float, beat_frames: np.ndarray, beats_per_bar: int):
+    """Which beat of the bar the dancer's own motion marks.
+
+    The dancer's step length per beat (root travel on the floor between beat
+    ``i`` and ``i + 1``) is folded on the bar: for each phase ``p <
+    beats_per_bar`` the beats with ``i % beats_per_bar == p`` are compared
+    with the others by a Welch t statistic. The phase with the largest t is
+    the motion's accented beat (a waltz's long first step).
+
+    Parameters
+    ----------
+    positions : ndarray, (F, J, 3) metres, y up, joint 0 the root
+    fps : float, frames per second
+    beat_frames : ndarray, (B,) motion frames (float) of the music's beats
+    beats_per_bar : int
+
+    Returns
+    -------
+    phase : int or None, index (into the beats) of the first accented beat;
+        None with fewer than 4 bars of beats
+    t : float, Welch t of that phase (nan when phase is None)
+    """
+    from .beat import _welch_t
+
+    f = np.clip(np.round(np.asarray(beat_frames, dtype=float)).astype(int), 0, len(positions) - 1)
+    m = int(beats_per_bar)
+    if len(f) < 4 * m + 1:
+        return None, float("nan")
+    root = np.asarray(positions)[:, 0, :][:, [0, 2]]
+    step = np.array([np.abs(np.diff(root[a:b + 1], axis=0)).sum() if b > a else 0.0
+                     for a, b in zip(f[:-1], f[1:])])
+    idx = np.arange(len(step))
+    ts = [_welch_t(step[idx % m == p], step[idx % m != p]) for p in range(m)]
+    p = int(np.argmax(ts))
+    return p, float(ts[p])

@@ -37,6 +37,8 @@ class SynthResult:
     timings: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
     audio_path: Path | None = None
+    idle: np.ndarray | None = None  # (n,) bool per music segment
+    sections: list = field(default_factory=list)  # music sections, see dancekit.sections
 
 
 def parse_pins(pins, bounds: np.ndarray, n_nodes: int) -> dict[int, int]:
@@ -61,8 +63,59 @@ def parse_pins(pins, bounds: np.ndarray, n_nodes: int) -> dict[int, int]:
     return out
 
 
-def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None):
-    """Beats and the music segments (pairs) a pack's unit asks for."""
+@dataclass(frozen=True)
+class MusicGrid:
+    """The beat grid a song is danced on.
+
+    beats : the tracked beats (:class:`dancekit.beat.Beats`)
+    grid_times : (G,) seconds, the tracked beats with the song's start and end
+        filled at the same beat period where the tracker found no beat
+    grid_downbeats : (D,) indices into ``grid_times`` of the bar starts
+    first, last : indices into ``grid_times`` of the first and last tracked beat
+    bounds : (n, 2) seconds, the music segments (beats or bars) to dance
+    idle : (n,) bool, segments outside the tracked beats (danced with the
+        pack's calmest motion and declared ``idle`` in the markers)
+    """
+
+    beats: object
+    grid_times: np.ndarray
+    grid_downbeats: np.ndarray
+    first: int
+    last: int
+    bounds: np.ndarray
+    idle: np.ndarray
+
+
+def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, duration_s: float):
+    """Beat times filled back to the song's start and on to its end at the
+    median beat period, in whole bars when the metre is known (so the bar
+    phase runs on). Returns the grid, its downbeat indices and the number of
+    beats put in front."""
+    period = float(np.median(np.diff(times)))
+    k0 = int(np.floor(times[0] / period + 1e-6))
+    k1 = int(np.floor((duration_s - times[-1]) / period + 1e-6))
+    if beats_per_bar and len(downbeats):
+        k0 = k0 - (k0 % int(beats_per_bar))  # the prepended beats are whole bars
+    front = times[0] - period * np.arange(k0, 0, -1)
+    back = times[-1] + period * np.arange(1, k1 + 1)
+    grid = np.concatenate([front, times, back])
+    down = np.asarray(downbeats, dtype=int) + k0
+    if beats_per_bar and len(downbeats):
+        m = int(beats_per_bar)
+        down = np.arange(int(down[0]) % m, len(grid), m)
+    return grid, down, k0
+
+
+def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_beats_per_bar: int | None = None,
+                   start_s: float | None = None, end_s: float | None = None) -> MusicGrid:
+    """Beats, the grid over the whole song and the music segments (pairs) a pack's unit asks for.
+
+    ``unit`` ``bar`` cuts at the music's downbeats when its metre is the
+    pack's (``pack_beats_per_bar``); otherwise (or with no metre found) in
+    groups of the pack's beats per bar from the first downbeat (or beat), so
+    the steps stay on beats. ``start_s`` / ``end_s`` keep only the segments
+    inside that span of the music (seconds).
+    """
     from .beat import track_beats
     from .pairs import pairs_from_beats
 
@@ -71,16 +124,39 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None):
         raise AudioError(f"{audio.path}: only {len(beats.times)} beats found; give music at least "
                          "two beats long with a steady pulse")
     down = beats.downbeats if beats.downbeats is not None else np.zeros(0, dtype=int)
-    if unit == "bar" and len(down) < 2:
-        raise AudioError(f"{audio.path}: no downbeats found, so bars cannot be cut; use a beat-unit pack")
-    bounds = pairs_from_beats(beats.times, unit=unit, downbeats=down, beats_per_bar=beats.beats_per_bar)
-    return beats, bounds
+    grid, gdown, k0 = _extend_grid(beats.times, down, beats.beats_per_bar, audio.duration)
+    first, last = k0, k0 + len(beats.times) - 1
+    if unit == "bar":
+        m = pack_beats_per_bar or beats.beats_per_bar
+        if not m:
+            raise AudioError(f"{audio.path}: no downbeats found and the pack has no metre, so bars cannot "
+                             "be cut; use a beat-unit pack")
+        if beats.beats_per_bar != m or not len(gdown):
+            start = int(gdown[0]) % int(m) if len(gdown) else first % int(m)
+            gdown = np.arange(start, len(grid), int(m))
+        bounds = pairs_from_beats(grid, unit="bar", downbeats=gdown)
+    else:
+        bounds = pairs_from_beats(grid, unit=unit)
+    idle = (bounds[:, 1] <= grid[first] + 1e-6) | (bounds[:, 0] >= grid[last] - 1e-6)
+    if start_s is not None or end_s is not None:
+        lo = 0.0 if start_s is None else float(start_s)
+        hi = audio.duration if end_s is None else float(end_s)
+        keep = (bounds[:, 0] >= lo - 1e-6) & (bounds[:, 1] <= hi + 1e-6)
+        if keep.sum() < 2:
+            raise ArgumentError(f"--start {lo:g} / --end {hi:g} s keep fewer than two music segments of "
+                                f"{audio.path} ({audio.duration:.1f} s); widen the span")
+        bounds, idle = bounds[keep], idle[keep]
+    return MusicGrid(beats, grid, np.asarray(gdown, dtype=int), first, last, bounds, idle)
 
 
 def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float | None = None,
                pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
-               blend_seconds: float = 0.5, jobs: int | None = None, progress=None) -> SynthResult:
-    """Choreograph ``music`` (a path) with ``pack``; see the module docstring."""
+               blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
+               start_s: float | None = None, end_s: float | None = None) -> SynthResult:
+    """Choreograph ``music`` (a path) with ``pack``; see the module docstring.
+
+    ``start_s`` / ``end_s`` (seconds of the music) dance only that span;
+    by default the whole song is danced (:func:`music_segments`)."""
     from .pairs import windows
     from .solve import Transitions, solve
 
@@ -96,6 +172,11 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         raise ArgumentError(f"--blend must be more than 0 and at most 5 seconds, got {blend_seconds}")
     if g is not None and not (0 < g <= 1):
         raise ArgumentError(f"division threshold g must be in (0, 1], got {g}")
+    for name, v in (("--start", start_s), ("--end", end_s)):
+        if v is not None and not (np.isfinite(v) and v >= 0):
+            raise ArgumentError(f"{name} must be a time in seconds >= 0, got {v}")
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise ArgumentError(f"--end ({end_s:g} s) must be after --start ({start_s:g} s)")
     tick = progress or (lambda stage: None)
     timings = {}
     t = time.perf_counter()
@@ -104,7 +185,9 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         raise PackError(f"pack {pack.name!r} is not on the canonical rig; rebuild it with this dancekit")
     tick("music")
     audio = load_audio(music)
-    beats, bounds = music_segments(audio, pack.manifest["unit"], pack.manifest.get("tempo_bpm_median"))
+    mg = music_segments(audio, pack.manifest["unit"], pack.manifest.get("tempo_bpm_median"),
+                        pack.manifest.get("beats_per_bar"), start_s, end_s)
+    beats, bounds = mg.beats, mg.bounds
     timings["beats_s"] = time.perf_counter() - t
     nodes = pack.graph["nodes"]
     pin_map = parse_pins(pins or [], bounds, len(nodes))  # before the expensive stages
@@ -112,14 +195,15 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     tick("features")
     music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
     music_f = normalise(music_raw, pack.features["music_range"])
-    from .score import music_descriptors, pack_scores
+    from .score import idle_scores, music_descriptors, pack_scores
 
-    music_d = music_descriptors(music_raw, bounds, beats.times, beats.downbeats, beats.beats_per_bar,
+    music_d = music_descriptors(music_raw, bounds, mg.grid_times, mg.grid_downbeats, beats.beats_per_bar,
                                 unit=pack.manifest["unit"])
     timings["features_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("score matrix")
     R = pack_scores(pack, nodes, music_f, music_d, backend=score_backend)
+    R = idle_scores(R, mg.idle, pack, nodes)
     timings["score_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
@@ -155,6 +239,9 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                      "segment": int(u), "take": tk["name"], "take_frames": [float(f0), float(f1)],
                      "score": float(R[j, u])})
     strength = beats.strength if getattr(beats, "strength", None) is not None else np.ones(len(beats.times))
+    from .sections import music_sections
+
+    sections = music_sections(audio.samples, audio.sample_rate, bounds)
     return SynthResult(motion, beats.times, np.asarray(beats.downbeats if beats.downbeats is not None else [], int),
                        float(beats.tempo_bpm), beats.beats_per_bar, np.asarray(strength), bounds,
                        result.path, segs, float(result.cost), {k: round(v, 4) for k, v in timings.items()},
@@ -166,8 +253,28 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                                   "candidates_bpm": [round(float(c), 3) for c in beats.info.get("tempo_candidates", [])],
                                   "allowed": [bool(np.isfinite(x)) for x in beats.info.get("tempo_scores", [])],
                                   "pack_bpm": pack.manifest.get("tempo_bpm_median"),
-                                  "chosen_bpm": round(float(beats.tempo_bpm), 3)},
-                        "score_mean": float(R.mean())}, audio.path)
+                                  "chosen_bpm": round(float(beats.tempo_bpm), 3),
+                                  "level": beats.info.get("level"),
+                                  "music_bpm": beats.info.get("music_tempo_bpm")},
+                        "meter": {"beats_per_bar": beats.beats_per_bar,
+                                  "downbeat_t": _round(beats.info.get("downbeat_t")),
+                                  "downbeats": int(len(beats.downbeats))},
+                        "coverage": coverage_report(bounds, mg.idle, audio.duration),
+                        "sections": len(sections),
+                        "score_mean": float(R.mean())}, audio.path, mg.idle, sections)
+
+
+def _round(x, nd: int = 3):
+    return None if x is None or not np.isfinite(x) else round(float(x), nd)
+
+
+def coverage_report(bounds: np.ndarray, idle: np.ndarray, duration_s: float) -> dict:
+    """Seconds of the song danced, idle (no tracked beat) and not covered (before
+    the first and after the last music segment)."""
+    span = bounds[:, 1] - bounds[:, 0]
+    return {"danced_s": round(float(span[~idle].sum()), 3), "idle_s": round(float(span[idle].sum()), 3),
+            "uncovered_start_s": round(float(bounds[0, 0]), 3),
+            "uncovered_end_s": round(float(duration_s - bounds[-1, 1]), 3)}
 
 
 def load_constraints(path) -> list[tuple[float, int]]:

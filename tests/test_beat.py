@@ -156,3 +156,56 @@ def test_real_waltz_octave_and_meter_from_motion():
     assert beats.beats_per_bar == 3
     # beat spacing agrees with the tempo
     assert 60.0 / np.median(np.diff(beats.times)) == pytest.approx(beats.tempo_bpm, rel=0.05)
+
+
+def test_half_tempo_dance_beats_are_the_accented_music_beats():
+    # 4/4 at 120 BPM, bar accent on beat index 1: at half tempo the dance takes
+    # every other music beat, the parity that holds the downbeats
+    y, clicks = click_track(120.0, 30.0, accent_every=4, accent_phase=1, seed=5)
+    beats = track_beats(y, SR, tempo_hint_bpm=60.0)
+    assert beats.info["level"] == 0.5
+    assert beats.tempo_bpm == pytest.approx(60.0, rel=0.03)
+    err = np.abs(beats.times[:, None] - clicks[None, :]).min(axis=1)
+    assert err.max() < 0.020
+    accented = clicks[1::4]
+    on_accent = np.abs(beats.times[:, None] - accented[None, :]).min(axis=1) < 0.02
+    assert on_accent[::2].all() or on_accent[1::2].all()  # every other dance beat is a bar start
+    # the dance-level bar is 2 dance beats (one 4/4 bar), starting on the accents
+    assert beats.beats_per_bar == 2
+    assert np.abs(beats.downbeat_times[:, None] - accented[None, :]).min(axis=1).max() < 0.02
+
+
+def test_double_tempo_adds_the_off_beats():
+    y, clicks = click_track(75.0, 30.0, seed=9)
+    off, _ = click_track(75.0, 30.0, start=0.5 + 0.4, seed=10)
+    y = (y + 0.4 * off).astype(np.float32)
+    beats = track_beats(y, SR, tempo_hint_bpm=150.0, downbeats=False)
+    assert beats.tempo_bpm == pytest.approx(150.0, rel=0.03)
+    every = np.sort(np.concatenate([clicks, clicks + 0.4]))
+    err = np.abs(beats.times[:, None] - every[None, :]).min(axis=1)
+    assert np.median(err) < 0.02 and (err < 0.05).mean() > 0.95
+
+
+def test_half_level_prefers_a_two_beat_bar():
+    rng = np.random.default_rng(4)
+    cues = rng.standard_normal((3, 80))
+    cues[:, 0::4] += 2.0  # a 4/4 bar: strong first beat, a weaker accent on the third,
+    cues[:, 2::4] += 1.2  # so a 2-beat grouping scores best by t alone
+    assert estimate_downbeats(cues)[:2] == (4, 0)  # at the music's own level: 4/4 over 2/4
+    # the same cues as beats at half the music's tempo: 4 of them are two bars
+    assert estimate_downbeats(cues, half_level=True)[:2] == (2, 0)
+
+
+def test_grid_fills_the_song_in_whole_bars():
+    from dancekit.synth import _extend_grid
+
+    times = np.arange(5.0, 20.0, 0.5)
+    down = np.arange(1, len(times), 3)
+    grid, gdown, front = _extend_grid(times, down, 3, 23.2)
+    assert front % 3 == 0 and grid[0] < 1.5 + 1e-9 and grid[0] >= 0
+    assert 23.2 - grid[-1] < 0.5
+    np.testing.assert_allclose(np.diff(grid), 0.5)
+    np.testing.assert_allclose(grid[front:front + len(times)], times)
+    # the bar phase runs on through the filled beats
+    assert np.all(np.diff(gdown) == 3) and grid[gdown[0]] < 1.5 + 1e-9
+    assert set(down + front) <= set(gdown)

@@ -128,3 +128,25 @@ def test_real_tang_takes_run_slow_against_their_music(name):
     assert 1.0 <= r.scale <= 1.03
     assert abs(r.offset - start) <= 1.0
     assert r.score > r.score_identity
+
+
+@pytest.mark.parametrize("phase", [0, 2])
+def test_motion_bar_phase_finds_the_long_step(phase):
+    from dancekit.sync import motion_bar_phase
+
+    fps, beat = 30.0, 0.7
+    n_beats = 40
+    f = np.arange(int(n_beats * beat * fps))
+    beat_frames = np.arange(n_beats) * beat * fps
+    pos = np.zeros((len(f), 2, 3))
+    x = 0.0
+    rng = np.random.default_rng(phase)
+    for i in range(n_beats - 1):
+        a, b = int(beat_frames[i]), int(beat_frames[i + 1])
+        step = (0.6 if i % 3 == phase else 0.2) + 0.02 * rng.standard_normal()
+        pos[a:b, 0, 0] = x + step * (f[a:b] - a) / (b - a)
+        x += step
+    pos[int(beat_frames[-1]):, 0, 0] = x
+    p, t = motion_bar_phase(pos, fps, beat_frames, 3)
+    assert p == phase and t > 5
+    assert motion_bar_phase(pos, fps, beat_frames[:8], 3)[0] is None  # too few bars

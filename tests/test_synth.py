@@ -67,6 +67,56 @@ def test_cli_writes_clip_markers_and_motion(song, small_pack, tmp_path, capsys):
     assert report["objective"] > 0 and set(report["timings_s"]) >= {"score_s", "solve_s"}
 
 
+def test_markers_land_on_librosa_beats_and_the_whole_song_is_danced(results, song):
+    """Issue 12: markers on the music's own beats (librosa's plain tracker), the
+    tempo a metrical level of the music's, no undanced span over 2 s."""
+    import librosa
+
+    r = results["cpu"]
+    y, sr = librosa.load(str(song))
+    tempo, ref = librosa.beat.beat_track(y=y, sr=sr, units="time")
+    d = np.abs(r.beat_times[:, None] - ref[None, :]).min(axis=1)
+    assert (d <= 0.07).mean() >= 0.9
+    ratio = r.tempo_bpm / float(np.atleast_1d(tempo)[0])
+    assert min(abs(np.log(ratio / k)) for k in (0.5, 1.0, 2.0)) < 0.03, ratio
+    duration = len(y) / sr
+    cov = r.report["coverage"]
+    assert cov["uncovered_start_s"] < 2.0 and cov["uncovered_end_s"] < 2.0
+    # the segments tile the covered span without gaps
+    np.testing.assert_allclose(r.bounds[1:, 0], r.bounds[:-1, 1])
+    assert r.bounds[-1, 1] <= duration + 1e-6
+    # idle segments lie only before the first and after the last tracked beat
+    idle = r.idle
+    inside = (r.bounds[:, 0] >= r.beat_times[0] - 1e-6) & (r.bounds[:, 1] <= r.beat_times[-1] + 1e-6)
+    assert not idle[inside].any()
+
+
+def test_markers_declare_spans_and_sections(results, tmp_path):
+    from dancekit.clip import markers_for
+
+    r = results["cpu"]
+    m = markers_for(r, 30.0)
+    validate_markers(m)
+    spans = m["spans"]
+    assert spans[0]["start"] == pytest.approx(0.0) and spans[-1]["end"] == pytest.approx(r.motion.duration, abs=0.05)
+    assert all(a["end"] == pytest.approx(b["start"]) for a, b in zip(spans[:-1], spans[1:]))
+    assert {s["kind"] for s in spans} <= {"dance", "idle"} and any(s["kind"] == "dance" for s in spans)
+    sec = m["sections"]
+    assert len(sec) >= 2 and sec[0]["start"] == pytest.approx(0.0)
+    assert all(a["end"] == pytest.approx(b["start"]) for a, b in zip(sec[:-1], sec[1:]))
+    bad = dict(m, spans=[{"start": 2.0, "end": 1.0, "kind": "dance"}])
+    with pytest.raises(Exception, match="spans 0 ends"):
+        validate_markers(bad)
+
+
+def test_start_and_end_trim_the_dance(song, pack):
+    r = synthesise(song, pack, solver="cpu", start_s=20.0, end_s=40.0)
+    assert r.bounds[0, 0] >= 20.0 - 1e-6 and r.bounds[-1, 1] <= 40.0 + 1e-6
+    period = float(np.median(np.diff(r.bounds[:, 0])))
+    assert r.bounds[0, 0] - 20.0 < period + 1e-6 and 40.0 - r.bounds[-1, 1] < period + 1e-6
+    assert r.motion.duration == pytest.approx(r.bounds[-1, 1] - r.bounds[0, 0], abs=0.05)
+
+
 def test_pins_are_honoured(song, pack, results):
     free = results["cpu"]
     j = len(free.bounds) // 2
@@ -102,6 +152,9 @@ def tone(path, seconds, sr=22050, silent=False):
     (["--fps", "0"], "fps"),
     (["--blend", "0"], "--blend"),
     (["--solver", "nosuch"], "unknown solver"),
+    (["--start", "40", "--end", "10"], "--end"),
+    (["--start", "-3"], "--start"),
+    (["--start", "104", "--end", "105"], "fewer than two"),
 ])
 def test_bad_arguments(song, small_pack, tmp_path, capsys, args, needle):
     out = tmp_path / "bad"

@@ -1,0 +1,66 @@
+"""Metre, the bar-level clock and bar cutting on real waltz capture (issue 12)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dancekit.corpus import align_bars, analyse_path, bar_agreement, cut_bars, genre_meter
+from tests.datapaths import data_dir
+
+TAKES = ("DANCE_W_1", "DANCE_W_15", "DANCE_W_17", "DANCE_W_21", "DANCE_W_25", "DANCE_W_3")
+
+
+@pytest.fixture(scope="module")
+def waltz():
+    root = data_dir("tang2018")
+    paths = [root / t for t in TAKES]
+    analyses = [analyse_path(p, genre="waltz")[0] for p in paths]
+    return paths, analyses
+
+
+def test_waltz_music_is_in_three_and_the_dancers_repeat_every_bar(waltz):
+    _, analyses = waltz
+    assert sum(a.info["beats_per_bar"] == 3 for a in analyses) >= 5
+    gm = genre_meter(analyses)
+    assert gm["meter"] == 3
+    assert abs(np.log(gm["motion_period_beats"] / 3.0)) < np.log(1.1)
+    assert gm["bar_unit"] is True
+
+
+def test_bar_clock_puts_every_dancers_bar_on_the_musics(waltz):
+    paths, analyses = waltz
+    before = bar_agreement(analyses)
+    aligned, report = align_bars(analyses, paths, "waltz")
+    after = bar_agreement(aligned)
+    assert report["before"] == before
+    assert after["meter"] == 3 and after["share"] >= before["share"]
+    assert after["share"] >= 5 / 6
+    for name, k in report["shifted"].items():
+        a = next(x for x in aligned if x.name == name)
+        assert abs(k) == 1 and a.info["sync"]["beat_shift"] == k
+        assert a.info["bar"]["offset"] == after["offset"]
+        old = next(x for x in analyses if x.name == name)
+        period = float(np.median(np.diff(old.beat_times)))
+        assert a.info["sync"]["offset_s"] - old.info["sync"]["offset_s"] == pytest.approx(k * period, abs=2e-3)
+
+
+def test_cut_bars_makes_three_beat_segments_on_the_downbeats(waltz):
+    _, analyses = waltz
+    a = analyses[0]
+    gm = genre_meter(analyses)
+    bars = cut_bars(a, 3, gm["offset"])
+    assert bars.info["unit"] == "bar" and bars.info["bar_source"] in ("motion", "music")
+    s = a.info["sync"]
+    music = s["offset_s"] + s["scale"] * bars.segment_frames / bars.motion.fps
+    bt = a.beat_times
+    # every bar starts and ends on a beat, three beats apart
+    i0 = np.abs(music[:, 0:1] - bt[None, :]).argmin(axis=1)
+    i1 = np.abs(music[:, 1:2] - bt[None, :]).argmin(axis=1)
+    np.testing.assert_allclose(music[:, 0], bt[i0], atol=1e-6)
+    assert np.all(i1 - i0 == 3)
+    assert len(bars.segment_frames) >= len(a.segment_frames) // 3 - 2
+    assert bars.music_raw.shape[0] == len(bars.segment_frames) == bars.motion_raw.shape[0]
+    # music-only cutting (for held-out songs) follows the music's own downbeats
+    held = cut_bars(a, 3, use_motion=False)
+    assert held.info["bar_source"] == "music"
+    assert (i0 % 3 == int(a.info["downbeat_beats"][0]) % 3).all() or bars.info["bar_source"] == "motion"
