@@ -307,6 +307,36 @@ def successor_share(segments: np.ndarray, library: dict) -> float:
     return float(ok.mean())
 
 
+def bar_line_seams(segments: np.ndarray, library: dict, music_bar_phase: np.ndarray) -> float:
+    """Share of a path's seams (transitions that do not play a take on) that fall
+    on a bar line: music segments whose bar phase is 0. Seams into segments of
+    unknown phase (-1) are left out; NaN when no seam is left.
+
+    ``segments (n,)`` library segment indices, ``music_bar_phase (n,)`` int.
+    """
+    s = np.asarray(segments, dtype=np.int64)
+    ph = np.asarray(music_bar_phase, dtype=np.int64)
+    if len(s) < 2:
+        return float("nan")
+    take = np.asarray(library["segment_take"])
+    fr = np.asarray(library["segment_frames"], dtype=float)
+    a, b = s[:-1], s[1:]
+    bb = np.minimum(b, len(take) - 1)
+    on = (b == a + 1) & (b < len(take)) & (take[a] == take[bb]) & (np.abs(fr[bb, 0] - fr[a, 1]) < 0.5)
+    seam = ~on & (ph[1:] >= 0)
+    return float((ph[1:][seam] == 0).mean()) if seam.any() else float("nan")
+
+
+def heldout_bar_phase(analysis) -> np.ndarray:
+    """``(P,)`` bar phase of each of a held-out take's music segments from its music
+    alone (-1 unknown): bar-unit takes cut at the music's downbeats are all 0."""
+    n = len(analysis.segment_frames)
+    if analysis.info.get("unit") == "bar":
+        return np.zeros(n, np.int64) if analysis.info.get("bar_source") == "music" else np.full(n, -1, np.int64)
+    ph = analysis.info.get("segment_bar_phase")
+    return np.asarray(ph, dtype=np.int64) if ph is not None and len(ph) == n else np.full(n, -1, np.int64)
+
+
 def row_spearman(a: np.ndarray, b: np.ndarray) -> float:
     """Mean over rows of the Spearman correlation between ``a`` and ``b`` (n, w)."""
     from scipy.stats import rankdata
@@ -462,6 +492,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
     music_int = ctx.music_intensity
     music_vec = np.asarray(analysis.music_raw, float).mean(axis=1)
+    bar_phase = heldout_bar_phase(analysis)
 
     # the capture, on the music clock
     cpos = analysis.motion.positions
@@ -486,6 +517,9 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     if keep_beats:
         extras["beats"]["music"] = music_beats
         extras["beats"]["capture"] = c_beats
+    capture["bar_offset"] = (analysis.info.get("bar") or {}).get("offset")
+    capture["music_meter"] = analysis.info.get("beats_per_bar") if analysis.info.get("unit") != "bar" \
+        else (analysis.info.get("beats_per_bar") if analysis.info.get("bar_source") == "music" else None)
     figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
                "capture": capture, "methods": {}, "balance": dict(ctx.balance)}
     D = ctx.capture_distances
@@ -510,6 +544,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
              "coverage": coverage(path, ctx.w),
              "choice_pct": float(pct[np.arange(ctx.n), path].mean()),
              "successor_share": successor_share(ctx.nodes[path], pack.library),
+             "seams_on_bar": bar_line_seams(ctx.nodes[path], pack.library, bar_phase),
              "run_length_beats": run_length_beats(ctx.nodes[path], pack.library),
              "intensity_corr": intensity_correlation(music_int, energy),
              "structure_corr": structure_agreement(music_vec, segment_motion_vectors(spos, fps, fr))}
@@ -839,12 +874,12 @@ def format_table(result: dict) -> str:
     s, w = result["summary"], result.get("wilcoxon", {})
     head = ("| method | W (m) | G | p(W) | BAS | p(BAS) | BAS-FACT | intensity corr | p(int) | structure corr "
             "| skating | seams > p99 | seam acc / p99 | coverage (pooled) | choice pct | take replay | run (beats) "
-            "| diversity |")
+            "| seams on bar | diversity |")
     settings = result.get("settings", {})
     lines = [f"**{result.get('genre', '')}**: {result.get('protocol', '')}, {result.get('folds', len(result['per_song']))} "
              f"held-out songs; rating {settings.get('rating', '?')}, learner {settings.get('learner', '?')}, "
              f"clock {settings.get('sync', '?')}; random and sms: mean of {settings.get('walks', 1)} walks per song; "
-             f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 18]
+             f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 19]
     for name in result["methods"]:
         m = s[name]
         pw = w.get(name, {})
@@ -857,19 +892,27 @@ def format_table(result: dict) -> str:
             f"| {_fmt(m['skating'])} "
             f"| {_fmt(m['seam_over_p99'], 2)} | {_fmt(m['seam_accel_ratio'], 2)} "
             f"| {result['coverage_pooled'][name]:.3f} | {_fmt(m['choice_pct'], 1)} | {_fmt(m.get('successor_share'), 2)} "
-            f"| {_fmt(m.get('run_length_beats'), 1)} | {result['diversity'][name]:.2f} |")
+            f"| {_fmt(m.get('run_length_beats'), 1)} | {_fmt(m.get('seams_on_bar'), 2)} "
+            f"| {result['diversity'][name]:.2f} |")
     c = result["capture_summary"]
     pc = w.get("capture", {})
     lines.append(f"| captured dance | 0 | - | - | {_fmt(c['bas'])} | {_p(pc.get('bas'))} | {_fmt(c['bas_fact'])} "
                  f"| {_fmt(c.get('intensity_corr'))} | {_p(pc.get('intensity_corr'))} | {_fmt(c.get('structure_corr'))} "
                  f"| {_fmt(c['skating'])} "
-                 f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - | 1 | - "
+                 f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - | 1 | - | - "
                  f"| {result['diversity']['capture']:.2f} |")
     if s.get("dancekit", {}).get("family_match", {}).get("mean") is not None:
         lines += ["", "Known answer (scripted move families): " + "; ".join(
             f"{name} match {s[name]['family_match']['mean']:.3f} (chance {s[name]['family_chance']['mean']:.3f}), "
             f"section odds {s[name]['family_odds']['mean']:.3f} (chance {s[name]['family_odds_chance']['mean']:.3f})"
             for name in result["methods"] if s[name].get("family_match", {}).get("mean") is not None)]
+    mt = settings.get("meter") or {}
+    if mt.get("meter"):
+        before = mt.get("agreement_before_bar_clock") or {}
+        lines += ["", f"Unit {settings.get('unit')}; metre {mt['meter']}: the music's bar agrees with the dancer's on "
+                      f"{mt['agree']}/{mt['takes']} takes ({mt['share']:.0%}; under the beat clock alone "
+                      f"{before.get('agree', '?')}/{before.get('takes', '?')}); dancers' motion period "
+                      f"{mt.get('motion_period_beats')} beats"]
     lines += ["", "Test takes: " + ", ".join(Path(t).name for t in result.get("test_takes", [])),
               "Training takes: " + (", ".join(Path(t).name for t in result.get("train_takes", []))
                                     + (" (each fold leaves its test take out)"
