@@ -31,6 +31,7 @@ class Library:
     take_frame_start : (T + 1,) frame offsets of each take
     segment_take : (S,), segment_frames : (S, 2) frames within the take
     fps : float
+    foot_contacts : (N, 2) bool per frame (left, right foot planted), or None
     """
 
     rotations: np.ndarray
@@ -39,12 +40,21 @@ class Library:
     segment_take: np.ndarray
     segment_frames: np.ndarray
     fps: float
+    foot_contacts: np.ndarray | None = None
 
     @classmethod
     def from_pack(cls, pack) -> "Library":
         L = pack.library
+        fc = L["foot_contacts"].astype(bool) if "foot_contacts" in L else None
         return cls(L["rotations"].astype(np.float64), L["root_translation"].astype(np.float64),
-                   L["take_frame_start"], L["segment_take"], L["segment_frames"], float(pack.manifest["fps"]))
+                   L["take_frame_start"], L["segment_take"], L["segment_frames"], float(pack.manifest["fps"]), fc)
+
+    def frame_index(self, segment: int, u: np.ndarray) -> np.ndarray:
+        """Nearest library frame ``(T,)`` (global row) at fractions ``u`` of a segment."""
+        t = self.segment_take[segment]
+        a, b = self.take_frame_start[t], self.take_frame_start[t + 1]
+        f0, f1 = self.segment_frames[segment]
+        return a + np.clip(np.rint(f0 + u * (f1 - f0)).astype(int), 0, b - a - 1)
 
     def sample(self, segment: int, u: np.ndarray):
         """Rotations ``(T, J, 4)`` and root ``(T, 3)`` at fractions ``u (T,)`` in [0, 1] of a segment."""
@@ -58,6 +68,24 @@ class Library:
         q = rot.slerp(self.rotations[a + i0], self.rotations[a + i1], w)
         r = self.root_translation[a + i0] * (1 - w) + self.root_translation[a + i1] * w
         return q, r
+
+
+def assembled_contacts(library: Library, path: np.ndarray, bounds_seconds: np.ndarray, fps: float,
+                       n_frames: int) -> np.ndarray | None:
+    """``(n_frames, 2)`` foot contacts of an assembled motion: each output frame
+    takes the label of the library frame it was sampled from (as
+    :func:`assemble` samples). None when the library has no contact labels."""
+    if library.foot_contacts is None:
+        return None
+    times = bounds_seconds[0, 0] + np.arange(n_frames) / fps
+    seg = np.clip(np.searchsorted(bounds_seconds[:, 1], times, side="right"), 0, len(path) - 1)
+    out = np.zeros((n_frames, 2), dtype=bool)
+    for j, s in enumerate(path):
+        f = np.flatnonzero(seg == j)
+        if len(f):
+            a, b = bounds_seconds[j]
+            out[f] = library.foot_contacts[library.frame_index(int(s), (times[f] - a) / max(b - a, 1e-9))]
+    return out
 
 
 def decaying_offset(x0: np.ndarray, v0: np.ndarray, tau: np.ndarray, duration: float) -> np.ndarray:

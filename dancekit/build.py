@@ -17,6 +17,7 @@ from . import rotations as rot
 from .correlations import correlation_names, correlations
 from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_take, choose_unit, cut_bars,
                      pack_skeleton, resync_outliers)
+from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
@@ -320,6 +321,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                 "segment_genre": seg_genre.astype(np.int64),
                 "segment_has_music": np.concatenate([np.full(len(a.segment_frames), a.has_music)
                                                      for a in library]),
+                # per frame, left and right foot planted on the (levelled) floor
+                "foot_contacts": np.concatenate([foot_contacts(a.motion.positions, a.motion.skeleton.names,
+                                                               a.motion.fps) for a in library]).astype(np.uint8),
             },
             "features.npz": {
                 "motion_features": motion_f.astype(np.float32),

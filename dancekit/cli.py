@@ -79,6 +79,14 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
             r = t["reconstruction_error"]
             line += f", reconstruction error mean {r['mean_error_m'] * 100:.2f} cm, p99 {r['p99_error_m'] * 100:.2f} cm"
         typer.echo(line)
+        if "floor" in t:
+            typer.echo(f"  floor: {t['floor']['floor_m'] * 100:.1f} cm removed, drift {t['floor']['drift_removed_m'] * 100:.1f} cm "
+                       "removed with it (feet on y = 0 in every frame)")
+        if "feet" in t:
+            ft = t["feet"]
+            typer.echo(f"  feet: contact left {ft['contact_share_left']:.0%}, right {ft['contact_share_right']:.0%}; "
+                       f"lowest foot median {ft['float_m'] * 100:.1f} cm, both up {ft['both_up']:.0%}, "
+                       f"skating {ft['skating']:.0%} of contact frames")
         if "mapping" in t:
             mapped = {k: v for k, v in t["mapping"].items() if v}
             typer.echo("  mapping: " + ", ".join(f"{k}->{v}" for k, v in mapped.items()))
@@ -262,6 +270,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
               seed: int = typer.Option(0, help="Random seed (recorded; the optimum is deterministic)."),
               name: Optional[str] = typer.Option(None, help="Clip name (default: the music file's stem)."),
               no_mesh: bool = typer.Option(False, "--no-mesh", help="glTF without the proxy body."),
+              no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Leave the feet as assembled (no IK pinning of planted feet)."),
               start: Optional[float] = typer.Option(None, "--start", help="Dance from this second of the music (default: its start)."),
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")):
@@ -284,7 +293,8 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
     with _progress(not as_json) as progress:
         result = synthesise(music, p, solver=solver, fps=fps, lam=lam, pins=pins, g=gap,
                             score_backend=score_backend, graph=graph, blend_seconds=blend,
-                            progress=lambda s: progress(s, 1, 1), start_s=start, end_s=end)
+                            progress=lambda s: progress(s, 1, 1), start_s=start, end_s=end,
+                            foot_lock=not no_foot_lock)
     stem = name or music.stem
     t1 = time.perf_counter()
     report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh)
@@ -455,6 +465,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              sync: str = typer.Option("beats", help="Motion-to-music clock: beats or envelope."),
              walks: int = typer.Option(10, help="Independent walks averaged for random and sms."),
              unit: str = typer.Option("auto", help="Segment unit of the evaluation packs: auto, beat or bar."),
+             no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Assemble every method's dance without pinning planted feet."),
              lam: Optional[float] = typer.Option(None, "--lambda", help="Smoothness weight (default: each pack's cross-validated value)."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
@@ -484,7 +495,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                           test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
                           learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
-                          unit=unit)
+                          unit=unit, foot_lock=not no_foot_lock)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
     from .clip import write_atomic

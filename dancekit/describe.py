@@ -49,8 +49,18 @@ def describe_motion(path, importer: str | None = None, **options) -> dict:
                                                            "bone_length_jitter_mean_m",
                                                            "bone_length_jitter_p99_m") if k in r}
             d["sides_swapped"] = r.get("sides_swapped")
+            if "floor_drift_m" in r:
+                d["floor"] = {"floor_m": r["floor_m"], "drift_removed_m": r["floor_drift_m"]}
         if "units" in rep:
             d["units"] = rep["units"]
+        if m.skeleton.is_canonical:
+            from .feet import foot_contacts, foot_figures
+
+            c = foot_contacts(m.positions, m.skeleton.names, m.fps)
+            f = foot_figures(m.positions, m.skeleton.names, m.fps, c)
+            d["feet"] = {"contact_share_left": round(float(c[:, 0].mean()), 3),
+                         "contact_share_right": round(float(c[:, 1].mean()), 3),
+                         **{k: round(v, 4) for k, v in f.items()}}
         out.append(d)
     result = {"kind": "motion", "path": str(path), "takes": out}
     if len(out) == 1:

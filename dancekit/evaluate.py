@@ -33,10 +33,16 @@ Metrics (per held-out song and method)
     5 frames at 60 fps (0.083 s), as Bailando. ``bas_fact``: the FACT variant,
     the mean over *motion* beats of the Gaussian of the distance to the
     nearest music beat. Only beats inside the danced span count.
-``skating``
-    Foot skating ratio: share of foot-frames (both toes joints) where the
-    foot is in contact, height < 5 cm and vertical speed < 0.1 m/s, yet
-    slides horizontally faster than 0.1 m/s (:func:`foot_skating_ratio`).
+``skating``, ``slide_m``, ``float_m``, ``both_up``, ``contact_share``, ``penetration_m``
+    Feet (:func:`dancekit.feet.foot_figures`) under contact labels: the
+    capture's own (:func:`dancekit.feet.foot_contacts`), and for an
+    assembled dance those of the library frames it plays
+    (:func:`dancekit.assemble.assembled_contacts`). ``skating`` is the share
+    of contact frames whose foot slides faster than
+    :data:`dancekit.feet.SKATE_MPS`. Dances are foot-locked unless
+    ``foot_lock`` is off. ``skating_height`` is the earlier fixed-height test
+    (toes below 5 cm, vertical speed < 0.1 m/s, sliding > 0.1 m/s,
+    :func:`foot_skating_ratio`).
 ``seam_over_p99`` / ``seam_accel_ratio``
     Per seam the peak joint acceleration (max over joints and over +-2
     frames); the share of seams above the captured dance's 99th percentile
@@ -89,7 +95,8 @@ SLIDE_MPS = 0.1
 SEAM_RADIUS_FRAMES = 2
 FOOT_JOINTS = ("LeftToes", "RightToes")
 REFERENCE = ("random", "oracle")
-PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio",
+FEET_METRICS = ("skating", "slide_m", "float_m", "both_up", "contact_share", "penetration_m", "skating_height")
+PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", *FEET_METRICS, "seam_over_p99", "seam_accel_ratio", "seams_on_bar",
                     "coverage", "choice_pct", "successor_share", "run_length_beats", "intensity_corr",
                     "structure_corr", "W_walk_std", "family_match", "family_chance", "family_odds",
                     "family_odds_chance")
@@ -459,7 +466,8 @@ def heldout_music_descriptors(analysis, bounds: np.ndarray) -> dict:
 
 
 def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = None, solver: str = "cpu",
-                  keep_beats: bool = False, walks: int = N_WALKS, known: dict | None = None) -> tuple[dict, dict]:
+                  keep_beats: bool = False, walks: int = N_WALKS, known: dict | None = None,
+                  foot_lock: bool = True) -> tuple[dict, dict]:
     """Every method on one held-out take.
 
     Stochastic methods (``random``, ``sms``) are run ``walks`` times with
@@ -470,7 +478,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     (plus ``capture`` and ``heldout`` diagnostics); extras holds arrays
     (paths, kinetic feature vectors, beats) for the aggregate figures.
     """
-    from .assemble import Library, assemble
+    from .assemble import Library, assemble, assembled_contacts
+    from .feet import foot_contacts, foot_figures, lock_feet
     from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
     from .skeleton import Skeleton
 
@@ -496,6 +505,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
 
     # the capture, on the music clock
     cpos = analysis.motion.positions
+    names_c = analysis.motion.skeleton.names
     sync = analysis.info["sync"]
     c_frames = np.arange(len(cpos))
     c_music_t = sync["offset_s"] + sync["scale"] * c_frames / fps
@@ -507,7 +517,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     c_seg = np.stack([np.floor(analysis.segment_frames[:, 0]), np.ceil(analysis.segment_frames[:, 1]) + 1],
                      axis=1).astype(int)
     capture = {"bas": beat_alignment(music_beats, c_beats), "bas_fact": beat_alignment(c_beats, music_beats),
-               "skating": foot_skating_ratio(c_pos[:, foot], fps), "accel_p99_mps2": c_acc_p99,
+               "skating_height": foot_skating_ratio(c_pos[:, foot], fps), "accel_p99_mps2": c_acc_p99,
+               **foot_figures(c_pos, names_c, fps, foot_contacts(c_pos, names_c, fps)),
                "intensity_corr": intensity_correlation(music_int, segment_kinetic_energy(cpos, fps, c_seg)),
                "structure_corr": structure_agreement(music_vec, segment_motion_vectors(cpos, fps, c_seg)),
                **seam_figures(c_pos, fps, c_seams, c_acc_p99)}
@@ -531,7 +542,11 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
             raise DancekitError(f"method {m.name!r} returned an invalid path; it must give one graph "
                                 f"node in [0, {ctx.w}) per music segment ({ctx.n})")
         motion, _ = assemble(library, skeleton, ctx.nodes[path], bounds, fps=fps)
+        contacts = assembled_contacts(library, ctx.nodes[path], bounds, fps, motion.n_frames)
+        if foot_lock and contacts is not None:
+            motion, _ = lock_feet(motion, contacts)
         spos = motion.positions
+        feet = foot_figures(spos, names, fps, contacts) if contacts is not None else {}
         fr = synth_segment_frames(bounds, fps, len(spos))
         s_segs = [segment_key_positions(spos[a:b], names) for a, b in fr]
         dist = pair_distances(cap_segs, s_segs, np.arange(ctx.n), np.arange(ctx.n), fps, mirror_indices=mirror)
@@ -539,7 +554,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
         energy = segment_kinetic_energy(spos, fps, fr)
         f = {"W": float(dist.mean()),
              "bas": beat_alignment(music_beats, s_beats), "bas_fact": beat_alignment(s_beats, music_beats),
-             "skating": foot_skating_ratio(spos[:, foot], fps),
+             "skating_height": foot_skating_ratio(spos[:, foot], fps), **feet,
              **seam_figures(spos, fps, fr[1:, 0], c_acc_p99),
              "coverage": coverage(path, ctx.w),
              "choice_pct": float(pct[np.arange(ctx.n), path].mean()),
@@ -632,7 +647,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              test_paths=None, plots_dir=None, seed: int = 0, progress=None, learner: str | None = None,
              learner_params: dict | None = None, lam: float | None = None, solver: str = "cpu",
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
-             sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None) -> dict:
+             sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
+             foot_lock: bool = True) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -771,7 +787,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             build_s.append(b)
             t = time.perf_counter()
             figures, extras = evaluate_song(pack, heldout[test], methods, seed=seed + k, lam=lam, solver=solver,
-                                            keep_beats=(k == 0), walks=walks, known=known)
+                                            keep_beats=(k == 0), walks=walks, known=known, foot_lock=foot_lock)
             figures["train_takes"] = [analysed[j].name for j in train]
             figures["build_s"] = round(b, 2)
             figures["eval_s"] = round(time.perf_counter() - t, 2)
@@ -784,11 +800,11 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                   songs=[f["song"] for f in per_song],
                   test_takes=[analysed[tp].name for tp, _ in plans])
     result["settings"] = {
-        "rating": rating, "sync": sync_method, "walks": walks,
+        "rating": rating, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
         "unit": unit, "meter": meter, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,
-        "skating": {"joints": list(FOOT_JOINTS), "contact_height_m": CONTACT_HEIGHT_M,
+        "skating_height": {"joints": list(FOOT_JOINTS), "contact_height_m": CONTACT_HEIGHT_M,
                     "contact_vertical_mps": CONTACT_VERTICAL_MPS, "slide_mps": SLIDE_MPS},
         "seam_radius_frames": SEAM_RADIUS_FRAMES,
         "descriptions": {m.name: getattr(m, "description", "") for m in methods},
@@ -809,8 +825,8 @@ def aggregate(per_song: list[dict], extras: list[dict], method_names: list[str],
     for name in method_names:
         summary[name] = {k: _mean_std([s["methods"][name].get(k, np.nan) for s in per_song])
                          for k in PER_SONG_METRICS}
-    capture = {k: _mean_std([s["capture"][k] for s in per_song])
-               for k in ("bas", "bas_fact", "skating", "seam_over_p99", "seam_accel_ratio", "intensity_corr",
+    capture = {k: _mean_std([s["capture"].get(k, np.nan) for s in per_song])
+               for k in ("bas", "bas_fact", *FEET_METRICS, "seam_over_p99", "seam_accel_ratio", "intensity_corr",
                          "structure_corr")}
     wilcoxon = {}
     if "dancekit" in method_names:
@@ -901,6 +917,13 @@ def format_table(result: dict) -> str:
                  f"| {_fmt(c['skating'])} "
                  f"| {_fmt(c['seam_over_p99'], 2)} | {_fmt(c['seam_accel_ratio'], 2)} | - | - | 1 | - | - "
                  f"| {result['diversity']['capture']:.2f} |")
+    lines += ["", "Feet (contacts: the capture's own, the source frames' for the others; foot lock "
+              + ("on" if settings.get("foot_lock", True) else "off") + "):", "",
+              "| method | skating | slide per contact (m) | lowest foot median (m) | both feet up | contact share "
+              "| penetration (m) |", "|" + "---|" * 7]
+    for name, m in list((n, s[n]) for n in result["methods"]) + [("captured dance", c)]:
+        lines.append(f"| {name} | {_fmt(m.get('skating'))} | {_fmt(m.get('slide_m'))} | {_fmt(m.get('float_m'))} "
+                     f"| {_fmt(m.get('both_up'))} | {_fmt(m.get('contact_share'))} | {_fmt(m.get('penetration_m'))} |")
     if s.get("dancekit", {}).get("family_match", {}).get("mean") is not None:
         lines += ["", "Known answer (scripted move families): " + "; ".join(
             f"{name} match {s[name]['family_match']['mean']:.3f} (chance {s[name]['family_chance']['mean']:.3f}), "

@@ -247,6 +247,8 @@ def check_arrays(pack: GenrePack, where) -> None:
     W = len(nodes)
     if L["rotations"].shape != (N, J, 4) or L["root_translation"].shape != (N, 3):
         bad("library rotations/root translation have the wrong shape")
+    if "foot_contacts" in L and (L["foot_contacts"].shape != (N, 2) or L["foot_contacts"].max(initial=0) > 1):
+        bad("library foot contacts are not one 0/1 pair per frame")
     if T < 1 or L["take_frame_start"][0] != 0 or L["take_frame_start"][-1] != N \
             or np.any(np.diff(L["take_frame_start"]) <= 0):
         bad("library take frame offsets are inconsistent")

@@ -120,7 +120,8 @@ def motion_from_points(points: dict, fps: float, aux: dict | None = None, source
     report : dict
         ``mean_error_m``, ``p99_error_m``, ``max_error_m`` over the observed
         points (joints and aux), ``per_point_mean_m``, ``sides_swapped``,
-        ``floor_m`` (height removed so the feet stand on Y = 0).
+        ``floor_m`` (median height removed so the feet stand on Y = 0),
+        ``floor_drift_m`` (the range of the per-frame floor removed with it).
     """
     aux = dict(aux or {})
     missing = [k for k in REQUIRED if k not in points]
@@ -141,13 +142,18 @@ def motion_from_points(points: dict, fps: float, aux: dict | None = None, source
     if swapped:
         points, aux = _swap_sides(points), _swap_sides(aux)
         observed = {mirror_name(k) for k in observed}
-    # Feet on Y = 0: the 2nd percentile of the lowest toe/foot/heel height.
+    # Feet on Y = 0 in every frame: the floor under each frame (the low envelope of the
+    # lowest toe/foot/heel point, dancekit.feet.floor_profile) is removed, with its drift.
+    from .feet import level_heights
+
     low = np.minimum.reduce([points[k][:, 1] for k in ("LeftToes", "RightToes", "LeftFoot", "RightFoot")]
                             + [aux[k][:, 1] for k in ("LeftHeel", "RightHeel") if k in aux])
-    floor = float(np.percentile(low, 2))
-    shift = np.array([0.0, floor, 0.0])
+    floor_t, floor_report = level_heights(low, fps)
+    shift = np.zeros((F, 3))
+    shift[:, 1] = floor_t
     points = {k: v - shift for k, v in points.items()}
     aux = {k: v - shift for k, v in aux.items()}
+    floor = floor_report["floor_m"]
     p = _complete_torso(points)
 
     rest = canonical_skeleton()
@@ -288,5 +294,6 @@ def motion_from_points(points: dict, fps: float, aux: dict | None = None, source
         "bone_length_jitter_mean_m": float(np.mean(np.concatenate(list(jitter.values())))) if jitter else 0.0,
         "bone_length_jitter_p99_m": float(max(np.percentile(v, 99) for v in jitter.values())) if jitter else 0.0,
         "floor_m": floor,
+        "floor_drift_m": floor_report["floor_drift_m"],
     }
     return motion, report

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .assemble import Library, assemble
+from .assemble import Library, assemble, assembled_contacts
 from .audio import load_audio
 from .errors import ArgumentError, AudioError, PackError, SynthesisError
 from .feature.music import music_features
@@ -152,11 +152,12 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
 def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float | None = None,
                pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
-               start_s: float | None = None, end_s: float | None = None) -> SynthResult:
+               start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True) -> SynthResult:
     """Choreograph ``music`` (a path) with ``pack``; see the module docstring.
 
     ``start_s`` / ``end_s`` (seconds of the music) dance only that span;
-    by default the whole song is danced (:func:`music_segments`)."""
+    by default the whole song is danced (:func:`music_segments`). ``foot_lock``
+    pins planted feet on the floor (:func:`dancekit.feet.lock_feet`)."""
     from .pairs import windows
     from .solve import Transitions, solve
 
@@ -229,6 +230,21 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     lib = Library.from_pack(pack)
     seg_ids = nodes[result.path]
     motion, seams = assemble(lib, skeleton, seg_ids, bounds, fps=fps, blend_seconds=blend_seconds)
+    feet = {"foot_lock": False}
+    contacts = assembled_contacts(lib, seg_ids, bounds, fps, motion.n_frames)
+    if foot_lock and contacts is not None:
+        from .feet import lock_feet
+
+        motion, lock = lock_feet(motion, contacts)
+        feet = {"foot_lock": True, **lock}
+        from .assemble import seam_report
+
+        starts = np.rint((bounds[1:, 0] - bounds[0, 0]) * fps).astype(int)
+        seams = seam_report(motion, starts[starts < motion.n_frames])  # after the IK: it must add no spike
+    if contacts is not None:
+        from .feet import foot_figures
+
+        feet.update({k: round(v, 4) for k, v in foot_figures(motion.positions, skeleton.names, fps, contacts).items()})
     timings["assemble_s"] = time.perf_counter() - t
     takes = pack.manifest["takes"]
     segs = []
@@ -260,7 +276,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                                   "downbeat_t": _round(beats.info.get("downbeat_t")),
                                   "downbeats": int(len(beats.downbeats))},
                         "coverage": coverage_report(bounds, mg.idle, audio.duration),
-                        "sections": len(sections),
+                        "sections": len(sections), "feet": feet,
                         "score_mean": float(R.mean())}, audio.path, mg.idle, sections)
 
 
