@@ -25,7 +25,7 @@ from .skeleton import Skeleton
 from .take import Take, read_takes
 
 PACK_FPS = 30.0
-ANALYSIS_VERSION = 4
+ANALYSIS_VERSION = 5
 
 
 @dataclass

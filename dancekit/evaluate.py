@@ -522,12 +522,15 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
                "intensity_corr": intensity_correlation(music_int, segment_kinetic_energy(cpos, fps, c_seg)),
                "structure_corr": structure_agreement(music_vec, segment_motion_vectors(cpos, fps, c_seg)),
                **seam_figures(c_pos, fps, c_seams, c_acc_p99)}
-    extras = {"kinetic": {"capture": kinetic_features(c_pos, fps)}, "paths": {}, "beats": {},
+    extras = {"kinetic": {"capture": kinetic_features(c_pos, fps)}, "paths": {}, "beats": {}, "feet": {},
               "intensity": {"music": music_int,
                             "capture": segment_kinetic_energy(cpos, fps, c_seg)}}
     if keep_beats:
         extras["beats"]["music"] = music_beats
         extras["beats"]["capture"] = c_beats
+        from .feet import lowest_foot_heights
+
+        extras["feet"]["capture"] = lowest_foot_heights(c_pos, names_c).min(axis=1)
     capture["bar_offset"] = (analysis.info.get("bar") or {}).get("offset")
     capture["music_meter"] = analysis.info.get("beats_per_bar") if analysis.info.get("unit") != "bar" \
         else (analysis.info.get("beats_per_bar") if analysis.info.get("bar_source") == "music" else None)
@@ -590,6 +593,10 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
         extras["intensity"][m.name] = energy
         if keep_beats:
             extras["beats"][m.name] = s_beats
+            if m.name == "dancekit":
+                from .feet import lowest_foot_heights
+
+                extras["feet"][m.name] = lowest_foot_heights(spos, names).min(axis=1)
     ms = figures["methods"]
     if "random" in ms and "oracle" in ms:
         for name, f in ms.items():
@@ -867,8 +874,12 @@ def aggregate(per_song: list[dict], extras: list[dict], method_names: list[str],
     if extras and extras[0].get("intensity"):
         intensity_timeline = {"song": per_song[0]["song"],
                               **{k: np.asarray(v, float).round(5).tolist() for k, v in extras[0]["intensity"].items()}}
+    feet_timeline = None
+    if extras and extras[0].get("feet"):
+        feet_timeline = {"song": per_song[0]["song"], "fps": 30.0,
+                         **{k: np.asarray(v, float).round(4).tolist() for k, v in extras[0]["feet"].items()}}
     return {"methods": method_names, "per_song": per_song, "summary": summary, "capture_summary": capture,
-            "intensity_timeline": intensity_timeline,
+            "intensity_timeline": intensity_timeline, "feet_timeline": feet_timeline,
             "wilcoxon": wilcoxon, "diversity": div, "coverage_pooled": pooled,
             "learner_accuracy": {k: _mean_std(v) for k, v in acc.items()},
             "heldout_learner": {k: _mean_std(v) for k, v in heldout.items()}, "timeline": timeline}

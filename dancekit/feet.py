@@ -205,6 +205,41 @@ def _two_bone(hip, knee, ankle, target, forward):
     return hip + l1[:, None] * (cos_a[:, None] * u + sin_a[:, None] * pole)
 
 
+def _solve_legs(motion, targets, weights):
+    """Both legs of ``motion`` solved by two-bone IK toward ankle ``targets`` (2 x (F, 3)),
+    each frame's solution blended in by ``weights`` (2 x (F,), in [0, 1])."""
+    names = motion.skeleton.names
+    pos = motion.positions
+    glob = motion.global_rotations
+    parents = motion.skeleton.parents
+    q_local = motion.rotations.copy()
+    for side in (0, 1):
+        iu, il, ia, _ = _indices(names, side)
+        f = np.flatnonzero(weights[side] > 0)
+        if len(f) == 0:
+            continue
+        hip, knee, ankle = pos[f, iu], pos[f, il], pos[f, ia]
+        target = targets[side][f]
+        fwd = rot.apply(glob[f, iu], np.array([0.0, 0.0, 1.0]))
+        new_knee = _two_bone(hip, knee, ankle, target, fwd)
+        # thigh: turn (knee - hip) onto (new_knee - hip)
+        r1 = rot.from_two_vectors(knee - hip, new_knee - hip)
+        g_up = rot.multiply(r1, glob[f, iu])
+        # shin: after the thigh's turn, turn the moved ankle direction onto the target
+        moved_ankle_dir = rot.apply(r1, ankle - knee)
+        r2 = rot.from_two_vectors(moved_ankle_dir, target - new_knee)
+        g_low = rot.multiply(r2, rot.multiply(r1, glob[f, il]))
+        g_par = glob[f, parents[iu]]
+        wf = weights[side][f]
+        # the solved leg, blended in by the same smooth weight as the target (continuous
+        # at the blend's edges whatever the solver does there)
+        for j, q_ik in ((iu, rot.multiply(rot.conjugate(g_par), g_up)),
+                        (il, rot.multiply(rot.conjugate(g_up), g_low)),
+                        (ia, rot.multiply(rot.conjugate(g_low), glob[f, ia]))):  # the foot keeps its world turn
+            q_local[f, j] = rot.slerp(q_local[f, j], q_ik, wf)
+    return motion.replace(rotations=rot.make_continuous(q_local, axis=0))
+
+
 def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
     """Pin each foot in contact on the floor and solve its leg by two-bone IK.
 
@@ -213,7 +248,8 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
     y = 0 (so heel and toe roll are kept); the target is blended in and out
     over ``blend_s``. The thigh and shin keep their lengths and the knee its
     bending plane; the foot keeps its world orientation. Where a leg cannot
-    reach its target the root is lowered (smoothly) by the shortfall.
+    reach its target the root is lowered (smoothly) by the shortfall; a foot
+    then below the floor is lifted onto it the same way.
 
     Parameters
     ----------
@@ -234,7 +270,6 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
         raise ValueError(f"contacts must be ({F}, 2), got {c.shape}")
     blend = max(int(round(blend_s * motion.fps)), 1)
     pos = motion.positions
-    q_local = motion.rotations.copy()
     root = motion.root_translation.copy()
     low = lowest_foot_heights(pos, names)
     targets, weights = [], []
@@ -270,35 +305,18 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
         root[:, 1] -= drop
         motion = motion.replace(root_translation=root)
         pos = motion.positions
-    glob = motion.global_rotations
-    parents = motion.skeleton.parents
-    pinned = []
+    pinned = [int((w >= 1).sum()) for w in weights]
+    locked = _solve_legs(motion, targets, weights)
+    # feet that the lowered root (or the capture) pushed through the floor are lifted onto it
+    low = lowest_foot_heights(locked.positions, names)
+    lift_t, lift_w = [], []
     for side in (0, 1):
-        iu, il, ia, _ = _indices(names, side)
-        f = np.flatnonzero(weights[side] > 0)
-        pinned.append(int((weights[side] >= 1).sum()))
-        if len(f) == 0:
-            continue
-        hip, knee, ankle = pos[f, iu], pos[f, il], pos[f, ia]
-        target = targets[side][f]
-        if drop.any():
-            target = target.copy()
-        fwd = rot.apply(glob[f, iu], np.array([0.0, 0.0, 1.0]))
-        new_knee = _two_bone(hip, knee, ankle, target, fwd)
-        # thigh: turn (knee - hip) onto (new_knee - hip)
-        r1 = rot.from_two_vectors(knee - hip, new_knee - hip)
-        g_up = rot.multiply(r1, glob[f, iu])
-        # shin: after the thigh's turn, turn the moved ankle direction onto the target
-        moved_ankle_dir = rot.apply(r1, ankle - knee)
-        r2 = rot.from_two_vectors(moved_ankle_dir, target - new_knee)
-        g_low = rot.multiply(r2, rot.multiply(r1, glob[f, il]))
-        g_par = glob[f, parents[iu]]
-        wf = weights[side][f]
-        # the solved leg, blended in by the same smooth weight as the target (continuous
-        # at the blend's edges whatever the solver does there)
-        for j, q_ik in ((iu, rot.multiply(rot.conjugate(g_par), g_up)),
-                        (il, rot.multiply(rot.conjugate(g_up), g_low)),
-                        (ia, rot.multiply(rot.conjugate(g_low), glob[f, ia]))):  # the foot keeps its world turn
-            q_local[f, j] = rot.slerp(q_local[f, j], q_ik, wf)
-    locked = motion.replace(rotations=rot.make_continuous(q_local, axis=0))
+        _, _, ia, _ = _indices(names, side)
+        w = _blend_weights(F, contact_runs(low[:, side] < 0.0), blend)
+        t = locked.positions[:, ia, :].copy()
+        t[:, 1] += np.maximum(-low[:, side], 0.0)
+        lift_t.append(t)
+        lift_w.append(w)
+    if any(w.any() for w in lift_w):
+        locked = _solve_legs(locked, lift_t, lift_w)
     return locked, {"pinned_frames": pinned, "root_drop_max_m": float(drop.max()) if F else 0.0}

@@ -12,6 +12,8 @@
   energy) and the structure agreement (correlation of the music's and the
   motion's beat-level self-similarity), mean with a standard-deviation bar,
   the captured dances' figures as reference lines;
+* ``foot_height.png``: for the first held-out song, the lowest foot point
+  over time, capture vs ours.
 * ``intensity_timeline.png``: for the first held-out song, music intensity
   and the motion energy of the capture and of ours per music segment
   (each standardised).
@@ -134,6 +136,23 @@ def plot_intensity_timeline(timeline: dict, path) -> Path:
     return _save(plt, fig, path)
 
 
+def plot_foot_height(timeline: dict, path, seconds: float = 30.0) -> Path:
+    """Height of the lower foot's lowest point over time, capture vs ours (first held-out song)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(10, 3))
+    fps = float(timeline.get("fps", 30.0))
+    for key, label, color in (("capture", "capture", "C0"), ("dancekit", "ours", "C3")):
+        v = np.asarray(timeline.get(key, []), dtype=float)[: int(seconds * fps)]
+        if v.size:
+            ax.plot(np.arange(v.size) / fps, v * 100, color=color, lw=1.0, label=label)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("seconds")
+    ax.set_ylabel("lowest foot point (cm)")
+    ax.set_title(f"{timeline.get('song', '')}: feet above the floor, first {seconds:.0f} s")
+    ax.legend(fontsize=8)
+    return _save(plt, fig, path)
+
+
 def write_plots(result: dict, plots_dir) -> list[Path]:
     """Write the three plots into ``plots_dir`` (created); returns their paths."""
     d = Path(plots_dir)
@@ -145,4 +164,6 @@ def write_plots(result: dict, plots_dir) -> list[Path]:
         out.append(plot_music_following(result, d / "music_following.png"))
     if result.get("intensity_timeline"):
         out.append(plot_intensity_timeline(result["intensity_timeline"], d / "intensity_timeline.png"))
+    if result.get("feet_timeline"):
+        out.append(plot_foot_height(result["feet_timeline"], d / "foot_height.png"))
     return out
