@@ -62,7 +62,7 @@ def cache_dir() -> Path:
     return Path(os.environ.get("DANCEKIT_CACHE", Path.home() / ".cache" / "dancekit")) / "takes"
 
 
-_ANALYSIS_MODULES = ("corpus.py", "beat.py", "sync.py", "pairs.py", "descriptors.py", "retarget.py", "motion.py",
+_ANALYSIS_MODULES = ("corpus.py", "beat.py", "sync.py", "pairs.py", "descriptors.py", "retarget.py", "feet.py", "motion.py",
                      "feature/music.py", "feature/motion.py", "audio.py")
 
 
