@@ -95,7 +95,6 @@ def test_lock_feet_adds_no_acceleration_spike():
     root = np.zeros((n, 3))
     root[:, 0] = 0.03 * np.sin(2 * np.pi * t / 2.0)  # a slow sway (<= 0.1 m/s), as planted feet drift
     m = _still_pose_motion(n, fps, root)
-    names = m.skeleton.names
     contacts = np.zeros((n, 2), dtype=bool)
     contacts[20:50, 0] = contacts[55:100, 0] = True  # two runs, close: blends overlap
     contacts[30:90, 1] = True
