@@ -224,7 +224,8 @@ def test_real_leave_one_out_table_and_plots(waltz_takes, tmp_path):
         assert f"| {name}" in table
     assert "captured dance" in table
     assert {p.rsplit("/", 1)[-1] for p in result["plots"]} == {
-        "w_per_song.png", "bas_per_method.png", "beat_timeline.png", "music_following.png", "intensity_timeline.png"}
+        "w_per_song.png", "bas_per_method.png", "beat_timeline.png", "music_following.png", "intensity_timeline.png",
+        "foot_height.png"}
     assert result["test_takes"] == [result["per_song"][0]["song"]]
     assert result["per_song"][0]["song"] not in result["per_song"][0]["train_takes"]
     for p in result["plots"]:

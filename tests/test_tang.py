@@ -33,9 +33,12 @@ def test_retarget_decides_sides_from_the_data():
     solved, report = motion_from_points(swapped, m.fps)
     assert report["sides_swapped"]
     i = solved.skeleton.index("LeftHand")
-    # The solved LeftHand follows the original LeftHand (floor shift aside).
+    # The solved LeftHand follows the original LeftHand, but for the floor removed under
+    # each frame (a vertical shift shared by every joint of that frame).
     d = solved.positions[:, i] - m.positions[:, m.skeleton.index("LeftHand")]
-    assert np.ptp(d, axis=0).max() < 5e-3
+    assert np.ptp(d[:, [0, 2]], axis=0).max() < 5e-3
+    h = solved.positions[:, solved.skeleton.index("Head")] - m.positions[:, m.skeleton.index("Head")]
+    assert np.abs(d[:, 1] - h[:, 1]).max() < 5e-3
 
 
 def test_tang_labels_left_from_the_data():
