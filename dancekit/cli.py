@@ -234,6 +234,10 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
     typer.echo(f"{m['name']} ({m['genre']}), format {m['format_version']}, dancekit {m['dancekit_version']}, {d}")
     typer.echo(f"  unit {m['unit']}, {m['fps']:g} fps, {len(m['takes'])} takes, graph {m['graph']['nodes']} nodes "
                f"/ {m['graph']['edges']} edges")
+    mt = m.get("meter") if isinstance(m.get("meter"), dict) else {}
+    if mt.get("meter"):
+        typer.echo(f"  metre {mt['meter']} (the music's bar agrees with the dancer's on {mt.get('agree')}/"
+                   f"{mt.get('takes')} takes; dancers' motion period {mt.get('motion_period_beats')} beats)")
     r = m.get("rating") if isinstance(m.get("rating"), dict) else {"kind": "paper"}
     if r.get("kind") == "descriptors":
         typer.echo(f"  rating descriptors ({', '.join(r.get('descriptors_used') or r.get('descriptors') or [])}), "
