@@ -36,7 +36,8 @@ def librosa_beats(path: Path):
 
     y, sr = librosa.load(str(path))
     tempo, frames = librosa.beat.beat_track(y=y, sr=sr, units="time")
-    return float(np.atleast_1d(tempo)[0]), np.asarray(frames), len(y) / sr
+    _, untrimmed = librosa.beat.beat_track(y=y, sr=sr, units="time", trim=False)
+    return float(np.atleast_1d(tempo)[0]), np.asarray(frames), len(y) / sr, np.asarray(untrimmed)
 
 
 def undanced_span(ref: np.ndarray, dance: list[tuple[float, float]]) -> float:
@@ -74,7 +75,7 @@ def measure(song: Path, pack: str) -> dict:
         rep = json.loads(r.stdout)
         markers = json.loads(Path(rep["beats"]).read_text())
         choreo = json.loads(Path(rep["choreography"]).read_text())
-    tempo, ref, dur = librosa_beats(song)
+    tempo, ref, dur, ref_all = librosa_beats(song)
     off = float(markers.get("audio", {}).get("offset", 0.0))
     t = np.asarray(markers["beat_times"], dtype=float) + off
     d = np.abs(t[:, None] - ref[None, :]).min(axis=1) if len(ref) else np.full(len(t), np.inf)
@@ -86,6 +87,9 @@ def measure(song: Path, pack: str) -> dict:
     on_bar = (np.abs(seams[:, None] - down[None, :]).min(axis=1) <= 0.07).mean() if len(seams) and len(down) else None
     return {"song": song.name, "pack": pack, "librosa_bpm": round(tempo, 1), "clip_bpm": round(rep["tempo_bpm"], 1),
             "ratio": round(rep["tempo_bpm"] / tempo, 3), "within_70ms": round(float((d <= 0.07).mean()), 3),
+            # librosa's default trims weak leading/trailing beats; against its untrimmed beats too
+            "within_70ms_untrimmed": round(float((np.abs(t[:, None] - ref_all[None, :]).min(axis=1) <= 0.07).mean()), 3)
+            if len(ref_all) else None,
             "median_ms": round(float(np.median(d) * 1000), 1), "uncovered_start_s": round(off, 1),
             "uncovered_end_s": round(float(dur - clip_end), 1),
             "undanced_beat_span_s": round(undanced_span(ref, dance), 1),
@@ -105,7 +109,8 @@ def main():
     rows = [measure(s, p) for p in a.pack for s in (a.music or SONGS)]
     if a.json:
         a.json.write_text(json.dumps(rows, indent=1))
-    keys = ["song", "pack", "librosa_bpm", "clip_bpm", "ratio", "within_70ms", "median_ms", "uncovered_start_s",
+    keys = ["song", "pack", "librosa_bpm", "clip_bpm", "ratio", "within_70ms", "within_70ms_untrimmed", "median_ms",
+            "uncovered_start_s",
             "uncovered_end_s", "undanced_beat_span_s", "idle_s", "beats_per_bar", "downbeats", "seams",
             "seams_on_bar", "sections"]
     print("| " + " | ".join(keys) + " |")

@@ -50,7 +50,8 @@ def main():
             row.update(song=take.name, pack=f"{a.genre} without it ({unit})")
             rows.append(row)
             print(json.dumps(row), flush=True)
-    keys = ["song", "pack", "librosa_bpm", "clip_bpm", "ratio", "within_70ms", "undanced_beat_span_s", "idle_s",
+    keys = ["song", "pack", "librosa_bpm", "clip_bpm", "ratio", "within_70ms", "within_70ms_untrimmed",
+            "undanced_beat_span_s", "idle_s",
             "beats_per_bar", "downbeats", "seams", "seams_on_bar"]
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
@@ -59,7 +60,7 @@ def main():
     ok = [r for r in rows if "error" not in r]
     if ok:
         med = {k: float(np.median([r[k] for r in ok if r.get(k) is not None]))
-               for k in ("within_70ms", "undanced_beat_span_s", "seams_on_bar") if any(r.get(k) is not None for r in ok)}
+               for k in ("within_70ms", "within_70ms_untrimmed", "undanced_beat_span_s", "seams_on_bar") if any(r.get(k) is not None for r in ok)}
         print("medians: " + ", ".join(f"{k} {v:.3f}" for k, v in med.items()))
         print(f"metre 3 on {sum(r.get('beats_per_bar') == 3 for r in ok)}/{len(ok)} songs")
     if a.json:

@@ -545,7 +545,11 @@ def main(argv: list[str] | None = None) -> int:
         argv = list(sys.argv[1:] if argv is None else argv)
         if argv[:1] == ["eval"]:
             argv = spread_multi_options(argv)
-        app(args=argv, standalone_mode=False)
+        # click hands back a command's exit status (typer.Exit) instead of raising it
+        # when not standalone: keep it
+        rv = app(args=argv, standalone_mode=False)
+        if isinstance(rv, int) and rv != 0:
+            return rv
     except DancekitError as e:
         msg = " ".join(str(e).split())
         typer.echo(f"dancekit: error: {msg}", err=True)

@@ -107,3 +107,17 @@ def test_unknown_pack(capsys, tmp_path, monkeypatch):
     code, err = run(capsys, "synth", str(song), "--pack", "no-such-pack", "--out", str(tmp_path / "o"))
     assert_one_line(code, err, "no-such-pack", "unknown pack")
     assert not (tmp_path / "o").exists()
+
+
+def test_validate_exit_status_reaches_the_shell(tmp_path, monkeypatch, capsys):
+    """A command's own exit status (typer.Exit) is the process's: validate with errors exits 1."""
+    import dancekit.validate as val
+    from dancekit.cli import main
+
+    clip = tmp_path / "clip.glb"
+    clip.write_bytes(b"glTF")
+    monkeypatch.setattr(val, "validate_gltf", lambda f: {"errors": 2, "warnings": 0, "infos": 0, "messages": []})
+    assert main(["validate", str(clip)]) == 1
+    monkeypatch.setattr(val, "validate_gltf", lambda f: {"errors": 0, "warnings": 1, "infos": 0, "messages": []})
+    assert main(["validate", str(clip)]) == 0
+    assert "0 errors" in capsys.readouterr().out
