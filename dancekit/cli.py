@@ -286,8 +286,9 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
 
     if fmt not in FORMATS:
         raise DancekitError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    if out.exists() and not out.is_dir():
-        raise DancekitError(f"{out}: exists and is not a folder; give an output folder")
+    from .clip import check_clip_out
+
+    check_clip_out(out, name or music.stem)  # before any work
     t0 = time.perf_counter()
     p = load_pack(pack)
     pins = list(pin)

@@ -11,6 +11,39 @@ from .storage import write_atomic
 FORMATS = ("glb", "gltf", "bvh", "npz")
 
 
+def check_clip_out(out_dir, stem: str) -> None:
+    """Fail before any work if a clip could not be written: ``stem`` must be a plain
+    file name and ``out_dir`` a folder this process can create and write in.
+
+    Raises
+    ------
+    ArgumentError
+    """
+    import os
+    import re
+    import tempfile
+
+    from .errors import ArgumentError
+
+    if not re.fullmatch(r"[^/\\\x00]+", stem) or stem in (".", "..") or stem.startswith("."):
+        raise ArgumentError(f"clip name {stem!r} must be a plain file name (no folders, not hidden); "
+                            "pass another --name")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ArgumentError(f"{out}: exists and is not a folder; give an output folder")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ArgumentError(f"{out}: cannot write there (permission denied); give a writable --out folder")
+    if out.exists():
+        try:
+            with tempfile.TemporaryFile(dir=out):
+                pass
+        except OSError as e:
+            raise ArgumentError(f"{out}: cannot write there ({e.strerror}); give a writable --out folder") from None
+
+
 def markers_for(result, fps: float) -> dict:
     from .corpus import PACK_FPS
     from .markers import build_markers

@@ -155,6 +155,7 @@ def tone(path, seconds, sr=22050, silent=False):
     (["--start", "40", "--end", "10"], "--end"),
     (["--start", "-3"], "--start"),
     (["--start", "104", "--end", "105"], "fewer than two"),
+    (["--name", "../../escape"], "plain file name"),
 ])
 def test_bad_arguments(song, small_pack, tmp_path, capsys, args, needle):
     out = tmp_path / "bad"
