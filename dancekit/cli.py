@@ -339,6 +339,8 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
 
     if fmt not in FORMATS:
         raise DancekitError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if fps is not None and not (1 <= fps <= 240):
+        raise DancekitError(f"--fps must be between 1 and 240, got {fps}")
     src = require_file(motion_path, "motion file")
     if src.suffix.lower() == ".npz":
         try:

@@ -121,3 +121,12 @@ def test_validate_exit_status_reaches_the_shell(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(val, "validate_gltf", lambda f: {"errors": 0, "warnings": 1, "infos": 0, "messages": []})
     assert main(["validate", str(clip)]) == 0
     assert "0 errors" in capsys.readouterr().out
+
+
+def test_export_refuses_an_absurd_fps_before_reading(tmp_path, capsys):
+    from dancekit.cli import main
+
+    src = tmp_path / "m.npz"
+    src.write_bytes(b"not read")
+    assert main(["export", str(src), "--fps", "1e6"]) == 2
+    assert "--fps must be between 1 and 240" in capsys.readouterr().err

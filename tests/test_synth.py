@@ -156,6 +156,7 @@ def tone(path, seconds, sr=22050, silent=False):
     (["--start", "-3"], "--start"),
     (["--start", "104", "--end", "105"], "fewer than two"),
     (["--name", "../../escape"], "plain file name"),
+    (["--pin", "soon=3"], "TIME=SEGMENT"),
 ])
 def test_bad_arguments(song, small_pack, tmp_path, capsys, args, needle):
     out = tmp_path / "bad"
