@@ -551,6 +551,8 @@ def main(argv: list[str] | None = None) -> int:
         # click hands back a command's exit status (typer.Exit) instead of raising it
         # when not standalone: keep it
         rv = app(args=argv, standalone_mode=False)
+        if rv == 130:  # typer turns KeyboardInterrupt (SIGINT) into Exit(130)
+            typer.echo("dancekit: interrupted; nothing was written", err=True)
         if isinstance(rv, int) and rv != 0:
             return rv
     except DancekitError as e:

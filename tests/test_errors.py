@@ -130,3 +130,19 @@ def test_export_refuses_an_absurd_fps_before_reading(tmp_path, capsys):
     src.write_bytes(b"not read")
     assert main(["export", str(src), "--fps", "1e6"]) == 2
     assert "--fps must be between 1 and 240" in capsys.readouterr().err
+
+
+def test_interrupt_exits_130_with_a_message_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    import dancekit.synth as synth
+    from dancekit.cli import main
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(synth, "synthesise", interrupted)
+    song = tmp_path / "song.wav"
+    song.write_bytes(b"RIFF")
+    out = tmp_path / "out"
+    assert main(["synth", str(song), "--pack", "starter", "--out", str(out)]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert not out.exists()
