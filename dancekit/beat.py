@@ -49,9 +49,12 @@ ONSET_LATENCY_SECONDS = 0.013
 #: strength are dropped.
 TRIM_FRACTION = 0.2
 #: Mean Welch t statistic an accent pattern must reach to be reported as
-#: downbeats. Measured on the tang2018 songs at the music's own beat level:
-#: every meter found with t >= 2.5 was the genre's (waltz 3, the others 4;
-#: 24 of 24), while 2.0-2.5 held one wrong one (3 on a waltz tracked in eighths).
+#: downbeats. Measured on the tang2018 songs, beats tracked at librosa's tempo:
+#: with t >= 2.5, 21 of the 22 meters found at a beat level were the genre's
+#: (waltz 3 on 12, rumba, cha-cha and tango 4 on 9; a 4 on DANCE_W_10, tracked at
+#: 4/3 of its beat, was wrong); between 2.0 and 2.5 one of two was wrong. Waltzes
+#: tracked in eighths show 2 (the eighths), which is why the meter is read at the
+#: dance level.
 MIN_DOWNBEAT_T = 2.5
 #: A 2-beat bar is reported only when its t exceeds the best 4-beat bar's t
 #: by more than 1 / TWO_OVER_FOUR.
