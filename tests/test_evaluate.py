@@ -231,6 +231,12 @@ def test_real_leave_one_out_table_and_plots(waltz_takes, tmp_path):
     for p in result["plots"]:
         assert open(p, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     assert "ridge" in result["learner_accuracy"]
+    # issue 13: with the foot lock our feet stand on the floor and skate no more than the capture's
+    ours, cap = result["per_song"][0]["methods"]["dancekit"], result["per_song"][0]["capture"]
+    assert ours["skating"] <= cap["skating"] + 0.02
+    assert abs(ours["float_m"]) < 0.02 and abs(cap["float_m"]) < 0.02
+    assert ours["penetration_m"] < 0.005
+    assert abs(ours["both_up"] - cap["both_up"]) < 0.10
 
 
 def test_successor_share_counts_contiguous_steps_only():
