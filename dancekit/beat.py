@@ -399,7 +399,9 @@ def accent_cues(features: dict, frames: np.ndarray) -> np.ndarray:
     frames = np.asarray(frames, dtype=int)
     on = _beat_values(features["onset"], frames)
     lo = _beat_values(features["low"], frames)
-    seg = librosa.util.sync(features["chroma"], np.clip(frames, 0, features["chroma"].shape[1]), aggregate=np.mean)
+    # boundaries >= 1, so sync keeps the interval before the first beat (it drops a repeated 0)
+    seg = librosa.util.sync(features["chroma"], np.clip(frames, 1, features["chroma"].shape[1] - 1),
+                            aggregate=np.mean)
     seg = seg / (np.linalg.norm(seg, axis=0, keepdims=True) + 1e-9)
     # segment i (i>=1) starts at beat i-1; change at beat b = 1 - cos(seg[b], seg[b+1])
     change = 1.0 - np.sum(seg[:, :-1] * seg[:, 1:], axis=0)
@@ -477,8 +479,9 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         # clearer (or, with none, whose beats are more accented)
         options = [np.asarray(frames[p::2]) for p in (0, 1)]
         fits = [estimate_downbeats(accent_cues(feats, f), min_t=-np.inf, half_level=True) for f in options]
-        if max(f[2] for f in fits) >= MIN_DOWNBEAT_T:
-            pick = int(np.argmax([f[2] for f in fits]))
+        ts = np.nan_to_num([f[2] for f in fits], nan=-np.inf)  # too few beats for any metre: nan
+        if ts.max() >= MIN_DOWNBEAT_T:
+            pick = int(np.argmax(ts))
         else:
             acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
             pick = int(np.argmax(acc))

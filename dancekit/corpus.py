@@ -292,6 +292,11 @@ def cut_bars(a: TakeAnalysis, beats_per_bar: int, genre_offset: int | None = Non
     if phase is None:
         phase = 0
     down = np.arange(phase, len(bt), m)
+    if len(down) < 2:
+        from .errors import DancekitError
+
+        raise DancekitError(f"take {a.name}: {len(bt)} beats make no two bars of {m}; leave it out or build "
+                            "with --unit beat")
     bounds = pairs_from_beats(bt, unit="bar", downbeats=down)
     seg = motion_frames_for(bounds, offset, scale, fps) if a.has_music else bounds * fps
     ok = (seg[:, 0] >= 0) & (seg[:, 1] <= a.motion.n_frames - 1) & (seg[:, 1] - seg[:, 0] >= 3)
@@ -300,6 +305,11 @@ def cut_bars(a: TakeAnalysis, beats_per_bar: int, genre_offset: int | None = Non
     motion_raw = motion_features(pos, fps, jidx, windows(seg))
     music_raw = None
     if a.has_music:
+        if not a.info.get("audio_file"):
+            from .errors import DancekitError
+
+            raise DancekitError(f"take {a.name}: its music file is not known, so it cannot be cut in bars; "
+                                "build with --unit beat")
         audio = load_audio(a.info["audio_file"])
         music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
     info = dict(a.info, unit="bar", bar_source=source, beats_per_bar=m,

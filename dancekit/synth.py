@@ -109,6 +109,10 @@ def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, durati
     k1 = int(np.floor((duration_s - times[-1]) / period + 1e-6))
     if beats_per_bar and len(downbeats):
         k0 = k0 - (k0 % int(beats_per_bar))  # the prepended beats are whole bars
+    k0 = max(k0, 0)
+    while k0 > 0 and times[0] - period * k0 < 0:  # the floor's 1e-6 may reach just below 0 s
+        k0 -= int(beats_per_bar) if (beats_per_bar and len(downbeats) and k0 >= int(beats_per_bar)) else 1
+    k0 = max(k0, 0)
     front = times[0] - period * np.arange(k0, 0, -1)
     back = times[-1] + period * np.arange(1, k1 + 1)
     grid = np.concatenate([front, times, back])
@@ -145,11 +149,13 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
             raise AudioError(f"{audio.path}: no downbeats found and the pack has no metre, so bars cannot "
                              "be cut; use a beat-unit pack")
         if beats.beats_per_bar != m or not len(gdown):
-            start = int(gdown[0]) % int(m) if len(gdown) else first % int(m)
-            gdown = np.arange(start, len(grid), int(m))
+            gdown = np.arange(first % int(m), len(grid), int(m))  # groups from the first tracked beat
         bounds = pairs_from_beats(grid, unit="bar", downbeats=gdown)
     else:
         bounds = pairs_from_beats(grid, unit=unit)
+    if len(bounds) < 2:
+        raise AudioError(f"{audio.path}: the music gives {len(bounds)} {unit}(s) to dance; give music at least "
+                         f"two {unit}s long")
     idle = (bounds[:, 1] <= grid[first] + 1e-6) | (bounds[:, 0] >= grid[last] - 1e-6)
     if start_s is not None or end_s is not None:
         lo = 0.0 if start_s is None else float(start_s)
