@@ -41,10 +41,13 @@ class SynthResult:
     sections: list = field(default_factory=list)  # music sections, see dancekit.sections
 
 
-def check_pin_syntax(pins) -> None:
-    """Raise ArgumentError for a pin that is not ``TIME=SEGMENT`` (finite seconds >= 0,
-    integer segment >= 0), before any music is analysed."""
+def pin_items(pins) -> list[tuple[float, int]]:
+    """``["TIME=SEGMENT", ...]`` or ``{time: segment}`` -> ``[(seconds, segment), ...]``.
+
+    Raises ArgumentError for a pin that is not TIME=SEGMENT with finite seconds >= 0 and an
+    integer segment >= 0 (cheap: synth checks this before any music is analysed)."""
     items = pins.items() if isinstance(pins, dict) else [p.split("=", 1) if isinstance(p, str) else p for p in pins]
+    out = []
     for item in items:
         try:
             t, seg = float(item[0]), int(item[1])
@@ -52,17 +55,14 @@ def check_pin_syntax(pins) -> None:
             raise ArgumentError(f"pin {item!r} is not TIME=SEGMENT (seconds=segment number), e.g. 12.5=40") from None
         if not np.isfinite(t) or t < 0 or seg < 0:
             raise ArgumentError(f"pin {item!r}: the time must be seconds >= 0 and the segment a number >= 0")
+        out.append((t, seg))
+    return out
 
 
 def parse_pins(pins, bounds: np.ndarray, n_nodes: int) -> dict[int, int]:
     """``["TIME=SEGMENT", ...]`` or ``{time: segment}`` -> {music segment: graph node}."""
     out: dict[int, int] = {}
-    items = pins.items() if isinstance(pins, dict) else [p.split("=", 1) if isinstance(p, str) else p for p in pins]
-    for item in items:
-        try:
-            t, seg = float(item[0]), int(item[1])
-        except (ValueError, IndexError, TypeError):
-            raise ArgumentError(f"pin {item!r} is not TIME=SEGMENT (seconds=segment number), e.g. 12.5=40") from None
+    for t, seg in pin_items(pins):
         if not (bounds[0, 0] <= t < bounds[-1, 1]):
             raise SynthesisError(f"pin at {t} s is outside the music's beats ({bounds[0, 0]:.2f}-"
                                  f"{bounds[-1, 1]:.2f} s); pin a moment inside the music")
@@ -198,7 +198,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     if start_s is not None and end_s is not None and end_s <= start_s:
         raise ArgumentError(f"--end ({end_s:g} s) must be after --start ({start_s:g} s)")
     tick = progress or (lambda stage: None)
-    check_pin_syntax(pins or [])  # before the beat tracking
+    pin_items(pins or [])  # syntax, before the beat tracking
     timings = {}
     t = time.perf_counter()
     skeleton = Skeleton.from_dict(pack.manifest["rig"]["skeleton"])
