@@ -79,8 +79,8 @@ class Beats:
         ``librosa_tempo_bpm``, ``pulse_clarity``, ``downbeat_t``; ``level``
         (dance tempo / music tempo: 0.5, 1 or 2, or None for a 2/3, 3/4, 4/3
         or 3/2 level tracked on its own), ``music_beat_times`` (the music's
-        own tracked beats, seconds), ``music_tempo_bpm`` and
-        ``music_beats_per_bar``.
+        own tracked beats, seconds), ``music_tempo_bpm`` and ``music_beats``
+        (their count).
     """
 
     times: np.ndarray
@@ -514,6 +514,12 @@ def metrical_level(ratio: float, tolerance: float = 0.02) -> float | None:
     return None
 
 
+def _onset_times(env, rate, frames):
+    """Seconds of the onset peaks at ``frames``: sub-frame peak position, minus the
+    envelope's latency (:data:`ONSET_LATENCY_SECONDS` and half a frame)."""
+    return (frames + _peak_offset(env, frames)) / rate - (ONSET_LATENCY_SECONDS + 0.5 / rate)
+
+
 def _tracked(env, rate, sample_rate, hop_length, bpm, tightness):
     """Ellis' tracker at ``bpm`` without librosa's trimming, then the weak
     leading and trailing beats dropped (:func:`_trim_weak_ends`). Returns
@@ -525,8 +531,7 @@ def _tracked(env, rate, sample_rate, hop_length, bpm, tightness):
     frames = np.asarray(frames, dtype=int)
     if len(frames) < 2:
         return frames, np.zeros(len(frames)), np.zeros(len(frames))
-    latency = ONSET_LATENCY_SECONDS + 0.5 / rate
-    times = np.maximum((frames + _peak_offset(env, frames)) / rate - latency, 0.0)
+    times = np.maximum(_onset_times(env, rate, frames), 0.0)
     strength = _beat_values(env, frames, radius=1)
     keep = _trim_weak_ends(strength)
     return frames[keep], times[keep], strength[keep]
@@ -539,9 +544,8 @@ def _double_level(env, rate, frames, times, strength):
     mid_f = np.round(0.5 * (frames[:-1] + frames[1:])).astype(int)
     win = np.clip(mid_f[:, None] + np.arange(-2, 3)[None, :], 0, len(env) - 1)
     peak = win[np.arange(len(mid_f)), np.argmax(env[win], axis=1)]
-    latency = ONSET_LATENCY_SECONDS + 0.5 / rate
     has_peak = env[peak] > 0
-    mid_t = np.where(has_peak, (peak + _peak_offset(env, peak)) / rate - latency, 0.5 * (times[:-1] + times[1:]))
+    mid_t = np.where(has_peak, _onset_times(env, rate, peak), 0.5 * (times[:-1] + times[1:]))
     mid_t = np.clip(mid_t, times[:-1] + 1e-3, times[1:] - 1e-3)
     out_t = np.empty(2 * len(times) - 1)
     out_t[0::2], out_t[1::2] = times, mid_t

@@ -260,7 +260,7 @@ MIN_MOTION_BAR_T = 2.0
 
 
 def cut_bars(a: TakeAnalysis, beats_per_bar: int, genre_offset: int | None = None,
-             use_motion: bool = True) -> TakeAnalysis:
+             use_motion: bool = True, audio=None) -> TakeAnalysis:
     """A beat-unit analysis re-cut into bars of ``beats_per_bar`` beats.
 
     The bar phase is, in order of preference: with ``use_motion`` (training
@@ -270,6 +270,8 @@ def cut_bars(a: TakeAnalysis, beats_per_bar: int, genre_offset: int | None = Non
     its metre is ``beats_per_bar``; else the first beat. The source is
     recorded in ``info["bar_source"]`` (``motion``, ``music``, ``none``).
     Motion-only takes (no music) use their rhythm beats and the motion phase.
+    ``audio``: the take's decoded music, when the caller has it (else it is read from
+    ``info["audio_file"]``).
     """
     from .audio import load_audio
     from .pairs import motion_frames_for, pairs_from_beats, windows
@@ -304,13 +306,14 @@ def cut_bars(a: TakeAnalysis, beats_per_bar: int, genre_offset: int | None = Non
     jidx = feature_joint_indices(a.motion.skeleton.names)
     motion_raw = motion_features(pos, fps, jidx, windows(seg))
     music_raw = None
-    if a.has_music:
+    if a.has_music and audio is None:
         if not a.info.get("audio_file"):
             from .errors import DancekitError
 
             raise DancekitError(f"take {a.name}: its music file is not known, so it cannot be cut in bars; "
                                 "build with --unit beat")
         audio = load_audio(a.info["audio_file"])
+    if a.has_music:
         music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
     info = dict(a.info, unit="bar", bar_source=source, beats_per_bar=m,
                 downbeat_beats=[int(d) for d in down], segment_bar_phase=[0] * len(bounds))

@@ -746,8 +746,14 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
 
     unit, meter = choose_unit(unit, analysed[:n_data], bar_clock)
     if unit == "bar":
-        heldout = [cut_bars(a, meter["meter"], use_motion=False) for a in analysed]
-        analysed = [cut_bars(a, meter["meter"], meter["offset"]) for a in analysed]
+        from .audio import load_audio
+
+        heldout, training = [], []
+        for a in analysed:  # each take's music decoded once for both cuts
+            audio = load_audio(a.info["audio_file"]) if a.has_music and a.info.get("audio_file") else None
+            heldout.append(cut_bars(a, meter["meter"], use_motion=False, audio=audio))
+            training.append(cut_bars(a, meter["meter"], meter["offset"], audio=audio))
+        analysed = training
     else:
         heldout = analysed
     t_analyse = time.perf_counter() - t

@@ -63,4 +63,5 @@ def test_cut_bars_makes_three_beat_segments_on_the_downbeats(waltz):
     # music-only cutting (for held-out songs) follows the music's own downbeats
     held = cut_bars(a, 3, use_motion=False)
     assert held.info["bar_source"] == "music"
-    assert (i0 % 3 == int(a.info["downbeat_beats"][0]) % 3).all() or bars.info["bar_source"] == "motion"
+    h0 = np.abs((s["offset_s"] + s["scale"] * held.segment_frames[:, 0:1] / held.motion.fps) - bt[None, :]).argmin(axis=1)
+    assert (h0 % 3 == int(a.info["downbeat_beats"][0]) % 3).all()
