@@ -95,6 +95,8 @@ SLIDE_MPS = 0.1
 SEAM_RADIUS_FRAMES = 2
 FOOT_JOINTS = ("LeftToes", "RightToes")
 REFERENCE = ("random", "oracle")
+#: Methods marked "(ref)" in the table: references, not choreographers.
+REFERENCE_NAMES = ("oracle", "family_oracle", "section_oracle")
 FEET_METRICS = ("skating", "slide_m", "float_m", "both_up", "contact_share", "penetration_m", "skating_height")
 PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", *FEET_METRICS, "seam_over_p99", "seam_accel_ratio", "seams_on_bar",
                     "coverage", "choice_pct", "successor_share", "run_length_beats", "intensity_corr",
@@ -419,31 +421,49 @@ def _families_at(answer: dict, times: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return answer["family"][i], answer["section"][i]
 
 
-def family_figures(known: dict, song: str, bounds: np.ndarray, pack, nodes: np.ndarray, path: np.ndarray) -> dict:
-    """How often a path dances the scripted move family (generated takes, a known answer).
-
-    ``family_match``: share of music segments whose chosen library segment
-    is of the family the scripted choreographer danced on that beat;
-    ``family_chance``: the same for a library segment drawn at random (the
-    share of the library in that family, averaged over the beats);
-    ``family_odds``: mean odds of the chosen segment's family under the
-    script's odds for the beat's section kind (:data:`FAMILY_ODDS`), and
-    ``family_odds_chance`` the same at random.
-    """
-    from .starter.choreographer import FAMILY_ODDS
-
-    truth, section = _families_at(known[song], bounds[:, 0])
+def library_families(known: dict, pack, nodes: np.ndarray) -> np.ndarray:
+    """Scripted family ``(w,)`` (object) of each graph node's first beat ("" for a take not in ``known``)."""
     takes = pack.manifest["takes"]
     L = pack.library
-    lib_fam = np.empty(len(nodes), dtype=object)
+    lib_fam = np.full(len(nodes), "", dtype=object)
     fps = float(pack.manifest["fps"])
     for t in np.unique(L["segment_take"][nodes]):
         sel = np.flatnonzero(L["segment_take"][nodes] == t)
         name = takes[int(t)]["name"]
-        if name not in known:
-            lib_fam[sel] = ""
-            continue
-        lib_fam[sel] = _families_at(known[name], L["segment_frames"][nodes[sel], 0] / fps)[0]
+        if name in known:
+            lib_fam[sel] = _families_at(known[name], L["segment_frames"][nodes[sel], 0] / fps)[0]
+    return lib_fam
+
+
+def scripted_answer(known: dict, song: str, bounds: np.ndarray, pack, nodes: np.ndarray) -> dict:
+    """The known choreography of a generated song, per music segment and graph node.
+
+    Returns ``family (n,)``, ``section (n,)`` (object) and ``beat_in_bar (n,)``
+    of each music segment's first beat (starter songs are 4/4 from beat 0),
+    and ``library_family (w,)`` (:func:`library_families`).
+    """
+    a = known[song]
+    family, section = _families_at(a, bounds[:, 0])
+    beat = np.clip(np.searchsorted(a["beat_times"], bounds[:, 0] - 0.5 * np.median(np.diff(a["beat_times"]))),
+                   0, len(a["beat_times"]) - 1)
+    return {"family": family, "section": section, "beat_in_bar": beat % 4,
+            "library_family": library_families(known, pack, nodes)}
+
+
+def family_figures(answer: dict, path: np.ndarray) -> dict:
+    """How often a path dances the scripted move family (generated takes, a known answer).
+
+    ``answer`` is :func:`scripted_answer`. ``family_match``: share of music
+    segments whose chosen library segment is of the family the scripted
+    choreographer danced on that beat; ``family_chance``: the same for a
+    library segment drawn at random (the share of the library in that
+    family, averaged over the beats); ``family_odds``: mean odds of the
+    chosen segment's family under the script's odds for the beat's section
+    kind (:data:`FAMILY_ODDS`), and ``family_odds_chance`` the same at random.
+    """
+    from .starter.choreographer import FAMILY_ODDS
+
+    truth, section, lib_fam = answer["family"], answer["section"], answer["library_family"]
     chosen = lib_fam[np.asarray(path)]
     fams = sorted({f for f in lib_fam if f})
     share = {f: float(np.mean(lib_fam == f)) for f in fams}
@@ -491,6 +511,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     ctx = ChoreographyContext(pack, bounds, _normalised_music(pack, analysis), analysis.music_raw,
                               seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam, solver=solver,
                               music_descriptors=heldout_music_descriptors(analysis, bounds))
+    if known is not None:
+        ctx.answer = scripted_answer(known, analysis.name, bounds, pack, ctx.nodes)
     library = Library.from_pack(pack)
     skeleton = Skeleton.from_dict(pack.manifest["rig"]["skeleton"])
     mirror = key_mirror_indices(KEY_JOINTS)
@@ -567,7 +589,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
              "intensity_corr": intensity_correlation(music_int, energy),
              "structure_corr": structure_agreement(music_vec, segment_motion_vectors(spos, fps, fr))}
         if known is not None:
-            f.update(family_figures(known, analysis.name, bounds, pack, ctx.nodes, path))
+            f.update(family_figures(ctx.answer, path))
         return f, spos, s_beats, energy
 
     for m in methods:
@@ -624,15 +646,20 @@ def _normalised_music(pack, analysis) -> np.ndarray:
 
 
 # -- the protocol ---------------------------------------------------------------
-def resolve_methods(methods) -> list:
-    """Method objects for names (from the method plugins) or objects; adds random and oracle."""
+def resolve_methods(methods, known_answer: bool = False) -> list:
+    """Method objects for names (from the method plugins) or objects; adds random and oracle,
+    and with ``known_answer`` (generated songs) the answer references
+    (:data:`dancekit.methods.ANSWER_REFERENCES`)."""
+    from .methods import ANSWER_REFERENCES
     from .plugins import host
 
     if isinstance(methods, str):
         methods = [m.strip() for m in methods.split(",") if m.strip()]
-    provided = host().providers("method")
+    provided = dict(host().providers("method"))
+    answer = [cls() for cls in ANSWER_REFERENCES] if known_answer else []
+    provided.update({m.name: m for m in answer})
     out, seen = [], set()
-    for m in list(methods or ["dancekit", "sms", "rhythm"]) + list(REFERENCE):
+    for m in list(methods or ["dancekit", "sms", "rhythm"]) + list(REFERENCE) + [m.name for m in answer]:
         if isinstance(m, str):
             if m in seen:
                 continue
@@ -697,7 +724,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
 
     tick = progress or (lambda stage, done, total: None)
     t_all = time.perf_counter()
-    methods = resolve_methods(methods)
+    methods = resolve_methods(methods, known_answer=known is not None)
     from .take import Take
 
     data_paths = [p if isinstance(p, Take) else Path(p) for p in data_paths]
@@ -919,7 +946,7 @@ def format_table(result: dict) -> str:
         walk = m.get("W_walk_std") or {}
         spread = f" (walks ± {walk['mean']:.3f})" if walk.get("mean") else ""
         lines.append(
-            f"| {name}{' (ref)' if name == 'oracle' else ''} | {_fmt(m['W'])}{spread} | {_fmt(m['G'], 2)} | {_p(pw.get('W'))} "
+            f"| {name}{' (ref)' if name in REFERENCE_NAMES else ''} | {_fmt(m['W'])}{spread} | {_fmt(m['G'], 2)} | {_p(pw.get('W'))} "
             f"| {_fmt(m['bas'])} | {_p(pw.get('bas'))} | {_fmt(m['bas_fact'])} "
             f"| {_fmt(m.get('intensity_corr'))} | {_p(pw.get('intensity_corr'))} | {_fmt(m.get('structure_corr'))} "
             f"| {_fmt(m['skating'])} "
@@ -946,6 +973,12 @@ def format_table(result: dict) -> str:
             f"{name} match {s[name]['family_match']['mean']:.3f} (chance {s[name]['family_chance']['mean']:.3f}), "
             f"section odds {s[name]['family_odds']['mean']:.3f} (chance {s[name]['family_odds_chance']['mean']:.3f})"
             for name in result["methods"] if s[name].get("family_match", {}).get("mean") is not None)]
+        ceiling = s.get("section_oracle", {}).get("G", {}).get("mean")
+        ours = s["dancekit"].get("G", {}).get("mean")
+        if ceiling is not None and ours is not None:
+            lines += ["", f"Ceiling of a choice from the music alone (section_oracle: section kind and beat in bar "
+                          f"known, the move within the family is the script's random draw): G {ceiling:.2f}; "
+                          f"dancekit G {ours:.2f}" + (f", {ours / ceiling:.0%} of it" if ceiling > 0 else "")]
     mt = settings.get("meter") or {}
     if mt.get("meter"):
         before = mt.get("agreement_before_bar_clock") or {}

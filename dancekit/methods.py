@@ -37,6 +37,17 @@ Methods
     A reference, not a method: per music segment the library segment nearest
     (``Dist_m``) to the captured motion of the song, ignoring smoothness.
     Needs the capture (``capture_segments``).
+``family_oracle``, ``section_oracle``
+    References for generated starter songs only, whose choreography is known
+    (``context.answer``): the ceilings of a choice that follows the music.
+    ``family_oracle`` knows the scripted move family of every beat (rating 0
+    for a library segment of that family, 1 otherwise, same DP).
+    ``section_oracle`` knows only what the music decides, the section kind
+    and the beat in the bar; its rating is the mean ``Dist_m`` of a library
+    segment to the song's captured segments of the same kind and beat in the
+    bar (scaled to [0, 1] per music segment; same DP). The script draws the
+    move within a family at random, so no rating of the music alone can
+    expect to do better than it.
 
 Every method is deterministic given ``context.seed``.
 """
@@ -108,6 +119,10 @@ class ChoreographyContext:
         (:func:`dancekit.score.music_descriptors`), for descriptor-rating packs
     walk : which of several independent walks a stochastic method draws
         (seeds its generator with the song's seed)
+    answer : the scripted choreography of a generated song, for the
+        answer references only: ``family (n,)``, ``section (n,)`` and
+        ``beat_in_bar (n,)`` per music segment, ``library_family (w,)`` per
+        graph node (:func:`dancekit.evaluate.scripted_answer`)
     """
 
     pack: object
@@ -122,6 +137,7 @@ class ChoreographyContext:
     solver: str = "cpu"
     music_descriptors: dict | None = None
     walk: int = 0
+    answer: dict | None = None
     cache: dict = field(default_factory=dict)
 
     # -- shared, lazily computed -----------------------------------------
@@ -400,6 +416,50 @@ class OracleMethod(Method):
     def choose(self, ctx: ChoreographyContext) -> np.ndarray:
         return np.argmin(ctx.capture_distances, axis=1).astype(np.int64)
 
+
+class FamilyOracleMethod(Method):
+    """Reference on starter songs: knows the scripted move family of every beat."""
+
+    name = "family_oracle"
+    description = "reference: the scripted move family of each beat known (starter songs), same DP"
+    respects_graph = False
+    needs_capture = False
+
+    def choose(self, ctx: ChoreographyContext) -> np.ndarray:
+        a = _answer(ctx, self.name)
+        return ctx.solve((a["library_family"][None, :] != a["family"][:, None]).astype(np.float32))
+
+
+class SectionOracleMethod(Method):
+    """Reference on starter songs: knows the section kind and the beat in the bar."""
+
+    name = "section_oracle"
+    description = "reference: mean Dist_m given the section kind and beat in bar (starter songs), same DP"
+    respects_graph = False
+    needs_capture = True
+
+    def choose(self, ctx: ChoreographyContext) -> np.ndarray:
+        a = _answer(ctx, self.name)
+        key = np.array([f"{s}/{b}" for s, b in zip(a["section"], a["beat_in_bar"])])
+        D = ctx.capture_distances
+        R = np.empty_like(D)
+        for k in np.unique(key):
+            sel = key == k
+            R[sel] = D[sel].mean(axis=0)
+        R -= R.min(axis=1, keepdims=True)
+        R /= np.maximum(R.max(axis=1, keepdims=True), 1e-12)
+        return ctx.solve(R)
+
+
+def _answer(ctx: ChoreographyContext, name: str) -> dict:
+    if ctx.answer is None:
+        raise ArgumentError(f"{name} needs a known choreography; it runs only on generated starter songs "
+                            "(dancekit eval --starter N)")
+    return ctx.answer
+
+
+ANSWER_REFERENCES = (FamilyOracleMethod, SectionOracleMethod)
+"""References that need a known choreography (``dancekit eval --starter``)."""
 
 METHODS: dict[str, type] = {c.name: c for c in
                             (DancekitMethod, SmoothestMethod, RhythmMethod, RandomWalkMethod, OracleMethod)}

@@ -169,6 +169,36 @@ def test_plugin_registers_every_method():
         ev.resolve_methods(["nope"])
 
 
+def test_answer_references_only_with_a_known_answer():
+    names = [m.name for m in ev.resolve_methods("dancekit", known_answer=True)]
+    assert names == ["dancekit", "random", "oracle", "family_oracle", "section_oracle"]
+    ctx = me.ChoreographyContext(pack=None, bounds=np.zeros((2, 2)), music_features=np.zeros((2, 6, 38)))
+    with pytest.raises(Exception, match="--starter"):
+        me.FamilyOracleMethod().choose(ctx)
+
+
+@pytest.mark.slow
+def test_starter_known_answer_is_learned():
+    """The whole chain on generated songs whose choreography is known: the
+    family the music asks for is chosen above chance, and the references
+    bound what a music-only choice can reach."""
+    from dancekit.starter.choreographer import beat_families, starter_takes
+
+    takes = starter_takes(n_songs=4, seconds=30, seed=0)
+    for tk in takes:
+        tk.report["time_mapping_known"] = True
+    known = {tk.name: beat_families(tk.report) for tk in takes}
+    res = ev.evaluate(takes, "starter", ["dancekit"], known=known, walks=3)
+    s = res["summary"]
+    assert s["family_oracle"]["family_match"]["mean"] > 0.9  # it knows the family; the DP keeps it
+    ours = s["dancekit"]
+    assert ours["family_match"]["mean"] > ours["family_chance"]["mean"] + 0.05
+    assert ours["G"]["mean"] > 0.1
+    # the section oracle knows only what the music decides: better than random, far below the oracle
+    assert 0.1 < s["section_oracle"]["G"]["mean"] < 0.8
+    assert "Ceiling of a choice from the music alone" in ev.format_table(res)
+
+
 # -- real data: a pack of two waltz takes, a third held out ---------------------------
 @pytest.fixture(scope="module")
 def waltz_takes():
