@@ -23,6 +23,20 @@ pack_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Genre p
 app.add_typer(pack_app, name="pack")
 
 
+def _print_version(value: bool):
+    if value:
+        from . import __version__
+
+        typer.echo(f"dancekit {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                       help="Print dancekit's version and exit.")):
+    """Choreograph music with beat-length pieces of captured dance."""
+
+
 def _emit(obj, as_json: bool, text: str | None = None):
     if as_json:
         typer.echo(json.dumps(obj, indent=2, default=str))
@@ -207,7 +221,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
 
 @app.command("packs")
 def packs_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
-    """List the genre packs found (DANCEKIT_PACKS, per-user folder, genres/, plugins)."""
+    """List the genre packs found (DANCEKIT_PACKS, per-user folder, the built-in dancekit/genres, plugins)."""
     from .pack import list_packs, pack_search_path
 
     packs = list_packs()
@@ -265,7 +279,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
               fmt: str = typer.Option("glb", "--format", help="Clip format: glb, gltf, bvh or npz."),
               fps: float = typer.Option(30.0, help="Output frames per second."),
               pin: List[str] = typer.Option([], help="TIME=SEGMENT: tie the music moment (s) to a pack segment."),
-              constraints: Optional[Path] = typer.Option(None, help="JSON constraints file (schemas/constraints.schema.json)."),
+              constraints: Optional[Path] = typer.Option(None, help="JSON constraints file (dancekit/schemas/constraints.schema.json)."),
               lam: Optional[float] = typer.Option(None, "--lambda", help="Weight of smoothness against music matching (default: the pack's cross-validated value)."),
               gap: float = typer.Option(0.86, "--division-gap", help="Division-segment threshold g."),
               graph: str = typer.Option("dense", help="Transition graph: dense or sparse (kept edges only)."),
@@ -438,9 +452,14 @@ def preview_cmd(clip: Path = typer.Argument(..., help="A clip: .npz/.bvh, or .gl
                 out: Path = typer.Option(..., help="FILE.mp4 or FILE.gif (or FILE.html with --html)."),
                 audio: Optional[Path] = typer.Option(None, help="Music to mux into the mp4."),
                 html: bool = typer.Option(False, "--html", help="Write a self-contained three.js viewer page."),
+                three: str = typer.Option("auto", "--three", help="three.js for --html: embed (an installed three package; the page works offline), cdn (loaded from jsDelivr when the page opens) or auto (embed when installed)."),
                 as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """Render a stick-figure preview with the beats flashing, or a three.js viewer page."""
     from . import preview as pv
+
+    if three not in pv.THREE_SOURCES:
+        raise DancekitError(f"--three must be one of {', '.join(pv.THREE_SOURCES)}, got {three!r}")
+    three_source = None
 
     beats = clip.with_suffix(".beats.json")
     markers = _read_json(beats, "beat markers") if beats.exists() else None
@@ -451,10 +470,15 @@ def preview_cmd(clip: Path = typer.Argument(..., help="A clip: .npz/.bvh, or .gl
 
             glb = out.with_suffix(".glb")
             host().get("exporter", "gltf").write(_load_clip_motion(clip), glb, markers=markers)
-        path = pv.write_viewer_html(glb, out, audio_path=audio)
+        three_source = three if three != "auto" else ("embed" if pv.find_three_dir() is not None else "cdn")
+        path = pv.write_viewer_html(glb, out, audio_path=audio, three=three_source)
+        if three_source == "cdn" and not as_json:
+            typer.echo(f"note: no three.js installed here; the page loads three.js {pv.THREE_VERSION} from "
+                       "cdn.jsdelivr.net when opened. For a page that works offline: npm install three@"
+                       f"{pv.THREE_VERSION} and set DANCEKIT_THREE_DIR to its folder", err=True)
     else:
         path = pv.render_video(_load_clip_motion(clip), out, audio_path=audio, markers=markers)
-    _emit({"written": str(path)}, as_json, f"wrote {path}")
+    _emit({"written": str(path), **({"three": three_source} if three_source else {})}, as_json, f"wrote {path}")
 
 
 @app.command("eval")

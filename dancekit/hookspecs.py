@@ -68,7 +68,7 @@ def dancekit_pack_dirs():
     """Return a list of folders (``pathlib.Path``) that hold genre packs.
 
     They are searched after ``DANCEKIT_PACKS``, the per-user folder and the
-    bundled ``genres/``. Kind: ``packs``.
+    bundled ``dancekit/genres/``. Kind: ``packs``.
     """
 
 

@@ -1,6 +1,6 @@
 """Beat markers: the object a rhythm game reads beside (or inside) a clip.
 
-The markers object is plain JSON (see ``schemas/beat-markers.schema.json``).
+The markers object is plain JSON (see ``dancekit/schemas/beat-markers.schema.json``).
 Exporters store it as ``animations[0].extras.dancekit`` of a glTF clip and
 as ``<clip>.beats.json`` beside it. Times are seconds on the clip's timeline;
 clip time 0 is audio time ``audio.offset``.
@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-import dancekit
 
 from .storage import sha256_of
 from .errors import DancekitError, require_file
@@ -26,8 +25,10 @@ class MarkersError(DancekitError):
 
 
 def schema_path() -> Path:
-    """Path of ``schemas/beat-markers.schema.json``."""
-    return Path(dancekit.__file__).parent.parent / "schemas" / "beat-markers.schema.json"
+    """Path of the shipped ``dancekit/schemas/beat-markers.schema.json``."""
+    from .resources import schema_path as shipped
+
+    return shipped("beat-markers.schema.json")
 
 
 @lru_cache(maxsize=1)
@@ -106,7 +107,7 @@ def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
     Returns
     -------
     dict
-        Valid against ``schemas/beat-markers.schema.json`` (checked).
+        Valid against ``dancekit/schemas/beat-markers.schema.json`` (checked).
     """
     t = np.asarray(beat_times, dtype=float).reshape(-1)
     if not np.all(np.isfinite(t)):
@@ -185,7 +186,7 @@ def validate_markers(obj: dict) -> dict:
         e = errors[0]
         where = "/".join(str(p) for p in e.absolute_path) or "(top level)"
         raise MarkersError(f"beat markers invalid at {where}: {e.message}"
-                           f" ({len(errors)} problem(s); see schemas/beat-markers.schema.json)")
+                           f" ({len(errors)} problem(s); see dancekit/schemas/beat-markers.schema.json)")
     t = np.asarray(obj["beat_times"], dtype=float)
     B = t.size
     if np.any(np.diff(t) <= 0):

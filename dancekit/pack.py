@@ -3,7 +3,7 @@
 Loading a pack never executes code from it: arrays are read with
 ``allow_pickle=False``, the learner is rebuilt from JSON parameters and
 arrays by the learner plugin named in the manifest, the manifest is
-validated against ``schemas/pack.schema.json``, and every file's size and
+validated against ``dancekit/schemas/pack.schema.json``, and every file's size and
 sha256 must match the manifest.
 """
 from __future__ import annotations
@@ -24,8 +24,6 @@ from .storage import sha256_of
 FORMAT = "dancekit-pack"
 FORMAT_VERSION = 1
 MANIFEST = "pack.json"
-REPO = Path(__file__).resolve().parent.parent
-SCHEMAS = REPO / "schemas"
 ARRAY_FILES = ("library.npz", "features.npz", "graph.npz", "model.npz")
 
 
@@ -44,7 +42,9 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]):
 
 
 def load_schema(name: str) -> dict:
-    return json.loads((SCHEMAS / name).read_text())
+    from .resources import schema_path
+
+    return json.loads(schema_path(name).read_text())
 
 
 @dataclass
@@ -313,9 +313,11 @@ def user_pack_dir() -> Path:
 
 
 def pack_search_path() -> list[Path]:
-    """Folders searched for packs, in order: DANCEKIT_PACKS, per-user, genres/, plugins."""
+    """Folders searched for packs, in order: DANCEKIT_PACKS, per-user, the built-in ``dancekit/genres``, plugins."""
     dirs = [Path(p) for p in os.environ.get("DANCEKIT_PACKS", "").split(os.pathsep) if p]
-    dirs += [user_pack_dir(), REPO / "genres"]
+    from .resources import bundled_packs_dir
+
+    dirs += [user_pack_dir(), bundled_packs_dir()]
     try:
         from .plugins import host
 

@@ -482,9 +482,30 @@ _IMPORT = re.compile(r"""^(\s*(?:import|export)\b[^'";]*?\bfrom\s*|\s*import\s*)
 VIEWER_ENTRIES = ("three", "three/addons/loaders/GLTFLoader.js", "three/addons/controls/OrbitControls.js")
 
 
+#: The three.js release the viewer is written against (and tested with, tests/js/package.json).
+THREE_VERSION = "0.187.0"
+#: Where a page without an embedded three.js loads it from.
+THREE_CDN = f"https://cdn.jsdelivr.net/npm/three@{THREE_VERSION}/"
+THREE_SOURCES = ("auto", "embed", "cdn")
+
+
+def find_three_dir() -> Path | None:
+    """:func:`three_dir`, or None when no three.js is installed."""
+    try:
+        return three_dir()
+    except PreviewError:
+        return None
+
+
+def cdn_import_map() -> dict:
+    """An import map that loads three.js :data:`THREE_VERSION` from :data:`THREE_CDN`."""
+    return {"imports": {"three": THREE_CDN + "build/three.module.js", "three/addons/": THREE_CDN + "examples/jsm/"}}
+
+
 def three_dir() -> Path:
     """The npm ``three`` package folder: ``$DANCEKIT_THREE_DIR``, else
-    ``$DANCEKIT_NODE_MODULES/three``, else ``tests/js/node_modules/three``."""
+    ``$DANCEKIT_NODE_MODULES/three``, else ``tests/js/node_modules/three``
+    of a checkout."""
     candidates = []
     if os.environ.get("DANCEKIT_THREE_DIR"):
         candidates.append(Path(os.environ["DANCEKIT_THREE_DIR"]))
@@ -554,13 +575,16 @@ def three_import_map(root: Path | None = None, entries=VIEWER_ENTRIES) -> dict:
                         for k, v in sorted(sources.items())}}
 
 
-def write_viewer_html(glb_path, out_html, audio_path=None) -> Path:
+def write_viewer_html(glb_path, out_html, audio_path=None, three: str = "embed") -> Path:
     """Write a self-contained three.js viewer page for a GLB clip.
 
     The page embeds the GLB (base64), three.js with GLTFLoader and
     OrbitControls (from :func:`three_dir`) as ``data:`` module URLs in an
     import map, and optionally the music; it works from ``file://`` with no
-    network. It plays the first animation with an ``AnimationMixer``, draws a
+    network. With ``three="cdn"`` (or ``"auto"`` when no three.js is
+    installed, as in a plain ``pip install dancekit``) the import map loads
+    three.js :data:`THREE_VERSION` from :data:`THREE_CDN` instead, so the page
+    needs the network when it is opened. It plays the first animation with an ``AnimationMixer``, draws a
     skeleton helper, flashes on the beats of ``clip.userData.dancekit`` (the
     exporter's beat markers) and keeps the music at audio time
     ``clip time + markers.audio.offset``.
@@ -579,6 +603,8 @@ def write_viewer_html(glb_path, out_html, audio_path=None) -> Path:
     -------
     Path of the page, written atomically.
     """
+    if three not in THREE_SOURCES:
+        raise ArgumentError(f"three must be one of {', '.join(THREE_SOURCES)}, got {three!r}")
     glb = require_file(glb_path, "GLB clip")
     data = glb.read_bytes()
     if data[:4] != b"glTF":
@@ -594,7 +620,9 @@ def write_viewer_html(glb_path, out_html, audio_path=None) -> Path:
             raise PreviewError(f"{audio}: the viewer embeds .ogg, .wav, .mp3, .flac or .m4a music; convert it")
         audio_tag = (f'<audio id="dancekit-audio" preload="auto" src="data:{mime};base64,'
                      f'{base64.b64encode(audio.read_bytes()).decode("ascii")}"></audio>')
-    imports = json.dumps(three_import_map(), separators=(",", ":"))
+    if three == "auto":
+        three = "embed" if find_three_dir() is not None else "cdn"
+    imports = json.dumps(three_import_map() if three == "embed" else cdn_import_map(), separators=(",", ":"))
     page = (_VIEWER_TEMPLATE
             .replace("@TITLE@", _html_escape(glb.stem))
             .replace("@IMPORTMAP@", imports)

@@ -314,7 +314,7 @@ def coverage_report(bounds: np.ndarray, idle: np.ndarray, duration_s: float) -> 
 
 
 def load_constraints(path) -> list[tuple[float, int]]:
-    """Pins from a constraints file validated by ``schemas/constraints.schema.json``."""
+    """Pins from a constraints file validated by ``dancekit/schemas/constraints.schema.json``."""
     import json
 
     import jsonschema
@@ -331,5 +331,5 @@ def load_constraints(path) -> list[tuple[float, int]]:
         jsonschema.validate(doc, load_schema("constraints.schema.json"))
     except jsonschema.ValidationError as e:
         loc = "/".join(str(x) for x in e.absolute_path) or "(top)"
-        raise ArgumentError(f"{p}: invalid constraints at {loc}: {e.message}; see schemas/constraints.schema.json") from None
+        raise ArgumentError(f"{p}: invalid constraints at {loc}: {e.message}; see dancekit/schemas/constraints.schema.json") from None
     return [(float(x["time"]), int(x["segment"])) for x in doc["pins"]]

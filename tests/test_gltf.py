@@ -429,7 +429,7 @@ def test_schema_file_is_a_valid_schema():
 
     schema = json.loads(schema_path().read_text())
     jsonschema.Draft202012Validator.check_schema(schema)
-    assert schema_path() == REPO / "schemas" / "beat-markers.schema.json"
+    assert schema_path() == REPO / "dancekit" / "schemas" / "beat-markers.schema.json"
 
 
 def test_bad_suffix_and_rig_errors(motion, tmp_path):

@@ -1,7 +1,7 @@
 """dancekit's own starter material: a keyed move library, synthesised
 training music and a scripted choreographer that dances one to the other.
 
-Everything here is deterministic code; the built-in ``genres/starter`` pack
+Everything here is deterministic code; the built-in ``dancekit/genres/starter`` pack
 is made from :func:`starter_takes` by the ordinary build-pack pipeline.
 """
 from .moves import FAMILIES, MOVES, Move, moves_in

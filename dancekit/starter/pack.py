@@ -1,4 +1,4 @@
-"""Build the built-in starter pack (``genres/starter``) from the starter material.
+"""Build the built-in starter pack (``dancekit/genres/starter``) from the starter material.
 
 The material is made by code (:func:`dancekit.starter.starter_takes`) and
 goes through the ordinary build-pack pipeline, so the committed pack can be
@@ -12,7 +12,7 @@ from pathlib import Path
 from ..build import build_pack
 from .choreographer import starter_takes
 
-STARTER_DIR = Path(__file__).resolve().parent.parent.parent / "genres" / "starter"
+STARTER_DIR = Path(__file__).resolve().parent.parent / "genres" / "starter"
 CREATED = "2026-12-12T00:00:00+00:00"
 SEED = 0
 
