@@ -181,7 +181,8 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     periods = motion_periods(pos, fps)
     beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
                         name=str(audio.path))
-    info["audio_file"] = None if audio.path is None else str(audio.path)
+    # absolute: the cache is keyed by the take's content, so a later run from another folder reads it
+    info["audio_file"] = None if audio.path is None else str(Path(audio.path).resolve())
     info["motion_period_beats"] = (float(periods[0] * beats.tempo_bpm / 60.0) if len(periods) else None)
     prior = {} if scale_prior is None else {"scale_centre": float(scale_prior),
                                             "max_scale_dev": SCALE_PRIOR_DEV}
@@ -232,7 +233,7 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
                       "bas_raw": capture_beat_alignment(pos, fps, beats.times, 1.0, float(take.time_offset)),
                       "bas": capture_beat_alignment(pos, fps, beats.times, scale, offset),
                       "estimated": estimated})
-    source = str(audio.path.parent) if audio.path else str(take.motion.source.get("file", take.name))
+    source = str(Path(audio.path).resolve().parent) if audio.path else str(take.motion.source.get("file", take.name))
     return TakeAnalysis(take.name, take.genre, source, motion,
                         seg, motion_raw, music_raw, bt, info)
 

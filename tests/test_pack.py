@@ -3,6 +3,7 @@ import json
 import os
 import pickle
 import shutil
+from pathlib import Path
 
 import jsonschema
 import numpy as np
@@ -157,9 +158,12 @@ def test_cached_analysis_equals_fresh(tmp_path, monkeypatch):
 
     monkeypatch.setenv("DANCEKIT_CACHE", str(tmp_path / "cache"))
     take = data_dir("tang2018", "DANCE_W_23")
-    fresh = analyse_path(take)[0]
-    cached = analyse_path(take)[0]
+    monkeypatch.chdir(take.parent)
+    fresh = analyse_path(Path(take.name))[0]  # a relative path ...
+    monkeypatch.chdir(tmp_path)
+    cached = analyse_path(take)[0]  # ... read back from another folder
     assert any((tmp_path / "cache").rglob("*.npz"))
+    assert Path(cached.info["audio_file"]).is_file() and Path(cached.source).is_dir()
     np.testing.assert_array_equal(fresh.motion.rotations, cached.motion.rotations)
     np.testing.assert_array_equal(fresh.motion.skeleton.offsets, cached.motion.skeleton.offsets)
     np.testing.assert_array_equal(fresh.segment_frames, cached.segment_frames)
