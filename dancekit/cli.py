@@ -53,18 +53,24 @@ def _read_json(path: Path, what: str):
 
 @app.command("plugins")
 def plugins_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
-    """List every plugin: name, kinds, distribution and version, or its load error."""
-    from .plugins import host
+    """List every plugin: name, kinds, distribution, version and origin, or why it is not loaded;
+    then the clip formats the exporters write."""
+    from .plugins import LOAD_PLUGINS_ENV, host
 
-    infos = [i.to_dict() for i in host().infos]
+    h = host()
+    infos = [i.to_dict() for i in h.infos]
+    formats = {fmt: exp.name for fmt, exp in sorted(h.formats().items())}
     lines = []
     for i in infos:
         where = f"{i['distribution']} {i['version']}" if i["distribution"] else "(no distribution)"
         if i["error"]:
             lines.append(f"{i['name']:<16} FAILED  {where}: {i['error']}")
         else:
-            lines.append(f"{i['name']:<16} {','.join(i['kinds']) or '-':<24} {where}  ({i['module']})")
-    _emit({"plugins": infos}, as_json, "\n".join(lines))
+            lines.append(f"{i['name']:<16} {','.join(i['kinds']) or '-':<24} {where}  "
+                         f"({i['module']}, {i['origin'] or 'no file'})")
+    lines.append("clip formats: npz (dancekit), " + ", ".join(f"{f} ({e})" for f, e in formats.items()))
+    lines.append(f"({LOAD_PLUGINS_ENV}=name,name restricts the third-party plugins that load)")
+    _emit({"plugins": infos, "formats": formats}, as_json, "\n".join(lines))
 
 
 @app.command("inspect")
@@ -152,7 +158,7 @@ def expand_takes(paths: list[Path], genre: str | None) -> tuple[list[Path], list
             if not candidates:
                 raise
         for c, imp in candidates:
-            hint = imp.genre_hint(c) if hasattr(imp, "genre_hint") else None
+            hint = imp.genre_hint(c)
             if genre and hint and hint != genre:
                 skipped.append(c.name)
             else:
@@ -268,7 +274,7 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
     typer.echo(f"  files: {files}")
 
 
-from .clip import FORMATS, export_motion, write_clip  # noqa: E402
+from .clip import NATIVE_FORMAT, export_motion, write_clip  # noqa: E402
 
 
 @app.command("synth")
@@ -276,7 +282,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
               pack: str = typer.Option(..., help="Pack name or folder."),
               out: Path = typer.Option(..., help="Output folder."),
               solver: str = typer.Option("cpu", help="Solver plugin: cpu, opencl or numpy."),
-              fmt: str = typer.Option("glb", "--format", help="Clip format: glb, gltf, bvh or npz."),
+              fmt: str = typer.Option("glb", "--format", help="Clip format: glb, gltf, bvh, npz, or a format an exporter plugin adds (`dancekit plugins`)."),
               fps: float = typer.Option(30.0, help="Output frames per second."),
               pin: List[str] = typer.Option([], help="TIME=SEGMENT: tie the music moment (s) to a pack segment."),
               constraints: Optional[Path] = typer.Option(None, help="JSON constraints file (dancekit/schemas/constraints.schema.json)."),
@@ -298,8 +304,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
     from .pack import load_pack
     from .synth import load_constraints, synthesise
 
-    if fmt not in FORMATS:
-        raise DancekitError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    exporter = _exporter_for(fmt)
     from .clip import check_clip_out
 
     check_clip_out(out, name or music.stem)  # before any work
@@ -316,7 +321,7 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
                             foot_lock=not no_foot_lock)
     stem = name or music.stem
     t1 = time.perf_counter()
-    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh)
+    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter)
     clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
     report.update({"objective": result.cost, "solver": solver, "pack": p.name, "seed": seed,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
@@ -337,9 +342,18 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
                    f"{sm['inside_max_accel_mps2']} m/s^2")
 
 
+def _exporter_for(fmt: str):
+    """The exporter of ``--format`` (None for dancekit's own npz), resolved once at the edge."""
+    from .plugins import host
+
+    if fmt.lstrip(".").lower() == NATIVE_FORMAT:
+        return None
+    return host().exporter_for(fmt)
+
+
 @app.command("export")
 def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from synth, .bvh, or a Tang take folder."),
-               fmt: str = typer.Option("glb", "--format", help="glb, gltf, bvh or npz."),
+               fmt: str = typer.Option("glb", "--format", help="glb, gltf, bvh, npz, or a format an exporter plugin adds (`dancekit plugins`)."),
                out: Optional[Path] = typer.Option(None, help="Output file (default: beside the input)."),
                markers: Optional[Path] = typer.Option(None, help="A beats.json to embed."),
                fps: Optional[float] = typer.Option(None, help="Resample to this fps."),
@@ -351,8 +365,7 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
     from .motion import Motion
     from .take import read_takes
 
-    if fmt not in FORMATS:
-        raise DancekitError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    exporter = _exporter_for(fmt)
     if fps is not None and not (1 <= fps <= 240):
         raise DancekitError(f"--fps must be between 1 and 240, got {fps}")
     src = require_file(motion_path, "motion file")
@@ -378,13 +391,7 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
         target = src.parent / f"{src.name}.{fmt}"
     if target.resolve() == src.resolve():
         raise DancekitError(f"{target}: output would overwrite the input; give --out")
-    if fmt in ("glb", "gltf"):
-        from .plugins import host
-
-        path = host().get("exporter", "gltf").write(motion, target, markers=mk, mesh=not no_mesh,
-                                                    root_motion=not in_place)
-    else:
-        path = export_motion(motion, target, fmt, mk)
+    path = export_motion(motion, target, exporter, mk, mesh=not no_mesh, root_motion=not in_place)
     _emit({"written": str(path), "frames": motion.n_frames, "fps": motion.fps}, as_json, f"wrote {path}")
 
 

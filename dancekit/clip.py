@@ -8,7 +8,8 @@ import numpy as np
 
 from .storage import write_atomic
 
-FORMATS = ("glb", "gltf", "bvh", "npz")
+#: dancekit's own motion format, written by the core; every other format is an exporter's.
+NATIVE_FORMAT = "npz"
 
 
 def check_clip_out(out_dir, stem: str) -> None:
@@ -72,45 +73,53 @@ def markers_for(result, fps: float) -> dict:
                          audio_offset=t0, fps=fps, spans=spans, sections=sections)
 
 
-def export_motion(motion, out_path: Path, fmt: str, markers: dict | None, mesh: bool = True,
-                  root_motion: bool = True) -> Path:
-    from .plugins import host
+def export_motion(motion, out_path: Path, exporter, markers: dict | None, **options) -> Path:
+    """Write ``motion`` to ``out_path`` with ``exporter`` (an :class:`~dancekit.plugins.Exporter`),
+    or as dancekit's own ``.npz`` when ``exporter`` is None.
 
-    if fmt in ("glb", "gltf"):
-        return host().get("exporter", "gltf").write(motion, out_path, markers=markers, mesh=mesh,
-                                                      root_motion=root_motion)
-    if fmt == "npz":
+    ``options`` (e.g. ``mesh``, ``root_motion``) reach the exporter only where it
+    declares them (``exporter.options``).
+    """
+    if exporter is None:
         import io
 
         buf = io.BytesIO()
         np.savez(buf, **motion.to_npz_dict())
         write_atomic(out_path, buf.getvalue())
         return out_path
-    return host().get("exporter", fmt).write(motion, out_path, markers=markers)
+    accepted = set(getattr(exporter, "options", ()))
+    return exporter.write(motion, out_path, markers=markers, **{k: v for k, v in options.items() if k in accepted})
 
 
-def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, mesh: bool = True) -> dict:
+def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, mesh: bool = True,
+               exporter=None) -> dict:
     """Write ``<stem>.<fmt>``, ``<stem>.npz``, ``<stem>.beats.json`` and ``<stem>.choreography.json``.
 
-    The set is written into a temporary folder beside them and moved in only
-    when every file is complete, so a failure leaves none of them behind.
-    Returns their paths.
+    ``exporter`` writes ``fmt`` (one of its ``extensions``); the caller picks
+    it (``PluginHost.exporter_for``). ``fmt`` ``npz`` needs none. The set is
+    written into a temporary folder beside them and moved in only when every
+    file is complete, so a failure leaves none of them behind. Returns their
+    paths.
     """
     import shutil
     import tempfile
 
     from .errors import ArgumentError
 
-    if fmt not in FORMATS:
-        raise ArgumentError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    fmt = str(fmt).lstrip(".").lower()
+    if fmt != NATIVE_FORMAT:
+        if exporter is None:
+            raise ArgumentError(f"writing a .{fmt} clip needs its exporter (dancekit.plugins.PluginHost.exporter_for)")
+        if f".{fmt}" not in exporter.extensions:
+            raise ArgumentError(f"exporter {exporter.name!r} writes {', '.join(exporter.extensions)}, not .{fmt}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     markers = markers_for(result, fps)
     work = Path(tempfile.mkdtemp(prefix=f".{stem}.tmp-", dir=out))
     try:
-        export_motion(result.motion, work / f"{stem}.{fmt}", fmt, markers if fmt != "npz" else None, mesh=mesh)
-        if fmt != "npz":
-            export_motion(result.motion, work / f"{stem}.npz", "npz", None)
+        if fmt != NATIVE_FORMAT:
+            export_motion(result.motion, work / f"{stem}.{fmt}", exporter, markers, mesh=mesh)
+        export_motion(result.motion, work / f"{stem}.{NATIVE_FORMAT}", None, None)
         write_atomic(work / f"{stem}.beats.json", (json.dumps(markers, indent=1) + "\n").encode())
         choreo = {"objective": result.cost, "tempo_bpm": result.tempo_bpm, "timings_s": result.timings,
                   "report": result.report, "segments": result.segments}

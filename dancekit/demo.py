@@ -31,7 +31,9 @@ def run_demo(out_dir, seconds: float = 30.0, preview: str | None = "mp4", solver
     tmp.replace(wav)
     pack = load_pack("starter")
     result = synthesise(wav, pack, solver=solver, progress=progress)
-    report = write_clip(result, out, "demo", "glb", fps=30.0)
+    from .plugins import host  # a flow: it resolves its providers itself
+
+    report = write_clip(result, out, "demo", "glb", fps=30.0, exporter=host().exporter_for("glb"))
     if preview:
         from .preview import render_video
 

@@ -45,15 +45,28 @@ class Importer:
         """Return a list of :class:`~dancekit.take.Take`."""
         raise NotImplementedError
 
+    def genre_hint(self, path: Path) -> str | None:
+        """The genre the file or folder names (e.g. a Tang folder ``DANCE_W_1`` -> waltz), or None."""
+        return None
+
 
 class Exporter:
-    """Writes a Motion and its beat markers. Subclass and set ``name``."""
+    """Writes a Motion and its beat markers. Subclass and set ``name`` and ``extensions``.
+
+    ``extensions`` (e.g. ``(".glb", ".gltf")``) are the file suffixes it
+    writes; ``synth --format`` and ``export --format`` take any of them
+    without the dot. ``options`` names the keyword options ``write`` accepts
+    beyond ``markers`` (the CLI passes only those, e.g. ``mesh``).
+    """
 
     name: str = ""
     extensions: tuple[str, ...] = ()
+    options: tuple[str, ...] = ()
     description: str = ""
 
     def write(self, motion, path: Path, markers: dict | None = None, **options) -> Path:  # pragma: no cover
+        """Write ``motion`` (a :class:`~dancekit.motion.Motion`) and ``markers`` to ``path`` atomically;
+        return the path written."""
         raise NotImplementedError
 
 
@@ -96,20 +109,86 @@ class ForwardPassSolver(Solver):
 class Learner:
     """A rating-function regressor. Subclass, set ``name``, follow sklearn's API.
 
-    Besides ``fit(X, y)`` and ``predict(X)``, a learner implements
+    A learner is a class; the host instantiates it (``cls(**params)``).
+    Besides ``fit(X, y)`` and ``predict(X)``, it implements
     ``to_state() -> (params: dict, arrays: dict[str, ndarray])`` and the
     classmethod ``from_state(params, arrays)``; the pack stores that state as
     JSON and .npz, never as a pickle. ``base_accuracies`` may hold per-base-
-    learner cross-validated accuracies.
+    learner cross-validated accuracies; ``base_factories(seed)`` may name the
+    base regressors it combines (their accuracies are reported).
     """
 
     name: str = ""
+    description: str = ""
+
+    def fit(self, X, y):  # pragma: no cover - interface
+        """Fit on ``X (N, K)`` float, labels ``y (N,)`` in [0, 1]; return self."""
+        raise NotImplementedError
+
+    def predict(self, X):  # pragma: no cover - interface
+        """Predicted labels ``(N,)`` for ``X (N, K)``."""
+        raise NotImplementedError
+
+    def to_state(self):  # pragma: no cover - interface
+        """``(params: dict, arrays: dict[str, ndarray])``: JSON-able parameters and arrays."""
+        raise NotImplementedError
+
+    @classmethod
+    def from_state(cls, params, arrays):  # pragma: no cover - interface
+        """The fitted learner back from :meth:`to_state`'s output."""
+        raise NotImplementedError
+
+    @staticmethod
+    def base_factories(random_state: int = 0) -> dict:
+        """Named base regressors (name -> callable making one), for their accuracies; none by default."""
+        return {}
 
 
 class Method:
-    """A choreography method for evaluation. ``choose(context) -> path``."""
+    """A choreography method for evaluation. ``choose(context) -> path``.
+
+    ``context`` is a :class:`dancekit.methods.ChoreographyContext`; the path
+    is one graph node per music segment, ``(n,)`` int. ``stochastic``
+    methods are averaged over several seeded walks; ``needs_capture``
+    methods read the captured dance (references only).
+    """
 
     name: str = ""
+    description: str = ""
+    stochastic: bool = False
+    respects_graph: bool = False
+    needs_capture: bool = False
+
+    def choose(self, context):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+#: What each kind of provider must have: attributes, and methods it must define itself.
+CONTRACTS = {
+    "importer": (Importer, ("claims", "read")),
+    "exporter": (Exporter, ("write",)),
+    "solver": (Solver, ("solve_chain",)),
+    "learner": (Learner, ("fit", "predict", "to_state", "from_state")),
+    "method": (Method, ("choose",)),
+}
+
+
+def contract_problems(kind: str, provider) -> list[str]:
+    """What ``provider`` (an object, or a class for learners) lacks of its kind's contract."""
+    base, methods = CONTRACTS[kind]
+    problems = []
+    name = getattr(provider, "name", None)
+    if not isinstance(name, str) or not name:
+        problems.append("no name")
+    for m in methods:
+        f = getattr(provider, m, None)
+        if not callable(f) or getattr(f, "__func__", f) is getattr(getattr(base, m), "__func__", getattr(base, m)):
+            problems.append(f"no {m}()")
+    if kind == "exporter":
+        ext = getattr(provider, "extensions", ())
+        if not ext or not all(isinstance(e, str) and e.startswith(".") and len(e) > 1 for e in ext):
+            problems.append("no extensions (file suffixes like '.glb')")
+    return problems
 
 
 # -- the manager ----------------------------------------------------------
@@ -121,35 +200,84 @@ class PluginInfo:
     version: str | None
     kinds: list[str] = field(default_factory=list)
     error: str | None = None
+    origin: str | None = None
 
     def to_dict(self) -> dict:
         return {"name": self.name, "module": self.module, "distribution": self.distribution,
-                "version": self.version, "kinds": self.kinds, "error": self.error}
+                "version": self.version, "kinds": self.kinds, "error": self.error, "origin": self.origin}
+
+
+#: Restricts which third-party plugins load: a comma-separated list of entry-point
+#: names (empty: none). dancekit's own plugins always load. Unset: all load.
+LOAD_PLUGINS_ENV = "DANCEKIT_LOAD_PLUGINS"
+BUILTIN_DISTRIBUTION = "dancekit"
 
 
 class PluginHost:
-    """Loads the entry-point plugins once and answers provider queries."""
+    """Loads the entry-point plugins once and answers provider queries.
 
-    def __init__(self, entry_points=None, extra_plugins=()):
+    Every provider a plugin returns is checked against its kind's contract
+    (:data:`CONTRACTS`) when the plugin registers; a plugin with a provider
+    that breaks it is unregistered and listed with the problem.
+    """
+
+    def __init__(self, entry_points=None, extra_plugins=(), load_only: str | None = None):
+        import os
+
         self.pm = pluggy.PluginManager("dancekit")
         self.pm.add_hookspecs(hookspecs)
         self.infos: list[PluginInfo] = []
         eps = entry_points if entry_points is not None else md.entry_points(group=ENTRY_POINT_GROUP)
+        load_only = os.environ.get(LOAD_PLUGINS_ENV) if load_only is None else load_only
+        allowed = None if load_only is None else {n.strip() for n in load_only.split(",") if n.strip()}
         for ep in sorted(eps, key=lambda e: e.name):
             dist = getattr(ep, "dist", None)
-            info = PluginInfo(ep.name, ep.value, dist.metadata["Name"] if dist else None,
-                              dist.version if dist else None)
+            dist_name = dist.metadata["Name"] if dist else None
+            info = PluginInfo(ep.name, ep.value, dist_name, dist.version if dist else None)
+            self.infos.append(info)
+            if allowed is not None and dist_name != BUILTIN_DISTRIBUTION and ep.name not in allowed:
+                info.error = f"not loaded: not named in {LOAD_PLUGINS_ENV}"
+                continue
             try:
                 plugin = ep.load()
                 self.pm.register(plugin, name=ep.name)
-                info.kinds = self._kinds(ep.name)
             except Exception as e:  # a broken plugin must not break the others
                 info.error = f"{type(e).__name__}: {e}"
-            self.infos.append(info)
+                continue
+            info.origin = getattr(plugin, "__file__", None)
+            self._admit(ep.name, plugin, info)
         for name, plugin in extra_plugins:
+            info = PluginInfo(name, getattr(plugin, "__name__", repr(plugin)), None, None,
+                              origin=getattr(plugin, "__file__", None))
+            self.infos.append(info)
             self.pm.register(plugin, name=name)
-            self.infos.append(PluginInfo(name, getattr(plugin, "__name__", repr(plugin)), None, None,
-                                         self._kinds(name)))
+            self._admit(name, plugin, info)
+
+    def _admit(self, name: str, plugin, info: PluginInfo) -> None:
+        """Check every provider of a registered plugin; unregister it when one breaks its contract."""
+        problems = []
+        for hook, kind in KIND_OF_HOOK.items():
+            if kind not in CONTRACTS:
+                continue
+            for impl in getattr(self.pm.hook, hook).get_hookimpls():
+                if impl.plugin is not plugin:
+                    continue
+                try:
+                    provided = impl.function() or []
+                except Exception as e:
+                    problems.append(f"{hook}() raised {type(e).__name__}: {e}")
+                    continue
+                for p in provided:
+                    bad = contract_problems(kind, p)
+                    if bad:
+                        label = getattr(p, "name", None) or getattr(p, "__name__", None) or repr(p)
+                        problems.append(f"{kind} {label!r}: " + ", ".join(bad))
+        if problems:
+            self.pm.unregister(plugin)
+            info.error = ("breaks the provider contract (dancekit.plugins): " + "; ".join(problems)
+                          + f"; fix plugin {name!r} or uninstall it")
+            return
+        info.kinds = self._kinds(name)
 
     def _kinds(self, name: str) -> list[str]:
         plugin = self.pm.get_plugin(name)
@@ -179,6 +307,25 @@ class PluginHost:
 
     def importers(self) -> list[Importer]:
         return list(self.providers("importer").values())
+
+    def formats(self) -> dict[str, Exporter]:
+        """Clip formats (file suffixes without the dot) -> the exporter writing them
+        (first by exporter name where two claim one)."""
+        out: dict[str, Exporter] = {}
+        for name in sorted(self.providers("exporter")):
+            exp = self.providers("exporter")[name]
+            for ext in exp.extensions:
+                out.setdefault(ext.lstrip(".").lower(), exp)
+        return out
+
+    def exporter_for(self, fmt: str) -> Exporter:
+        """The exporter of clip format ``fmt`` (a suffix without the dot, e.g. ``glb``)."""
+        found = self.formats()
+        key = str(fmt).lstrip(".").lower()
+        if key not in found:
+            known = ", ".join(sorted(found) + ["npz"])
+            raise PluginError(f"unknown clip format {fmt!r}; available: {known} (see `dancekit plugins`)")
+        return found[key]
 
     def pack_dirs(self) -> list[Path]:
         return [Path(p) for p in self._collect("dancekit_pack_dirs")]

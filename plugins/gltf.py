@@ -323,6 +323,7 @@ def sidecar_path(path: Path) -> Path:
 class GltfExporter(Exporter):
     name = "gltf"
     extensions = (".glb", ".gltf")
+    options = ("mesh", "root_motion")
     description = "glTF 2.0 clip (skin, proxy body, beat markers in extras); .glb or .gltf + .bin by suffix"
 
     def write(self, motion: Motion, path, markers: dict | None = None, mesh: bool = True,

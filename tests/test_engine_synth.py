@@ -19,8 +19,10 @@ from tests.test_gltf import validator_or_skip
 def synth_clip(small_pack, tmp_path_factory):
     out = tmp_path_factory.mktemp("engine")
     result = synthesise(data_dir("music", "supertuxkart-data", "kart_grand_prix.ogg"), load_pack(small_pack[0]))
-    write_clip(result, out, "kart", "glb")
-    write_clip(result, out, "kart", "bvh")
+    from dancekit.plugins import host
+
+    write_clip(result, out, "kart", "glb", exporter=host().exporter_for("glb"))
+    write_clip(result, out, "kart", "bvh", exporter=host().exporter_for("bvh"))
     return out, result.motion
 
 
@@ -58,14 +60,15 @@ def test_synth_glb_plays_in_three_js_like_dancekit_fk(synth_clip, served):  # no
 
 @pytest.mark.slow
 def test_synth_glb_imports_into_blender(synth_clip, tmp_path):
-    from tests.test_blender import BLENDER_SCRIPT, _blender
+    from tests.test_blender import BLENDER_SCRIPT, _blender, _blender_env
 
     exe = _blender()
     script = tmp_path / "import_clip.py"
     script.write_text(BLENDER_SCRIPT)
     t0 = time.perf_counter()
     run = subprocess.run([exe, "-b", "--factory-startup", "--python", str(script), "--",
-                          str(synth_clip[0] / "kart.glb"), "0,24,48"], capture_output=True, text=True, timeout=600)
+                          str(synth_clip[0] / "kart.glb"), "0,24,48"], capture_output=True, text=True, timeout=600,
+                         env=_blender_env())
     lines = [ln for ln in run.stdout.splitlines() if ln.startswith("DANCEKIT_JSON ")]
     assert run.returncode == 0 and lines, (run.stdout[-2000:], run.stderr[-2000:])
     res = json.loads(lines[0].split(" ", 1)[1])

@@ -78,3 +78,60 @@ def test_cli_plugins_json_lists_third_party(tmp_path):
     plugins = {p["name"]: p for p in json.loads(out.stdout)["plugins"]}
     assert plugins["toy"]["kinds"] == ["importer", "packs"]
     assert plugins["bvh"]["distribution"] == "dancekit"
+
+
+BAD_PLUGIN = '''
+from dancekit.hookspecs import hookimpl
+from dancekit.plugins import Exporter, Learner
+
+class HalfExporter(Exporter):
+    name = "half"
+    extensions = (".half",)        # but no write()
+
+class NoStateLearner(Learner):
+    name = "nostate"
+    def fit(self, X, y):
+        return self
+    def predict(self, X):
+        return X[:, 0]             # but no to_state() / from_state()
+
+@hookimpl
+def dancekit_exporters():
+    return [HalfExporter()]
+
+@hookimpl
+def dancekit_learners():
+    return [NoStateLearner]
+'''
+
+
+def test_a_provider_that_breaks_its_contract_is_refused_by_name(tmp_path, monkeypatch):
+    (tmp_path / "dancekit_badplug.py").write_text(BAD_PLUGIN)
+    info = tmp_path / "dancekit_badplug-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: dancekit_badplug\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text("[dancekit]\nbadplug = dancekit_badplug\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    host = PluginHost()
+    bad = {i.name: i for i in host.infos}["badplug"]
+    assert "exporter 'half': no write()" in bad.error
+    assert "learner 'nostate': no to_state(), no from_state()" in bad.error and bad.kinds == []
+    assert "half" not in host.providers("exporter") and "nostate" not in host.providers("learner")
+    assert "half" not in host.formats() and {"glb", "gltf", "bvh"} <= set(host.formats())
+    import pytest
+
+    with pytest.raises(Exception, match="unknown clip format 'half'; available: bvh, glb, gltf, npz"):
+        host.exporter_for("half")
+
+
+def test_load_plugins_switch_keeps_builtins_and_named_ones(tmp_path, monkeypatch):
+    make_distribution(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    host = PluginHost(load_only="")
+    info = {i.name: i for i in host.infos}
+    assert "DANCEKIT_LOAD_PLUGINS" in info["toy"].error and "toy" not in host.providers("importer")
+    assert info["tang"].error is None and "tang" in host.providers("importer")  # dancekit's own always load
+    monkeypatch.setenv("DANCEKIT_LOAD_PLUGINS", "toy")
+    host = PluginHost()
+    assert "toy" in host.providers("importer")
+    assert {i.name: i for i in host.infos}["toy"].origin.endswith("dancekit_toy.py")

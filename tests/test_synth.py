@@ -182,18 +182,23 @@ def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
 
     real = clip.export_motion
 
-    def failing(motion, out_path, fmt, markers, **kw):
-        if fmt == "npz":
+    def failing(motion, out_path, exporter, markers, **kw):
+        if exporter is None:  # the .npz, written after the .glb
             raise OSError("disk full")
-        return real(motion, out_path, fmt, markers, **kw)
+        return real(motion, out_path, exporter, markers, **kw)
 
+    from dancekit.plugins import host
+
+    glb = host().exporter_for("glb")
     monkeypatch.setattr(clip, "export_motion", failing)
     out = tmp_path / "clip-out"
     with pytest.raises(OSError):
-        clip.write_clip(results["cpu"], out, "song", "glb")
+        clip.write_clip(results["cpu"], out, "song", "glb", exporter=glb)
     assert list(out.iterdir()) == []
     monkeypatch.setattr(clip, "export_motion", real)
-    written = clip.write_clip(results["cpu"], out, "song", "glb")
+    with pytest.raises(Exception, match="needs its exporter"):
+        clip.write_clip(results["cpu"], out, "song", "glb")
+    written = clip.write_clip(results["cpu"], out, "song", "glb", exporter=glb)
     assert sorted(p.name for p in out.iterdir()) == ["song.beats.json", "song.choreography.json", "song.glb",
                                                      "song.npz"]
     assert written["clip"] == str(out / "song.glb")
