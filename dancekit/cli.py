@@ -278,7 +278,7 @@ from .clip import NATIVE_FORMAT, export_motion, write_clip  # noqa: E402
 
 
 @app.command("synth")
-def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg, mp3)."),
+def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, flac, ogg, mp3); several, folders of them or a list file (one path per line) dance as a batch."),
               pack: str = typer.Option(..., help="Pack name or folder."),
               out: Path = typer.Option(..., help="Output folder."),
               solver: str = typer.Option("cpu", help="Solver plugin: cpu, opencl or numpy."),
@@ -297,14 +297,31 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
               no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Leave the feet as assembled (no IK pinning of planted feet)."),
               start: Optional[float] = typer.Option(None, "--start", help="Dance from this second of the music (default: its start)."),
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
-              as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")):
-    """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json."""
+              jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
+              force: bool = typer.Option(False, "--force", help="Batch: dance songs whose clips are already complete in --out again."),
+              as_json: bool = typer.Option(False, "--json", help="Print the report as JSON (a batch: one JSON line per song, then a summary line).")):
+    """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json.
+
+    Several songs (files, folders, list files) are danced in one process as a
+    batch: resumable (complete clip sets are skipped unless --force), --jobs N
+    workers, a failing song reported without stopping the rest (exit 1 at the end)."""
     import time
 
     from .pack import load_pack
     from .synth import load_constraints, synthesise
 
     exporter = _exporter_for(fmt)
+    from .batch import LIST_SUFFIXES
+
+    if not (1 <= jobs <= 256):
+        raise DancekitError(f"--jobs must be between 1 and 256, got {jobs}")
+    if len(music) != 1 or music[0].is_dir() or music[0].suffix.lower() in LIST_SUFFIXES:
+        return _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name=name, pins=list(pin),
+                            constraints=constraints, settings=dict(
+                                solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
+                                blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
+                                mesh=not no_mesh))
+    music = music[0]
     from .clip import check_clip_out
 
     check_clip_out(out, name or music.stem)  # before any work
@@ -340,6 +357,50 @@ def synth_cmd(music: Path = typer.Argument(..., help="Music file (wav, flac, ogg
         typer.echo(f"seams: {sm['seams']}, max speed {sm['seam_max_speed_mps']} m/s at seams vs "
                    f"{sm['inside_max_speed_mps']} inside; max accel {sm['seam_max_accel_mps2']} vs "
                    f"{sm['inside_max_accel_mps2']} m/s^2")
+
+
+def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pins, constraints, settings):
+    """``dancekit synth`` of several songs (:mod:`dancekit.batch`)."""
+    import time
+
+    from .batch import SynthSettings, expand_songs, plan_batch, run_batch, summarise
+    from .pack import load_pack
+
+    if name or pins or constraints:
+        raise DancekitError("--name, --pin and --constraints name one song's clip or moments; "
+                            "give them with a single song, not a batch")
+    t0 = time.perf_counter()
+    songs = expand_songs(music)
+    fmt = fmt.lstrip(".").lower()
+    plan = plan_batch(songs, out, fmt, force=force)  # before any work: stems, writable --out
+    p = load_pack(pack)  # an unknown or broken pack fails here, once
+    cfg = SynthSettings(fmt=fmt, **settings)
+    todo = sum(not e["skip"] for e in plan)
+    with _progress(not as_json) as progress:
+        done = [0]
+
+        def tell(r):
+            done[0] += 1
+            progress("songs", done[0], len(plan))
+            if as_json:
+                typer.echo(json.dumps(r))
+            else:
+                what = {"ok": f"wrote {r.get('clip')} ({r.get('duration_s')} s, {r.get('seconds')} s to dance)",
+                        "skipped": "complete, skipped (--force dances it again)",
+                        "failed": f"FAILED: {r.get('error')}"}[r["status"]]
+                typer.echo(f"{r['stem']}: {what}", err=r["status"] == "failed")
+
+        progress("songs", 0, len(plan))
+        results = run_batch(plan, p, pack, out, cfg, exporter, jobs=jobs if todo > 1 else 1, on_result=tell)
+    summary = summarise(results, time.perf_counter() - t0)
+    summary.update(jobs=jobs, pack=p.name, out=str(out))
+    if as_json:
+        typer.echo(json.dumps({"summary": summary}))
+    else:
+        typer.echo(f"{summary['ok']} danced, {summary['skipped']} skipped, {summary['failed']} failed "
+                   f"of {summary['songs']} songs in {summary['wall_s']:.1f} s ({summary['songs_per_hour']} songs/h)")
+    if summary["failed"]:
+        raise typer.Exit(1)
 
 
 def _exporter_for(fmt: str):

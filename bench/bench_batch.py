@@ -1,0 +1,73 @@
+"""Batch synth against separate CLI calls: songs per hour, both measured in this run.
+
+    python bench/bench_batch.py [--pack starter] [--runs 3] [--jobs 2] [SONG ...]
+
+Default songs: the four shared songs (../shared/data/music/**/*.ogg). Each
+run times (a) one fresh ``dancekit synth SONG`` process per song, one after
+the other, as a build script without batch support would call it, (b) one
+``dancekit synth SONG... `` batch process (``--jobs 1``), and (c) the batch
+with ``--jobs N`` worker processes. Outputs go to fresh temporary folders
+(nothing is skipped). Prints the median wall time of each over ``--runs``
+runs, songs per hour, and the ratios batch / separate; checks that the
+batch's clips equal the separate calls' byte for byte.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+os.environ.setdefault("NUMBA_CACHE_DIR", str(REPO / ".cache" / "numba"))
+DATA = Path(os.environ.get("DANCEKIT_DATA", REPO.parent / "shared" / "data"))
+CLI = [sys.executable, "-c", "import sys; from dancekit.cli import main; sys.exit(main(sys.argv[1:]))"]
+
+
+def timed(cmd) -> float:
+    t = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"failed ({r.returncode}): {' '.join(map(str, cmd))}\n{r.stderr[-2000:]}")
+    return time.perf_counter() - t
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("songs", nargs="*")
+    ap.add_argument("--pack", default="starter")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--jobs", type=int, default=2)
+    a = ap.parse_args()
+    songs = [Path(s) for s in a.songs] or sorted((DATA / "music").rglob("*.ogg"))
+    if not songs:
+        sys.exit(f"no songs given and none under {DATA / 'music'}")
+    print(f"{len(songs)} songs, pack {a.pack}, {a.runs} runs, {os.cpu_count()} CPUs")
+    timed(CLI + ["synth", str(songs[0]), "--pack", a.pack, "--out", tempfile.mkdtemp()])  # warm the caches
+    sep, one, many = [], [], []
+    for k in range(a.runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            sep.append(sum(timed(CLI + ["synth", str(s), "--pack", a.pack, "--out", str(tmp / "sep")]) for s in songs))
+            one.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "batch")]))
+            many.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "jobs"),
+                                     "--jobs", str(a.jobs)]))
+            same = all((tmp / "sep" / f"{s.stem}.glb").read_bytes() == (tmp / d / f"{s.stem}.glb").read_bytes()
+                       for s in songs for d in ("batch", "jobs"))
+        print(f"run {k + 1}: separate {sep[-1]:.1f} s, batch {one[-1]:.1f} s, batch --jobs {a.jobs} {many[-1]:.1f} s,"
+              f" clips identical: {same}")
+        if not same:
+            sys.exit("the batch's clips differ from the separate calls'")
+    ms, mo, mm = statistics.median(sep), statistics.median(one), statistics.median(many)
+    per_h = lambda t: 3600.0 * len(songs) / t  # noqa: E731
+    print(f"median wall: separate calls {ms:.1f} s ({per_h(ms):.0f} songs/h), batch {mo:.1f} s ({per_h(mo):.0f} songs/h),"
+          f" batch --jobs {a.jobs} {mm:.1f} s ({per_h(mm):.0f} songs/h)")
+    print(f"songs per hour, batch / separate: {ms / mo:.2f}x; batch --jobs {a.jobs} / separate: {ms / mm:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

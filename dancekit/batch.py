@@ -1,0 +1,243 @@
+"""Dancing many songs in one call: ``dancekit synth SONG... --out OUT``.
+
+One process loads the pack once and dances every song; with ``jobs > 1``
+that many local worker processes each load the pack once and take songs
+from a shared queue. Each song's clip set (:func:`clip_files`) is written
+atomically by :func:`dancekit.clip.write_clip`, so a song whose set is
+complete was danced to the end: a rerun skips it (resumable) unless
+``force``. A song that fails is reported and the others go on.
+
+Data flow: song paths -> :func:`expand_songs` -> :func:`plan_batch` (stems,
+what to skip) -> :func:`run_batch` (one :func:`dance_song` per song) ->
+per-song results.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .errors import ArgumentError, DancekitError
+
+#: Files taken from a folder of songs (case-insensitive suffixes).
+AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".mp3", ".m4a", ".aif", ".aiff", ".opus")
+#: A song list: one path per line (relative to the list's folder), ``#`` comments.
+LIST_SUFFIXES = (".txt", ".list", ".m3u")
+
+
+@dataclass(frozen=True)
+class SynthSettings:
+    """What every song of a batch is danced and written with (see :func:`dancekit.synth.synthesise`)."""
+
+    fmt: str = "glb"
+    solver: str = "cpu"
+    fps: float = 30.0
+    lam: float | None = None
+    g: float = 0.86
+    score_backend: str = "numpy"
+    graph: str = "dense"
+    blend_seconds: float = 0.5
+    start_s: float | None = None
+    end_s: float | None = None
+    foot_lock: bool = True
+    mesh: bool = True
+    pins: tuple = field(default_factory=tuple)
+
+
+def expand_songs(paths) -> list[Path]:
+    """Song files from files, folders (their audio files, recursively, in name order) and
+    list files (one path per line); duplicates dropped, order kept.
+
+    Raises
+    ------
+    ArgumentError
+        a path that does not exist, a list naming a missing file, or no song at all
+    """
+    out, seen, missing = [], set(), []
+
+    def add(p: Path):
+        key = p.resolve()
+        if key not in seen:
+            seen.add(key)
+            out.append(p)
+
+    for p in map(Path, paths):
+        if p.is_dir():
+            for f in sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in AUDIO_SUFFIXES):
+                add(f)
+        elif p.is_file() and p.suffix.lower() in LIST_SUFFIXES:
+            for line in p.read_text(errors="replace").splitlines():
+                line = line.strip()
+                if not line or line.startswith("#"):
+                    continue
+                f = Path(line) if Path(line).is_absolute() else p.parent / line
+                (add(f) if f.is_file() else missing.append(f"{f} (listed in {p})"))
+        elif p.is_file():
+            add(p)
+        else:
+            missing.append(str(p))
+    if missing:
+        raise ArgumentError("no such song file: " + ", ".join(missing[:5])
+                            + (f" and {len(missing) - 5} more" if len(missing) > 5 else "") + "; check the paths")
+    if not out:
+        raise ArgumentError("no songs found (folders are searched for " + ", ".join(AUDIO_SUFFIXES)
+                            + " files); give music files, folders of them or a list file")
+    return out
+
+
+def clip_files(out_dir, stem: str, fmt: str) -> list[Path]:
+    """The files :func:`dancekit.clip.write_clip` writes for one song."""
+    from .clip import NATIVE_FORMAT
+
+    out = Path(out_dir)
+    names = [f"{stem}.{fmt}"] + ([f"{stem}.{NATIVE_FORMAT}"] if fmt != NATIVE_FORMAT else [])
+    return [out / n for n in names + [f"{stem}.beats.json", f"{stem}.choreography.json"]]
+
+
+def is_complete(out_dir, stem: str, fmt: str) -> bool:
+    """True when every file of the song's clip set exists and is not empty."""
+    return all(f.is_file() and f.stat().st_size > 0 for f in clip_files(out_dir, stem, fmt))
+
+
+def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> list[dict]:
+    """One entry per song: ``song``, ``stem`` and ``skip`` (its clip set is complete and not ``force``).
+
+    Raises
+    ------
+    ArgumentError
+        two songs with the same file stem (their clips would overwrite each other)
+    """
+    from .clip import check_clip_out
+
+    by_stem: dict[str, Path] = {}
+    plan = []
+    for s in songs:
+        stem = s.stem
+        if stem in by_stem:
+            raise ArgumentError(f"{by_stem[stem]} and {s} would both be written as {stem}.*; "
+                                "rename one or dance them into different --out folders")
+        by_stem[stem] = s
+        check_clip_out(out_dir, stem)
+        plan.append({"song": s, "stem": stem, "skip": (not force) and is_complete(out_dir, stem, fmt)})
+    return plan
+
+
+def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, exporter, progress=None) -> dict:
+    """Dance one song with a loaded pack and write its clip set; returns the synth report."""
+    from .clip import write_clip
+    from .synth import synthesise
+
+    t0 = time.perf_counter()
+    result = synthesise(song, pack, solver=settings.solver, fps=settings.fps, lam=settings.lam,
+                        pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
+                        graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
+                        start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock)
+    t1 = time.perf_counter()
+    report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
+                        exporter=exporter)
+    report.update({"objective": result.cost, "solver": settings.solver, "pack": pack.name,
+                   "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
+                   "segments_used": len(result.segments),
+                   "timings_s": dict(result.timings, write_s=round(time.perf_counter() - t1, 4),
+                                     song_s=round(time.perf_counter() - t0, 4)),
+                   **result.report})
+    return report
+
+
+def _outcome(entry: dict, fn) -> dict:
+    t0 = time.perf_counter()
+    base = {"song": str(entry["song"]), "stem": entry["stem"]}
+    try:
+        report = fn()
+    except DancekitError as e:
+        return {**base, "status": "failed", "error": " ".join(str(e).split()),
+                "seconds": round(time.perf_counter() - t0, 3)}
+    except Exception as e:  # an unforeseen fault in one song must not stop the batch
+        return {**base, "status": "failed", "error": f"{type(e).__name__}: {e} (unexpected; please report it)",
+                "seconds": round(time.perf_counter() - t0, 3)}
+    return {**base, "status": "ok", "clip": report["clip"], "duration_s": report["duration_s"],
+            "tempo_bpm": round(float(report["tempo_bpm"]), 2), "seconds": round(time.perf_counter() - t0, 3)}
+
+
+# -- worker processes -----------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _init_worker(pack_ref: str, fmt: str, settings: dict):
+    from .clip import NATIVE_FORMAT
+    from .pack import load_pack
+    from .plugins import host  # a worker is an edge: it resolves its providers once
+
+    _WORKER["pack"] = load_pack(pack_ref)
+    _WORKER["exporter"] = None if fmt == NATIVE_FORMAT else host().exporter_for(fmt)
+    _WORKER["settings"] = SynthSettings(**settings)
+
+
+def _worker_song(entry: dict, out_dir: str) -> dict:
+    w = _WORKER
+    return _outcome(entry, lambda: dance_song(Path(entry["song"]), w["pack"], out_dir, entry["stem"],
+                                              w["settings"], w["exporter"]))
+
+
+def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSettings, exporter,
+              jobs: int = 1, on_result=None) -> list[dict]:
+    """Dance every song of ``plan`` (:func:`plan_batch`) not marked ``skip``.
+
+    Parameters
+    ----------
+    pack : the loaded pack (used when ``jobs == 1``)
+    pack_ref : its name or folder (each worker loads it once when ``jobs > 1``)
+    exporter : the exporter of ``settings.fmt`` (None for npz), for ``jobs == 1``
+    jobs : local worker processes (1: this process)
+    on_result : callable ``(result: dict)`` called as each song ends, in finishing order
+
+    Returns
+    -------
+    list of dict, one per song in ``plan`` order: ``song``, ``stem``,
+    ``status`` (ok, skipped, failed), ``seconds``, and ``clip`` or ``error``
+    """
+    if jobs < 1:
+        raise ArgumentError(f"--jobs must be at least 1, got {jobs}")
+    tell = on_result or (lambda r: None)
+    results: dict[int, dict] = {}
+    todo = []
+    for i, e in enumerate(plan):
+        if e["skip"]:
+            results[i] = {"song": str(e["song"]), "stem": e["stem"], "status": "skipped",
+                          "clip": str(clip_files(out_dir, e["stem"], settings.fmt)[0]), "seconds": 0.0}
+            tell(results[i])
+        else:
+            todo.append(i)
+    if jobs == 1 or len(todo) <= 1:
+        for i in todo:
+            e = plan[i]
+            results[i] = _outcome(e, lambda e=e: dance_song(Path(e["song"]), pack, out_dir, e["stem"], settings,
+                                                            exporter))
+            tell(results[i])
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # spawn: numba's and BLAS's threads do not survive a fork
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=mp.get_context("spawn"),
+                                 initializer=_init_worker,
+                                 initargs=(str(pack_ref), settings.fmt, asdict(settings))) as pool:
+            futures = {pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
+                                   str(out_dir)): i for i in todo}
+            for fut in as_completed(futures):
+                i = futures[fut]
+                try:
+                    results[i] = fut.result()
+                except Exception as e:  # the worker itself died (killed, out of memory)
+                    results[i] = {"song": str(plan[i]["song"]), "stem": plan[i]["stem"], "status": "failed",
+                                  "error": f"worker process failed: {type(e).__name__}: {e}", "seconds": 0.0}
+                tell(results[i])
+    return [results[i] for i in range(len(plan))]
+
+
+def summarise(results: list[dict], wall_s: float) -> dict:
+    """Counts per status, the songs danced per hour of wall time, and the failures."""
+    n = {s: sum(r["status"] == s for r in results) for s in ("ok", "skipped", "failed")}
+    return {"songs": len(results), **n, "wall_s": round(wall_s, 3),
+            "songs_per_hour": round(3600.0 * n["ok"] / wall_s, 1) if wall_s > 0 and n["ok"] else 0.0,
+            "failed_songs": [{"song": r["song"], "error": r["error"]} for r in results if r["status"] == "failed"]}

@@ -1,0 +1,109 @@
+"""Batch synth: many songs in one call, resumable, with workers, one failure not stopping the rest."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dancekit.batch import clip_files, expand_songs, is_complete, plan_batch
+from dancekit.errors import ArgumentError
+
+
+def _song(path, seconds=8.0, seed=0):
+    import soundfile as sf
+
+    from dancekit.starter import demo_song
+
+    s = demo_song(seconds, seed=seed)
+    sf.write(path, np.asarray(s.samples, dtype=np.float32), 22050)
+    return path
+
+
+def test_expand_songs_from_files_folders_and_lists(tmp_path):
+    (tmp_path / "album" / "cd2").mkdir(parents=True)
+    for p in ("album/b.wav", "album/a.ogg", "album/cd2/c.flac", "album/notes.pdf", "solo.mp3"):
+        (tmp_path / p).write_bytes(b"x")
+    lst = tmp_path / "songs.txt"
+    lst.write_text("# the batch\nsolo.mp3\n\n" + str(tmp_path / "album" / "a.ogg") + "\n")
+    got = expand_songs([tmp_path / "album", lst])
+    assert [p.relative_to(tmp_path).as_posix() for p in got] == ["album/a.ogg", "album/b.wav", "album/cd2/c.flac",
+                                                                 "solo.mp3"]  # a.ogg once
+    with pytest.raises(ArgumentError, match="no such song file: .*gone.wav"):
+        expand_songs([tmp_path / "solo.mp3", tmp_path / "gone.wav"])
+    lst.write_text("missing.wav\n")
+    with pytest.raises(ArgumentError, match="listed in"):
+        expand_songs([lst])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ArgumentError, match="no songs found"):
+        expand_songs([tmp_path / "empty"])
+
+
+def test_plan_skips_complete_sets_and_refuses_stem_clashes(tmp_path):
+    a, b = tmp_path / "x" / "song.wav", tmp_path / "y" / "song.ogg"
+    for p in (a, b):
+        p.parent.mkdir()
+        p.write_bytes(b"x")
+    with pytest.raises(ArgumentError, match="both be written as song"):
+        plan_batch([a, b], tmp_path / "out", "glb")
+    out = tmp_path / "out"
+    out.mkdir()
+    files = clip_files(out, "song", "glb")
+    assert [f.name for f in files] == ["song.glb", "song.npz", "song.beats.json", "song.choreography.json"]
+    for f in files[:-1]:
+        f.write_bytes(b"x")
+    assert not is_complete(out, "song", "glb") and not plan_batch([a], out, "glb")[0]["skip"]
+    files[-1].write_bytes(b"x")
+    assert plan_batch([a], out, "glb")[0]["skip"] and not plan_batch([a], out, "glb", force=True)[0]["skip"]
+    assert not plan_batch([a], out, "bvh")[0]["skip"]  # another format's set is not this one
+
+
+def _cli(*args, cwd):
+    code = "import sys; from dancekit.cli import main; sys.exit(main(sys.argv[1:]))"
+    return subprocess.run([sys.executable, "-c", code, *map(str, args)], cwd=cwd, capture_output=True, text=True,
+                          timeout=600)
+
+
+@pytest.mark.slow
+def test_batch_synth_resumes_reports_failures_and_workers_agree(tmp_path):
+    import soundfile as sf
+
+    songs = tmp_path / "songs"
+    songs.mkdir()
+    _song(songs / "one.wav", 8.0, seed=1)
+    _song(songs / "two.wav", 10.0, seed=2)
+    sf.write(songs / "hush.wav", np.zeros(22050 * 6, dtype=np.float32), 22050)  # silent: fails
+    r = _cli("synth", songs, "--pack", "starter", "--out", "out", "--json", cwd=tmp_path)
+    assert r.returncode == 1, r.stderr  # a song failed; the others were danced
+    lines = [json.loads(ln) for ln in r.stdout.splitlines()]
+    by = {d["stem"]: d for d in lines[:-1]}
+    summary = lines[-1]["summary"]
+    assert by["hush"]["status"] == "failed" and "silent" in by["hush"]["error"]
+    assert by["one"]["status"] == by["two"]["status"] == "ok"
+    assert (summary["ok"], summary["failed"], summary["skipped"]) == (2, 1, 0)
+    assert is_complete(tmp_path / "out", "one", "glb") and is_complete(tmp_path / "out", "two", "glb")
+    assert not any((tmp_path / "out").glob("hush*")) and not any((tmp_path / "out").glob(".*"))
+    first = (tmp_path / "out" / "two.glb").read_bytes()
+
+    # resumable: complete songs are skipped, --force dances them again
+    r = _cli("synth", songs / "one.wav", songs / "two.wav", "--pack", "starter", "--out", "out", "--json",
+             cwd=tmp_path)
+    assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["summary"]["skipped"] == 2
+
+    # two worker processes: the same clips, byte for byte
+    r = _cli("synth", songs / "one.wav", songs / "two.wav", "--pack", "starter", "--out", "out2", "--jobs", "2",
+             "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.splitlines()[-1])["summary"]["ok"] == 2
+    assert (tmp_path / "out2" / "two.glb").read_bytes() == first
+    for suffix in (".npz", ".beats.json"):
+        assert (tmp_path / "out2" / f"one{suffix}").read_bytes() == (tmp_path / "out" / f"one{suffix}").read_bytes()
+
+    # one song's options do not apply to a batch; bad --jobs
+    r = _cli("synth", songs, "--pack", "starter", "--out", "out3", "--name", "x", cwd=tmp_path)
+    assert r.returncode == 2 and "single song" in r.stderr
+    r = _cli("synth", songs, "--pack", "starter", "--out", "out3", "--jobs", "0", cwd=tmp_path)
+    assert r.returncode == 2 and "--jobs" in r.stderr
+    assert not (tmp_path / "out3").exists()
