@@ -272,6 +272,7 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
                    + (f", sync scale {s['scale']:.4f} offset {s['offset_s']:+.3f} s" if s else ""))
     files = ", ".join(f"{k} ({v['bytes']} B)" for k, v in m["files"].items())
     typer.echo(f"  files: {files}")
+    typer.echo(f"  digest: {m['digest']} (sha256 of pack.json without it; covers every file)")
 
 
 from .clip import NATIVE_FORMAT, export_motion, write_clip  # noqa: E402

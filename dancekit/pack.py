@@ -8,6 +8,7 @@ sha256 must match the manifest.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -45,6 +46,28 @@ def load_schema(name: str) -> dict:
     from .resources import schema_path
 
     return json.loads(schema_path(name).read_text())
+
+
+def manifest_digest(manifest: dict) -> str:
+    """sha256 of the manifest's canonical JSON (sorted keys, no spaces) without its ``digest``.
+
+    The manifest lists every file's sha256, so the digest covers the whole
+    pack: any edit of pack.json or of a file changes it.
+    """
+    body = {k: v for k, v in manifest.items() if k != "digest"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def sign_manifest(manifest: dict) -> dict:
+    """The manifest with its ``digest`` (:func:`manifest_digest`), as :func:`write_pack` stores it."""
+    return dict(manifest, digest=manifest_digest(manifest))
+
+
+#: Bounds on what a pack's .npz members may unpack to (checked before any is read).
+MAX_MEMBER_BYTES = 2 << 30
+MAX_PACK_BYTES = 4 << 30
+MAX_BYTES_ENV = "DANCEKIT_MAX_PACK_BYTES"
 
 
 @dataclass
@@ -124,8 +147,8 @@ def write_pack(out_dir, manifest: dict, arrays: dict[str, dict[str, np.ndarray]]
         (tmp / "model.json").write_text(json.dumps(model_json, indent=1, sort_keys=True))
         for f in sorted(p for p in tmp.iterdir()):
             files[f.name] = {"sha256": sha256_of(f), "bytes": f.stat().st_size}
-        manifest = dict(manifest, files=files, format=FORMAT, format_version=FORMAT_VERSION,
-                        dancekit_version=__version__)
+        manifest = sign_manifest(dict(manifest, files=files, format=FORMAT, format_version=FORMAT_VERSION,
+                                      dancekit_version=__version__))
         _validate_manifest(manifest, str(out))
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))
         os.chmod(tmp, 0o755)  # mkdtemp makes it private; a pack is meant to be shared
@@ -154,6 +177,7 @@ def _read_npz(path: Path) -> dict:
                         "refused without loading it. Rebuild the pack with `dancekit build-pack`")
     if head != b"PK\x03\x04":
         raise PackIntegrityError(f"{path}: is not an .npz archive; rebuild the pack")
+    check_npz_members(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
@@ -161,6 +185,72 @@ def _read_npz(path: Path) -> dict:
         raise PackError(f"{path}: holds object arrays (pickled data), refused ({e}); rebuild the pack") from None
     except Exception as e:
         raise PackIntegrityError(f"{path}: unreadable ({type(e).__name__}: {e}); rebuild the pack") from None
+
+
+def _byte_limits() -> tuple[int, int]:
+    v = os.environ.get(MAX_BYTES_ENV)
+    if not v:
+        return MAX_MEMBER_BYTES, MAX_PACK_BYTES
+    try:
+        n = int(float(v))
+    except ValueError:
+        raise PackError(f"{MAX_BYTES_ENV}={v!r} is not a number of bytes") from None
+    return n, n
+
+
+def check_npz_members(path: Path) -> None:
+    """Refuse an .npz whose members are not plain ``.npy`` arrays, repeat a name, or would
+    unpack to more than the limits (:data:`MAX_MEMBER_BYTES` each, :data:`MAX_PACK_BYTES`
+    together; ``DANCEKIT_MAX_PACK_BYTES`` sets both), before reading any of them."""
+    import zipfile
+
+    member_limit, total_limit = _byte_limits()
+    try:
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError) as e:
+        raise PackIntegrityError(f"{path}: unreadable archive ({e}); rebuild the pack") from None
+    names = [i.filename for i in infos]
+    if len(set(names)) != len(names) or any(not n.endswith(".npy") or "/" in n for n in names):
+        raise PackIntegrityError(f"{path}: holds members other than one .npy per array ({', '.join(names[:5])}); "
+                                 "rebuild the pack")
+    for i in infos:
+        if i.file_size > member_limit:
+            raise PackError(f"{path}: member {i.filename} would unpack to {i.file_size} bytes, over the limit of "
+                            f"{member_limit}; refused before reading (set {MAX_BYTES_ENV} for a larger real pack)")
+    total = sum(i.file_size for i in infos)
+    if total > total_limit:
+        raise PackError(f"{path}: would unpack to {total} bytes, over the limit of {total_limit}; refused "
+                        f"(set {MAX_BYTES_ENV} for a larger real pack)")
+
+
+def check_manifest(manifest: dict, where: str) -> None:
+    """Semantic checks the schema cannot express: the rig's tables agree, the skeleton is a tree,
+    the selected coefficients are distinct, the numbers are finite."""
+    def bad(msg):
+        raise PackError(f"{where}: {msg}; rebuild the pack with `dancekit build-pack`")
+
+    sk = manifest["rig"]["skeleton"]
+    J = len(sk["names"])
+    if J == 0 or len(sk["parents"]) != J or len(sk["offsets"]) != J or len(set(sk["names"])) != J:
+        bad("the rig's joint names, parents and offsets do not agree")
+    if any(not (-1 <= p < j) for j, p in enumerate(sk["parents"])):
+        bad("the rig's parents are not a tree listed root first")
+    if not all(np.isfinite(v) for row in sk["offsets"] for v in row):
+        bad("the rig's offsets are not finite")
+    if not np.isfinite(manifest["fps"]):
+        bad("fps is not finite")
+    sel = manifest["selected_coefficients"]
+    if len(set(sel)) != len(sel):
+        bad("the selected coefficients repeat")
+    for t in manifest["takes"]:
+        sync = t.get("sync")
+        if isinstance(sync, dict) and not all(isinstance(sync.get(k), (int, float)) and np.isfinite(sync[k])
+                                              for k in ("scale", "offset_s")):
+            bad(f"take {t['name']!r} has a sync without a finite scale and offset_s")
+    names = [t["name"] for t in manifest["takes"]]
+    if len(set(names)) != len(names):
+        bad("two takes share a name")
 
 
 def read_manifest(pack_dir) -> dict:
@@ -177,12 +267,28 @@ def read_manifest(pack_dir) -> dict:
     if manifest["format_version"] > FORMAT_VERSION:
         raise PackError(f"{d}: pack format {manifest['format_version']} is newer than this dancekit "
                         f"reads ({FORMAT_VERSION}); upgrade dancekit")
+    try:
+        digest = manifest_digest(manifest)
+    except ValueError:  # NaN or infinity in pack.json
+        digest = None
+    if manifest.get("digest") != digest:
+        raise PackIntegrityError(f"{mpath}: its digest does not match its content: pack.json was edited after "
+                                 "the pack was built (or the pack predates digests); rebuild the pack with "
+                                 "`dancekit build-pack` or reinstall it")
+    check_manifest(manifest, str(mpath))
     return manifest
 
 
 def verify_files(pack_dir, manifest: dict):
     """Raise :class:`PackIntegrityError` unless every file matches its checksum."""
     d = Path(pack_dir)
+    allowed = set(ARRAY_FILES) | {"model.json", MANIFEST}
+    for f in sorted(d.iterdir()):
+        if f.is_symlink():
+            raise PackIntegrityError(f"{f}: is a symbolic link; a pack holds its own files only, refused")
+        if not f.name.startswith(".") and f.name not in allowed:
+            raise PackIntegrityError(f"{f}: is not part of a pack (it holds {', '.join(sorted(allowed))}); "
+                                     "remove it or rebuild the pack")
     for name, meta in manifest["files"].items():
         f = d / name
         if name not in ARRAY_FILES + ("model.json",):
@@ -247,6 +353,19 @@ def check_arrays(pack: GenrePack, where) -> None:
     W = len(nodes)
     if L["rotations"].shape != (N, J, 4) or L["root_translation"].shape != (N, 3):
         bad("library rotations/root translation have the wrong shape")
+    for part, k in (("library", "segment_take"), ("library", "take_frame_start"), ("graph", "nodes"),
+                    ("graph", "edge_sources"), ("graph", "edge_targets")):
+        if getattr(pack, part)[k].dtype.kind not in "iu":
+            bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not integer indices")
+    if not (np.isfinite(L["rotations"]).all() and np.isfinite(L["root_translation"]).all()):
+        bad("library rotations or root translation hold NaN or infinite values")
+    norms = np.linalg.norm(L["rotations"].astype(np.float64), axis=-1)
+    if N and np.abs(norms - 1.0).max() > 1e-2:
+        bad("library rotations are not unit quaternions")
+    if len(pack.manifest["takes"]) != T:
+        bad(f"the manifest lists {len(pack.manifest['takes'])} takes but the library holds {T}")
+    if int(pack.manifest["graph"]["nodes"]) != W:
+        bad(f"the manifest's graph has {pack.manifest['graph']['nodes']} nodes but the graph arrays {W}")
     if "foot_contacts" in L and (L["foot_contacts"].shape != (N, 2) or L["foot_contacts"].max(initial=0) > 1):
         bad("library foot contacts are not one 0/1 pair per frame")
     if T < 1 or L["take_frame_start"][0] != 0 or L["take_frame_start"][-1] != N \
@@ -254,6 +373,14 @@ def check_arrays(pack: GenrePack, where) -> None:
         bad("library take frame offsets are inconsistent")
     if L["segment_take"].shape != (S,) or S == 0 or L["segment_take"].min() < 0 or L["segment_take"].max() >= T:
         bad("library segments point at takes that do not exist")
+    SF = L["segment_frames"]
+    if SF.shape != (S, 2) or not np.isfinite(SF).all() or np.any(SF[:, 1] <= SF[:, 0]) or SF.min() < 0:
+        bad("library segment frames are not increasing finite (start, end) pairs")
+    take_len = np.diff(L["take_frame_start"])[L["segment_take"]]
+    if np.any(SF[:, 1] > take_len + 1e-3):
+        bad("library segments run past the end of their takes")
+    if np.isnan(G["costs"]).any() or (G["costs"] < 0).any():
+        bad("graph transition costs hold NaN or negative values")
     if Fe["motion_features"].shape[0] != S or Fe["music_range"].shape != (2, 38):
         bad("feature arrays do not match the segments")
     if W == 0 or nodes.min() < 0 or nodes.max() >= S or G["costs"].shape != (W, W):

@@ -1,7 +1,9 @@
 """Debian's Blender (3.4) imports an exported GLB headless.
 
-Skips when ``blender`` is not on PATH, unless ``DANCEKIT_REQUIRE_BLENDER=1``
-(then it fails). One Blender run takes about 2 s on this machine.
+Skips when ``blender`` is not on PATH, except under CI (``CI=true``, where
+.ci/run installs it) or with ``DANCEKIT_REQUIRE_BLENDER=1``: then it fails
+(``DANCEKIT_SKIP_BLENDER=1``, which also tells .ci/install-js.sh to leave
+Blender out, makes it skip). One Blender run takes about 2 s on this machine.
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ import time
 import numpy as np
 import pytest
 
+from tests.datapaths import skip_or_fail
 from tests.test_gltf import GltfExporter, markers_for, smooth_motion
 
 pytestmark = pytest.mark.slow
@@ -55,7 +58,9 @@ def _blender() -> str:
         msg = "blender is not installed (apt-get install blender python3-numpy; .ci/install-js.sh)"
         if os.environ.get("DANCEKIT_REQUIRE_BLENDER") == "1":
             pytest.fail(msg + " but DANCEKIT_REQUIRE_BLENDER=1")
-        pytest.skip(msg)
+        if os.environ.get("DANCEKIT_SKIP_BLENDER") == "1":  # .ci/install-js.sh was told to leave it out
+            pytest.skip(msg + " (DANCEKIT_SKIP_BLENDER=1)")
+        skip_or_fail(msg)
     return exe
 
 

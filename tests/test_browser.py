@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.datapaths import skip_or_fail
+
 from tests.test_gltf import GltfExporter, floor_rooted, markers_for, smooth_motion
 
 JS = Path(__file__).resolve().parent / "js"
@@ -40,10 +42,7 @@ def _require_tools():
         if not (_modules() / pkg / "package.json").exists():
             missing.append(f"npm package {pkg} (npm install --prefix tests/js)")
     if missing:
-        msg = "browser test needs " + ", ".join(missing) + "; .ci/install-js.sh installs them"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
+        skip_or_fail("browser test needs " + ", ".join(missing) + "; .ci/install-js.sh installs them")
 
 
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):

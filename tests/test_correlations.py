@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.datapaths import skip_or_fail
+
 from dancekit.correlations import (
     N_COEFFICIENTS, correlation_names, correlations, correlations_cross,
     correlations_cross_opencl, correlations_cross_selected, iter_correlations_cross, standardise,
@@ -102,12 +104,15 @@ def test_bad_shapes_raise():
 
 
 def test_opencl_equals_numpy():
-    cl = pytest.importorskip("pyopencl")
+    try:
+        import pyopencl as cl
+    except ImportError:
+        skip_or_fail("pyopencl is not installed (pip install -e '.[opencl]')")
     try:
         if not any(p.get_devices() for p in cl.get_platforms()):
-            pytest.skip("no OpenCL device")
+            skip_or_fail("no OpenCL device")
     except cl.Error:
-        pytest.skip("no OpenCL platform")
+        skip_or_fail("no OpenCL platform")
     rng = np.random.default_rng(6)
     m, a = random_feats(rng, 37, 132), random_feats(rng, 23, 38)
     m[3, :, 10] = 0.5

@@ -16,12 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.datapaths import skip_or_fail
+
 from dancekit import rotations as rot
 from dancekit.markers import MarkersError, build_markers, schema_path, validate_markers
 from dancekit.motion import Motion
 from dancekit.skeleton import canonical_skeleton
 
-gltf_plugin = pytest.importorskip("dancekit_plugins.gltf")
+import dancekit_plugins.gltf as gltf_plugin  # noqa: E402  (a broken plugin must fail, not skip, 51 tests)
 GltfExporter = gltf_plugin.GltfExporter
 REPO = Path(__file__).resolve().parent.parent
 NAME_RULE = re.compile(r"^[\x21-\x7e]+$")
@@ -139,9 +141,7 @@ def validator_or_skip():
     try:
         validator_command()
     except ValidatorUnavailableError as e:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"CI must have the glTF validator: {e}")
-        pytest.skip(str(e))
+        skip_or_fail(f"the glTF validator: {e}")
     from dancekit.validate import validate_gltf
     return validate_gltf
 

@@ -21,6 +21,22 @@ def copy_pack(src, tmp_path):
     return dst
 
 
+def resign(d, **changes):
+    """Re-sign a pack after editing it, as dancekit's own writer would (file hashes and the
+    digest): what a tamperer with the tool can do, so the checks behind the digest must hold."""
+    import hashlib
+
+    from dancekit.pack import sign_manifest
+
+    m = json.loads((d / "pack.json").read_text())
+    m.update(changes)
+    for name in list(m["files"]):
+        blob = (d / name).read_bytes()
+        m["files"][name] = {"sha256": hashlib.sha256(blob).hexdigest(), "bytes": len(blob)}
+    (d / "pack.json").write_text(json.dumps(sign_manifest(m)))
+    return m
+
+
 def test_summary_and_manifest(small_pack):
     out, summary = small_pack
     assert summary["music_takes"] == 2 and summary["pairs"] > 50
@@ -72,6 +88,7 @@ def test_same_inputs_same_pack(small_pack, tmp_path, monkeypatch):
         assert a["files"][k]["sha256"] == b["files"][k]["sha256"], k
     assert b["created"] == "2023-11-14T22:13:20+00:00"  # reproducible builds' SOURCE_DATE_EPOCH
     a.pop("created"), b.pop("created")
+    a.pop("digest"), b.pop("digest")  # it covers "created"
     assert a == b  # nothing else in the manifest depends on when or where it was built
 
 
@@ -129,10 +146,7 @@ def test_pickled_model_is_refused_without_unpickling(small_pack, tmp_path, monke
     monkeypatch.setenv("DANCEKIT_BOOM", str(flag))
     blob = pickle.dumps(Boom())
     (d / "model.npz").write_bytes(blob)
-    # Even with the manifest re-signed to match, the pickle is refused.
-    m = json.loads((d / "pack.json").read_text())
-    m["files"]["model.npz"] = {"sha256": hashlib.sha256(blob).hexdigest(), "bytes": len(blob)}
-    (d / "pack.json").write_text(json.dumps(m))
+    resign(d)  # even with the manifest re-signed to match, the pickle is refused
     with pytest.raises(PackError, match="pickle"):
         load_pack(d)
     assert not flag.exists()
@@ -181,11 +195,79 @@ def test_resigned_pack_with_bad_arrays_is_refused(small_pack, tmp_path):
         g = {k: z[k] for k in z.files}
     g["nodes"] = g["nodes"] + 100000
     write_npz(d / "graph.npz", g)
-    m = json.loads((d / "pack.json").read_text())
-    blob = (d / "graph.npz").read_bytes()
-    m["files"]["graph.npz"] = {"sha256": hashlib.sha256(blob).hexdigest(), "bytes": len(blob)}
-    (d / "pack.json").write_text(json.dumps(m))
+    resign(d)
     with pytest.raises(PackError, match="graph nodes"):
+        load_pack(d)
+
+
+@pytest.mark.parametrize("part, key, change, message", [
+    ("graph", "nodes", lambda a: a.astype(np.float64), "not integer indices"),
+    ("library", "segment_frames", lambda a: a[:, 0], "segment frames"),
+    ("library", "segment_frames", lambda a: a + 1e6, "past the end of their takes"),
+    ("library", "rotations", lambda a: np.where(np.arange(a.shape[0])[:, None, None] == 5, np.nan, a), "NaN"),
+    ("library", "rotations", lambda a: a * 2.0, "unit quaternions"),
+    ("graph", "costs", lambda a: np.where(np.eye(len(a), dtype=bool), -1.0, a).astype(a.dtype), "negative"),
+])
+def test_resigned_pack_with_bad_array_content_is_refused(small_pack, tmp_path, part, key, change, message):
+    from dancekit.pack import write_npz
+
+    d = copy_pack(small_pack[0], tmp_path)
+    with np.load(d / f"{part}.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays[key] = change(arrays[key])
+    write_npz(d / f"{part}.npz", arrays)
+    resign(d)
+    with pytest.raises(PackError, match=message):
+        load_pack(d)
+
+
+def test_edited_manifest_fails_on_its_digest_and_resigned_edits_on_their_meaning(small_pack, tmp_path):
+    d = copy_pack(small_pack[0], tmp_path)
+    m = json.loads((d / "pack.json").read_text())
+    assert len(m["digest"]) == 64
+    for edit in ({"takes": m["takes"][:1]}, {"description": "mine"}):
+        (d / "pack.json").write_text(json.dumps(dict(m, **edit)))
+        with pytest.raises(PackIntegrityError, match="digest does not match"):
+            load_pack(d)
+    resign(d, takes=m["takes"][:1])  # the tool's own signature over a cut takes list
+    with pytest.raises(PackError, match="lists 1 takes but the library holds 2"):
+        load_pack(d)
+    names = m["rig"]["skeleton"]["names"]
+    resign(d, takes=m["takes"], rig=dict(m["rig"], skeleton=dict(m["rig"]["skeleton"], names=names[:-1])))
+    with pytest.raises(PackError, match="do not agree"):
+        load_pack(d)
+    t0 = dict(m["takes"][0], name=m["takes"][1]["name"])
+    resign(d, rig=m["rig"], takes=[t0] + m["takes"][1:])
+    with pytest.raises(PackError, match="share a name"):
+        load_pack(d)
+    resign(d, takes=m["takes"])
+    assert load_pack(d).n_segments > 0  # the tool's re-signing of the original loads again
+
+
+def test_symlinks_extra_files_and_zip_bombs_are_refused(small_pack, tmp_path, monkeypatch):
+    import zipfile
+
+    d = copy_pack(small_pack[0], tmp_path)
+    (d / "notes.txt").write_text("hi")
+    with pytest.raises(PackIntegrityError, match="not part of a pack"):
+        load_pack(d)
+    (d / "notes.txt").unlink()
+    outside = tmp_path / "outside.npz"
+    (d / "model.npz").rename(outside)
+    (d / "model.npz").symlink_to(outside)
+    with pytest.raises(PackIntegrityError, match="symbolic link"):
+        load_pack(d)
+    (d / "model.npz").unlink()
+    outside.rename(d / "model.npz")
+    # a member that would unpack to more than the limit is refused before it is read
+    monkeypatch.setenv("DANCEKIT_MAX_PACK_BYTES", str(1 << 16))
+    with pytest.raises(PackError, match="over the limit"):
+        load_pack(d)
+    monkeypatch.delenv("DANCEKIT_MAX_PACK_BYTES")
+    with zipfile.ZipFile(d / "model.npz", "a") as zf:
+        zf.writestr("payload.py", "print('hi')")
+    resign(d)
+    with pytest.raises(PackIntegrityError, match="members other than"):
         load_pack(d)
 
 

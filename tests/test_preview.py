@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from tests.datapaths import skip_or_fail
 import soundfile as sf
 
 from dancekit import preview
@@ -32,8 +34,8 @@ from dancekit.preview import (PreviewError, beat_flash, camera_path, frame_motio
                               render_video, three_import_map, write_viewer_html)
 from dancekit.skeleton import canonical_skeleton
 
-imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
-pytest.importorskip("matplotlib")
+import imageio_ffmpeg  # noqa: E402  (required dependencies: a missing one fails)
+import matplotlib  # noqa: E402,F401
 FFMPEG = imageio_ffmpeg.get_ffmpeg_exe()
 JS = Path(__file__).resolve().parent / "js"
 CHROMIUM = os.environ.get("DANCEKIT_CHROMIUM", "/usr/bin/chromium")
@@ -254,9 +256,7 @@ def _three_or_skip() -> Path:
     try:
         return preview.three_dir()
     except PreviewError as e:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(str(e))
-        pytest.skip(str(e))
+        skip_or_fail(str(e))
 
 
 def test_import_map_is_closed_and_has_no_relative_imports():
@@ -282,10 +282,7 @@ def _require_browser():
     if not (modules / "playwright-core" / "package.json").exists():
         missing.append("npm package playwright-core (npm install --prefix tests/js)")
     if missing:
-        msg = "viewer test needs " + ", ".join(missing) + "; .ci/install-js.sh installs them"
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(msg)
-        pytest.skip(msg)
+        skip_or_fail("viewer test needs " + ", ".join(missing) + "; .ci/install-js.sh installs them")
     _three_or_skip()
     return modules
 

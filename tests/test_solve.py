@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.datapaths import skip_or_fail
+
 from dancekit.errors import ArgumentError, DancekitError, SynthesisError
 from dancekit.plugins import host
 from dancekit.solve import (Transitions, brute_force, divisions, forward_pass_numpy, objective, solve,
@@ -63,7 +65,7 @@ def solver(request):
         try:
             solver_opencl.device()
         except DancekitError as e:  # a machine without an OpenCL device
-            pytest.skip(str(e))
+            skip_or_fail(str(e))
     return s
 
 
@@ -123,7 +125,7 @@ def test_solvers_agree_exactly(sparse, ends):
             path, cost = s.solve_chain(R, tr, 0.6, *ends)
         except DancekitError as e:
             if name == "opencl" and "opencl" in str(e).lower():
-                continue
+                skip_or_fail(f"no OpenCL device for the comparison: {e}")
             raise
         np.testing.assert_array_equal(path, ref_path, err_msg=name)
         assert cost == ref_cost  # same float32 operations in the same order
