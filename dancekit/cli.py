@@ -99,6 +99,11 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
             r = t["reconstruction_error"]
             line += f", reconstruction error mean {r['mean_error_m'] * 100:.2f} cm, p99 {r['p99_error_m'] * 100:.2f} cm"
         typer.echo(line)
+        if "repaired" in t:
+            rp = t["repaired"]
+            typer.echo(f"  repaired: {rp['points']} broken or missing points on {rp['frames']} frames (tracking dropouts, "
+                       f"at most {rp['max_gap_frames']} frames long) filled by interpolation; frames "
+                       + ", ".join(f"{a}-{b}" if b > a else f"{a}" for a, b in rp["spans"]))
         if "floor" in t:
             typer.echo(f"  floor: {t['floor']['floor_m'] * 100:.1f} cm removed, drift {t['floor']['drift_removed_m'] * 100:.1f} cm "
                        "removed with it (feet on y = 0 in every frame)")

@@ -49,6 +49,8 @@ def describe_motion(path, importer: str | None = None, **options) -> dict:
                                                            "bone_length_jitter_mean_m",
                                                            "bone_length_jitter_p99_m") if k in r}
             d["sides_swapped"] = r.get("sides_swapped")
+            if (r.get("repaired") or {}).get("frames"):
+                d["repaired"] = r["repaired"]
             if "floor_drift_m" in r:
                 d["floor"] = {"floor_m": r["floor_m"], "drift_removed_m": r["floor_drift_m"]}
         if "units" in rep:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import rotations as rot
-from .errors import RigError
+from .errors import MotionFormatError, RigError
 from .motion import Motion
 from .skeleton import CANONICAL_JOINTS, canonical_skeleton, mirror_name
 
@@ -249,6 +249,13 @@ def motion_from_points(points: dict, fps: float, aux: dict | None = None, source
     W["Root"] = rot.to_matrix(q_root)
     skeleton = rest.with_offsets(offsets)
 
+    for n in names:  # a degenerate pose gives a singular frame: name it rather than let scipy fail
+        det = np.linalg.det(W[n])
+        wrong = np.flatnonzero(~(det > 0.5))
+        if len(wrong):
+            raise MotionFormatError(f"{(source or {}).get('file', 'capture')}: the {n} joint cannot be solved on frame "
+                                    f"{int(wrong[0])} ({len(wrong)} frames in all): its points are collapsed or "
+                                    "coincide; fix those frames of the capture")
     q_world = {n: rot.from_matrix(W[n]) for n in names}
     local_q = np.empty((F, len(names), 4))
     local_q[:, 0] = q_root

@@ -57,6 +57,11 @@ from dancekit.skeleton import CANONICAL_JOINTS, CANONICAL_PARENTS, Skeleton
 from dancekit.take import Take
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
+#: Bounds of what the parser represents: channels per joint, nesting depth, seconds per frame.
+MAX_CHANNELS = 6
+MAX_DEPTH = 256
+MIN_FRAME_TIME_S = 1e-4
+MAX_FRAME_TIME_S = 10.0
 _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
 _AXIS = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
 
@@ -260,7 +265,10 @@ def _parse_hierarchy(text: str, path: str):
     channels: list[tuple] = []
     end: list[bool] = []
 
-    def node(name: str, parent: int, is_end: bool) -> None:
+    def node(name: str, parent: int, is_end: bool, depth: int = 0) -> None:
+        if depth > MAX_DEPTH:
+            tk.fail(f"the joint chain is deeper than {MAX_DEPTH} joints at {name!r}; no body has such a chain "
+                    "(a missing '}' nests the joints that follow)", tk.i - 1)
         j = len(names)
         if name in names:
             tk.fail(f"joint name {name!r} is used twice; joint names must be unique", tk.i - 1)
@@ -276,8 +284,11 @@ def _parse_hierarchy(text: str, path: str):
                 tk.fail(f"joint {name!r} has no CHANNELS line after its OFFSET")
             tk.take()
             count_tok = tk.take("the channel count")
-            if not count_tok.isdigit():
+            if not re.fullmatch(r"[0-9]{1,3}", count_tok):  # ASCII digits: str.isdigit() takes '³'
                 tk.fail(f"channel count of {name!r} is {count_tok!r}, not a whole number", tk.i - 1)
+            if int(count_tok) > MAX_CHANNELS:
+                tk.fail(f"joint {name!r} has {int(count_tok)} channels; a BVH joint has at most {MAX_CHANNELS} "
+                        "(3 positions, 3 rotations)", tk.i - 1)
             chans_list = []
             for _ in range(int(count_tok)):
                 raw = tk.take(f"a channel name of {name!r}")
@@ -297,10 +308,10 @@ def _parse_hierarchy(text: str, path: str):
             if is_end:
                 tk.fail(f"End Site of {names[parent]!r} has {tok!r} where only OFFSET and '}}' may be", tk.i - 1)
             if tok == "JOINT":
-                node(tk.take("a joint name"), j, False)
+                node(tk.take("a joint name"), j, False, depth + 1)
             elif tok == "End":
                 tk.expect("Site")
-                node(name + END_SITE, j, True)
+                node(name + END_SITE, j, True, depth + 1)
             else:
                 tk.fail(f"unexpected {tok!r} inside joint {name!r}", tk.i - 1)
 
@@ -361,9 +372,11 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhFile:
     if n_frames <= 0:
         raise MotionFormatError(f"{path}: the file has zero frames (Frames: {n_frames}); "
                                 "export the take with its motion, not only the skeleton")
-    if not (np.isfinite(frame_time) and frame_time > 0):
-        raise MotionFormatError(f"{path}: Frame Time is {time_m.group(1)}; it must be a positive number "
-                                "of seconds (1/fps); fix the header")
+    if not (np.isfinite(frame_time) and MIN_FRAME_TIME_S <= frame_time <= MAX_FRAME_TIME_S):
+        written = time_m.group(1) if len(time_m.group(1)) <= 24 else time_m.group(1)[:20] + "..."
+        raise MotionFormatError(f"{path}: Frame Time is {written} s; it must be seconds per frame between "
+                                f"{MIN_FRAME_TIME_S:g} and {MAX_FRAME_TIME_S:g} (1/fps: {1 / MAX_FRAME_TIME_S:g}-"
+                                f"{1 / MIN_FRAME_TIME_S:g} fps); fix the header")
     n_channels = sum(len(c) for c in channels)
     first_line = hier_lines + 1 + k + 1  # 1-based file line of data line 0
     data = [(i, ln) for i, ln in enumerate(lines[k:]) if ln.strip()]

@@ -30,6 +30,13 @@ ARMS = ((3, 4, 5, 6), (12, 13, 14, 15))  # shoulder, elbow, wrist, hand
 LEGS = ((7, 8, 9, 10, 11), (16, 17, 18, 19, 20))  # hip, knee, ankle, two foot points
 EXTRA = (21, 22)
 GENRES = {"W": "waltz", "R": "rumba", "C": "cha-cha", "T": "tango"}
+#: What each point is, for messages (sides are decided later, from the data).
+POINT_NAMES = ("head point 0", "head point 1", "pelvis",
+               "arm A shoulder", "arm A elbow", "arm A wrist", "arm A hand",
+               "leg A hip", "leg A knee", "leg A ankle", "leg A foot point 10", "leg A foot point 11",
+               "arm B shoulder", "arm B elbow", "arm B wrist", "arm B hand",
+               "leg B hip", "leg B knee", "leg B ankle", "leg B foot point 19", "leg B foot point 20",
+               "extra point 21", "extra point 22")
 
 
 def read_positions(folder: Path) -> tuple[np.ndarray, dict]:
@@ -50,15 +57,32 @@ def read_positions(folder: Path) -> tuple[np.ndarray, dict]:
                                 f"do not match (T, {N_POINTS}, 3) and (T, 3)")
     if len(skeletons) < 2:
         raise MotionFormatError(f"{sk_path}: holds {len(skeletons)} frames; a take needs at least 2")
-    if not (np.all(np.isfinite(skeletons)) and np.all(np.isfinite(center))):
-        raise MotionFormatError(f"{sk_path}: contains NaN or infinite positions")
     config = {}
     if (folder / "config.json").exists():
         try:
             config = json.loads((folder / "config.json").read_text())
         except ValueError as e:
             raise MotionFormatError(f"{folder / 'config.json'}: not valid JSON ({e})") from None
-    return (skeletons + center[:, None, :]) / 100.0, config
+    with np.errstate(invalid="ignore", over="ignore"):
+        return (skeletons + center[:, None, :]) / 100.0, config
+
+
+def layout_bones() -> list[tuple[int, int]]:
+    """(parent, child) point pairs of the layout whose length a dancer keeps."""
+    bones = []
+    for hip, knee, ankle, f1, f2 in LEGS:
+        bones += [(PELVIS, hip), (hip, knee), (knee, ankle), (ankle, f1), (ankle, f2)]
+    for sh, el, wr, hand in ARMS:
+        bones += [(PELVIS, sh), (sh, el), (el, wr), (wr, hand)]
+    return bones
+
+
+def repaired_positions(pos: np.ndarray, where: str) -> tuple[np.ndarray, dict]:
+    """Short tracking dropouts filled (:mod:`dancekit.dropouts`); longer ones are an error."""
+    from dancekit.dropouts import bad_points, repair_points
+
+    bad = bad_points(pos, layout_bones())
+    return repair_points(pos, bad, NOMINAL_FPS, names=[f"{n} (point {i})" for i, n in enumerate(POINT_NAMES)], where=where)
 
 
 def label_points(pos: np.ndarray) -> tuple[dict, dict, tuple[str, ...], dict]:
@@ -124,11 +148,13 @@ class TangImporter(Importer):
     def read(self, path, with_audio: bool = True, sample_rate: int = 22050, **options) -> list[Take]:
         folder = require_file(path, "Tang take folder")
         pos, config = read_positions(folder)
+        pos, repaired = repaired_positions(pos, str(folder / "skeletons.json"))
         points, aux, derived, decided = label_points(pos)
         motion, report = motion_from_points(points, NOMINAL_FPS, aux,
                                             source={"file": str(folder), "importer": self.name},
                                             derived=derived)
         report["labels"] = decided
+        report["repaired"] = repaired
         try:
             start = float(config.get("start_position", 0)) / NOMINAL_FPS
         except (AttributeError, TypeError, ValueError):

@@ -257,6 +257,16 @@ BAD = {
     "no_motion": (lambda t: t.split("MOTION")[0], "no MOTION"),
     "bad_header": (lambda t: t.replace("Frame Time: 0.04", "Frame Rate: 25"), "Frame Time"),
     "not_a_number": (lambda t: _set_value(t, "x.y"), "'x.y' in Xposition of 'Mid', not a number"),
+    "superscript_count": (lambda t: t.replace("CHANNELS 2 Zrotation Xrotation", "CHANNELS \u00b2 Zrotation Xrotation"),
+                          "not a whole number"),
+    "too_many_channels": (lambda t: t.replace("CHANNELS 2 Zrotation Xrotation", "CHANNELS 9 Zrotation Xrotation"),
+                          "at most 6"),
+    "long_decimal_time": (lambda t: t.replace("Frame Time: 0.04", "Frame Time: 0." + "0" * 400 + "4"),
+                          "Frame Time is 0.000000000000000000... s"),
+    "denormal_time": (lambda t: t.replace("Frame Time: 0.04", "Frame Time: 1e-320"), "between 0.0001 and 10"),
+    "deep_chain": (lambda t: t.replace("JOINT Arm\n    {", "".join(
+        f"JOINT D{i}\n{{\nOFFSET 0 1 0\nCHANNELS 1 Xrotation\n" for i in range(300)) + "JOINT Arm\n    {", 1),
+                   "deeper than 256"),
 }
 
 

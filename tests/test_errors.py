@@ -93,6 +93,55 @@ def test_tang_folder_without_skeletons(capsys, tmp_path):
     assert_one_line(*run(capsys, "inspect", str(d)), d, "skeletons.json")
 
 
+def _faulty_tang_take(tmp_path, edit):
+    """A copy of a real Tang take with its skeletons edited (the audio linked, not copied)."""
+    from tests.datapaths import data_dir
+
+    src = data_dir("tang2018", "DANCE_W_23")
+    d = tmp_path / "DANCE_W_23"
+    d.mkdir(parents=True)
+    raw = json.loads((src / "skeletons.json").read_text())
+    sk, c = np.array(raw["skeletons"], dtype=float), np.array(raw["center"], dtype=float)
+    edit(sk, c)
+    (d / "skeletons.json").write_text(json.dumps({"skeletons": sk.tolist(), "center": c.tolist()}))
+    (d / "config.json").write_text((src / "config.json").read_text())
+    (d / "audio.mp3").symlink_to(src / "audio.mp3")
+    return d
+
+
+def _zero_frame(sk, c):
+    sk[100], c[100] = 0.0, 0.0  # a tracking dropout: the whole frame comes back as zeros
+
+
+def _nan_and_huge(sk, c):
+    sk[200, 5] = np.nan
+    sk[300:302, 9] = 1e300
+
+
+def test_short_tracking_dropouts_are_repaired_and_reported(capsys, tmp_path):
+    from dancekit.describe import describe
+
+    for edit, frames in ((_zero_frame, [[100, 100]]), (_nan_and_huge, [[200, 200], [300, 301]])):
+        d = _faulty_tang_take(tmp_path / edit.__name__, edit)
+        rep = describe(d)["takes"][0]
+        assert rep["repaired"]["spans"] == frames, rep.get("repaired")
+        assert main(["inspect", str(d)]) == 0
+        assert "repaired:" in capsys.readouterr().out
+
+
+def test_long_dropouts_and_collapsed_takes_are_one_line_errors(capsys, tmp_path):
+    def long_gap(sk, c):
+        sk[500:540], c[500:540] = 0.0, 0.0
+
+    def all_collapsed(sk, c):
+        sk[:] = 0.0  # every point on the centre
+
+    d = _faulty_tang_take(tmp_path / "gap", long_gap)
+    assert_one_line(*run(capsys, "inspect", str(d)), "skeletons.json", "frames 500-539", "head point 0")
+    d = _faulty_tang_take(tmp_path / "flat", all_collapsed)
+    assert_one_line(*run(capsys, "inspect", str(d)), "skeletons.json", "every frame")
+
+
 def test_unknown_file_kind(capsys, tmp_path):
     p = tmp_path / "notes.txt"
     p.write_text("hello")
