@@ -95,8 +95,11 @@ def clip_files(out_dir, stem: str, fmt: str) -> list[Path]:
 
 
 def is_complete(out_dir, stem: str, fmt: str) -> bool:
-    """True when every file of the song's clip set exists and is not empty."""
-    return all(f.is_file() and f.stat().st_size > 0 for f in clip_files(out_dir, stem, fmt))
+    """True when the song's clip set in ``fmt`` was published whole by one writer
+    (:func:`dancekit.clip.clip_set_complete`: the choreography's file table matches)."""
+    from .clip import clip_set_complete
+
+    return all(f.is_file() for f in clip_files(out_dir, stem, fmt)) and clip_set_complete(out_dir, stem)
 
 
 def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> list[dict]:
@@ -124,17 +127,18 @@ def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> lis
 
 def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, exporter, progress=None) -> dict:
     """Dance one song with a loaded pack and write its clip set; returns the synth report."""
-    from .clip import write_clip
+    from .clip import ClipLock, write_clip
     from .synth import synthesise
 
     t0 = time.perf_counter()
-    result = synthesise(song, pack, solver=settings.solver, fps=settings.fps, lam=settings.lam,
-                        pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
-                        graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
-                        start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock)
-    t1 = time.perf_counter()
-    report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
-                        exporter=exporter)
+    with ClipLock(out_dir, stem) as lock:  # held from before the work until the set is published
+        result = synthesise(song, pack, solver=settings.solver, fps=settings.fps, lam=settings.lam,
+                            pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
+                            graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
+                            start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock)
+        t1 = time.perf_counter()
+        report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
+                            exporter=exporter, lock=lock)
     report.update({"objective": result.cost, "solver": settings.solver, "pack": pack.name,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
                    "segments_used": len(result.segments),

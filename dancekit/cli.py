@@ -311,11 +311,6 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
     Several songs (files, folders, list files) are danced in one process as a
     batch: resumable (complete clip sets are skipped unless --force), --jobs N
     workers, a failing song reported without stopping the rest (exit 1 at the end)."""
-    import time
-
-    from .pack import load_pack
-    from .synth import load_constraints, synthesise
-
     exporter = _exporter_for(fmt)
     from .batch import LIST_SUFFIXES
 
@@ -328,9 +323,24 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
                                 blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
                                 mesh=not no_mesh))
     music = music[0]
-    from .clip import check_clip_out
+    from .clip import ClipLock, check_clip_out
 
     check_clip_out(out, name or music.stem)  # before any work
+    with ClipLock(out, name or music.stem) as lock:  # a second writer of this clip fails now, not later
+        _synth_one(music, pack, out, fmt, exporter, lock, name=name, pin=pin, constraints=constraints,
+                   solver=solver, fps=fps, lam=lam, gap=gap, score_backend=score_backend, graph=graph,
+                   blend=blend, start=start, end=end, no_foot_lock=no_foot_lock, no_mesh=no_mesh, seed=seed,
+                   as_json=as_json)
+
+
+def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, solver, fps, lam, gap,
+               score_backend, graph, blend, start, end, no_foot_lock, no_mesh, seed, as_json):
+    """``dancekit synth`` of one song, with its clip name locked."""
+    import time
+
+    from .pack import load_pack
+    from .synth import load_constraints, synthesise
+
     t0 = time.perf_counter()
     p = load_pack(pack)
     pins = list(pin)
@@ -344,7 +354,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
                             foot_lock=not no_foot_lock)
     stem = name or music.stem
     t1 = time.perf_counter()
-    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter)
+    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter, lock=lock)
     clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
     report.update({"objective": result.cost, "solver": solver, "pack": p.name, "seed": seed,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),

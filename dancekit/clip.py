@@ -91,20 +91,140 @@ def export_motion(motion, out_path: Path, exporter, markers: dict | None, **opti
     return exporter.write(motion, out_path, markers=markers, **{k: v for k, v in options.items() if k in accepted})
 
 
+#: Inside a clip's temporary folder: present once every file is complete and publishing began.
+PUBLISH_MARK = ".publish"
+
+
+class ClipLock:
+    """An exclusive lock on one clip name in one folder (``.<stem>.lock``, ``flock``).
+
+    Held by ``dancekit synth`` from before the work until the clip set is
+    published, so a second writer of the same ``--out`` and ``--name`` fails
+    at once instead of racing. The lock dies with its process (kill -9
+    included, which leaves the empty lock file; the next writer takes it).
+    A writer removes the file while still holding the lock, and a taker
+    checks that the file it locked is still the one at the path.
+    """
+
+    def __init__(self, out_dir, stem: str):
+        self.out, self.stem, self.fd = Path(out_dir), stem, None
+
+    def __enter__(self):
+        import fcntl
+        import os
+
+        from .errors import ArgumentError
+
+        self.created = not self.out.exists()
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.path = self.out / f".{self.stem}.lock"
+        for _ in range(100):
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise ArgumentError(f"{self.out / self.stem}: another dancekit is writing this clip now; wait for "
+                                    "it to finish or give another --name or --out") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self.fd = fd
+                break
+            os.close(fd)  # the holder removed it as we opened it: take the new one
+        else:
+            raise ArgumentError(f"{self.path}: could not take the clip lock; remove the file and retry")
+        recover_clips(self.out, self.stem)
+        return self
+
+    def __exit__(self, *exc):
+        import os
+
+        if self.fd is not None:
+            try:
+                os.unlink(self.path)  # while still locked: a waiting taker sees a new file
+            except FileNotFoundError:
+                pass
+            os.close(self.fd)  # releases the flock
+            self.fd = None
+            if self.created:  # a failed first run leaves no empty folder behind
+                try:
+                    self.out.rmdir()
+                except OSError:
+                    pass
+
+
+def recover_clips(out_dir, stem: str) -> list[str]:
+    """Finish or discard what an interrupted writer of ``stem`` left (call with the lock held).
+
+    A temporary folder with :data:`PUBLISH_MARK` held a complete new set whose
+    publishing was cut short: its remaining files are moved in (roll forward),
+    so the folder holds the new complete set. One without it never finished
+    writing: it is deleted, and the previous set is untouched. Returns what
+    was done, one line per folder.
+    """
+    import shutil
+
+    done = []
+    for tmp in sorted(Path(out_dir).glob(f".{stem}.tmp-*")):
+        if not tmp.is_dir():
+            continue
+        if (tmp / PUBLISH_MARK).exists():
+            _publish(tmp, Path(out_dir), stem)
+            done.append(f"finished publishing {tmp.name}")
+        else:
+            done.append(f"removed unfinished {tmp.name}")
+        shutil.rmtree(tmp, ignore_errors=True)
+    return done
+
+
+def _publish(work: Path, out: Path, stem: str) -> None:
+    """Move a complete set in: every file but the choreography, then the choreography (its
+    ``files`` table is the set's manifest, so it goes last)."""
+    last = f"{stem}.choreography.json"
+    for f in sorted(work.iterdir()):
+        if f.name not in (PUBLISH_MARK, last):
+            f.replace(out / f.name)
+    if (work / last).exists():
+        (work / last).replace(out / last)
+
+
+def clip_set_complete(out_dir, stem: str) -> bool:
+    """True when ``<stem>.choreography.json`` exists and every file its ``files`` table lists
+    is there with that sha256: the set one writer published, not a mix of two."""
+    from .storage import sha256_of
+
+    out = Path(out_dir)
+    try:
+        files = json.loads((out / f"{stem}.choreography.json").read_text())["files"]
+        return bool(files) and all((out / n).is_file() and sha256_of(out / n) == h for n, h in files.items())
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return False
+
+
 def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, mesh: bool = True,
-               exporter=None) -> dict:
+               exporter=None, lock: ClipLock | None = None) -> dict:
     """Write ``<stem>.<fmt>``, ``<stem>.npz``, ``<stem>.beats.json`` and ``<stem>.choreography.json``.
 
     ``exporter`` writes ``fmt`` (one of its ``extensions``); the caller picks
-    it (``PluginHost.exporter_for``). ``fmt`` ``npz`` needs none. The set is
-    written into a temporary folder beside them and moved in only when every
-    file is complete, so a failure leaves none of them behind. Returns their
-    paths.
+    it (``PluginHost.exporter_for``). ``fmt`` ``npz`` needs none.
+
+    The set is written into a temporary folder beside them; when every file
+    is complete a publish mark is written there and the files are moved in,
+    the choreography last (it lists the others' sha256:
+    :func:`clip_set_complete`). A failure before the mark leaves the previous
+    set untouched; a kill during the moves is finished by the next writer
+    (:func:`recover_clips`). ``lock`` is the caller's :class:`ClipLock` on
+    ``stem``; without one, one is taken for the write. Returns the paths.
     """
+    import os
     import shutil
     import tempfile
 
     from .errors import ArgumentError
+    from .storage import sha256_of
 
     fmt = str(fmt).lstrip(".").lower()
     if fmt != NATIVE_FORMAT:
@@ -113,20 +233,32 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
         if f".{fmt}" not in exporter.extensions:
             raise ArgumentError(f"exporter {exporter.name!r} writes {', '.join(exporter.extensions)}, not .{fmt}")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    if lock is None:
+        with ClipLock(out, stem) as held:
+            return write_clip(result, out, stem, fmt, fps=fps, mesh=mesh, exporter=exporter, lock=held)
     markers = markers_for(result, fps)
     work = Path(tempfile.mkdtemp(prefix=f".{stem}.tmp-", dir=out))
+    published = False
     try:
         if fmt != NATIVE_FORMAT:
             export_motion(result.motion, work / f"{stem}.{fmt}", exporter, markers, mesh=mesh)
         export_motion(result.motion, work / f"{stem}.{NATIVE_FORMAT}", None, None)
         write_atomic(work / f"{stem}.beats.json", (json.dumps(markers, indent=1) + "\n").encode())
+        files = {f.name: sha256_of(f) for f in sorted(work.iterdir())}
         choreo = {"objective": result.cost, "tempo_bpm": result.tempo_bpm, "timings_s": result.timings,
-                  "report": result.report, "segments": result.segments}
+                  "report": result.report, "segments": result.segments, "files": files}
         write_atomic(work / f"{stem}.choreography.json", (json.dumps(choreo, indent=1) + "\n").encode())
-        for f in sorted(work.iterdir()):
-            f.replace(out / f.name)
+        write_atomic(work / PUBLISH_MARK, b"")
+        dfd = os.open(work, os.O_RDONLY)
+        try:
+            os.fsync(dfd)  # the mark is on disk before the first file moves
+        finally:
+            os.close(dfd)
+        _publish(work, out, stem)
+        published = True
     finally:
-        shutil.rmtree(work, ignore_errors=True)
+        if published or not (work / PUBLISH_MARK).exists():
+            shutil.rmtree(work, ignore_errors=True)
+        # else: publishing began and failed; the next writer rolls it forward (recover_clips)
     return {"clip": str(out / f"{stem}.{fmt}"), "beats": str(out / f"{stem}.beats.json"),
             "choreography": str(out / f"{stem}.choreography.json")}

@@ -20,6 +20,8 @@ frame and the point.
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from .errors import MotionFormatError
@@ -42,7 +44,8 @@ def bad_points(pos: np.ndarray, bones=()) -> np.ndarray:
     """
     pos = np.asarray(pos, dtype=np.float64)
     F, P, _ = pos.shape
-    with np.errstate(invalid="ignore", over="ignore"):
+    with np.errstate(invalid="ignore", over="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN frames: their spread is NaN, so collapsed
         bad = ~np.isfinite(pos).all(axis=-1) | (np.abs(np.nan_to_num(pos, nan=0.0, posinf=np.inf)) > MAX_ABS_M).any(axis=-1)
         clean = np.where(bad[..., None], np.nan, pos)
         centre = np.nanmedian(clean, axis=1, keepdims=True) if P else clean

@@ -53,11 +53,16 @@ def test_plan_skips_complete_sets_and_refuses_stem_clashes(tmp_path):
     files = clip_files(out, "song", "glb")
     assert [f.name for f in files] == ["song.glb", "song.npz", "song.beats.json", "song.choreography.json"]
     for f in files[:-1]:
-        f.write_bytes(b"x")
+        f.write_bytes(f.name.encode())
     assert not is_complete(out, "song", "glb") and not plan_batch([a], out, "glb")[0]["skip"]
-    files[-1].write_bytes(b"x")
+    import hashlib
+
+    table = {f.name: hashlib.sha256(f.read_bytes()).hexdigest() for f in files[:-1]}
+    files[-1].write_text(json.dumps({"files": table}))  # the choreography's manifest of the set
     assert plan_batch([a], out, "glb")[0]["skip"] and not plan_batch([a], out, "glb", force=True)[0]["skip"]
     assert not plan_batch([a], out, "bvh")[0]["skip"]  # another format's set is not this one
+    files[0].write_bytes(b"another writer's clip")  # a mix of two sets is not complete
+    assert not is_complete(out, "song", "glb")
 
 
 def _cli(*args, cwd):

@@ -177,6 +177,77 @@ def test_music_without_beats_and_silence(small_pack, tmp_path, capsys):
         assert not out.exists()
 
 
+def test_a_second_writer_of_the_same_clip_fails_at_once(song, small_pack, tmp_path, capsys):
+    from dancekit.clip import ClipLock
+
+    out = tmp_path / "busy"
+    with ClipLock(out, "song"):
+        code = main(["synth", str(song), "--pack", str(small_pack[0]), "--out", str(out), "--name", "song"])
+    err = capsys.readouterr().err
+    assert code == 2 and "another dancekit is writing" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()  # the lock holder made the folder and, empty, removed it
+
+
+def test_interrupted_publish_rolls_forward_and_stale_temporaries_go(results, tmp_path, monkeypatch):
+    import dancekit.clip as clip
+    from dancekit.plugins import host
+
+    glb = host().exporter_for("glb")
+    out = tmp_path / "clip-out"
+    clip.write_clip(results["numpy"], out, "song", "glb", fps=24.0, exporter=glb)  # the previous set, unlike the next
+    assert clip.clip_set_complete(out, "song")
+    real = clip._publish
+
+    def killed_midway(work, out_, stem):  # the process dies after moving one file
+        f = sorted(p for p in work.iterdir() if p.name != clip.PUBLISH_MARK)[0]
+        f.replace(out_ / f.name)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(clip, "_publish", killed_midway)
+    with pytest.raises(KeyboardInterrupt):
+        clip.write_clip(results["cpu"], out, "song", "glb", exporter=glb)
+    assert not clip.clip_set_complete(out, "song")  # a reader that trusts the manifest sees the mix
+    new_files = json.loads(next(out.glob(".song.tmp-*/song.choreography.json")).read_text())["files"]
+    monkeypatch.setattr(clip, "_publish", real)
+    (out / ".song.tmp-stale").mkdir()  # a writer killed before its set was complete
+    (out / ".song.tmp-stale" / "song.glb").write_bytes(b"half")
+    with clip.ClipLock(out, "song"):  # the next writer finishes the publish and drops the stale one
+        pass
+    assert clip.clip_set_complete(out, "song")
+    assert json.loads((out / "song.choreography.json").read_text())["files"] == new_files
+    assert sorted(p.name for p in out.iterdir()) == ["song.beats.json", "song.choreography.json", "song.glb",
+                                                     "song.npz"]
+
+
+@pytest.mark.slow
+def test_kill_9_during_synth_leaves_a_complete_clip(song, small_pack, tmp_path):
+    """SIGKILL at several moments of a synth over a previous clip: after the next writer's
+    recovery the folder holds one complete set (the previous or the new), never a mix."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from dancekit.clip import ClipLock, clip_set_complete
+
+    out = tmp_path / "k"
+    cmd = [sys.executable, "-c", "import sys; from dancekit.cli import main; sys.exit(main(sys.argv[1:]))",
+           "synth", str(song), "--pack", str(small_pack[0]), "--out", str(out), "--name", "song", "--end", "40"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    full = time.perf_counter() - t0
+    for share in (0.3, 0.6, 0.85, 0.95, 0.99):
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(share * full)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        with ClipLock(out, "song"):
+            pass
+        assert clip_set_complete(out, "song"), (share, sorted(p.name for p in out.iterdir()))
+        assert not list(out.glob(".song.tmp-*"))
+
+
 def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
     import dancekit.clip as clip
 
@@ -194,7 +265,7 @@ def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
     out = tmp_path / "clip-out"
     with pytest.raises(OSError):
         clip.write_clip(results["cpu"], out, "song", "glb", exporter=glb)
-    assert list(out.iterdir()) == []
+    assert not out.exists()  # nothing written, not even the folder it would have made
     monkeypatch.setattr(clip, "export_motion", real)
     with pytest.raises(Exception, match="needs its exporter"):
         clip.write_clip(results["cpu"], out, "song", "glb")

@@ -1,0 +1,287 @@
+"""Fuzzing the readers of untrusted files (hypothesis): the BVH and Tang importers, the pack
+manifest and arrays, the markers and constraints files. The property everywhere: the only
+exception is a DancekitError (a one-line message for the user), never a traceback.
+
+The default run draws a few hundred examples per reader; ``DANCEKIT_FUZZ_EXAMPLES=N`` draws
+N (e.g. 20000 for the BVH parser in a long run; the ``slow`` tests use several thousand).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dancekit.errors import DancekitError
+
+EXAMPLES = int(os.environ.get("DANCEKIT_FUZZ_EXAMPLES", "200"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+
+BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Spine
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT Head
+    {
+      OFFSET 0 10 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      End Site
+      {
+        OFFSET 0 5 0
+      }
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.033333
+0 90 0 0 0 0 0 0 0 0 0 0
+0 91 0 5 0 0 2 0 0 0 1 0
+0 92 0 9 0 0 4 0 0 0 2 0
+"""
+TOKENS = ["{", "}", "JOINT", "ROOT", "End", "Site", "OFFSET", "CHANNELS", "MOTION", "Frames:", "Frame", "Time:",
+          "Xrotation", "Yrotation", "Zrotation", "Xposition", "0", "1", "-1", "3", "6", "9", "1e308", "-1e-320",
+          "nan", "inf", "0.0000000000000000000000000001", "\u00b3", "\u0663", "Hips", "\n", " ", "\t", "\r\n", ":"]
+
+
+@st.composite
+def mutated(draw, text: str, tokens=TOKENS):
+    """``text`` with a few spans replaced by random tokens or characters."""
+    for _ in range(draw(st.integers(1, 4))):
+        a = draw(st.integers(0, len(text)))
+        b = draw(st.integers(a, min(len(text), a + 40)))
+        piece = draw(st.one_of(st.lists(st.sampled_from(tokens), max_size=6).map(" ".join),
+                               st.text(max_size=12)))
+        text = text[:a] + piece + text[b:]
+    return text
+
+
+def _only_dancekit_errors(fn, *args, **kw):
+    try:
+        return fn(*args, **kw)
+    except DancekitError as e:
+        assert "\n" not in str(e).strip() or "Traceback" not in str(e)
+        return None
+
+
+@FUZZ
+@given(mutated(BVH))
+def test_bvh_parser_raises_only_dancekit_errors(text):
+    from dancekit_plugins.bvh import parse_bvh
+
+    _only_dancekit_errors(parse_bvh, text, "fuzz.bvh")
+
+
+@settings(max_examples=max(20, EXAMPLES // 4), deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(text=mutated(BVH))
+def test_bvh_import_raises_only_dancekit_errors_and_writes_nothing(tmp_path, text):
+    from dancekit_plugins.bvh import BvhImporter
+
+    f = tmp_path / "fuzz.bvh"
+    f.write_bytes(text.encode("utf-8", "surrogatepass"))
+    before = sorted(tmp_path.iterdir())
+    _only_dancekit_errors(BvhImporter().read, f)
+    assert sorted(tmp_path.iterdir()) == before
+
+
+# -- Tang takes: positions with dropouts, NaN, absurd values, collapses ----------------------
+def _pose():
+    """A plausible 23-point Tang pose (cm, offsets from the centre) for a dancer standing."""
+    from dancekit_plugins.tang import ARMS, HEAD, LEGS, PELVIS
+
+    p = np.zeros((23, 3))
+    p[PELVIS] = [0, 100, 0]
+    for side, (hip, knee, ankle, f1, f2) in zip((1, -1), LEGS):
+        p[hip], p[knee], p[ankle] = [9 * side, 95, 0], [10 * side, 50, 2], [10 * side, 8, 0]
+        p[f1], p[f2] = [10 * side, 2, 15], [10 * side, 2, -5]
+    for side, (sh, el, wr, hand) in zip((1, -1), ARMS):
+        p[sh], p[el], p[wr], p[hand] = [18 * side, 145, 0], [40 * side, 140, 0], [62 * side, 138, 0], [70 * side, 137, 0]
+    p[HEAD[0]], p[HEAD[1]] = [6, 165, 5], [-6, 165, 5]
+    p[21], p[22] = [64, 136, 4], [-64, 136, 4]
+    return p
+
+
+VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.0, 1e300, -1e300, 1e-320]))
+
+
+@st.composite
+def tang_take(draw):
+    F = draw(st.integers(2, 30))
+    t = np.arange(F)[:, None, None] / 25.0
+    sk = np.broadcast_to(_pose(), (F, 23, 3)) + 5.0 * np.sin(3.0 * t + np.arange(23)[None, :, None])
+    sk = np.array(sk)
+    center = np.zeros((F, 3))
+    for _ in range(draw(st.integers(0, 6))):
+        kind = draw(st.sampled_from(["point", "frame", "joint_run", "center"]))
+        f = draw(st.integers(0, F - 1))
+        v = draw(VALUES)
+        if kind == "point":
+            sk[f, draw(st.integers(0, 22)), draw(st.integers(0, 2))] = v
+        elif kind == "frame":
+            sk[f] = v
+        elif kind == "joint_run":
+            sk[f:f + draw(st.integers(1, 10)), draw(st.integers(0, 22))] = v
+        else:
+            center[f] = v
+    return sk, center
+
+
+@FUZZ
+@given(take=tang_take())
+def test_tang_import_raises_only_dancekit_errors(tmp_path, take):
+    from dancekit_plugins.tang import TangImporter
+
+    sk, center = take
+    d = tmp_path / "DANCE_W_0"
+    shutil.rmtree(d, ignore_errors=True)
+    d.mkdir()
+    text = json.dumps({"skeletons": sk.tolist(), "center": center.tolist()})  # NaN / Infinity as JSON allows
+    (d / "skeletons.json").write_text(text)
+    (d / "config.json").write_text('{"start_position": 0}')
+    takes = _only_dancekit_errors(TangImporter().read, d, with_audio=False)
+    if takes:
+        m = takes[0].motion
+        assert np.isfinite(m.rotations).all() and np.isfinite(m.root_translation).all()
+
+
+# -- the pack manifest and arrays ---------------------------------------------------------
+def _starter_copy(tmp: Path) -> Path:
+    from dancekit.resources import bundled_packs_dir
+
+    d = tmp / "pack"
+    shutil.rmtree(d, ignore_errors=True)  # a fresh copy per example: the last one edited it
+    shutil.copytree(bundled_packs_dir() / "starter", d)
+    return d
+
+
+def _json_values():
+    return st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-10**20, 10**20),
+                                  st.floats(allow_nan=False, allow_infinity=False), st.text(max_size=8)),
+                        lambda c: st.one_of(st.lists(c, max_size=3), st.dictionaries(st.text(max_size=6), c, max_size=3)),
+                        max_leaves=6)
+
+
+@st.composite
+def manifest_edit(draw, manifest: dict):
+    """A copy of ``manifest`` with a few values replaced, keys dropped or lists cut."""
+    m = json.loads(json.dumps(manifest))
+    for _ in range(draw(st.integers(1, 3))):
+        path, node = [], m
+        while isinstance(node, (dict, list)) and node and draw(st.booleans()):
+            key = draw(st.sampled_from(sorted(node) if isinstance(node, dict) else list(range(len(node)))))
+            path.append(key)
+            parent, node = node, node[key]
+        if not path:
+            continue
+        op = draw(st.sampled_from(["replace", "drop", "cut"]))
+        if op == "drop" and isinstance(parent, dict):
+            del parent[path[-1]]
+        elif op == "cut" and isinstance(node, list):
+            parent[path[-1]] = node[:draw(st.integers(0, len(node)))]
+        else:
+            parent[path[-1]] = draw(_json_values())
+    return m
+
+
+_MANIFEST = json.loads((Path(__file__).resolve().parent.parent / "dancekit" / "genres" / "starter"
+                        / "pack.json").read_text())
+
+
+@settings(max_examples=max(20, EXAMPLES // 2), deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(m=manifest_edit(_MANIFEST), resign=st.booleans())
+def test_pack_manifest_raises_only_dancekit_errors(tmp_path, m, resign):
+    """Edited pack.json, as found or re-signed with the tool's digest (so the checks behind
+    the digest are reached): loading gives a DancekitError or a pack, never a traceback."""
+    from dancekit.pack import load_pack, sign_manifest
+
+    d = _starter_copy(tmp_path)
+    if resign:
+        try:
+            m = sign_manifest(m)
+        except (ValueError, TypeError):
+            return  # not JSON-able: dancekit's writer would never have produced it
+    (d / "pack.json").write_text(json.dumps(m))
+    pack = _only_dancekit_errors(load_pack, d)
+    if pack is not None:
+        assert pack.n_segments > 0
+
+
+@settings(max_examples=max(20, EXAMPLES // 4), deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_pack_arrays_raise_only_dancekit_errors(tmp_path, data):
+    """Re-signed packs whose arrays were changed in dtype, shape or values."""
+    from dancekit.pack import load_pack, write_npz
+    from tests.test_pack import resign
+
+    d = _starter_copy(tmp_path)
+    part = data.draw(st.sampled_from(["library.npz", "graph.npz", "features.npz", "model.npz"]))
+    with np.load(d / part) as z:
+        arrays = {k: z[k] for k in z.files}
+    key = data.draw(st.sampled_from(sorted(arrays)))
+    a = arrays[key]
+    op = data.draw(st.sampled_from(["float", "int", "flat", "cut", "values", "drop"]))
+    if op == "float":
+        arrays[key] = a.astype(np.float64)
+    elif op == "int":
+        arrays[key] = np.nan_to_num(a.astype(np.float64), nan=0, posinf=0, neginf=0).astype(np.int64)
+    elif op == "flat":
+        arrays[key] = a.ravel()
+    elif op == "cut":
+        arrays[key] = a[: data.draw(st.integers(0, max(len(a) - 1, 0)))] if a.ndim else a
+    elif op == "values" and a.size:
+        b = a.astype(np.float64).copy()
+        b.flat[data.draw(st.integers(0, a.size - 1))] = data.draw(VALUES)
+        arrays[key] = b.astype(a.dtype) if a.dtype.kind == "f" else b
+    else:
+        del arrays[key]
+    write_npz(d / part, arrays)
+    resign(d)
+    _only_dancekit_errors(load_pack, d)
+
+
+# -- markers and constraints files --------------------------------------------------------
+@FUZZ
+@given(doc=_json_values())
+def test_constraints_file_raises_only_dancekit_errors(tmp_path, doc):
+    from dancekit.synth import load_constraints
+
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"pins": doc}) if isinstance(doc, list) else json.dumps(doc))
+    pins = _only_dancekit_errors(load_constraints, f)
+    if pins is not None:
+        assert all(isinstance(t, float) and isinstance(s, int) for t, s in pins)
+
+
+@FUZZ
+@given(m=manifest_edit({"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
+                        "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0],
+                        "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}))
+def test_markers_validation_raises_only_dancekit_errors(m):
+    from dancekit.markers import validate_markers
+
+    _only_dancekit_errors(validate_markers, m)
+
+
+# -- a long run --------------------------------------------------------------------------
+@pytest.mark.slow
+@settings(max_examples=max(3000, EXAMPLES), deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(mutated(BVH))
+def test_bvh_parser_long_run(text):
+    from dancekit_plugins.bvh import parse_bvh
+
+    _only_dancekit_errors(parse_bvh, text, "fuzz.bvh")
