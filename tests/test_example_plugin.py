@@ -7,7 +7,6 @@ import csv
 import json
 import os
 import subprocess
-import sys
 import venv
 from pathlib import Path
 

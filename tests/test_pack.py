@@ -139,8 +139,6 @@ class Boom:
 
 
 def test_pickled_model_is_refused_without_unpickling(small_pack, tmp_path, monkeypatch):
-    import hashlib
-
     d = copy_pack(small_pack[0], tmp_path)
     flag = tmp_path / "unpickled"
     monkeypatch.setenv("DANCEKIT_BOOM", str(flag))
@@ -186,8 +184,6 @@ def test_cached_analysis_equals_fresh(tmp_path, monkeypatch):
 
 
 def test_resigned_pack_with_bad_arrays_is_refused(small_pack, tmp_path):
-    import hashlib
-
     from dancekit.pack import write_npz
 
     d = copy_pack(small_pack[0], tmp_path)
