@@ -1,6 +1,8 @@
 """The errors a user can cause. Each names what was wrong and what to do."""
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 
 class DancekitError(Exception):
     """Base of every error dancekit raises for bad input or bad use.
@@ -56,3 +58,38 @@ def require_file(path, what: str = "file"):
     if not p.exists():
         raise InputNotFoundError(f"{p}: no such {what}; check the path")
     return p
+
+
+@contextmanager
+def keep_interrupts():
+    """Re-raise a Ctrl-C (SIGINT) that a library swallowed.
+
+    scikit-learn's MLP catches KeyboardInterrupt inside ``fit``, stops
+    training and returns as if it had finished, so a build would go on and
+    write a pack the user asked to stop. Inside this context a SIGINT is
+    recorded as well as raised; if the code returns normally after one, the
+    KeyboardInterrupt is raised again on leaving. Only the main thread
+    receives signals; elsewhere this does nothing.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit = []
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum, frame):
+        hit.append(signum)
+        if callable(previous):
+            previous(signum, frame)  # Python's default handler raises KeyboardInterrupt
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if hit:
+        raise KeyboardInterrupt

@@ -33,7 +33,7 @@ from sklearn.neural_network import MLPRegressor
 from sklearn.svm import SVR
 from sklearn.tree import DecisionTreeRegressor
 
-from dancekit.errors import ArgumentError, PackError
+from dancekit.errors import ArgumentError, PackError, keep_interrupts
 from dancekit.hookspecs import hookimpl
 from dancekit.plugins import Learner
 
@@ -102,7 +102,7 @@ def _fit_base(kind: str, X, y, seed: int):
     if cap is not None and len(y) > cap:
         X, y = X[:cap], y[:cap]
     model = _make_base(kind, seed)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), keep_interrupts():  # the MLP swallows Ctrl-C: raise it again
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(X, y)
     return model

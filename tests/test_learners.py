@@ -387,3 +387,25 @@ def test_saved_base_models_are_the_same_bytes_every_time():
     assert blob_a.tobytes() == blob_b.tobytes()
     assert canonical_skops(blob_a.tobytes()) == blob_a.tobytes()  # already canonical
     np.testing.assert_array_equal(load_model(blob_a, SVR).predict(X), a.predict(X))
+
+
+def test_ctrl_c_during_an_mlp_fit_is_not_swallowed():
+    """scikit-learn's MLP catches KeyboardInterrupt and returns as if done; the base fit raises it again."""
+    import os
+    import signal
+    import threading
+
+    from dancekit_plugins.learners import _fit_base
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(3000, 30))
+    y = np.tanh(X[:, 0]) * 0.5 + 0.5
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            for _ in range(200):  # each fit is short: keep fitting until the signal lands in one
+                _fit_base("mlp", X, y, seed=0)
+    finally:
+        timer.cancel()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler was put back
