@@ -6,10 +6,12 @@ Default songs: the four shared songs (../shared/data/music/**/*.ogg). Each
 run times (a) one fresh ``dancekit synth SONG`` process per song, one after
 the other, as a build script without batch support would call it, (b) one
 ``dancekit synth SONG... `` batch process (``--jobs 1``), and (c) the batch
-with ``--jobs N`` worker processes. Outputs go to fresh temporary folders
-(nothing is skipped). Prints the median wall time of each over ``--runs``
-runs, songs per hour, and the ratios batch / separate; checks that the
-batch's clips equal the separate calls' byte for byte.
+with ``--jobs N`` worker processes, and (d) with ``--dask``, the batch on a Dask
+LocalCluster of N workers (``--scheduler local``). Outputs go to fresh
+temporary folders (nothing is skipped). Prints the median wall time of each
+over ``--runs`` runs, songs per hour, and the ratios against the separate
+calls and (Dask) against the one-process batch; checks that every batch's
+clips equal the separate calls' byte for byte.
 """
 from __future__ import annotations
 
@@ -42,13 +44,14 @@ def main():
     ap.add_argument("--pack", default="starter")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--dask", action="store_true", help="also time the batch on a Dask LocalCluster")
     a = ap.parse_args()
     songs = [Path(s) for s in a.songs] or sorted((DATA / "music").rglob("*.ogg"))
     if not songs:
         sys.exit(f"no songs given and none under {DATA / 'music'}")
     print(f"{len(songs)} songs, pack {a.pack}, {a.runs} runs, {os.cpu_count()} CPUs")
     timed(CLI + ["synth", str(songs[0]), "--pack", a.pack, "--out", tempfile.mkdtemp()])  # warm the caches
-    sep, one, many = [], [], []
+    sep, one, many, dsk = [], [], [], []
     for k in range(a.runs):
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
@@ -56,10 +59,15 @@ def main():
             one.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "batch")]))
             many.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "jobs"),
                                      "--jobs", str(a.jobs)]))
-            same = all((tmp / "sep" / f"{s.stem}.glb").read_bytes() == (tmp / d / f"{s.stem}.glb").read_bytes()
-                       for s in songs for d in ("batch", "jobs"))
-        print(f"run {k + 1}: separate {sep[-1]:.1f} s, batch {one[-1]:.1f} s, batch --jobs {a.jobs} {many[-1]:.1f} s,"
-              f" clips identical: {same}")
+            outs = ["batch", "jobs"]
+            if a.dask:
+                dsk.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "dask"),
+                                        "--scheduler", "local", "--jobs", str(a.jobs)]))
+                outs.append("dask")
+            same = all((tmp / "sep" / f"{s.stem}{x}").read_bytes() == (tmp / d / f"{s.stem}{x}").read_bytes()
+                       for s in songs for d in outs for x in (".glb", ".npz", ".beats.json"))
+        print(f"run {k + 1}: separate {sep[-1]:.1f} s, batch {one[-1]:.1f} s, batch --jobs {a.jobs} {many[-1]:.1f} s"
+              + (f", Dask {a.jobs} workers {dsk[-1]:.1f} s" if a.dask else "") + f", clips identical: {same}")
         if not same:
             sys.exit("the batch's clips differ from the separate calls'")
     ms, mo, mm = statistics.median(sep), statistics.median(one), statistics.median(many)
@@ -67,6 +75,10 @@ def main():
     print(f"median wall: separate calls {ms:.1f} s ({per_h(ms):.0f} songs/h), batch {mo:.1f} s ({per_h(mo):.0f} songs/h),"
           f" batch --jobs {a.jobs} {mm:.1f} s ({per_h(mm):.0f} songs/h)")
     print(f"songs per hour, batch / separate: {ms / mo:.2f}x; batch --jobs {a.jobs} / separate: {ms / mm:.2f}x")
+    if a.dask:
+        md = statistics.median(dsk)
+        print(f"Dask LocalCluster, {a.jobs} workers: {md:.1f} s ({per_h(md):.0f} songs/h); / separate: {ms / md:.2f}x,"
+              f" / one-process batch: {mo / md:.2f}x")
 
 
 if __name__ == "__main__":

@@ -239,6 +239,111 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
     return [results[i] for i in range(len(plan))]
 
 
+# -- on a Dask cluster -------------------------------------------------------------------
+def _dask_song(pack, song_name: str, audio: bytes, stem: str, settings: dict) -> dict:
+    """On a Dask worker: dance one song sent as bytes; return its clip set as bytes.
+
+    The worker needs no shared file system: the music comes in the task and
+    the files go back in the result, and the client publishes them.
+    """
+    import tempfile
+
+    from .clip import NATIVE_FORMAT
+    from .plugins import host
+
+    cfg = SynthSettings(**settings)
+    with tempfile.TemporaryDirectory(prefix="dancekit-worker-") as tmp:
+        song = Path(tmp) / Path(song_name).name
+        song.write_bytes(audio)
+        out = Path(tmp) / "out"
+        exporter = None if cfg.fmt == NATIVE_FORMAT else host().exporter_for(cfg.fmt)
+        res = _outcome({"song": song_name, "stem": stem},
+                       lambda: dance_song(song, pack, out, stem, cfg, exporter))
+        if res["status"] == "ok":
+            res["files"] = {f.name: f.read_bytes() for f in sorted(out.iterdir()) if not f.name.startswith(".")}
+    return res
+
+
+def dask_client(scheduler: str, workers: int = 2):
+    """A ``distributed.Client``: ``local`` starts a LocalCluster of ``workers`` one-thread
+    processes; anything else is a scheduler address (``tcp://HOST:PORT``)."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ArgumentError("--scheduler needs Dask: pip install 'dancekit[dask]'") from None
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        return Client(cluster)
+    try:
+        return Client(scheduler, timeout="20s")
+    except OSError as e:
+        raise ArgumentError(f"cannot reach the Dask scheduler at {scheduler} ({e}); start it, or check "
+                            "--scheduler / DASK_SCHEDULER_ADDRESS") from None
+
+
+def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, client, on_result=None,
+                   in_flight: int | None = None) -> list[dict]:
+    """:func:`run_batch` on a Dask cluster: the pack is sent to every worker once
+    (``scatter(broadcast=True)``), each song goes as bytes to a worker, and each
+    finished clip set comes back as bytes and is published here under its lock.
+    At most ``in_flight`` songs (default two per worker thread) are out at once,
+    so a long batch never holds all its music in memory.
+    """
+    from distributed import as_completed
+
+    from .clip import ClipLock, publish_files
+
+    tell = on_result or (lambda r: None)
+    results: dict[int, dict] = {}
+    todo = []
+    for i, e in enumerate(plan):
+        if e["skip"]:
+            results[i] = {"song": str(e["song"]), "stem": e["stem"], "status": "skipped",
+                          "clip": str(clip_files(out_dir, e["stem"], settings.fmt)[0]), "seconds": 0.0}
+            tell(results[i])
+        else:
+            todo.append(i)
+    if not todo:
+        return [results[i] for i in range(len(plan))]
+    threads = sum(client.nthreads().values()) or 1
+    limit = in_flight or 2 * threads
+    pack_f = client.scatter(pack, broadcast=True)
+    cfg = asdict(settings)
+    queue = list(todo)
+    futures = {}
+
+    def submit():
+        i = queue.pop(0)
+        e = plan[i]
+        f = client.submit(_dask_song, pack_f, str(e["song"]), Path(e["song"]).read_bytes(), e["stem"], cfg,
+                          pure=False)
+        futures[f] = i
+        return f
+
+    running = as_completed([submit() for _ in range(min(limit, len(queue)))])
+    for fut in running:
+        i = futures.pop(fut)
+        e = plan[i]
+        try:
+            res = fut.result()
+        except Exception as err:  # the worker died
+            res = {"song": str(e["song"]), "stem": e["stem"], "status": "failed",
+                   "error": f"Dask worker failed: {type(err).__name__}: {err}", "seconds": 0.0}
+        files = res.pop("files", None)
+        if res["status"] == "ok":
+            try:
+                with ClipLock(out_dir, e["stem"]) as lock:
+                    publish_files(out_dir, e["stem"], files, lock)
+                res["clip"] = str(Path(out_dir) / Path(res["clip"]).name)
+            except DancekitError as err:
+                res = {**res, "status": "failed", "error": " ".join(str(err).split())}
+        results[i] = res
+        tell(res)
+        if queue:
+            running.add(submit())
+    return [results[i] for i in range(len(plan))]
+
+
 def summarise(results: list[dict], wall_s: float) -> dict:
     """Counts per status, the songs danced per hour of wall time, and the failures."""
     n = {s: sum(r["status"] == s for r in results) for s in ("ok", "skipped", "failed")}

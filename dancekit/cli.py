@@ -305,6 +305,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
               force: bool = typer.Option(False, "--force", help="Batch: dance songs whose clips are already complete in --out again."),
+              scheduler: Optional[str] = typer.Option(None, "--scheduler", envvar="DASK_SCHEDULER_ADDRESS", help="Batch on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers); default DASK_SCHEDULER_ADDRESS."),
               as_json: bool = typer.Option(False, "--json", help="Print the report as JSON (a batch: one JSON line per song, then a summary line).")):
     """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json.
 
@@ -316,8 +317,9 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
 
     if not (1 <= jobs <= 256):
         raise DancekitError(f"--jobs must be between 1 and 256, got {jobs}")
-    if len(music) != 1 or music[0].is_dir() or music[0].suffix.lower() in LIST_SUFFIXES:
+    if scheduler or len(music) != 1 or music[0].is_dir() or music[0].suffix.lower() in LIST_SUFFIXES:
         return _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name=name, pins=list(pin),
+                            scheduler=scheduler,
                             constraints=constraints, settings=dict(
                                 solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
                                 blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
@@ -375,11 +377,12 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, so
                    f"{sm['inside_max_accel_mps2']} m/s^2")
 
 
-def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pins, constraints, settings):
-    """``dancekit synth`` of several songs (:mod:`dancekit.batch`)."""
+def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pins, constraints, settings,
+                 scheduler=None):
+    """``dancekit synth`` of several songs (:mod:`dancekit.batch`), here or on a Dask cluster."""
     import time
 
-    from .batch import SynthSettings, expand_songs, plan_batch, run_batch, summarise
+    from .batch import SynthSettings, dask_client, expand_songs, plan_batch, run_batch, run_batch_dask, summarise
     from .pack import load_pack
 
     if name or pins or constraints:
@@ -407,9 +410,19 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
                 typer.echo(f"{r['stem']}: {what}", err=r["status"] == "failed")
 
         progress("songs", 0, len(plan))
-        results = run_batch(plan, p, pack, out, cfg, exporter, jobs=jobs if todo > 1 else 1, on_result=tell)
+        if scheduler:
+            client = dask_client(scheduler, workers=max(jobs, 2) if scheduler == "local" else jobs)
+            try:
+                results = run_batch_dask(plan, p, out, cfg, client, on_result=tell)
+            finally:
+                cluster = client.cluster if scheduler == "local" else None
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+        else:
+            results = run_batch(plan, p, pack, out, cfg, exporter, jobs=jobs if todo > 1 else 1, on_result=tell)
     summary = summarise(results, time.perf_counter() - t0)
-    summary.update(jobs=jobs, pack=p.name, out=str(out))
+    summary.update(jobs=jobs, pack=p.name, out=str(out), scheduler=scheduler)
     if as_json:
         typer.echo(json.dumps({"summary": summary}))
     else:

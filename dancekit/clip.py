@@ -191,6 +191,39 @@ def _publish(work: Path, out: Path, stem: str) -> None:
         (work / last).replace(out / last)
 
 
+def publish_files(out_dir, stem: str, files: dict, lock: ClipLock) -> None:
+    """Publish a clip set made elsewhere (``files``: file name -> bytes, as :func:`write_clip`
+    wrote them, the choreography included) the same atomic way (call with ``lock`` held)."""
+    import os
+    import shutil
+    import tempfile
+
+    from .errors import ArgumentError
+
+    if lock is None or lock.fd is None or lock.stem != stem:
+        raise ArgumentError(f"publishing {stem} needs its ClipLock held")
+    out = Path(out_dir)
+    bad = [n for n in files if Path(n).name != n or not n.startswith(stem + ".") or n == PUBLISH_MARK]
+    if bad or f"{stem}.choreography.json" not in files:
+        raise ArgumentError(f"not a clip set of {stem}: {', '.join(bad) or 'no choreography'}")
+    work = Path(tempfile.mkdtemp(prefix=f".{stem}.tmp-", dir=out))
+    published = False
+    try:
+        for name, data in files.items():
+            write_atomic(work / name, data)
+        write_atomic(work / PUBLISH_MARK, b"")
+        dfd = os.open(work, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+        _publish(work, out, stem)
+        published = True
+    finally:
+        if published or not (work / PUBLISH_MARK).exists():
+            shutil.rmtree(work, ignore_errors=True)
+
+
 def clip_set_complete(out_dir, stem: str) -> bool:
     """True when ``<stem>.choreography.json`` exists and every file its ``files`` table lists
     is there with that sha256: the set one writer published, not a mix of two."""

@@ -22,6 +22,7 @@ from .feature.motion import feature_joint_indices, motion_features
 from .feature.music import music_features
 from .motion import Motion
 from .skeleton import Skeleton
+from .storage import one_blas_thread
 from .take import Take, read_takes
 
 PACK_FPS = 30.0
@@ -141,6 +142,7 @@ SCALE_PRIOR_DEV = 0.003  # search half-width around a prior scale
 SYNC_METHODS = ("beats", "envelope")
 
 
+@one_blas_thread()
 def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
                  scale_prior: float | None = None, sync_method: str = "beats",
                  beat_shift: int = 0) -> TakeAnalysis:

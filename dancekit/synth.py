@@ -20,6 +20,7 @@ from .motion import Motion
 from .pack import GenrePack
 from .plugins import host
 from .skeleton import Skeleton
+from .storage import one_blas_thread
 
 
 @dataclass
@@ -168,6 +169,7 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
     return MusicGrid(beats, grid, np.asarray(gdown, dtype=int), first, last, bounds, idle)
 
 
+@one_blas_thread()
 def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float | None = None,
                pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,

@@ -112,3 +112,38 @@ def test_batch_synth_resumes_reports_failures_and_workers_agree(tmp_path):
     r = _cli("synth", songs, "--pack", "starter", "--out", "out3", "--jobs", "0", cwd=tmp_path)
     assert r.returncode == 2 and "--jobs" in r.stderr
     assert not (tmp_path / "out3").exists()
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_same_clips(tmp_path):
+    """The batch on a Dask LocalCluster of 2 worker processes: songs go to the workers as
+    bytes, clip sets come back and are published here; byte for byte the sequential clips."""
+    import soundfile as sf
+
+    import distributed  # noqa: F401  (a test dependency: a missing one fails, never skips)
+
+    songs = tmp_path / "songs"
+    songs.mkdir()
+    _song(songs / "one.wav", 8.0, seed=1)
+    _song(songs / "two.wav", 10.0, seed=2)
+    sf.write(songs / "hush.wav", np.zeros(22050 * 6, dtype=np.float32), 22050)
+    seq = _cli("synth", songs / "one.wav", songs / "two.wav", "--pack", "starter", "--out", "seq", "--json",
+               cwd=tmp_path)
+    assert seq.returncode == 0, seq.stderr
+    r = _cli("synth", songs, "--pack", "starter", "--out", "dask", "--scheduler", "local", "--jobs", "2", "--json",
+             cwd=tmp_path)
+    assert r.returncode == 1, r.stderr  # hush fails on its worker; the others are danced
+    lines = [json.loads(ln) for ln in r.stdout.splitlines()]
+    summary = lines[-1]["summary"]
+    assert (summary["ok"], summary["failed"], summary["scheduler"]) == (2, 1, "local")
+    assert "silent" in {d["stem"]: d for d in lines[:-1]}["hush"]["error"]
+    for stem in ("one", "two"):
+        for suffix in (".glb", ".npz", ".beats.json"):
+            assert (tmp_path / "dask" / f"{stem}{suffix}").read_bytes() == \
+                (tmp_path / "seq" / f"{stem}{suffix}").read_bytes(), (stem, suffix)
+        assert is_complete(tmp_path / "dask", stem, "glb")
+    assert not any(p.name.startswith(".") for p in (tmp_path / "dask").iterdir())
+    # resumable there too: complete sets are skipped without contacting a worker for them
+    r = _cli("synth", songs / "one.wav", songs / "two.wav", "--pack", "starter", "--out", "dask",
+             "--scheduler", "local", "--json", cwd=tmp_path)
+    assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["summary"]["skipped"] == 2
