@@ -502,6 +502,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     from .feet import foot_contacts, foot_figures, lock_feet
     from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
     from .skeleton import Skeleton
+    from .plugins import host  # a flow: it resolves the solver by name once
 
     fps = float(pack.manifest["fps"])
     bounds = music_bounds_of(analysis)
@@ -509,7 +510,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     src = Path(analysis.source)
     audio = src / "audio.mp3" if (src / "audio.mp3").exists() else None
     ctx = ChoreographyContext(pack, bounds, _normalised_music(pack, analysis), analysis.music_raw,
-                              seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam, solver=solver,
+                              seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam,
+                              solver=host().get("solver", solver) if isinstance(solver, str) else solver,
                               music_descriptors=heldout_music_descriptors(analysis, bounds))
     if known is not None:
         ctx.answer = scripted_answer(known, analysis.name, bounds, pack, ctx.nodes)

@@ -113,8 +113,9 @@ class ChoreographyContext:
     capture_segments : list of (F_j, K, 3) root-relative key-joint positions
         (metres) of the captured dance to this song, one per music segment;
         only the ``oracle`` reads it
-    lam, g, solver : the synthesis objective's settings (``lam`` None: the
-        pack's cross-validated lambda, and its natural-successor cost)
+    lam, g : the synthesis objective's settings (``lam`` None: the pack's
+        cross-validated lambda, and its natural-successor cost)
+    solver : the Solver object (:class:`dancekit.plugins.Solver`) the DP runs on
     music_descriptors : the song's per-segment music descriptors
         (:func:`dancekit.score.music_descriptors`), for descriptor-rating packs
     walk : which of several independent walks a stochastic method draws
@@ -134,7 +135,7 @@ class ChoreographyContext:
     capture_segments: list | None = None
     lam: float | None = None
     g: float | None = 0.86
-    solver: str = "cpu"
+    solver: object = None
     music_descriptors: dict | None = None
     walk: int = 0
     answer: dict | None = None
@@ -305,11 +306,10 @@ class ChoreographyContext:
 
     def solve(self, R: np.ndarray) -> np.ndarray:
         """Path ``(n,)`` minimising eq. 3 with rating ``R (n, w)``."""
-        from .plugins import host
         from .solve import solve
 
         res = solve(np.ascontiguousarray(R, dtype=np.float32), self.transitions, lam=self.balance["lambda"], pins={},
-                    solver=host().get("solver", self.solver), g=self.g)
+                    solver=self.solver, g=self.g)
         return np.asarray(res.path, dtype=np.int64)
 
 

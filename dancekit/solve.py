@@ -474,13 +474,12 @@ class SolveResult:
 
 
 def _get_solver(solver):
-    if hasattr(solver, "solve_chain"):
+    if callable(getattr(solver, "solve_chain", None)):
         return solver
     if isinstance(solver, str):
-        from .plugins import host
-
-        return host().get("solver", solver)
-    raise ArgumentError(f"solver must be a solver name or a Solver object, got {type(solver).__name__}")
+        raise ArgumentError(f"solver {solver!r} is a name: pass the Solver object "
+                            f"(dancekit.plugins.PluginHost.get('solver', {solver!r})); solve looks up no plugin")
+    raise ArgumentError(f"solver must be a Solver object (with solve_chain), got {type(solver).__name__}")
 
 
 def _check_inputs(R, tr: Transitions, lam, pins):
@@ -575,7 +574,7 @@ def _parts(n: int, fixed: dict) -> list[tuple[int, int, int | None, int | None]]
 
 
 def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | None = None,
-          solver="cpu", g: float | None = DEFAULT_GAP, jobs: int | None = None) -> SolveResult:
+          solver=None, g: float | None = DEFAULT_GAP, jobs: int | None = None) -> SolveResult:
     """Minimise eq. 3 exactly, with pins and division segments.
 
     Parameters
@@ -589,8 +588,9 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
         Weight of the transition costs, >= 0.
     pins : dict int -> int, optional
         User-specified points: music segment -> motion segment.
-    solver : str or Solver
-        A solver plugin name (``"numpy"``, ``"cpu"``, ``"opencl"``) or object.
+    solver : Solver
+        The solver object (:class:`dancekit.plugins.Solver`), resolved by the
+        caller (``PluginHost.get("solver", name)``); solve looks up no plugin.
     g : float or None
         Division-segment gap (5.3.1); None fixes no division segments. Fixing
         them is the paper's heuristic: the result is optimal given them.

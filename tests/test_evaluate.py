@@ -101,7 +101,10 @@ def synthetic_context(n=30, w=40, seed=0):
     pack = types.SimpleNamespace(graph={"nodes": np.arange(w), "costs": T, "edge_sources": src, "edge_targets": dst},
                                  manifest={"fps": FPS})
     bounds = np.stack([np.arange(n) * 0.6, np.arange(1, n + 1) * 0.6], axis=1)
-    return me.ChoreographyContext(pack, bounds, np.zeros((n, 6, 38)), seed=seed, lam=0.6), keep
+    from dancekit.plugins import host
+
+    return me.ChoreographyContext(pack, bounds, np.zeros((n, 6, 38)), seed=seed, lam=0.6,
+                                  solver=host().get("solver", "cpu")), keep
 
 
 def test_random_walk_respects_kept_edges_and_seed():

@@ -13,6 +13,9 @@ from dancekit.solve import (Transitions, brute_force, divisions, forward_pass_nu
 
 SOLVERS = ["numpy", "cpu", "opencl"]
 
+NUMPY = host().get("solver", "numpy")
+CPU = host().get("solver", "cpu")
+
 
 def random_problem(rng, n, w, p_forbidden=0.0):
     R = rng.random((n, w), dtype=np.float32)
@@ -204,8 +207,8 @@ def test_flat_costs_switch_to_full_scan_and_back():
 def test_dense_and_sparse_agree():
     rng = np.random.default_rng(5)
     R, T = random_problem(rng, 40, 120, p_forbidden=0.7)
-    a = solve(R, Transitions.dense(T), solver="cpu", g=None, pins={10: 3})
-    b = solve(R, Transitions.from_dense(T), solver="cpu", g=None, pins={10: 3})
+    a = solve(R, Transitions.dense(T), solver=CPU, g=None, pins={10: 3})
+    b = solve(R, Transitions.from_dense(T), solver=CPU, g=None, pins={10: 3})
     np.testing.assert_array_equal(a.path, b.path)
     assert a.cost == b.cost
 
@@ -221,9 +224,9 @@ def test_two_way_matches_constrained_one_way(seed):
     want_path, want_cost = constrained_one_way(R, T, 0.6, pins)
     if not np.isfinite(want_cost):
         with pytest.raises(DancekitError):
-            solve(R, T, 0.6, pins=pins, solver="numpy", g=None)
+            solve(R, T, 0.6, pins=pins, solver=NUMPY, g=None)
         return
-    res = solve(R, T, 0.6, pins=pins, solver="numpy", g=None)
+    res = solve(R, T, 0.6, pins=pins, solver=NUMPY, g=None)
     assert any(kind == "two-way" for _, _, kind in res.parts)
     np.testing.assert_array_equal(res.path, want_path)
     assert res.cost == pytest.approx(want_cost, rel=1e-6)
@@ -241,8 +244,8 @@ def test_parts_in_parallel_same_as_serial():
     rng = np.random.default_rng(9)
     R, T = random_problem(rng, 60, 30)
     pins = {7: 1, 20: 4, 33: 2, 50: 0}
-    a = solve(R, T, pins=pins, solver="cpu", g=None, jobs=1)
-    b = solve(R, T, pins=pins, solver="cpu", g=None, jobs=4)
+    a = solve(R, T, pins=pins, solver=CPU, g=None, jobs=1)
+    b = solve(R, T, pins=pins, solver=CPU, g=None, jobs=4)
     np.testing.assert_array_equal(a.path, b.path)
     assert a.cost == b.cost
     assert [p[:2] for p in a.parts] == [(0, 7), (7, 20), (20, 33), (33, 50), (50, 59)]
@@ -263,11 +266,11 @@ def test_divisions_on_constructed_scores():
     assert divisions(R, 0.86) == clear
     assert divisions(R, 0.5) == sorted(clear + [10])
     T = rng.random((w, w), dtype=np.float32)
-    res = solve(R, T, solver="numpy")
+    res = solve(R, T, solver=NUMPY)
     assert res.fixed == {j: j % w for j in clear}
     assert all(res.path[j] == j % w for j in clear)
     assert [p[:2] for p in res.parts] == [(0, 4), (4, 17), (17, 25), (25, 29)]
-    assert solve(R, T, solver="numpy", g=None).fixed == {}
+    assert solve(R, T, solver=NUMPY, g=None).fixed == {}
 
 
 # -- bad input ---------------------------------------------------------------------
@@ -275,30 +278,30 @@ def test_bad_inputs_raise():
     rng = np.random.default_rng(4)
     R, T = random_problem(rng, 6, 5)
     with pytest.raises(ArgumentError, match="lambda"):
-        solve(R, T, lam=-0.1, solver="numpy")
+        solve(R, T, lam=-0.1, solver=NUMPY)
     Rn = R.copy()
     Rn[2, 3] = np.nan
     with pytest.raises(ArgumentError, match="NaN"):
-        solve(Rn, T, solver="numpy")
+        solve(Rn, T, solver=NUMPY)
     with pytest.raises(ArgumentError, match="music segment 6"):
-        solve(R, T, pins={6: 0}, solver="numpy")
+        solve(R, T, pins={6: 0}, solver=NUMPY)
     with pytest.raises(ArgumentError, match="music segment -1"):
-        solve(R, T, pins={-1: 0}, solver="numpy")
+        solve(R, T, pins={-1: 0}, solver=NUMPY)
     with pytest.raises(ArgumentError, match="motion segment 5"):
-        solve(R, T, pins={1: 5}, solver="numpy")
+        solve(R, T, pins={1: 5}, solver=NUMPY)
     with pytest.raises(ArgumentError, match="transitions have 4"):
-        solve(R, T[:4, :4], solver="numpy")
+        solve(R, T[:4, :4], solver=NUMPY)
     Tf = T.copy()
     Tf[1, 2] = np.inf
     with pytest.raises(ArgumentError, match="contradictory pins"):
-        solve(R, Tf, pins={3: 1, 4: 2}, solver="numpy")
+        solve(R, Tf, pins={3: 1, 4: 2}, solver=NUMPY)
     # motion segment 0 cannot be entered: a pin on it after the first segment has no path
     Tz = T.copy()
     Tz[:, 0] = np.inf
     with pytest.raises(SynthesisError, match="no feasible"):
-        solve(R, Tz, pins={3: 0}, solver="numpy", g=None)
+        solve(R, Tz, pins={3: 0}, solver=NUMPY, g=None)
     with pytest.raises(SynthesisError, match="no feasible"):
-        solve(R, Transitions.from_dense(Tz), pins={0: 2, 3: 0}, solver="cpu", g=None)
+        solve(R, Transitions.from_dense(Tz), pins={0: 2, 3: 0}, solver=CPU, g=None)
     Tnan = T.copy()
     Tnan[0, 0] = np.nan
     with pytest.raises(ArgumentError, match="NaN"):
@@ -323,7 +326,7 @@ def test_opencl_missing_raises_with_install_hint(monkeypatch):
 def test_objective_is_recomputed_from_scores_and_costs():
     rng = np.random.default_rng(8)
     R, T = random_problem(rng, 25, 15, p_forbidden=0.2)
-    res = solve(R, Transitions.from_dense(T), lam=0.8, solver="numpy", g=None, pins={12: 3})
+    res = solve(R, Transitions.from_dense(T), lam=0.8, solver=NUMPY, g=None, pins={12: 3})
     assert res.cost == pytest.approx(loop_objective(R, T, 0.8, res.path), rel=1e-12)
     bad = res.path.copy()
     a, b = np.argwhere(np.isinf(T))[0]
