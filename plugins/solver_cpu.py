@@ -42,6 +42,7 @@ Kernels are compiled once and cached on disk (``cache=True``; set
 """
 from __future__ import annotations
 
+import os
 import threading
 import types
 
@@ -339,6 +340,50 @@ def dense_tiles(weighted):
 
 _layer_lock = threading.Lock()
 
+#: ``DANCEKIT_SOLVER_THREADS``: ``auto`` (default: the cores other processes leave free,
+#: read when a solve starts) or a number of threads.
+THREADS_ENV = "DANCEKIT_SOLVER_THREADS"
+
+
+def runnable_others() -> int | None:
+    """Threads of other work running or ready to run on this machine now (``/proc/loadavg``),
+    or None where that is not known."""
+    try:
+        with open("/proc/loadavg") as f:
+            running = int(f.read().split()[3].split("/")[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    return max(0, running - 1)  # the thread reading it is one of them
+
+
+def solver_threads() -> int:
+    """Threads for a threaded kernel: ``DANCEKIT_SOLVER_THREADS``, else numba's pool
+    narrowed to the cores that other processes leave free (at least 1).
+
+    A threaded step waits at a barrier for its slowest thread; with another
+    process on a core, that thread runs at a fraction of the speed and the
+    whole team waits (measured here: the threaded dense DP slowed 2-8x beside
+    one busy process, one thread at most 1.6x). So threads are only used
+    where cores are idle.
+    """
+    pool = numba.get_num_threads()
+    want = os.environ.get(THREADS_ENV, "auto").strip().lower()
+    if want not in ("", "auto"):
+        try:
+            return max(1, min(pool, int(want)))
+        except ValueError:
+            from dancekit.errors import ArgumentError
+
+            raise ArgumentError(f"{THREADS_ENV}={want!r}: give auto or a number of threads") from None
+    others = runnable_others()
+    if others is None:
+        return pool
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(pool, cores - others))
+
 
 def forward_pass_cpu(H0, weighted, R_steps, stats=None, prune: bool = True):
     """Numba forward relaxation with the signature of :func:`dancekit.solve.forward_pass_numpy`.
@@ -362,7 +407,8 @@ def forward_pass_cpu(H0, weighted, R_steps, stats=None, prune: bool = True):
         parallel = weighted.n_edges >= PARALLEL_MIN_EDGES
     else:
         parallel = w * w >= PARALLEL_MIN_DENSE
-    parallel = parallel and numba.get_num_threads() > 1
+    threads = solver_threads() if parallel else 1
+    parallel = parallel and threads > 1
 
     def run():
         if weighted.is_sparse:
@@ -371,15 +417,22 @@ def forward_pass_cpu(H0, weighted, R_steps, stats=None, prune: bool = True):
         kernel = forward_dense if parallel else forward_dense_serial
         tiles, row_floor, source_floor = dense_tiles(weighted)
         counts = np.zeros(4, np.int64) if stats is None else stats
-        n_parts = numba.get_num_threads() if parallel else 1
+        n_parts = threads if parallel else 1
         return kernel(H0, tiles, row_floor, source_floor, R_steps, back, counts, prune, n_parts)
 
-    # the 'workqueue' threading layer must not be entered by two threads at once
-    if parallel and _threading_layer() == "workqueue":
-        with _layer_lock:
+    previous = numba.get_num_threads()
+    if parallel:
+        numba.set_num_threads(threads)  # this thread's team size (numba keeps it per thread)
+    try:
+        # the 'workqueue' threading layer must not be entered by two threads at once
+        if parallel and _threading_layer() == "workqueue":
+            with _layer_lock:
+                H = run()
+        else:
             H = run()
-    else:
-        H = run()
+    finally:
+        if parallel:
+            numba.set_num_threads(previous)
     return H, back
 
 

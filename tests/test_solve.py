@@ -377,3 +377,27 @@ def test_dancekit_asks_numba_for_openmp_threads_unless_the_user_chose(numba_firs
 
     assert priority({}) == "omp workqueue tbb"
     assert priority({"NUMBA_THREADING_LAYER_PRIORITY": "tbb omp workqueue"}) == "tbb omp workqueue"
+
+
+def test_threads_follow_the_load(monkeypatch):
+    """The threaded kernels take only the cores other processes leave free."""
+    import numba
+
+    from dancekit_plugins import solver_cpu as sc
+
+    pool = numba.get_num_threads()
+    monkeypatch.setenv("DANCEKIT_SOLVER_THREADS", "auto")
+    monkeypatch.setattr(sc.os, "sched_getaffinity", lambda pid: set(range(pool)))
+    monkeypatch.setattr(sc, "runnable_others", lambda: 0)
+    assert sc.solver_threads() == pool
+    monkeypatch.setattr(sc, "runnable_others", lambda: pool)  # every core busy: one thread
+    assert sc.solver_threads() == 1
+    monkeypatch.setattr(sc, "runnable_others", lambda: None)  # unknown load: the pool
+    assert sc.solver_threads() == pool
+    monkeypatch.setenv("DANCEKIT_SOLVER_THREADS", "1")
+    assert sc.solver_threads() == 1
+    monkeypatch.setenv("DANCEKIT_SOLVER_THREADS", "many")
+    with pytest.raises(ArgumentError, match="DANCEKIT_SOLVER_THREADS"):
+        sc.solver_threads()
+    others = sc.runnable_others()
+    assert others is None or others >= 0
