@@ -13,6 +13,7 @@ per-song results.
 """
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -97,9 +98,18 @@ def clip_files(out_dir, stem: str, fmt: str) -> list[Path]:
 def is_complete(out_dir, stem: str, fmt: str) -> bool:
     """True when the song's clip set in ``fmt`` was published whole by one writer
     (:func:`dancekit.clip.clip_set_complete`: the choreography's file table matches)."""
+    import json
+
     from .clip import clip_set_complete
 
-    return all(f.is_file() for f in clip_files(out_dir, stem, fmt)) and clip_set_complete(out_dir, stem)
+    files = clip_files(out_dir, stem, fmt)
+    if not all(f.is_file() for f in files) or not clip_set_complete(out_dir, stem):
+        return False
+    try:  # the set in this format: every one of its files is in the manifest (not an older run's)
+        table = json.loads(files[-1].read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    return all(f.name in table for f in files[:-1])
 
 
 def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> list[dict]:
@@ -113,6 +123,7 @@ def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> lis
     from .clip import check_clip_out
 
     by_stem: dict[str, Path] = {}
+    folded: dict[str, str] = {}
     plan = []
     for s in songs:
         stem = s.stem
@@ -120,6 +131,10 @@ def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> lis
             raise ArgumentError(f"{by_stem[stem]} and {s} would both be written as {stem}.*; "
                                 "rename one or dance them into different --out folders")
         by_stem[stem] = s
+        if stem.casefold() in folded and folded[stem.casefold()] != stem:  # the same files on macOS / Windows
+            raise ArgumentError(f"{by_stem[folded[stem.casefold()]]} and {s} differ only in case ({stem}); on a "
+                                "case-insensitive file system their clips would overwrite each other: rename one")
+        folded[stem.casefold()] = stem
         check_clip_out(out_dir, stem)
         plan.append({"song": s, "stem": stem, "skip": (not force) and is_complete(out_dir, stem, fmt)})
     return plan
@@ -223,9 +238,10 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # spawn: numba's and BLAS's threads do not survive a fork
-        with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=mp.get_context("spawn"),
-                                 initializer=_init_worker,
-                                 initargs=(str(pack_ref), settings.fmt, asdict(settings))) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=mp.get_context("spawn"),
+                                   initializer=_init_worker,
+                                   initargs=(str(pack_ref), settings.fmt, asdict(settings)))
+        try:
             futures = {pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
                                    str(out_dir)): i for i in todo}
             for fut in as_completed(futures):
@@ -236,10 +252,16 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
                     results[i] = {"song": str(plan[i]["song"]), "stem": plan[i]["stem"], "status": "failed",
                                   "error": f"worker process failed: {type(e).__name__}: {e}", "seconds": 0.0}
                 tell(results[i])
+        except BaseException:  # Ctrl-C: drop the queued songs rather than dance them all first
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     return [results[i] for i in range(len(plan))]
 
 
 # -- on a Dask cluster -------------------------------------------------------------------
+_WORKER_SONG = threading.Lock()
+
 def _dask_song(pack, song_name: str, audio: bytes, stem: str, settings: dict) -> dict:
     """On a Dask worker: dance one song sent as bytes; return its clip set as bytes.
 
@@ -252,7 +274,10 @@ def _dask_song(pack, song_name: str, audio: bytes, stem: str, settings: dict) ->
     from .plugins import host
 
     cfg = SynthSettings(**settings)
-    with tempfile.TemporaryDirectory(prefix="dancekit-worker-") as tmp:
+    # One song at a time per worker process: BLAS is limited to one thread process-wide while
+    # a song is danced (storage.one_blas_thread), so songs overlapping on a multi-thread
+    # worker would turn it back on for each other and change the clips' last bits.
+    with _WORKER_SONG, tempfile.TemporaryDirectory(prefix="dancekit-worker-") as tmp:
         song = Path(tmp) / Path(song_name).name
         song.write_bytes(audio)
         out = Path(tmp) / "out"
@@ -313,14 +338,24 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
     futures = {}
 
     def submit():
-        i = queue.pop(0)
-        e = plan[i]
-        f = client.submit(_dask_song, pack_f, str(e["song"]), Path(e["song"]).read_bytes(), e["stem"], cfg,
-                          pure=False)
-        futures[f] = i
-        return f
+        """The next readable song's future (an unreadable one is reported and skipped), or None."""
+        while queue:
+            i = queue.pop(0)
+            e = plan[i]
+            try:
+                audio = Path(e["song"]).read_bytes()
+            except OSError as err:
+                results[i] = {"song": str(e["song"]), "stem": e["stem"], "status": "failed",
+                              "error": f"{e['song']}: cannot read it ({err.strerror or err})", "seconds": 0.0}
+                tell(results[i])
+                continue
+            f = client.submit(_dask_song, pack_f, str(e["song"]), audio, e["stem"], cfg, pure=False)
+            futures[f] = i
+            return f
+        return None
 
-    running = as_completed([submit() for _ in range(min(limit, len(queue)))])
+    first = [f for f in (submit() for _ in range(min(limit, len(queue)))) if f is not None]
+    running = as_completed(first)
     for fut in running:
         i = futures.pop(fut)
         e = plan[i]
@@ -337,10 +372,13 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
                 res["clip"] = str(Path(out_dir) / Path(res["clip"]).name)
             except DancekitError as err:
                 res = {**res, "status": "failed", "error": " ".join(str(err).split())}
+            except OSError as err:  # disk full, folder gone: this song fails, the batch goes on
+                res = {**res, "status": "failed", "error": f"{out_dir}: cannot write {e['stem']} ({err})"}
         results[i] = res
         tell(res)
-        if queue:
-            running.add(submit())
+        nxt = submit()
+        if nxt is not None:
+            running.add(nxt)
     return [results[i] for i in range(len(plan))]
 
 

@@ -163,7 +163,7 @@ def expand_takes(paths: list[Path], genre: str | None) -> tuple[list[Path], list
             if not candidates:
                 raise
         for c, imp in candidates:
-            hint = imp.genre_hint(c)
+            hint = getattr(imp, "genre_hint", lambda path: None)(c)  # optional in the contract
             if genre and hint and hint != genre:
                 skipped.append(c.name)
             else:
@@ -305,7 +305,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
               force: bool = typer.Option(False, "--force", help="Batch: dance songs whose clips are already complete in --out again."),
-              scheduler: Optional[str] = typer.Option(None, "--scheduler", envvar="DASK_SCHEDULER_ADDRESS", help="Batch on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers); default DASK_SCHEDULER_ADDRESS."),
+              scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Batch on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers); a batch without it uses DASK_SCHEDULER_ADDRESS when set."),
               as_json: bool = typer.Option(False, "--json", help="Print the report as JSON (a batch: one JSON line per song, then a summary line).")):
     """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json.
 
@@ -388,6 +388,9 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
     if name or pins or constraints:
         raise DancekitError("--name, --pin and --constraints name one song's clip or moments; "
                             "give them with a single song, not a batch")
+    import os
+
+    scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
     t0 = time.perf_counter()
     songs = expand_songs(music)
     fmt = fmt.lstrip(".").lower()

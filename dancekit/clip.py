@@ -110,22 +110,32 @@ class ClipLock:
         self.out, self.stem, self.fd = Path(out_dir), stem, None
 
     def __enter__(self):
-        import fcntl
         import os
 
         from .errors import ArgumentError
 
+        try:
+            import fcntl
+        except ImportError:  # Windows: no flock; an exclusively created file is the lock
+            fcntl = None
+        busy = (f"{self.out / self.stem}: another dancekit is writing this clip now; wait for it to finish or "
+                "give another --name or --out")
         self.created = not self.out.exists()
         self.out.mkdir(parents=True, exist_ok=True)
         self.path = self.out / f".{self.stem}.lock"
+        if fcntl is None:
+            try:
+                self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+            except FileExistsError:
+                raise ArgumentError(busy + f" (or a killed one left {self.path}: remove it)") from None
+            return self._recover()
         for _ in range(100):
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 os.close(fd)
-                raise ArgumentError(f"{self.out / self.stem}: another dancekit is writing this clip now; wait for "
-                                    "it to finish or give another --name or --out") from None
+                raise ArgumentError(busy) from None
             try:
                 same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
             except FileNotFoundError:
@@ -136,18 +146,28 @@ class ClipLock:
             os.close(fd)  # the holder removed it as we opened it: take the new one
         else:
             raise ArgumentError(f"{self.path}: could not take the clip lock; remove the file and retry")
-        recover_clips(self.out, self.stem)
+        return self._recover()
+
+    def _recover(self):
+        try:
+            recover_clips(self.out, self.stem)
+        except BaseException:
+            self.__exit__(None, None, None)  # no lock held without its owner
+            raise
         return self
 
     def __exit__(self, *exc):
         import os
 
         if self.fd is not None:
+            if os.name == "nt":  # an open file cannot be removed there
+                os.close(self.fd)
             try:
                 os.unlink(self.path)  # while still locked: a waiting taker sees a new file
             except FileNotFoundError:
                 pass
-            os.close(self.fd)  # releases the flock
+            if os.name != "nt":
+                os.close(self.fd)  # releases the flock
             self.fd = None
             if self.created:  # a failed first run leaves no empty folder behind
                 try:
@@ -168,7 +188,9 @@ def recover_clips(out_dir, stem: str) -> list[str]:
     import shutil
 
     done = []
-    for tmp in sorted(Path(out_dir).glob(f".{stem}.tmp-*")):
+    import glob
+
+    for tmp in sorted(Path(out_dir).glob(f".{glob.escape(stem)}.tmp-*")):
         if not tmp.is_dir():
             continue
         if (tmp / PUBLISH_MARK).exists():
@@ -194,7 +216,6 @@ def _publish(work: Path, out: Path, stem: str) -> None:
 def publish_files(out_dir, stem: str, files: dict, lock: ClipLock) -> None:
     """Publish a clip set made elsewhere (``files``: file name -> bytes, as :func:`write_clip`
     wrote them, the choreography included) the same atomic way (call with ``lock`` held)."""
-    import os
     import shutil
     import tempfile
 
@@ -212,16 +233,25 @@ def publish_files(out_dir, stem: str, files: dict, lock: ClipLock) -> None:
         for name, data in files.items():
             write_atomic(work / name, data)
         write_atomic(work / PUBLISH_MARK, b"")
-        dfd = os.open(work, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
+        _sync_dir(work)
         _publish(work, out, stem)
         published = True
     finally:
         if published or not (work / PUBLISH_MARK).exists():
             shutil.rmtree(work, ignore_errors=True)
+
+
+def _sync_dir(path: Path) -> None:
+    """fsync a folder, so the names in it are on disk (POSIX; Windows cannot open folders)."""
+    import os
+
+    if os.name == "nt":
+        return
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def clip_set_complete(out_dir, stem: str) -> bool:
@@ -252,7 +282,6 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
     (:func:`recover_clips`). ``lock`` is the caller's :class:`ClipLock` on
     ``stem``; without one, one is taken for the write. Returns the paths.
     """
-    import os
     import shutil
     import tempfile
 
@@ -282,11 +311,7 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
                   "report": result.report, "segments": result.segments, "files": files}
         write_atomic(work / f"{stem}.choreography.json", (json.dumps(choreo, indent=1) + "\n").encode())
         write_atomic(work / PUBLISH_MARK, b"")
-        dfd = os.open(work, os.O_RDONLY)
-        try:
-            os.fsync(dfd)  # the mark is on disk before the first file moves
-        finally:
-            os.close(dfd)
+        _sync_dir(work)  # the mark is on disk before the first file moves
         _publish(work, out, stem)
         published = True
     finally:

@@ -11,7 +11,8 @@ and poison every feature after it. Here a point is *bad* on a frame when
   under :data:`MIN_SPREAD_M` (no body is that small);
 * a bone to it (``bones``, parent -> child) is off its median length by more
   than :data:`BONE_TOLERANCE` of that length plus :data:`BONE_SLACK_M`: the
-  child end is bad (it is the one that moved, when its parent is fine).
+  child end is bad (it is the one that moved, when its parent is fine); a
+  parent whose every bone (two or more) is off on a frame is bad itself.
 
 Runs of bad frames of one point no longer than :data:`MAX_GAP_S` are filled
 by linear interpolation between the good frames around them (held at the
@@ -53,6 +54,9 @@ def bad_points(pos: np.ndarray, bones=()) -> np.ndarray:
     good_spread = spread[np.isfinite(spread)]
     floor = max(COLLAPSE_SHARE * float(np.median(good_spread)) if good_spread.size else 0.0, MIN_SPREAD_M)
     bad |= ~(spread >= floor)[:, None]  # NaN spread (no good point) is collapsed too
+    bones = list(bones)
+    off_as_parent = np.zeros((F, P), dtype=np.int64)
+    as_parent = np.zeros(P, dtype=np.int64)
     for a, b in bones:
         with np.errstate(invalid="ignore"):
             length = np.linalg.norm(np.where(bad[:, [a, b]].any(axis=1)[:, None], np.nan, pos[:, a] - pos[:, b]),
@@ -63,6 +67,11 @@ def bad_points(pos: np.ndarray, bones=()) -> np.ndarray:
         med = np.median(length[ok])
         off = ok & (np.abs(length - med) > BONE_TOLERANCE * med + BONE_SLACK_M)
         bad[off, b] = True
+        off_as_parent[off, a] += 1
+        as_parent[a] += 1
+    # a parent whose every bone (two or more) is off on a frame moved itself: it is bad too
+    moved = (as_parent >= 2)[None, :] & (off_as_parent == as_parent[None, :])
+    bad |= moved
     return bad
 
 

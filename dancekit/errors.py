@@ -79,6 +79,9 @@ def keep_interrupts():
         return
     hit = []
     previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN:  # interrupts are ignored here: keep it so
+        yield
+        return
 
     def handler(signum, frame):
         hit.append(signum)

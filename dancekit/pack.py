@@ -193,8 +193,8 @@ def _byte_limits() -> tuple[int, int]:
         return MAX_MEMBER_BYTES, MAX_PACK_BYTES
     try:
         n = int(float(v))
-    except ValueError:
-        raise PackError(f"{MAX_BYTES_ENV}={v!r} is not a number of bytes") from None
+    except (ValueError, OverflowError):
+        raise PackError(f"{MAX_BYTES_ENV}={v!r} is not a finite number of bytes") from None
     return n, n
 
 
@@ -357,6 +357,10 @@ def check_arrays(pack: GenrePack, where) -> None:
                     ("graph", "edge_sources"), ("graph", "edge_targets")):
         if getattr(pack, part)[k].dtype.kind not in "iu":
             bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not integer indices")
+    for part, k in (("library", "rotations"), ("library", "root_translation"), ("library", "segment_frames"),
+                    ("graph", "costs")):
+        if getattr(pack, part)[k].dtype.kind not in "fiu":
+            bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not numbers")
     if not (np.isfinite(L["rotations"]).all() and np.isfinite(L["root_translation"]).all()):
         bad("library rotations or root translation hold NaN or infinite values")
     norms = np.linalg.norm(L["rotations"].astype(np.float64), axis=-1)

@@ -147,3 +147,20 @@ def test_dask_local_cluster_gives_the_same_clips(tmp_path):
     r = _cli("synth", songs / "one.wav", songs / "two.wav", "--pack", "starter", "--out", "dask",
              "--scheduler", "local", "--json", cwd=tmp_path)
     assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["summary"]["skipped"] == 2
+
+
+def test_recovery_matches_only_its_own_stem(tmp_path):
+    """Stems are not glob patterns: 'Title [Remix]' finds its own temporaries, '[ab]' not 'a's."""
+    from dancekit.clip import PUBLISH_MARK, recover_clips
+
+    own = tmp_path / ".Title [Remix].tmp-1"
+    own.mkdir()
+    (own / PUBLISH_MARK).write_bytes(b"")
+    (own / "Title [Remix].glb").write_bytes(b"new")
+    other = tmp_path / ".a.tmp-2"
+    other.mkdir()
+    (other / "a.glb").write_bytes(b"someone else's")
+    assert recover_clips(tmp_path, "[ab]") == []
+    assert other.is_dir()
+    assert recover_clips(tmp_path, "Title [Remix]") == ["finished publishing .Title [Remix].tmp-1"]
+    assert (tmp_path / "Title [Remix].glb").read_bytes() == b"new" and not own.exists()

@@ -39,3 +39,13 @@ def test_long_or_total_faults_are_errors_naming_the_point():
         repair_points(pos, bad_points(pos), 30.0)
     flat = np.zeros((20, 3, 3))
     assert bad_points(flat).all()  # a body without size is collapsed on every frame
+
+
+def test_a_jumping_parent_is_found_and_restored():
+    pos = _walk()
+    broken = pos.copy()
+    broken[25, 0] += [-0.6, -0.9, 0.0]  # the parent (both bones from it stretch), not its children
+    bad = bad_points(broken, bones=[(0, 1), (0, 2)])
+    assert bad[25, 0]
+    fixed, _ = repair_points(broken, bad, 30.0)
+    np.testing.assert_allclose(fixed, pos, atol=1e-12)

@@ -21,12 +21,15 @@ File > Import > "dancekit beat markers (.beats.json)", or from Python with
 
 Times are clip seconds (the animation's own clock, starting at 0); a marker's
 frame is ``round(t * fps)`` in the scene's frame rate, as the glTF importer
-keys the animation at ``t * fps`` from frame 0. Markers this add-on made
-before are replaced, other markers are kept.
+keys the animation at ``t * fps`` from frame 0. Markers named as this add-on
+names them (``beat ...``, ``bar ...``, ``section ...``) are replaced on each
+import; other markers are kept. Markers that are not dancekit's (no list of
+finite beat times) are refused with a message, and the import goes on.
 """
 from __future__ import annotations
 
 import json
+import math
 
 import bpy
 from bpy.props import StringProperty
@@ -65,6 +68,8 @@ def add_markers(scene, markers: dict, action=None) -> int:
     """
     if not isinstance(markers, dict) or not isinstance(markers.get("beat_times"), list):
         raise ValueError("not dancekit beat markers: no beat_times list")
+    if not all(isinstance(t, (int, float)) and math.isfinite(t) for t in markers["beat_times"]):
+        raise ValueError("not dancekit beat markers: beat_times must be finite seconds")
     fps = scene_fps(scene)
 
     def frame(t):
@@ -76,7 +81,9 @@ def add_markers(scene, markers: dict, action=None) -> int:
     for name, t in zip(names, markers["beat_times"]):
         scene.timeline_markers.new(name, frame=frame(t))
     for sec in markers.get("sections") or []:
-        scene.timeline_markers.new(f"section {sec.get('label', '?')}", frame=frame(sec.get("start", 0.0)))
+        start = sec.get("start", 0.0) if isinstance(sec, dict) else None
+        if isinstance(start, (int, float)) and math.isfinite(start):
+            scene.timeline_markers.new(f"section {sec.get('label', '?')}", frame=frame(start))
     if action is not None:
         for m in [m for m in action.pose_markers if m.name.startswith(PREFIXES)]:
             action.pose_markers.remove(m)
@@ -96,6 +103,8 @@ def markers_of_file(path: str) -> dict:
         doc = json.loads(data[20:20 + length])
     else:
         doc = json.loads(data)
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path}: not a dancekit clip or beats.json (its JSON is not an object)")
     if "beat_times" in doc:
         return doc
     for anim in doc.get("animations", []):
@@ -117,7 +126,11 @@ class glTF2ImportUserExtension:
         if not markers:
             return
         actions = [action for obj, action in getattr(gltf, "needs_stash", []) if obj.type == "ARMATURE"]
-        add_markers(bpy.context.scene, markers, actions[0] if actions else None)
+        try:
+            add_markers(bpy.context.scene, markers, actions[0] if actions else None)
+        except ValueError as e:  # bad markers must not break the import of the clip itself
+            print(f"dancekit markers: {e}; the clip is imported without them")
+            return
         self.markers = markers
 
     def gather_import_scene_after_animation_hook(self, gltf_scene, blender_scene, gltf):
@@ -135,12 +148,12 @@ class IMPORT_OT_dancekit_markers(bpy.types.Operator, ImportHelper):
     def execute(self, context):
         try:
             markers = markers_of_file(self.filepath)
-        except (OSError, ValueError) as e:
+            obj = context.active_object
+            action = obj.animation_data.action if obj is not None and obj.animation_data else None
+            n = add_markers(context.scene, markers, action)
+        except (OSError, ValueError, TypeError, KeyError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
-        obj = context.active_object
-        action = obj.animation_data.action if obj is not None and obj.animation_data else None
-        n = add_markers(context.scene, markers, action)
         self.report({"INFO"}, f"{n} beat markers")
         return {"FINISHED"}
 
