@@ -345,15 +345,33 @@ _layer_lock = threading.Lock()
 THREADS_ENV = "DANCEKIT_SOLVER_THREADS"
 
 
+def _own_running() -> int:
+    """This process's threads that are running or runnable (``/proc/self/task/*/stat``),
+    the reading one included: numba's team spins for a while after a parallel step."""
+    n = 0
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return 1
+    for t in tasks:
+        try:
+            with open(f"/proc/self/task/{t}/stat") as f:
+                state = f.read().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        n += state == "R"
+    return max(n, 1)
+
+
 def runnable_others() -> int | None:
-    """Threads of other work running or ready to run on this machine now (``/proc/loadavg``),
-    or None where that is not known."""
+    """Threads of *other* processes running or ready to run on this machine now
+    (``/proc/loadavg`` less this process's own), or None where that is not known."""
     try:
         with open("/proc/loadavg") as f:
             running = int(f.read().split()[3].split("/")[0])
     except (OSError, ValueError, IndexError):
         return None
-    return max(0, running - 1)  # the thread reading it is one of them
+    return max(0, running - _own_running())
 
 
 def solver_threads() -> int:
