@@ -9,14 +9,17 @@ synth runs it) is solved by the cpu solver with one thread
 (``DANCEKIT_SOLVER_THREADS=<pool>``: the behaviour before the thread count
 followed the load) and with ``auto`` (the default: threads only on cores
 other processes leave free), quiet and beside one and two busy processes
-(``while True: pass``). Each configuration runs in a fresh process (numba
-fixes its pool at start) and prints the median of ``--runs`` solves; the
-ratios are to the single-threaded time beside the same load.
+(``while True: pass``). Each configuration runs in fresh processes (numba
+fixes its pool at start): ``--rounds`` rounds, the three configurations
+interleaved in a rotating order (the machine's drift falls on all alike),
+each child the median of ``--runs`` solves; printed are the medians over the
+rounds, and the ratios to the single-threaded time beside the same load.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -54,7 +57,8 @@ def solve_time(threads: str, n: int, w: int, runs: int, prune: bool) -> float:
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--runs", type=int, default=3, help="solves per child process (median)")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds per configuration (median)")
     ap.add_argument("--n", type=int, default=500)
     ap.add_argument("--w", type=int, default=1000)
     a = ap.parse_args()
@@ -67,11 +71,16 @@ def main():
         try:
             time.sleep(1.0)
             for label, prune in (("full scan", False), ("pruned", True)):
-                t1 = solve_time("1", a.n, a.w, a.runs, prune)
-                tp = solve_time(pool, a.n, a.w, a.runs, prune)
-                ta = solve_time("auto", a.n, a.w, a.runs, prune)
+                # the three configurations interleaved, in a rotating order, over --rounds
+                # rounds: the machine's drift then falls on all three alike
+                got = {"1": [], pool: [], "auto": []}
+                order = ["1", pool, "auto"]
+                for r in range(a.rounds):
+                    for cfg in order[r % 3:] + order[:r % 3]:
+                        got[cfg].append(solve_time(cfg, a.n, a.w, a.runs, prune))
+                t1, tp, ta = (statistics.median(got[c]) for c in ("1", pool, "auto"))
                 print(f"{busy} busy, {label:9}: 1 thread {t1 * 1e3:7.1f} ms | all {pool} threads {tp * 1e3:7.1f} ms "
-                      f"({tp / t1:.2f}x) | auto {ta * 1e3:7.1f} ms ({ta / t1:.2f}x)")
+                      f"({tp / t1:.2f}x) | auto {ta * 1e3:7.1f} ms ({ta / t1:.2f}x)", flush=True)
         finally:
             for h in hogs:
                 h.kill()
