@@ -444,6 +444,20 @@ def _exporter_for(fmt: str):
     return host().exporter_for(fmt)
 
 
+def _motion_npz(path: Path):
+    """A Motion from dancekit's own .npz; a truncated, foreign or pickled file is a DancekitError."""
+    import zipfile
+
+    from .motion import Motion
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return Motion.from_npz_dict({k: z[k] for k in z.files})
+    except (DancekitError, ValueError, OSError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as e:
+        raise DancekitError(f"{path}: not a dancekit motion .npz ({type(e).__name__}: {e}); give the .npz that "
+                            "dancekit synth or export wrote") from None
+
+
 @app.command("export")
 def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from synth, .bvh, or a Tang take folder."),
                fmt: str = typer.Option("glb", "--format", help="glb, gltf, bvh, npz, or a format an exporter plugin adds (`dancekit plugins`)."),
@@ -455,7 +469,6 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
                as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """Convert a motion to an engine format."""
     from .errors import require_file
-    from .motion import Motion
     from .take import read_takes
 
     exporter = _exporter_for(fmt)
@@ -463,11 +476,7 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
         raise DancekitError(f"--fps must be between 1 and 240, got {fps}")
     src = require_file(motion_path, "motion file")
     if src.suffix.lower() == ".npz":
-        try:
-            with np.load(src, allow_pickle=False) as z:
-                motion = Motion.from_npz_dict({k: z[k] for k in z.files})
-        except (ValueError, OSError) as e:
-            raise DancekitError(f"{src}: not a dancekit motion .npz ({e})") from None
+        motion = _motion_npz(src)
     else:
         opts = {"with_audio": False} if src.is_dir() else {}
         motion = read_takes(src, **opts)[0].motion
@@ -531,17 +540,12 @@ def demo_cmd(out: Path = typer.Option(Path("demo-out"), help="Output folder."),
 def _load_clip_motion(clip: Path):
     """A Motion from a clip path: .npz, .bvh, or a .glb/.gltf with its .npz beside it."""
     from .errors import require_file
-    from .motion import Motion
     from .take import read_takes
 
     src = require_file(clip, "clip")
     npz = src if src.suffix.lower() == ".npz" else src.with_suffix(".npz")
     if npz.exists():
-        try:
-            with np.load(npz, allow_pickle=False) as z:
-                return Motion.from_npz_dict({k: z[k] for k in z.files})
-        except (ValueError, OSError, KeyError) as e:
-            raise DancekitError(f"{npz}: not a dancekit motion .npz ({e})") from None
+        return _motion_npz(npz)
     if src.suffix.lower() in (".glb", ".gltf"):
         raise DancekitError(f"{src}: previewing needs the motion: keep the {npz.name} that synth writes beside it")
     return read_takes(src)[0].motion

@@ -195,3 +195,15 @@ def test_interrupt_exits_130_with_a_message_and_writes_nothing(tmp_path, monkeyp
     assert main(["synth", str(song), "--pack", "starter", "--out", str(out)]) == 130
     assert "interrupted" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_truncated_or_foreign_motion_npz_is_one_line(capsys, tmp_path):
+    cut = tmp_path / "clip.npz"
+    cut.write_bytes(b"PK\x03\x04" + b"\x00" * 60)  # a zip cut short
+    other = tmp_path / "other.npz"
+    np.savez(other, something=np.zeros(3))  # a real npz, not a motion
+    for f in (cut, other):
+        assert_one_line(*run(capsys, "export", str(f), "--format", "bvh", "--out", str(tmp_path / "x.bvh")),
+                        f.name, "not a dancekit motion .npz")
+        assert_one_line(*run(capsys, "preview", str(f), "--out", str(tmp_path / "x.mp4")), f.name, "not a dancekit")
+    assert not (tmp_path / "x.bvh").exists() and not (tmp_path / "x.mp4").exists()

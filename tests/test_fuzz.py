@@ -285,3 +285,41 @@ def test_bvh_parser_long_run(text):
     from dancekit_plugins.bvh import parse_bvh
 
     _only_dancekit_errors(parse_bvh, text, "fuzz.bvh")
+
+
+# -- the command line -----------------------------------------------------------------------
+CLI_TOKENS = ["--pack", "starter", "nosuch", "--out", "o", "--format", "glb", "bvh", "csv", "npz", "--fps", "0", "1e9",
+              "-1", "nan", "--lambda", "1e308", "--jobs", "0", "999", "--start", "--end", "10", "--name", "../x",
+              "--pin", "3=2", "x=y", "--json", "--genre", "waltz", "--unit", "bar", "beat", "--walks", "--folds",
+              "--test", "--three", "cdn", "--html", "--blend", "--solver", "cpu", "numpy", "--scheduler",
+              "--force", "--no-foot-lock", "--division-gap", "--graph", "sparse", "info", "missing.wav", "song.ogg",
+              "take.bvh", ".", "--version", "--help", "--units", "cm", "--importer", "tang", "--min-motion", "--rating",
+              "paper", "--learner", "boosted", "\x00", "\u00e9", "", "trunc.npz", "bad.bvh", "notes.txt",
+              "empty.wav"]
+CLI_COMMANDS = ["synth", "export", "inspect", "pack", "packs", "plugins", "validate", "preview", "build-pack", "eval"]
+
+
+@settings(max_examples=max(30, EXAMPLES // 2), deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(cmd=st.sampled_from(CLI_COMMANDS),
+       argv=st.lists(st.one_of(st.sampled_from(CLI_TOKENS), st.text(max_size=8)), max_size=7))
+def test_cli_arguments_give_exit_codes_not_tracebacks(tmp_path, monkeypatch, capsys, cmd, argv):
+    """Random argument lists for every command (nothing there to dance: no music, no takes): the
+    exit status is one the interface documents, no traceback is printed, nothing is written."""
+    from dancekit.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    if cmd == "eval" and "--starter" in argv:  # a real evaluation, not a parsing question
+        return
+    # broken files to point the arguments at: a cut .npz, a BVH without motion, text, an empty wav
+    (tmp_path / "trunc.npz").write_bytes(b"PK\x03\x04" + b"\x00" * 60)
+    (tmp_path / "bad.bvh").write_text("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n")
+    (tmp_path / "notes.txt").write_text("not music")
+    (tmp_path / "empty.wav").write_bytes(b"")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code = main([cmd] + argv)
+    captured = capsys.readouterr()
+    assert code in (0, 1, 2), (cmd, argv, code, captured.err[-500:])
+    assert "Traceback" not in captured.err and "Traceback" not in captured.out, (cmd, argv, captured.err[-800:])
+    if code != 0:
+        assert sorted(p.name for p in tmp_path.iterdir()) == before, (cmd, argv)
