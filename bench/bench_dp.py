@@ -29,10 +29,10 @@ and does ``w^2`` add-compare operations, so a full-scan solver takes at least
 read_bandwidth measured by a numba kernel that streams the same tiled matrix
 (one vector ``max`` per element, no index tracking) over all cores, and
 min_plus_rate by a min-plus kernel on an L1-resident block (no memory limit),
-each the fastest of 15 runs (the most the machine managed, so the bound is
-not inflated by a slow moment). Where the full-scan solver itself reads T
-or does its min-plus operations faster than the probes did (a busy moment
-during a probe), its rates are used instead.
+each the fastest of 15 runs, probed in two sessions (before and after the
+solvers' timing) and the faster of the two kept, so the bound is not inflated
+by a slow moment. The bound is never taken from the kernel it bounds: if the
+full scan beats it, the run says so and prints a ratio below 1.
 The cpu solver prunes (see ``dancekit_plugins.solver_cpu``): it relaxes only
 the seed rows and the (source, block) pairs that can reach a block's minimum,
 ``P`` pairs of ``CHUNK`` targets in all, counted by the kernel in the same run.
@@ -217,6 +217,7 @@ def main():
     n, w = 500, 1000
     R, T = problem(n, w)
     print(f"\n## (a) n={n}, w={w}, dense float32, median of {REPEATS} runs, same path asserted")
+    _, bw_before, rate_before, _, _ = machine_bound(T, n)  # the probes' first session
     times = run_all(R, T, names, sv)
     print(f"# numba threading layer: {numba.threading_layer()}")
     base = times["librosa viterbi"]
@@ -224,18 +225,17 @@ def main():
     for k, t in times.items():
         print(f"{k:<18}{t:>10.4f}{base / t:>11.1f}x", flush=True)
     best = min((k for k in times if k != "librosa viterbi"), key=times.get)
-    bound, bw, rate, t_mem, t_ops = machine_bound(T, n)
-    full = times["cpu full scan"]
-    # A bound a real kernel beats is no bound: where the full scan (which reads all of T
-    # and does n w^2 min-plus operations) went faster than a probe, its rate is used.
-    bw_full, rate_full = n * T.nbytes / full, n * w * w / full
-    if bw_full > bw:
-        print(f"# streaming probe {bw / 1e9:.1f} GB/s < cpu full scan's {bw_full / 1e9:.1f} GB/s: using the latter")
-        bw, t_mem = bw_full, full
-    if rate_full > rate:
-        print(f"# min-plus probe {rate / 1e9:.1f} Gop/s < cpu full scan's {rate_full / 1e9:.1f} Gop/s: using the latter")
-        rate, t_ops = rate_full, full
+    # The bound comes from the probes alone, never from the kernel it bounds: probed before
+    # and after the solvers, the fastest of both sessions (a busy moment in one of them
+    # then does not lower the machine's figure).
+    _, bw, rate, _, _ = machine_bound(T, n)  # the second session
+    bw, rate = max(bw, bw_before), max(rate, rate_before)
+    t_mem, t_ops = n * T.nbytes / bw, n * w * w / rate
     bound = max(t_mem, t_ops)
+    full = times["cpu full scan"]
+    if full < bound:
+        print(f"# the cpu full scan ({full:.4f} s) beat the probes' bound ({bound:.4f} s): the probes "
+              "underestimated this machine in this run; the ratios below are then below 1, not corrected")
     print(f"\nfull-scan bound for n={n}, w={w}: read T n times at {bw / 1e9:.1f} GB/s -> {t_mem:.4f} s; "
           f"n w^2 min-plus at {rate / 1e9:.1f} Gop/s -> {t_ops:.4f} s; bound = {bound:.4f} s")
     print(f"cpu full scan: {full:.4f} s = {full / bound:.2f}x the full-scan bound")
