@@ -98,18 +98,10 @@ def clip_files(out_dir, stem: str, fmt: str) -> list[Path]:
 def is_complete(out_dir, stem: str, fmt: str) -> bool:
     """True when the song's clip set in ``fmt`` was published whole by one writer
     (:func:`dancekit.clip.clip_set_complete`: the choreography's file table matches)."""
-    import json
-
     from .clip import clip_set_complete
 
-    files = clip_files(out_dir, stem, fmt)
-    if not all(f.is_file() for f in files) or not clip_set_complete(out_dir, stem):
-        return False
-    try:  # the set in this format: every one of its files is in the manifest (not an older run's)
-        table = json.loads(files[-1].read_text())["files"]
-    except (OSError, ValueError, KeyError, TypeError):
-        return False
-    return all(f.name in table for f in files[:-1])
+    # the set in this format: each of its files is in the manifest (not left by an older run)
+    return clip_set_complete(out_dir, stem, required=[f.name for f in clip_files(out_dir, stem, fmt)[:-1]])
 
 
 def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> list[dict]:
@@ -198,6 +190,19 @@ def _worker_song(entry: dict, out_dir: str) -> dict:
                                               w["settings"], w["exporter"]))
 
 
+def _skipped(plan: list[dict], out_dir, fmt: str, tell) -> tuple[dict, list[int]]:
+    """The results of the songs ``plan`` skips (reported through ``tell``) and the indices to dance."""
+    results, todo = {}, []
+    for i, e in enumerate(plan):
+        if e["skip"]:
+            results[i] = {"song": str(e["song"]), "stem": e["stem"], "status": "skipped",
+                          "clip": str(clip_files(out_dir, e["stem"], fmt)[0]), "seconds": 0.0}
+            tell(results[i])
+        else:
+            todo.append(i)
+    return results, todo
+
+
 def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSettings, exporter,
               jobs: int = 1, on_result=None) -> list[dict]:
     """Dance every song of ``plan`` (:func:`plan_batch`) not marked ``skip``.
@@ -218,15 +223,7 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
     if jobs < 1:
         raise ArgumentError(f"--jobs must be at least 1, got {jobs}")
     tell = on_result or (lambda r: None)
-    results: dict[int, dict] = {}
-    todo = []
-    for i, e in enumerate(plan):
-        if e["skip"]:
-            results[i] = {"song": str(e["song"]), "stem": e["stem"], "status": "skipped",
-                          "clip": str(clip_files(out_dir, e["stem"], settings.fmt)[0]), "seconds": 0.0}
-            tell(results[i])
-        else:
-            todo.append(i)
+    results, todo = _skipped(plan, out_dir, settings.fmt, tell)
     if jobs == 1 or len(todo) <= 1:
         for i in todo:
             e = plan[i]
@@ -319,15 +316,7 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
     from .clip import ClipLock, publish_files
 
     tell = on_result or (lambda r: None)
-    results: dict[int, dict] = {}
-    todo = []
-    for i, e in enumerate(plan):
-        if e["skip"]:
-            results[i] = {"song": str(e["song"]), "stem": e["stem"], "status": "skipped",
-                          "clip": str(clip_files(out_dir, e["stem"], settings.fmt)[0]), "seconds": 0.0}
-            tell(results[i])
-        else:
-            todo.append(i)
+    results, todo = _skipped(plan, out_dir, settings.fmt, tell)
     if not todo:
         return [results[i] for i in range(len(plan))]
     threads = sum(client.nthreads().values()) or 1

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -216,24 +217,34 @@ def _publish(work: Path, out: Path, stem: str) -> None:
 def publish_files(out_dir, stem: str, files: dict, lock: ClipLock) -> None:
     """Publish a clip set made elsewhere (``files``: file name -> bytes, as :func:`write_clip`
     wrote them, the choreography included) the same atomic way (call with ``lock`` held)."""
-    import shutil
-    import tempfile
-
     from .errors import ArgumentError
 
     if lock is None or lock.fd is None or lock.stem != stem:
         raise ArgumentError(f"publishing {stem} needs its ClipLock held")
-    out = Path(out_dir)
     bad = [n for n in files if Path(n).name != n or not n.startswith(stem + ".") or n == PUBLISH_MARK]
     if bad or f"{stem}.choreography.json" not in files:
         raise ArgumentError(f"not a clip set of {stem}: {', '.join(bad) or 'no choreography'}")
+    with _staged(out_dir, stem) as work:
+        for name, data in files.items():
+            write_atomic(work / name, data)
+
+
+@contextmanager
+def _staged(out_dir, stem: str):
+    """A temporary folder beside the clips to write a complete set into; on leaving, the set
+    is marked (the mark fsynced) and published (:func:`_publish`). A failure before the mark
+    removes the folder and leaves the previous set untouched; one after it leaves the folder
+    for the next writer to roll forward (:func:`recover_clips`)."""
+    import shutil
+    import tempfile
+
+    out = Path(out_dir)
     work = Path(tempfile.mkdtemp(prefix=f".{stem}.tmp-", dir=out))
     published = False
     try:
-        for name, data in files.items():
-            write_atomic(work / name, data)
+        yield work
         write_atomic(work / PUBLISH_MARK, b"")
-        _sync_dir(work)
+        _sync_dir(work)  # the mark is on disk before the first file moves
         _publish(work, out, stem)
         published = True
     finally:
@@ -254,15 +265,17 @@ def _sync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def clip_set_complete(out_dir, stem: str) -> bool:
+def clip_set_complete(out_dir, stem: str, required=()) -> bool:
     """True when ``<stem>.choreography.json`` exists and every file its ``files`` table lists
-    is there with that sha256: the set one writer published, not a mix of two."""
+    is there with that sha256: the set one writer published, not a mix of two. ``required``
+    file names must be in the table too (a set of another format does not count)."""
     from .storage import sha256_of
 
     out = Path(out_dir)
     try:
         files = json.loads((out / f"{stem}.choreography.json").read_text())["files"]
-        return bool(files) and all((out / n).is_file() and sha256_of(out / n) == h for n, h in files.items())
+        return (bool(files) and all(n in files for n in required)
+                and all((out / n).is_file() and sha256_of(out / n) == h for n, h in files.items()))
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return False
 
@@ -282,9 +295,6 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
     (:func:`recover_clips`). ``lock`` is the caller's :class:`ClipLock` on
     ``stem``; without one, one is taken for the write. Returns the paths.
     """
-    import shutil
-    import tempfile
-
     from .errors import ArgumentError
     from .storage import sha256_of
 
@@ -299,9 +309,7 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
         with ClipLock(out, stem) as held:
             return write_clip(result, out, stem, fmt, fps=fps, mesh=mesh, exporter=exporter, lock=held)
     markers = markers_for(result, fps)
-    work = Path(tempfile.mkdtemp(prefix=f".{stem}.tmp-", dir=out))
-    published = False
-    try:
+    with _staged(out, stem) as work:
         if fmt != NATIVE_FORMAT:
             export_motion(result.motion, work / f"{stem}.{fmt}", exporter, markers, mesh=mesh)
         export_motion(result.motion, work / f"{stem}.{NATIVE_FORMAT}", None, None)
@@ -310,13 +318,5 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
         choreo = {"objective": result.cost, "tempo_bpm": result.tempo_bpm, "timings_s": result.timings,
                   "report": result.report, "segments": result.segments, "files": files}
         write_atomic(work / f"{stem}.choreography.json", (json.dumps(choreo, indent=1) + "\n").encode())
-        write_atomic(work / PUBLISH_MARK, b"")
-        _sync_dir(work)  # the mark is on disk before the first file moves
-        _publish(work, out, stem)
-        published = True
-    finally:
-        if published or not (work / PUBLISH_MARK).exists():
-            shutil.rmtree(work, ignore_errors=True)
-        # else: publishing began and failed; the next writer rolls it forward (recover_clips)
     return {"clip": str(out / f"{stem}.{fmt}"), "beats": str(out / f"{stem}.beats.json"),
             "choreography": str(out / f"{stem}.choreography.json")}

@@ -312,10 +312,10 @@ class PluginHost:
         """Clip formats (file suffixes without the dot) -> the exporter writing them
         (first by exporter name where two claim one)."""
         out: dict[str, Exporter] = {}
-        for name in sorted(self.providers("exporter")):
-            exp = self.providers("exporter")[name]
-            for ext in exp.extensions:
-                out.setdefault(ext.lstrip(".").lower(), exp)
+        exporters = self.providers("exporter")
+        for name in sorted(exporters):
+            for ext in exporters[name].extensions:
+                out.setdefault(ext.lstrip(".").lower(), exporters[name])
         return out
 
     def exporter_for(self, fmt: str) -> Exporter:

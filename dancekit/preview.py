@@ -486,6 +486,7 @@ VIEWER_ENTRIES = ("three", "three/addons/loaders/GLTFLoader.js", "three/addons/c
 THREE_VERSION = "0.187.0"
 #: Where a page without an embedded three.js loads it from.
 THREE_CDN = f"https://cdn.jsdelivr.net/npm/three@{THREE_VERSION}/"
+#: ``--three``: ``auto`` is resolved by the caller (:func:`find_three_dir`) to one of the others.
 THREE_SOURCES = ("auto", "embed", "cdn")
 
 
@@ -581,10 +582,10 @@ def write_viewer_html(glb_path, out_html, audio_path=None, three: str = "embed")
     The page embeds the GLB (base64), three.js with GLTFLoader and
     OrbitControls (from :func:`three_dir`) as ``data:`` module URLs in an
     import map, and optionally the music; it works from ``file://`` with no
-    network. With ``three="cdn"`` (or ``"auto"`` when no three.js is
-    installed, as in a plain ``pip install dancekit``) the import map loads
-    three.js :data:`THREE_VERSION` from :data:`THREE_CDN` instead, so the page
-    needs the network when it is opened. It plays the first animation with an ``AnimationMixer``, draws a
+    network. With ``three="cdn"`` (what ``dancekit preview --html`` picks when
+    no three.js is installed, as in a plain ``pip install dancekit``) the
+    import map loads three.js :data:`THREE_VERSION` from :data:`THREE_CDN`
+    instead, so the page needs the network when it is opened. It plays the first animation with an ``AnimationMixer``, draws a
     skeleton helper, flashes on the beats of ``clip.userData.dancekit`` (the
     exporter's beat markers) and keeps the music at audio time
     ``clip time + markers.audio.offset``.
@@ -603,8 +604,8 @@ def write_viewer_html(glb_path, out_html, audio_path=None, three: str = "embed")
     -------
     Path of the page, written atomically.
     """
-    if three not in THREE_SOURCES:
-        raise ArgumentError(f"three must be one of {', '.join(THREE_SOURCES)}, got {three!r}")
+    if three not in ("embed", "cdn"):
+        raise ArgumentError(f"three must be embed or cdn, got {three!r}")
     glb = require_file(glb_path, "GLB clip")
     data = glb.read_bytes()
     if data[:4] != b"glTF":
@@ -620,8 +621,6 @@ def write_viewer_html(glb_path, out_html, audio_path=None, three: str = "embed")
             raise PreviewError(f"{audio}: the viewer embeds .ogg, .wav, .mp3, .flac or .m4a music; convert it")
         audio_tag = (f'<audio id="dancekit-audio" preload="auto" src="data:{mime};base64,'
                      f'{base64.b64encode(audio.read_bytes()).decode("ascii")}"></audio>')
-    if three == "auto":
-        three = "embed" if find_three_dir() is not None else "cdn"
     imports = json.dumps(three_import_map() if three == "embed" else cdn_import_map(), separators=(",", ":"))
     page = (_VIEWER_TEMPLATE
             .replace("@TITLE@", _html_escape(glb.stem))

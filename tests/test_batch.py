@@ -63,6 +63,15 @@ def test_plan_skips_complete_sets_and_refuses_stem_clashes(tmp_path):
     assert not plan_batch([a], out, "bvh")[0]["skip"]  # another format's set is not this one
     files[0].write_bytes(b"another writer's clip")  # a mix of two sets is not complete
     assert not is_complete(out, "song", "glb")
+    files[0].write_bytes(files[0].name.encode())
+    del table["song.glb"]  # the manifest of an npz run beside an older run's glb
+    files[-1].write_text(json.dumps({"files": table}))
+    assert not is_complete(out, "song", "glb") and is_complete(out, "song", "npz")
+    c = tmp_path / "z" / "Song.wav"
+    c.parent.mkdir()
+    c.write_bytes(b"x")
+    with pytest.raises(ArgumentError, match="differ only in case"):
+        plan_batch([a, c], out, "glb")
 
 
 def _cli(*args, cwd):

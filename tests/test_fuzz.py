@@ -18,38 +18,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dancekit.errors import DancekitError
+from tests.test_errors import BVH as BVH_HEAD, ROW
 
 EXAMPLES = int(os.environ.get("DANCEKIT_FUZZ_EXAMPLES", "200"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
-BVH = """HIERARCHY
-ROOT Hips
-{
-  OFFSET 0 0 0
-  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
-  JOINT Spine
-  {
-    OFFSET 0 10 0
-    CHANNELS 3 Zrotation Xrotation Yrotation
-    JOINT Head
-    {
-      OFFSET 0 10 0
-      CHANNELS 3 Zrotation Xrotation Yrotation
-      End Site
-      {
-        OFFSET 0 5 0
-      }
-    }
-  }
-}
-MOTION
-Frames: 3
-Frame Time: 0.033333
-0 90 0 0 0 0 0 0 0 0 0 0
-0 91 0 5 0 0 2 0 0 0 1 0
-0 92 0 9 0 0 4 0 0 0 2 0
-"""
+BVH = BVH_HEAD + ROW * 3  # tests/test_errors.py's file, with its three frames
 TOKENS = ["{", "}", "JOINT", "ROOT", "End", "Site", "OFFSET", "CHANNELS", "MOTION", "Frames:", "Frame", "Time:",
           "Xrotation", "Yrotation", "Zrotation", "Xposition", "0", "1", "-1", "3", "6", "9", "1e308", "-1e-320",
           "nan", "inf", "0.0000000000000000000000000001", "\u00b3", "\u0663", "Hips", "\n", " ", "\t", "\r\n", ":"]
@@ -71,7 +46,7 @@ def _only_dancekit_errors(fn, *args, **kw):
     try:
         return fn(*args, **kw)
     except DancekitError as e:
-        assert "\n" not in str(e).strip() or "Traceback" not in str(e)
+        assert str(e).strip(), f"{type(e).__name__} with no message"  # it must name the problem
         return None
 
 
