@@ -8,7 +8,9 @@ the seconds not covered by the clip at the start and end, the longest span of
 librosa beats with no dance (outside the clip or in an ``idle`` span), the
 beats per bar and downbeats the markers carry, and the share of seams (cuts
 between pieces that do not follow each other in their take) that fall on a
-bar line (within 70 ms of a downbeat marker).
+bar line (within 70 ms of a downbeat marker), and the share of section starts
+where the dance changes move against the share elsewhere (`--phrase-seams W`
+is passed to synth).
 
     python bench/bench_beats.py --pack PACK [--pack PACK2 ...] [--music FILE ...]
 
@@ -66,10 +68,10 @@ def seam_times(choreography: dict, offset: float) -> np.ndarray:
     return np.asarray(out)
 
 
-def measure(song: Path, pack: str) -> dict:
+def measure(song: Path, pack: str, extra: tuple = ()) -> dict:
     with tempfile.TemporaryDirectory() as out:
         r = subprocess.run([sys.executable, "-m", "dancekit.cli", "synth", str(song), "--pack", pack, "--out", out,
-                            "--format", "npz", "--json"], capture_output=True, text=True)
+                            "--format", "npz", "--json", *extra], capture_output=True, text=True)
         if r.returncode != 0:
             return {"song": song.name, "pack": pack, "error": r.stderr.strip()[-300:]}
         rep = json.loads(r.stdout)
@@ -97,7 +99,10 @@ def measure(song: Path, pack: str) -> dict:
             "beats_per_bar": (markers.get("time_signature") or {}).get("beats_per_bar"),
             "downbeats": len(markers.get("downbeat_indices", [])), "seams": int(len(seams)),
             "seams_on_bar": None if on_bar is None else round(float(on_bar), 3),
-            "sections": len(markers.get("sections", []))}
+            "sections": len(markers.get("sections", [])),
+            # changes of move where a music section starts, against the other music segments
+            "seams_at_section_starts": (rep.get("phrase_seams") or {}).get("seams_at_section_starts"),
+            "seams_elsewhere": (rep.get("phrase_seams") or {}).get("seams_elsewhere")}
 
 
 def main():
@@ -105,14 +110,16 @@ def main():
     ap.add_argument("--pack", action="append", required=True)
     ap.add_argument("--music", action="append", type=Path)
     ap.add_argument("--json", type=Path, help="Also write the rows as JSON here.")
+    ap.add_argument("--phrase-seams", type=float, help="Passed to synth (default: synth's).")
     a = ap.parse_args()
-    rows = [measure(s, p) for p in a.pack for s in (a.music or SONGS)]
+    extra = () if a.phrase_seams is None else ("--phrase-seams", str(a.phrase_seams))
+    rows = [measure(s, p, extra) for p in a.pack for s in (a.music or SONGS)]
     if a.json:
         a.json.write_text(json.dumps(rows, indent=1))
     keys = ["song", "pack", "librosa_bpm", "clip_bpm", "ratio", "within_70ms", "within_70ms_untrimmed", "median_ms",
             "uncovered_start_s",
             "uncovered_end_s", "undanced_beat_span_s", "idle_s", "beats_per_bar", "downbeats", "seams",
-            "seams_on_bar", "sections"]
+            "seams_on_bar", "sections", "seams_at_section_starts", "seams_elsewhere"]
     print("| " + " | ".join(keys) + " |")
     print("|" + "---|" * len(keys))
     for r in rows:

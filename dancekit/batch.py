@@ -41,6 +41,7 @@ class SynthSettings:
     start_s: float | None = None
     end_s: float | None = None
     foot_lock: bool = True
+    phrase_seams: float | None = None
     mesh: bool = True
     pins: tuple = field(default_factory=tuple)
 
@@ -142,7 +143,8 @@ def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, ex
         result = synthesise(song, pack, solver=settings.solver, fps=settings.fps, lam=settings.lam,
                             pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
                             graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
-                            start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock)
+                            start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock,
+                            phrase_seams=settings.phrase_seams)
         t1 = time.perf_counter()
         report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
                             exporter=exporter, lock=lock)

@@ -301,6 +301,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               name: Optional[str] = typer.Option(None, help="Clip name (default: the music file's stem)."),
               no_mesh: bool = typer.Option(False, "--no-mesh", help="glTF without the proxy body."),
               no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Leave the feet as assembled (no IK pinning of planted feet)."),
+              phrase_seams: Optional[float] = typer.Option(None, "--phrase-seams", help="What playing a captured take on across the start of a music section costs, in good jumps (default 1; 0: no preference for changing move there)."),
               start: Optional[float] = typer.Option(None, "--start", help="Dance from this second of the music (default: its start)."),
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
@@ -323,7 +324,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
                             constraints=constraints, settings=dict(
                                 solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
                                 blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
-                                mesh=not no_mesh))
+                                phrase_seams=phrase_seams, mesh=not no_mesh))
     music = music[0]
     from .clip import ClipLock, check_clip_out
 
@@ -332,11 +333,11 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
         _synth_one(music, pack, out, fmt, exporter, lock, name=name, pin=pin, constraints=constraints,
                    solver=solver, fps=fps, lam=lam, gap=gap, score_backend=score_backend, graph=graph,
                    blend=blend, start=start, end=end, no_foot_lock=no_foot_lock, no_mesh=no_mesh, seed=seed,
-                   as_json=as_json)
+                   as_json=as_json, phrase_seams=phrase_seams)
 
 
 def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, solver, fps, lam, gap,
-               score_backend, graph, blend, start, end, no_foot_lock, no_mesh, seed, as_json):
+               score_backend, graph, blend, start, end, no_foot_lock, no_mesh, seed, as_json, phrase_seams=None):
     """``dancekit synth`` of one song, with its clip name locked."""
     import time
 
@@ -353,7 +354,7 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, so
         result = synthesise(music, p, solver=solver, fps=fps, lam=lam, pins=pins, g=gap,
                             score_backend=score_backend, graph=graph, blend_seconds=blend,
                             progress=lambda s: progress(s, 1, 1), start_s=start, end_s=end,
-                            foot_lock=not no_foot_lock)
+                            foot_lock=not no_foot_lock, phrase_seams=phrase_seams)
     stem = name or music.stem
     t1 = time.perf_counter()
     report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter, lock=lock)

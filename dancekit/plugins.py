@@ -78,7 +78,11 @@ class Solver:
     :class:`~dancekit.solve.Transitions`, ``start``/``end`` the fixed motion
     segment of the first/last music segment or None. It returns
     ``(path (n,) int, cost float)``. Pins and division segments are handled by
-    :func:`dancekit.solve.solve`, which splits the music into parts.
+    :func:`dancekit.solve.solve`, which splits the music into parts. A solver
+    that also takes ``phrase_starts`` (music segments of the part) and
+    ``phrase_transitions`` (a Transitions with the same edges) uses those
+    costs for the transitions into the phrase starts; :class:`ForwardPassSolver`
+    does.
     """
 
     name: str = ""
@@ -100,10 +104,12 @@ class ForwardPassSolver(Solver):
     def forward_pass(H0, weighted, R_steps):  # pragma: no cover
         raise NotImplementedError
 
-    def solve_chain(self, scores, transitions, lam, start=None, end=None):
+    def solve_chain(self, scores, transitions, lam, start=None, end=None, phrase_starts=(),
+                    phrase_transitions=None):
         from .solve import solve_chain_with  # solve imports nothing of this module
 
-        return solve_chain_with(self.forward_pass, scores, transitions, lam, start=start, end=end)
+        return solve_chain_with(self.forward_pass, scores, transitions, lam, start=start, end=end,
+                                phrase_starts=phrase_starts, phrase_transitions=phrase_transitions)
 
 
 class Learner:

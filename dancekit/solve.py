@@ -229,9 +229,11 @@ def as_transitions(transitions) -> Transitions:
 
 
 # -- objective, divisions, brute force --------------------------------------------
-def objective(R, transitions, lam: float, path) -> float:
+def objective(R, transitions, lam: float, path, phrase_starts=(), phrase_transitions=None) -> float:
     """Eq. 3 for ``path (n,)``, in float64: ``sum R[j, u_j] + lam sum T[u_{j-1}, u_j]``.
 
+    At the music segments ``j`` in ``phrase_starts`` the transition into
+    ``j`` costs ``phrase_transitions``' ``T'[u_{j-1}, u_j]`` instead.
     A forbidden transition makes it ``inf`` (also for ``lam = 0``).
     """
     R = np.asarray(R)
@@ -239,6 +241,10 @@ def objective(R, transitions, lam: float, path) -> float:
     path = np.asarray(path, dtype=np.int64)
     rating = R[np.arange(path.shape[0]), path].astype(np.float64).sum()
     t = tr.cost(path[:-1], path[1:]).astype(np.float64)
+    if phrase_transitions is not None and len(path) > 1:
+        j = np.asarray([k for k in phrase_starts if 1 <= k < len(path)], dtype=np.int64)
+        if j.size:
+            t[j - 1] = as_transitions(phrase_transitions).cost(path[j - 1], path[j])
     if np.isinf(t).any():
         return float("inf")
     return float(rating + float(lam) * t.sum())
@@ -269,8 +275,10 @@ def divisions(R, g: float = DEFAULT_GAP) -> list[int]:
     return [int(j) for j in np.flatnonzero(gap > g)]
 
 
-def brute_force(R, T, lam: float = DEFAULT_LAMBDA, pins: dict | None = None):
-    """Exhaustive minimum of eq. 3 over all ``w**n`` paths (tests only).
+def brute_force(R, T, lam: float = DEFAULT_LAMBDA, pins: dict | None = None, phrase_starts=(),
+                phrase_transitions=None):
+    """Exhaustive minimum of eq. 3 over all ``w**n`` paths (tests only), with
+    ``phrase_transitions`` into the ``phrase_starts`` as :func:`solve`.
 
     Returns ``(path (n,) int64, cost float)``; ``(None, inf)`` when no path is
     feasible. Costs are float64.
@@ -284,6 +292,10 @@ def brute_force(R, T, lam: float = DEFAULT_LAMBDA, pins: dict | None = None):
     cost = R[np.arange(n), paths].sum(axis=1)
     if n > 1:
         t = Td[paths[:, :-1], paths[:, 1:]]
+        if phrase_transitions is not None:
+            Ta = as_transitions(phrase_transitions).to_dense().astype(np.float64)
+            for j in phrase_starts:
+                t[:, j - 1] = Ta[paths[:, j - 1], paths[:, j]]
         tsum = np.where(np.isinf(t), np.inf, float(lam) * np.where(np.isinf(t), 0.0, t)).sum(axis=1)
         cost = cost + tsum
     for j, u in (pins or {}).items():
@@ -369,8 +381,30 @@ def _masked(row: np.ndarray, fixed: int | None) -> np.ndarray:
     return h
 
 
+def _relax(forward_pass: ForwardPass, H0, L: Transitions, R_steps, alt: Transitions | None = None, alt_rows=()):
+    """``forward_pass(H0, L, R_steps)``, except that the steps ``alt_rows``
+    (rows of ``R_steps``) relax over the weighted graph ``alt``: the pass is
+    cut at those rows, so any solver's kernel runs them unchanged."""
+    rows = sorted({int(r) for r in alt_rows if 0 <= int(r) < len(R_steps)})
+    if alt is None or not rows:
+        return forward_pass(H0, L, R_steps)
+    H, backs, i = H0, [], 0
+    for r in rows:
+        if r > i:
+            H, b = forward_pass(H, L, R_steps[i:r])
+            backs.append(b)
+        H, b = forward_pass(H, alt, R_steps[r:r + 1])
+        backs.append(b)
+        i = r + 1
+    if i < len(R_steps):
+        H, b = forward_pass(H, L, R_steps[i:])
+        backs.append(b)
+    return H, np.concatenate(backs)
+
+
 def solve_chain_with(forward_pass: ForwardPass, R, transitions, lam: float,
-                     start: int | None = None, end: int | None = None, concurrent: bool = False):
+                     start: int | None = None, end: int | None = None, concurrent: bool = False,
+                     phrase_starts=(), phrase_transitions: Transitions | None = None):
     """Solve one part with a solver's forward relaxation.
 
     Both ends fixed: the two-way DP (eqs. 4-8). The forward pass ``H_F`` runs
@@ -385,6 +419,11 @@ def solve_chain_with(forward_pass: ForwardPass, R, transitions, lam: float,
     Otherwise the one-way Viterbi DP, from the start (or from the end on the
     reversed graph when only the end is fixed).
 
+    ``phrase_starts`` (music segments ``1..n-1``) enter over the graph
+    ``phrase_transitions`` (same edges, other costs) instead of ``transitions``:
+    a phrase's first segment may cost its natural successor more, so that the
+    dance changes move where the music starts a phrase.
+
     Returns ``(path (n,) int64, cost float)``; raises :class:`SynthesisError`
     when no finite path exists.
     """
@@ -392,16 +431,21 @@ def solve_chain_with(forward_pass: ForwardPass, R, transitions, lam: float,
     n, w = R.shape
     tr = as_transitions(transitions)
     L = tr.weighted(lam)
+    alt = None if phrase_transitions is None else as_transitions(phrase_transitions)
+    starts = [int(j) for j in phrase_starts if 1 <= int(j) < n] if alt is not None else []
     if n == 0:
         return np.zeros(0, dtype=np.int64), 0.0
     if start is None and end is not None:
-        path, cost = solve_chain_with(forward_pass, R[::-1], tr.reversed(), lam, start=end)
+        path, cost = solve_chain_with(forward_pass, R[::-1], tr.reversed(), lam, start=end,
+                                      phrase_starts=[n - j for j in starts],
+                                      phrase_transitions=None if alt is None else alt.reversed())
         return path[::-1].copy(), cost
+    A = alt.weighted(lam) if starts else None
     if end is None or n == 1:
         H0 = _masked(R[0], start)
         if n == 1 and end is not None:
             H0 = _masked(H0, end)
-        H, back = forward_pass(H0, L, R[1:])
+        H, back = _relax(forward_pass, H0, L, R[1:], A, [j - 1 for j in starts])
         last = int(np.argmin(H))
         cost = float(H[last])
         if not np.isfinite(cost):
@@ -414,14 +458,17 @@ def solve_chain_with(forward_pass: ForwardPass, R, transitions, lam: float,
     C0 = _masked(R[n - 1], end)
     RB = np.concatenate([R[tau + 1:n - 1][::-1], np.zeros((1, w), np.float32)])
     LB = tr.reversed().weighted(lam)
+    AB = alt.reversed().weighted(lam) if starts else None
+    rows_f = [j - 1 for j in starts if j <= tau]      # RF[k] enters segment k + 1
+    rows_b = [n - 1 - j for j in starts if j > tau]   # RB[k] is the step into segment n - 1 - k
     if concurrent:
         with ThreadPoolExecutor(2) as ex:
-            fut_f = ex.submit(forward_pass, HF0, L, RF)
-            HB, back_b = forward_pass(C0, LB, RB)
+            fut_f = ex.submit(_relax, forward_pass, HF0, L, RF, A, rows_f)
+            HB, back_b = _relax(forward_pass, C0, LB, RB, AB, rows_b)
             HF, back_f = fut_f.result()
     else:
-        HF, back_f = forward_pass(HF0, L, RF)
-        HB, back_b = forward_pass(C0, LB, RB)
+        HF, back_f = _relax(forward_pass, HF0, L, RF, A, rows_f)
+        HB, back_b = _relax(forward_pass, C0, LB, RB, AB, rows_b)
     total = HF + HB
     u_tau = int(np.argmin(total))
     cost = float(total[u_tau])
@@ -536,6 +583,33 @@ def _check_inputs(R, tr: Transitions, lam, pins):
     return R, lam_f, clean
 
 
+def _check_phrases(solver, tr: Transitions, n: int, phrase_starts, phrase_transitions):
+    """Sorted phrase starts ``[int]`` in ``1..n-1`` and their Transitions (or ``[], None``)."""
+    if phrase_transitions is None or phrase_starts is None:
+        return [], None
+    alt = as_transitions(phrase_transitions)
+    if alt.w != tr.w or alt.n_edges != tr.n_edges:
+        raise ArgumentError(f"phrase transitions must have the same {tr.w} motion segments and "
+                            f"{tr.n_edges} edges as the transitions, got {alt.w} and {alt.n_edges}")
+    try:
+        starts = sorted({int(j) for j in phrase_starts})
+    except (TypeError, ValueError):
+        raise ArgumentError("phrase starts must be music segment indices (integers)") from None
+    if starts and (starts[0] < 1 or starts[-1] > n - 1):
+        raise ArgumentError(f"phrase starts must lie in 1..{n - 1} (the music has {n} segments), "
+                            f"got {starts[0]}..{starts[-1]}")
+    import inspect
+
+    try:
+        params = inspect.signature(solver.solve_chain).parameters
+    except (TypeError, ValueError):
+        params = {}
+    if starts and "phrase_starts" not in params and not any(p.kind == p.VAR_KEYWORD for p in params.values()):
+        raise ArgumentError(f"solver {getattr(solver, 'name', solver)!r} does not take phrase starts; "
+                            f"use a built-in solver or turn phrase seams off (--phrase-seams 0)")
+    return starts, alt
+
+
 def _fixed_points(R, tr: Transitions, pins: dict, g):
     """Pins plus the division segments that do not contradict a neighbour."""
     fixed = dict(pins)
@@ -574,7 +648,8 @@ def _parts(n: int, fixed: dict) -> list[tuple[int, int, int | None, int | None]]
 
 
 def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | None = None,
-          solver=None, g: float | None = DEFAULT_GAP, jobs: int | None = None) -> SolveResult:
+          solver=None, g: float | None = DEFAULT_GAP, jobs: int | None = None,
+          phrase_starts=None, phrase_transitions=None) -> SolveResult:
     """Minimise eq. 3 exactly, with pins and division segments.
 
     Parameters
@@ -596,6 +671,12 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
         them is the paper's heuristic: the result is optimal given them.
     jobs : int, optional
         Threads for solving parts in parallel (default: CPU count).
+    phrase_starts : sequence of int, optional
+        Music segments (``1..n-1``) that start a phrase: the transition into
+        each costs ``phrase_transitions`` instead of ``transitions``.
+    phrase_transitions : Transitions or ndarray (w, w), optional
+        The costs at phrase starts: the same edges as ``transitions`` (e.g.
+        the natural successors made dearer, so the dance changes move there).
 
     Returns
     -------
@@ -613,6 +694,7 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
     tr = as_transitions(transitions)
     R, lam, pins = _check_inputs(R, tr, lam, pins)
     n, w = R.shape
+    phrase, alt = _check_phrases(solver, tr, n, phrase_starts, phrase_transitions)
     fixed = _fixed_points(R, tr, pins, g)
     t1 = time.perf_counter()
     parts = _parts(n, fixed)
@@ -623,8 +705,10 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
             return np.array([s, e], dtype=np.int64), "fixed"
         if j0 == j1 and (s is not None or e is not None):
             return np.array([s if s is not None else e], dtype=np.int64), "fixed"
+        local = [j - j0 for j in phrase if j0 < j <= j1]
+        more = {"phrase_starts": local, "phrase_transitions": alt} if local else {}
         try:
-            p, _ = solver.solve_chain(R[j0:j1 + 1], tr, lam, start=s, end=e)
+            p, _ = solver.solve_chain(R[j0:j1 + 1], tr, lam, start=s, end=e, **more)
         except SynthesisError as err:
             pinned = [j for j in (j0, j1) if j in fixed]
             why = ("pins" if all(j in pins for j in pinned) else "division segments; try g=None")
@@ -648,7 +732,7 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
         if path[j] != u:  # a solver that ignores a fixed end is broken
             raise DancekitError(f"solver {getattr(solver, 'name', solver)!r} did not keep music segment {j} "
                                 f"at motion segment {u}")
-    cost = objective(R, tr, lam, path)
+    cost = objective(R, tr, lam, path, phrase, alt)
     if not np.isfinite(cost):
         raise SynthesisError("no feasible motion path: every path uses a forbidden transition or an "
                              "infinite score; allow more transitions or remove pins")

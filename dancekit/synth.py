@@ -173,8 +173,14 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
 def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float | None = None,
                pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
-               start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True) -> SynthResult:
+               start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True,
+               phrase_seams: float = None) -> SynthResult:
     """Choreograph ``music`` (a path) with ``pack``; see the module docstring.
+
+    ``phrase_seams`` (good jumps, default :data:`PHRASE_SEAM`; 0 turns it
+    off): what playing a take on across a section boundary of the music costs
+    (:func:`phrase_transitions`), so the dance changes move where the music
+    starts a phrase.
 
     ``start_s`` / ``end_s`` (seconds of the music) dance only that span;
     by default the whole song is danced (:func:`music_segments`). ``foot_lock``
@@ -192,6 +198,9 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         raise ArgumentError(f"--fps must be between 1 and 240, got {fps}")
     if not (0 < blend_seconds <= 5) or not np.isfinite(blend_seconds):
         raise ArgumentError(f"--blend must be more than 0 and at most 5 seconds, got {blend_seconds}")
+    phrase_seams = PHRASE_SEAM if phrase_seams is None else phrase_seams
+    if not (0 <= phrase_seams <= 100) or not np.isfinite(phrase_seams):
+        raise ArgumentError(f"--phrase-seams must be between 0 and 100 good jumps, got {phrase_seams}")
     if g is not None and not (0 < g <= 1):
         raise ArgumentError(f"division threshold g must be in (0, 1], got {g}")
     for name, v in (("--start", start_s), ("--end", end_s)):
@@ -245,7 +254,13 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         trans = Transitions.dense(dense)
     else:
         raise ArgumentError(f"--graph must be dense or sparse, got {graph!r}")
-    result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs)
+    from .sections import music_sections
+
+    sections = music_sections(audio.samples, audio.sample_rate, bounds)
+    section_starts = phrase_starts(sections, mg.idle)
+    phrase = phrase_transitions(trans, pack, nodes, phrase_seams) if section_starts and phrase_seams > 0 else None
+    result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
+                   phrase_starts=section_starts if phrase is not None else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("assemble")
@@ -277,9 +292,6 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                      "segment": int(u), "take": tk["name"], "take_frames": [float(f0), float(f1)],
                      "score": float(R[j, u])})
     strength = beats.strength if getattr(beats, "strength", None) is not None else np.ones(len(beats.times))
-    from .sections import music_sections
-
-    sections = music_sections(audio.samples, audio.sample_rate, bounds)
     return SynthResult(motion, beats.times, np.asarray(beats.downbeats if beats.downbeats is not None else [], int),
                        float(beats.tempo_bpm), beats.beats_per_bar, np.asarray(strength), bounds,
                        result.path, segs, float(result.cost), {k: round(v, 4) for k, v in timings.items()},
@@ -298,8 +310,64 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                                   "downbeat_t": _round(beats.info.get("downbeat_t")),
                                   "downbeats": int(len(beats.downbeats))},
                         "coverage": coverage_report(bounds, mg.idle, audio.duration),
-                        "sections": len(sections), "feet": feet,
+                        "sections": len(sections), "phrase_seams": phrase_seam_report(
+                            result.path, pack, section_starts, phrase_seams), "feet": feet,
                         "score_mean": float(R.mean())}, audio.path, mg.idle, sections)
+
+
+#: Default cost, in good jumps (the pack's typical transition cost), of playing
+#: a captured take on across the start of a music section.
+PHRASE_SEAM = 1.0
+
+
+def phrase_starts(sections: list[dict], idle: np.ndarray) -> list[int]:
+    """Music segments ``[int]`` that start a section (not the first segment, not idle ones)."""
+    idle = np.asarray(idle, dtype=bool)
+    return sorted({int(s["first_segment"]) for s in sections
+                   if 0 < int(s["first_segment"]) < len(idle) and not idle[int(s["first_segment"])]})
+
+
+def typical_jump(pack, costs: np.ndarray, successors: np.ndarray) -> float:
+    """A good jump's cost: the pack's cross-validated one, or the 1 % quantile of its
+    graph's finite costs that are not natural successors (``costs, successors (W, W)``)."""
+    bal = (pack.manifest.get("rating") or {}).get("balance") or {}
+    if bal.get("typical_jump"):
+        return float(bal["typical_jump"])
+    from .build import JUMP_QUANTILE
+
+    off = costs[~successors & np.isfinite(costs) & (costs > 0)]
+    return float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
+
+
+def phrase_transitions(trans, pack, nodes: np.ndarray, weight: float):
+    """``trans`` with each natural successor ``weight`` good jumps dearer: the
+    transitions into a section's first music segment (:func:`dancekit.solve.solve`)."""
+    from .graph import successor_mask
+    from .solve import Transitions
+
+    succ = successor_mask(nodes, pack.library["segment_take"], pack.library["segment_frames"])
+    dense = trans.to_dense()
+    extra = np.float32(weight * typical_jump(pack, dense, succ)) * succ.astype(np.float32)
+    if trans.is_sparse:
+        tgt = np.repeat(np.arange(trans.w), np.diff(trans.in_indptr))
+        return Transitions.sparse(trans.in_sources, tgt, trans.in_costs + extra[trans.in_sources, tgt], trans.w)
+    return Transitions.dense(dense + extra)
+
+
+def phrase_seam_report(path: np.ndarray, pack, starts: list[int], weight: float) -> dict:
+    """How the dance meets the section starts: the share of them where it changes
+    move (a seam, not a natural successor) against the share of seams elsewhere."""
+    from .graph import successor_mask
+
+    nodes = pack.graph["nodes"]
+    succ = successor_mask(nodes, pack.library["segment_take"], pack.library["segment_frames"])
+    p = np.asarray(path, dtype=np.int64)
+    seam = ~succ[p[:-1], p[1:]]  # seam[j - 1]: a seam into music segment j
+    at = np.zeros(len(seam), dtype=bool)
+    at[[j - 1 for j in starts if 1 <= j < len(p)]] = True
+    return {"weight_jumps": weight, "section_starts": int(at.sum()),
+            "seams_at_section_starts": round(float(seam[at].mean()), 4) if at.any() else None,
+            "seams_elsewhere": round(float(seam[~at].mean()), 4) if (~at).any() else None}
 
 
 def _round(x, nd: int = 3):

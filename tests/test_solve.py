@@ -113,6 +113,51 @@ def test_chain_cost_matches_brute_force_with_both_ends(solver):
         assert cost == pytest.approx(bc, rel=1e-6)
 
 
+@pytest.mark.parametrize("sparse", [False, True])
+def test_phrase_starts_match_brute_force(solver, sparse):
+    """Other costs into the phrase starts: every solver finds the brute-force optimum
+    with them, with pins at either end (one-way from the end, two-way) and without."""
+    rng = np.random.default_rng(11)
+    checked = moved = 0
+    for trial in range(40):
+        n = int(rng.integers(2, 7))
+        w = int(rng.integers(2, 5))
+        R, T = random_problem(rng, n, w, p_forbidden=0.2)
+        A = np.where(np.isfinite(T), T + 3.0 * rng.random((w, w)), np.inf).astype(np.float32)
+        starts = sorted({int(j) for j in rng.integers(1, n, size=int(rng.integers(1, n)))})
+        pins = {int(rng.integers(0, n)): int(rng.integers(0, w))} if trial % 2 else {}
+        bp, bc = brute_force(R, T, 1.0, pins, starts, A)
+        if bp is None:
+            continue
+        res = solve(R, graph(T, sparse), 1.0, pins=pins, solver=solver, g=None, phrase_starts=starts,
+                    phrase_transitions=graph(A, sparse))
+        np.testing.assert_array_equal(res.path, bp, err_msg=f"trial {trial}: n={n} w={w} starts={starts} pins={pins}")
+        assert res.cost == pytest.approx(bc, rel=1e-6, abs=1e-6)
+        moved += not np.array_equal(bp, brute_force(R, T, 1.0, pins)[0])
+        checked += 1
+    assert checked >= 25 and moved >= 3  # the phrase costs changed some optima
+
+
+def test_phrase_starts_are_checked():
+    rng = np.random.default_rng(0)
+    R, T = random_problem(rng, 5, 3, p_forbidden=0.0)
+    s = host().get("solver", "numpy")
+    with pytest.raises(ArgumentError, match="1..4"):
+        solve(R, T, 1.0, solver=s, phrase_starts=[0, 2], phrase_transitions=T)
+    with pytest.raises(ArgumentError, match="same"):
+        solve(R, T, 1.0, solver=s, phrase_starts=[2], phrase_transitions=T[:2, :2])
+
+    class OldSolver:
+        name = "old"
+
+        def solve_chain(self, scores, transitions, lam, start=None, end=None):
+            return s.solve_chain(scores, transitions, lam, start=start, end=end)
+
+    with pytest.raises(ArgumentError, match="phrase"):
+        solve(R, T, 1.0, solver=OldSolver(), g=None, phrase_starts=[2], phrase_transitions=T + 1)
+    assert solve(R, T, 1.0, solver=OldSolver(), g=None).cost == pytest.approx(solve(R, T, 1.0, solver=s, g=None).cost)
+
+
 # -- solvers against each other -----------------------------------------------------
 @pytest.mark.parametrize("sparse", [False, True])
 @pytest.mark.parametrize("ends", [(None, None), (5, None), (None, 9), (5, 9)])

@@ -128,6 +128,18 @@ def test_pins_are_honoured(song, pack, results):
     assert pinned.cost >= unpinned.cost - 1e-6  # without divisions, a pin cannot lower the optimum
 
 
+def test_phrase_seams_move_the_changes_of_move_to_section_starts(song, pack, results):
+    """A dear natural successor at the section starts makes the dance change move
+    there; at 0 the report still counts them, and the optimum is the plain one."""
+    plain = synthesise(song, pack, solver="cpu", phrase_seams=0)
+    strong = synthesise(song, pack, solver="cpu", phrase_seams=20)
+    rp, rs = plain.report["phrase_seams"], strong.report["phrase_seams"]
+    assert rp["section_starts"] == rs["section_starts"] >= 2
+    assert rs["seams_at_section_starts"] == 1.0 > rp["seams_at_section_starts"]
+    assert results["cpu"].report["phrase_seams"]["weight_jumps"] == 1.0
+    assert plain.cost <= strong.cost  # the phrase costs only add
+
+
 def test_bvh_output_reads_back(song, small_pack, tmp_path, capsys):
     from dancekit_plugins.bvh import BvhImporter
 
@@ -157,6 +169,7 @@ def tone(path, seconds, sr=22050, silent=False):
     (["--start", "104", "--end", "105"], "fewer than two"),
     (["--name", "../../escape"], "plain file name"),
     (["--pin", "soon=3"], "TIME=SEGMENT"),
+    (["--phrase-seams", "-1"], "--phrase-seams"),
 ])
 def test_bad_arguments(song, small_pack, tmp_path, capsys, args, needle):
     out = tmp_path / "bad"
