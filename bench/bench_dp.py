@@ -186,6 +186,7 @@ def real_problem(pack_dir, music):
     """``(R, T)`` of ``dancekit synth MUSIC --pack PACK`` (dense graph), captured from a real run."""
     import dancekit.solve as solve_module
     from dancekit.pack import load_pack
+    from dancekit.plugins import host
     from dancekit.synth import synthesise
 
     got = {}
@@ -197,7 +198,7 @@ def real_problem(pack_dir, music):
 
     solve_module.solve = capture
     try:
-        synthesise(music, load_pack(pack_dir), solver="numpy", g=None)
+        synthesise(music, load_pack(pack_dir, host()), solver="numpy", g=None)
     finally:
         solve_module.solve = real_solve
     return got["R"], got["T"]

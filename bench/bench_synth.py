@@ -37,9 +37,10 @@ def main():
     ap.add_argument("--runs", type=int, default=3)
     a = ap.parse_args()
     from dancekit.pack import load_pack
+    from dancekit.plugins import host
 
     t = time.perf_counter()
-    pack = load_pack(a.pack)
+    pack = load_pack(a.pack, host())
     load_s = time.perf_counter() - t
     run(a.music, pack, "cpu")  # warm-up
     rows = {}

@@ -18,8 +18,19 @@ Choice: among the grid points whose paths are smooth (mean transition cost
 along the path at most :data:`MAX_TRANSITION` good jumps) and
 not replays (share of natural-successor transitions at most
 :data:`MAX_REPLAY`), the lowest ``W`` with no music weight; then, at that
-``lambda`` and successor cost, the largest music weight whose ``W`` is
-within :data:`MUSIC_TOLERANCE` of it.
+``lambda`` and successor cost, the music weight:
+
+- ``intensity`` given (the descriptor rating): the lowest-``W`` music weight
+  whose dance is as energetic as the held-out dancers, i.e. whose chosen
+  segments' mean motion-intensity rank is within :data:`INTENSITY_TOLERANCE`
+  of the held-out captures' own (else the one nearest to it). ``W`` alone
+  rewards "hub" segments, calm ones that lie near every dance: on tang2018
+  cha-cha the lowest-``W`` weight danced 15 distinct segments to a 161-beat
+  song, a foot planted in 81 % of frames against the captures' 48 %;
+- otherwise the largest music weight whose ``W`` is within
+  :data:`MUSIC_TOLERANCE` of the best.
+
+The music weights are tried at that ``lambda`` and successor cost only.
 """
 from __future__ import annotations
 
@@ -31,7 +42,13 @@ LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 #: Successor costs, in units of a good jump (the 1 % quantile of the costs of
 #: transitions that are not natural successors, :data:`dancekit.build.JUMP_QUANTILE`).
 SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
-MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
+MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
+#: The dance's mean motion-intensity rank may lie this far (rank units, [0, 1])
+#: from the held-out captures' own, or as far as the held-out dancers' own mean
+#: ranks spread (their standard deviation), whichever is more: the dance should
+#: be as energetic as the dancers, within how much they differ among themselves
+#: (tang2018: 0.043 between the 25 waltz takes, 0.075 between 3 cha-cha takes).
+INTENSITY_TOLERANCE = 0.05
 #: The largest music weight whose held-out W is within this share of the best W is used.
 MUSIC_TOLERANCE = 0.02
 #: A dance whose transitions mostly play captured takes on is a replay, not a
@@ -40,12 +57,15 @@ MUSIC_TOLERANCE = 0.02
 MAX_REPLAY = 0.6
 #: Smooth enough: the mean transition cost along the path at most this many good jumps.
 MAX_TRANSITION = 1.0
-HELDOUT_TAKES = 6
+HELDOUT_TAKES = 12
+#: How the music weight is chosen: ``energy`` (as energetic as the held-out
+#: dancers) or ``w`` (the largest within :data:`MUSIC_TOLERANCE` of the lowest W).
+BALANCE_RULES = ("energy", "w")
 
 
 def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.ndarray,
-                 successor: np.ndarray) -> dict:
-    """W, mean transition cost and take-replay share of one path.
+                 successor: np.ndarray, node_intensity: np.ndarray | None = None) -> dict:
+    """W, mean transition cost, take-replay share (and mean intensity rank) of one path.
 
     Parameters
     ----------
@@ -53,19 +73,23 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
     truth_distances : (n, W) metres, ``Dist_m`` of captured segment j to node u
     costs : (W, W) transition costs (without the successor cost)
     successor : (W, W) bool, natural successors
+    node_intensity : (W,) motion-intensity rank of each node in [0, 1], optional
     """
     p = np.asarray(path_nodes, dtype=np.int64)
     n = len(p)
     w = float(truth_distances[np.arange(n), p].mean())
+    out = {"W": w, "transition": 0.0, "replay": 0.0}
+    if node_intensity is not None:
+        out["intensity"] = float(np.asarray(node_intensity, dtype=float)[p].mean())
     if n < 2:
-        return {"W": w, "transition": 0.0, "replay": 0.0}
+        return out
     a, b = p[:-1], p[1:]
-    return {"W": w, "transition": float(costs[a, b].mean()), "replay": float(successor[a, b].mean())}
+    return dict(out, transition=float(costs[a, b].mean()), replay=float(successor[a, b].mean()))
 
 
 def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor: np.ndarray,
                    threshold: float, solver, lambdas=LAMBDA_GRID, successor_costs=SUCCESSOR_COST_GRID,
-                   music_weights=MUSIC_WEIGHT_GRID) -> dict:
+                   music_weights=MUSIC_WEIGHT_GRID, intensity=None) -> dict:
     """Choose ``lambda``, the successor cost and the music weight on held-out takes.
 
     Parameters
@@ -78,41 +102,60 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     threshold : float, a good jump's cost (> 0; the unit of the successor
         costs and of the smoothness limit)
     solver : a solver object (``dancekit.solve.solve``'s ``solver``)
+    intensity : ``(node_rank (W,), capture_rank (K,))``, optional: each node's
+        motion-intensity rank and each held-out capture's mean rank (the music
+        weight is then chosen for an equally energetic dance, see the module)
 
     Returns
     -------
     dict: ``lambda``, ``successor_cost`` (absolute), ``successor_cost_rel``,
     ``music_weight``, ``table`` (a row per grid point: mean W, transition,
-    replay over the held-out takes) and ``heldout_takes``.
+    replay and, with ``intensity``, ``intensity_gap`` (captures' mean rank
+    minus the dance's; > 0 is calmer) over the held-out takes).
     """
     from .solve import Transitions, solve
 
     if not truths:
         raise ArgumentError("balance needs at least one held-out take")
     scale = float(threshold) if threshold > 0 else 1.0
-    rows = []
-    ratings = {(k, mw): np.ascontiguousarray(rate(k, mw), dtype=np.float32)
-               for k in range(len(truths)) for mw in music_weights}
-    for c in successor_costs:
-        C = costs.astype(np.float32, copy=True)
-        C[successor] += np.float32(c * scale)
-        trans = Transitions.dense(C)
-        for lam in lambdas:
-            for mw in music_weights:
-                figs = []
-                for k, D in enumerate(truths):
-                    res = solve(ratings[(k, mw)], trans, lam=lam, pins={}, solver=solver, g=None)
-                    figs.append(path_figures(np.asarray(res.path), D, costs, successor))
-                rows.append({"lambda": lam, "successor_cost_rel": c, "music_weight": mw,
-                             **{f: float(np.mean([x[f] for x in figs])) for f in ("W", "transition", "replay")}})
+    node_rank, capture_rank = (None, None) if intensity is None else intensity
+    ratings: dict = {}
+    graphs: dict = {}
+
+    def point(c, lam, mw) -> dict:
+        if c not in graphs:
+            C = costs.astype(np.float32, copy=True)
+            C[successor] += np.float32(c * scale)
+            graphs[c] = Transitions.dense(C)
+        figs = []
+        for k, D in enumerate(truths):
+            if (k, mw) not in ratings:
+                ratings[(k, mw)] = np.ascontiguousarray(rate(k, mw), dtype=np.float32)
+            res = solve(ratings[(k, mw)], graphs[c], lam=lam, pins={}, solver=solver, g=None)
+            figs.append(path_figures(np.asarray(res.path), D, costs, successor, node_rank))
+        row = {"lambda": lam, "successor_cost_rel": c, "music_weight": mw,
+               **{f: float(np.mean([x[f] for x in figs])) for f in ("W", "transition", "replay")}}
+        if node_rank is not None:
+            row["intensity_gap"] = float(np.mean([cap - x["intensity"] for cap, x in zip(capture_rank, figs)]))
+        return row
+
+    mw0 = min(music_weights)
+    rows = [point(c, lam, mw0) for c in successor_costs for lam in lambdas]
     smooth = [r for r in rows if r["transition"] <= MAX_TRANSITION * scale and r["replay"] <= MAX_REPLAY] or \
         [r for r in rows if r["transition"] <= MAX_TRANSITION * scale] or \
         [max(rows, key=lambda r: (r["lambda"], -r["W"]))]
-    base = min([r for r in smooth if r["music_weight"] == 0] or smooth, key=lambda r: r["W"])
-    same = [r for r in smooth if r["lambda"] == base["lambda"]
-            and r["successor_cost_rel"] == base["successor_cost_rel"]
-            and r["W"] <= base["W"] * (1 + MUSIC_TOLERANCE)]
-    pick = max(same, key=lambda r: r["music_weight"])  # base is among them
+    base = min(smooth, key=lambda r: r["W"])
+    same = [base] + [point(base["successor_cost_rel"], base["lambda"], mw)
+                     for mw in sorted(music_weights) if mw != mw0]
+    rows += same[1:]
+    if node_rank is not None:
+        tolerance = max(INTENSITY_TOLERANCE, float(np.std(capture_rank)))
+        faithful = [r for r in same if abs(r["intensity_gap"]) <= tolerance]
+        pick = min(faithful, key=lambda r: r["W"]) if faithful else \
+            min(same, key=lambda r: (abs(r["intensity_gap"]), r["W"]))
+    else:
+        within = [r for r in same if r["W"] <= base["W"] * (1 + MUSIC_TOLERANCE)]
+        pick = max(within, key=lambda r: r["music_weight"])  # base is among them
     return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
             "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
             "W": pick["W"], "table": rows}

@@ -181,8 +181,9 @@ def _init_worker(pack_ref: str, fmt: str, settings: dict):
     from .pack import load_pack
     from .plugins import host  # a worker is an edge: it resolves its providers once
 
-    _WORKER["pack"] = load_pack(pack_ref)
-    _WORKER["exporter"] = None if fmt == NATIVE_FORMAT else host().exporter_for(fmt)
+    plugins = host()
+    _WORKER["pack"] = load_pack(pack_ref, plugins)
+    _WORKER["exporter"] = None if fmt == NATIVE_FORMAT else plugins.exporter_for(fmt)
     _WORKER["settings"] = SynthSettings(**settings)
 
 

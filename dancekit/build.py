@@ -18,7 +18,7 @@ from .correlations import correlation_names, correlations
 from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_take, choose_unit, cut_bars,
                      pack_skeleton, resync_outliers)
 from .feet import foot_contacts
-from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
+from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
@@ -44,18 +44,6 @@ class Stages:
         yield
         self.timings[name] = round(time.perf_counter() - t0, 3)
         self.progress(name, 1, 1)
-
-
-def segment_positions(analyses: list[TakeAnalysis]) -> list[np.ndarray]:
-    """Root-relative key-joint positions ``(F_s, K, 3)`` of every segment."""
-    out = []
-    for a in analyses:
-        pos = a.motion.positions
-        names = a.motion.skeleton.names
-        for f0, f1 in a.segment_frames:
-            i0, i1 = int(np.floor(f0)), int(np.ceil(f1)) + 1
-            out.append(segment_key_positions(pos[i0:min(i1, len(pos))], names))
-    return out
 
 
 def negative_pairs(pair_genre: np.ndarray, ratio: float, rng: np.random.Generator):
@@ -115,7 +103,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                motion_only: tuple = (), use_cache: bool = True, progress=None,
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
-               sync_method: str = "beats", solver: str = "cpu", segment_distances=None) -> dict:
+               sync_method: str = "beats", solver: str = "cpu", segment_distances=None, plugins=None,
+               balance_rule: str = "energy") -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -136,11 +125,20 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     segment_distances : callable ``(library, idx_a, idx_b) -> Dist_m (N,)`` metres
         between the library's segments, or None to compute them
         (:class:`dancekit.distance.SegmentDistanceTable` shares them between builds)
+    plugins : the :class:`dancekit.plugins.PluginHost` whose importers, learners and
+        solvers the build uses (default: the installed plugins)
+    balance_rule : how the descriptor rating's music weight is chosen
+        (:data:`dancekit.balance.BALANCE_RULES`): ``energy`` (default) for a dance as
+        energetic as the held-out dancers, ``w`` for the lowest held-out ``W``
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
     if unit not in UNITS:
         raise ArgumentError(f"--unit must be one of {', '.join(UNITS)}, got {unit!r}")
+    from .balance import BALANCE_RULES
+
+    if balance_rule not in BALANCE_RULES:
+        raise ArgumentError(f"--balance must be one of {', '.join(BALANCE_RULES)}, got {balance_rule!r}")
     if rating not in RATINGS:
         raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
     learner = learner or ("ridge" if rating == "descriptors" else "boosted")
@@ -149,7 +147,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     check_build_args(min_motion=min_motion, negative_ratio=negative_ratio)
     check_out(out, name)
     created = created or build_time()  # a bad SOURCE_DATE_EPOCH fails before any work
-    learner_cls = host().get("learner", learner)
+    plugins = plugins or host()  # the flow resolves its providers here, once
+    learner_cls = plugins.get("learner", learner)
     st = Stages(progress)
     rng = np.random.default_rng(seed)
 
@@ -164,7 +163,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                 a = analyse_take(p, unit="beat", sync_method=sync_method)
                 a.genre = a.genre or genre
                 return [a]
-            return analyse_path(p, unit="beat", genre=genre, use_cache=use_cache, sync_method=sync_method)
+            return analyse_path(p, plugins, unit="beat", genre=genre, use_cache=use_cache, sync_method=sync_method)
 
         # Per-take analysis is independent: threads (librosa, numpy and numba release the GIL).
         with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
@@ -172,15 +171,16 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                 analyses += found
                 st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
         if len(analyses) == len(paths):
-            analyses, resynced = resync_outliers(analyses, list(paths), "beat", genre, use_cache,
+            analyses, resynced = resync_outliers(analyses, list(paths), "beat", genre, use_cache, plugins=plugins,
                                                  sync_method=sync_method)
-            analyses, bar_clock = align_bars(analyses, list(paths), genre, use_cache, sync_method=sync_method)
+            analyses, bar_clock = align_bars(analyses, list(paths), genre, use_cache, sync_method=sync_method,
+                                             plugins=plugins)
         else:
             resynced, bar_clock = [], {"before": None, "shifted": {}}
         music_takes = [a for a in analyses if a.has_music]
         extra = []
         for p in motion_only:
-            extra += analyse_path(p, unit="beat", use_cache=use_cache)
+            extra += analyse_path(p, plugins, unit="beat", use_cache=use_cache)
         if not music_takes:
             raise DancekitError("none of the takes has music; build-pack needs takes danced to music")
         unit, meter = choose_unit(unit, music_takes, bar_clock)
@@ -226,7 +226,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             from .rating import cross_validated_accuracy
             from .selection import selection_order, select_features
 
-            quick = host().get("learner", "ridge")
+            quick = plugins.get("learner", "ridge")
 
             def evaluate(idx):
                 return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed,
@@ -248,7 +248,6 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             accuracy = accuracy_table(factories, X[:, selected], y, folds=10, seed=seed, groups=music_idx)
     else:
         from .balance import HELDOUT_TAKES
-        from .descriptors import DESCRIPTOR_NAMES
 
         music_ids = np.unique(seg_take_all[has_music_all])
         heldout = np.sort(rng.choice(music_ids, size=min(HELDOUT_TAKES, len(music_ids)), replace=False)) \
@@ -302,7 +301,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     if rating == "descriptors" and len(heldout):
         with st.stage("balance"):
             balance = descriptor_balance(tr, make, graph, successors, seg_take_all, heldout,
-                                         host().get("solver", solver))
+                                         plugins.get("solver", solver), rule=balance_rule)
     with st.stage("write"):
         skeleton = pack_skeleton(library)
         frame_start = np.cumsum([0] + [a.motion.n_frames for a in library])
@@ -336,7 +335,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                     "segment_bar_phase": tr["bar_phase"].astype(np.int64),
                     "segment_beat_alignment": tr["beat_alignment"].astype(np.float32),
                     "reference_distances": tr["distances"].astype(np.float16),
-                    "reference_music": tr["ref_music"].astype(np.float32)}),
+                    "reference_music": tr["ref_music"].astype(np.float32),
+                    "music_metric": tr["music_metric"].astype(np.float32)}),
             },
             "graph.npz": {
                 "nodes": graph.nodes.astype(np.int64),
@@ -460,8 +460,8 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     prior's mean/std, and the training rows ``X (N, 4)``, ``y (N,)``,
     ``row_music_take``, ``row_motion_take``.
     """
-    from .descriptors import (motion_prior, music_intensity, neighbour_weights, normalised_rank, pair_descriptors,
-                              song_music_vectors)
+    from .descriptors import (motion_prior, music_intensity, music_metric, neighbour_weights, normalised_rank,
+                              pair_descriptors, song_music_vectors)
 
     S = len(seg_take)
     refs = reference_segments(seg_take, has_music, rng, keep_takes=heldout)
@@ -487,7 +487,9 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     # music neighbours: each reference's neighbours among the references of other takes
     ref_music = np.concatenate([song_music_vectors(a.music_raw) if a.has_music else
                                 np.zeros((len(a.segment_frames), 38)) for a in library])[refs]
-    nb = neighbour_weights(ref_music, ref_music, exclude=ref_take[:, None] == ref_take[None, :])
+    metric = music_metric(ref_music, D[refs], ref_take, rng.spawn(1)[0])  # leaves rng's stream as it was
+    scaled = ref_music * np.sqrt(metric)
+    nb = neighbour_weights(scaled, scaled, exclude=ref_take[:, None] == ref_take[None, :])
     nbr_z = ((nb @ D.T) - mu) / sd  # (R, S)
     # training rows: each reference music segment k against library segments of other takes
     k = np.repeat(refs, ROWS_PER_REFERENCE)
@@ -509,12 +511,12 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
             "per_take_n": per_take_n, "prior_mean_m": mu, "prior_std_m": sd, "prior_z": (prior - mu) / sd,
             "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
             "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
-            "ref_music": ref_music, "neighbours_z": nbr_z.astype(np.float32), "beat_alignment": beat_align,
+            "ref_music": ref_music, "music_metric": metric, "neighbours_z": nbr_z.astype(np.float32), "beat_alignment": beat_align,
             "row_motion_take": seg_take[u]}
 
 
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
-                       heldout: np.ndarray, solver) -> dict:
+                       heldout: np.ndarray, solver, rule: str = "energy") -> dict:
     """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
 
     Each held-out take gets a model fitted without it and a motion prior that
@@ -524,7 +526,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     """
     from .balance import choose_balance
     from .descriptors import pair_descriptors
-    from .evaluate import row_spearman
+    from .rating import row_spearman
 
     nodes = np.asarray(graph.nodes, dtype=np.int64)
     W = len(nodes)
@@ -537,7 +539,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         if nx >= 0 and nx in pos:
             succ[i, pos[nx]] = True
     refs, D = tr["refs"], tr["distances"]
-    cases, spearman, spearman_prior = [], {}, {}
+    cases, spearman, spearman_prior, kept = [], {}, {}, []
     for t in heldout:
         r_idx = np.flatnonzero(tr["ref_take"] == t)
         if len(r_idx) < 4:
@@ -559,6 +561,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         spearman[int(t)] = row_spearman(base[:, ~own], truth[:, ~own])
         spearman_prior[int(t)] = row_spearman(np.broadcast_to(pz[nodes][~own], truth[:, ~own].shape), truth[:, ~own])
         cases.append((base, mis, own, truth))
+        kept.append(int(t))
 
     from .descriptors import BEAT_WEIGHT
 
@@ -572,7 +575,11 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
 
     off = costs[~succ & np.isfinite(costs) & (costs > 0)]
     jump = float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
-    out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver)
+    # how energetic each held-out dancer is: the mean motion-intensity rank of the take's own segments
+    capture_rank = [float(tr["intensity_rank"][seg_take == t].mean()) for t in kept]
+    out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver,
+                         intensity=(tr["intensity_rank"][nodes], capture_rank) if rule == "energy" else None)
+    out["rule"] = rule
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]
     out["heldout_spearman"] = spearman
@@ -614,7 +621,7 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
                       "balance": {"heldout_takes": balance["heldout_takes"],
                                   "successor_cost_rel": balance["successor_cost_rel"],
                                   "typical_jump": round(balance["typical_jump"], 6),
-                                  "heldout_W_m": round(balance["W"], 5),
+                                  "heldout_W_m": round(balance["W"], 5), "rule": balance["rule"],
                                   "heldout_spearman": {str(k): round(v, 4) for k, v in balance["heldout_spearman"].items()},
                                   "heldout_spearman_prior": {str(k): round(v, 4) for k, v in
                                                              balance["heldout_spearman_prior"].items()},

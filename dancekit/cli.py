@@ -16,6 +16,7 @@ import typer
 
 from .errors import DancekitError
 from .storage import build_time
+from .plugins import host
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Choreograph music with beat-length pieces of captured dance.")
@@ -69,8 +70,12 @@ def plugins_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON."
             lines.append(f"{i['name']:<16} {','.join(i['kinds']) or '-':<24} {where}  "
                          f"({i['module']}, {i['origin'] or 'no file'})")
     lines.append("clip formats: npz (dancekit), " + ", ".join(f"{f} ({e})" for f, e in formats.items()))
+    if PLUGIN_COMMANDS:
+        lines.append("plugin commands: " + ", ".join(f"{c} ({p})" for c, p in sorted(PLUGIN_COMMANDS.items())))
+    lines += [f"commands of {p} refused: {why}" for p, why in sorted(REFUSED_COMMANDS.items())]
     lines.append(f"({LOAD_PLUGINS_ENV}=name,name restricts the third-party plugins that load)")
-    _emit({"plugins": infos, "formats": formats}, as_json, "\n".join(lines))
+    _emit({"plugins": infos, "formats": formats, "commands": dict(PLUGIN_COMMANDS),
+           "refused_commands": dict(REFUSED_COMMANDS)}, as_json, "\n".join(lines))
 
 
 @app.command("inspect")
@@ -82,7 +87,7 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
     from .describe import describe
 
     opts = {"units": units} if path.suffix.lower() == ".bvh" else {}
-    d = describe(path, importer, **opts)
+    d = describe(path, host(), importer, **opts)
     if as_json:
         _emit(d, True)
         return
@@ -149,7 +154,7 @@ def expand_takes(paths: list[Path], genre: str | None) -> tuple[list[Path], list
     out, skipped = [], []
     for p in paths:
         try:
-            imp = find_importer(p)
+            imp = find_importer(p, host())
             candidates = [(p, imp)]
         except DancekitError:
             if not p.is_dir():
@@ -157,7 +162,7 @@ def expand_takes(paths: list[Path], genre: str | None) -> tuple[list[Path], list
             candidates = []
             for child in sorted(p.iterdir()):
                 try:
-                    candidates.append((child, find_importer(child)))
+                    candidates.append((child, find_importer(child, host())))
                 except DancekitError:
                     continue
             if not candidates:
@@ -179,6 +184,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    learner: Optional[str] = typer.Option(None, help="Learner plugin (default: ridge for the descriptor rating, boosted for the paper's)."),
                    rating: str = typer.Option("descriptors", help="Rating: descriptors (motion prior, intensity, tempo, bar phase) or paper (correlation coefficients, mRMR)."),
                    sync: str = typer.Option("beats", help="Motion-to-music clock: beats (music beats on the dancer's kinetic minima) or envelope (onset cross-correlation)."),
+                   balance: str = typer.Option("energy", "--balance", help="Music weight of the descriptor rating: energy (the dance as energetic as the held-out dancers) or w (lowest held-out W)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
@@ -198,7 +204,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
         summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
                              negative_ratio=negatives, motion_only=tuple(motion_only),
                              min_motion=min_motion, use_cache=not no_cache, progress=progress,
-                             rating=rating, sync_method=sync)
+                             rating=rating, sync_method=sync, balance_rule=balance)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
@@ -233,22 +239,23 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
 @app.command("packs")
 def packs_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """List the genre packs found (DANCEKIT_PACKS, per-user folder, the built-in dancekit/genres, plugins)."""
-    from .pack import list_packs, pack_search_path
+    from .pack import list_packs, pack_search_path, plugin_pack_dirs
 
-    packs = list_packs()
+    extra = plugin_pack_dirs(host())
+    packs = list_packs(extra)
     lines = [f"{p['name']:<16} {p.get('genre', '?'):<10} {p.get('segments', '?'):>6} segments  {p['path']}"
              + ("  (shadowed)" if p.get("shadowed") else "") + (f"  ERROR {p['error']}" if "error" in p else "")
-             for p in packs] or ["no packs found; searched: " + ", ".join(map(str, pack_search_path()))]
-    _emit({"packs": packs, "search_path": [str(p) for p in pack_search_path()]}, as_json, "\n".join(lines))
+             for p in packs] or ["no packs found; searched: " + ", ".join(map(str, pack_search_path(extra)))]
+    _emit({"packs": packs, "search_path": [str(p) for p in pack_search_path(extra)]}, as_json, "\n".join(lines))
 
 
 @pack_app.command("info")
 def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
                   as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """Print a pack's manifest (after checking every file's checksum)."""
-    from .pack import find_pack, read_manifest, verify_files
+    from .pack import find_pack, plugin_pack_dirs, read_manifest, verify_files
 
-    d = find_pack(name)
+    d = find_pack(name, plugin_pack_dirs(host()))
     manifest = read_manifest(d)
     verify_files(d, manifest)
     manifest = dict(manifest, path=str(d))
@@ -345,7 +352,7 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, so
     from .synth import load_constraints, synthesise
 
     t0 = time.perf_counter()
-    p = load_pack(pack)
+    p = load_pack(pack, host())
     pins = list(pin)
     if constraints is not None:
         pins += load_constraints(constraints)
@@ -396,7 +403,7 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
     songs = expand_songs(music)
     fmt = fmt.lstrip(".").lower()
     plan = plan_batch(songs, out, fmt, force=force)  # before any work: stems, writable --out
-    p = load_pack(pack)  # an unknown or broken pack fails here, once
+    p = load_pack(pack, host())  # an unknown or broken pack fails here, once
     cfg = SynthSettings(fmt=fmt, **settings)
     todo = sum(not e["skip"] for e in plan)
     with _progress(not as_json) as progress:
@@ -480,7 +487,7 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
         motion = _motion_npz(src)
     else:
         opts = {"with_audio": False} if src.is_dir() else {}
-        motion = read_takes(src, **opts)[0].motion
+        motion = read_takes(src, host(), **opts)[0].motion
     if fps:
         motion = motion.resampled(fps)
     mk = None
@@ -549,7 +556,7 @@ def _load_clip_motion(clip: Path):
         return _motion_npz(npz)
     if src.suffix.lower() in (".glb", ".gltf"):
         raise DancekitError(f"{src}: previewing needs the motion: keep the {npz.name} that synth writes beside it")
-    return read_takes(src)[0].motion
+    return read_takes(src, host())[0].motion
 
 
 @app.command("preview")
@@ -597,6 +604,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              plots: Optional[Path] = typer.Option(None, help="Folder for PNG plots."),
              seed: int = typer.Option(0, help="Random seed."),
              rating: str = typer.Option("descriptors", help="Rating of the evaluation packs: descriptors or paper."),
+             balance: str = typer.Option("energy", "--balance", help="Music weight of the evaluation packs: energy or w (see build-pack)."),
              learner: Optional[str] = typer.Option(None, help="Learner for the evaluation packs (default ridge)."),
              sync: str = typer.Option("beats", help="Motion-to-music clock: beats or envelope."),
              walks: int = typer.Option(10, help="Independent walks averaged for random and sms."),
@@ -631,6 +639,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                           test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
                           learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
+                          balance_rule=balance,
                           unit=unit, foot_lock=not no_foot_lock)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
@@ -670,11 +679,49 @@ def spread_multi_options(argv: list[str], option: str = "--test") -> list[str]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Console entry point: run the app, turn DancekitError into one line + exit 2."""
+#: Commands plugins added to ``app`` (name -> plugin), and plugins whose commands were refused.
+PLUGIN_COMMANDS: dict[str, str] = {}
+REFUSED_COMMANDS: dict[str, str] = {}
+
+
+def _command_name(c) -> str:
+    return c.name or c.callback.__name__.replace("_", "-")
+
+
+def add_plugin_commands(plugins) -> None:
+    """Let each plugin of ``plugins`` add its commands (the ``dancekit_commands`` hook), once.
+
+    A plugin whose hook raises, or whose commands take a name already taken, adds none
+    (:data:`REFUSED_COMMANDS` says why); the others are not affected.
+    """
+    if PLUGIN_COMMANDS or REFUSED_COMMANDS:
+        return
+    for impl in plugins.pm.hook.dancekit_commands.get_hookimpls():
+        taken = {_command_name(c) for c in app.registered_commands} | {g.name for g in app.registered_groups}
+        before = len(app.registered_commands)
+        try:
+            impl.function(app=app)
+            new = [_command_name(c) for c in app.registered_commands[before:]]
+            clash = sorted(set(new) & taken) or sorted({n for n in new if new.count(n) > 1})
+            if clash:
+                raise DancekitError(f"command name(s) {', '.join(clash)} already taken")
+        except Exception as e:  # a broken plugin must not break the command line
+            del app.registered_commands[before:]
+            REFUSED_COMMANDS[impl.plugin_name] = f"{type(e).__name__}: {e}"
+            continue
+        PLUGIN_COMMANDS.update({n: impl.plugin_name for n in new})
+
+
+def main(argv: list[str] | None = None, plugins=None) -> int:
+    """Console entry point: run the app, turn DancekitError into one line + exit 2.
+
+    ``plugins`` (a :class:`dancekit.plugins.PluginHost`, default the installed
+    plugins) may add commands first (:func:`add_plugin_commands`)."""
     try:
         build_time()  # numpy's f2py crashes on a malformed SOURCE_DATE_EPOCH: say so first
         argv = list(sys.argv[1:] if argv is None else argv)
+        if argv[:1] != ["--version"]:
+            add_plugin_commands(plugins or host())
         if argv[:1] == ["eval"]:
             argv = spread_multi_options(argv)
         # click hands back a command's exit status (typer.Exit) instead of raising it

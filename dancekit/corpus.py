@@ -23,7 +23,7 @@ from .feature.music import music_features
 from .motion import Motion
 from .skeleton import Skeleton
 from .storage import one_blas_thread
-from .take import Take, read_takes
+from .take import Take
 
 PACK_FPS = 30.0
 ANALYSIS_VERSION = 5
@@ -74,18 +74,24 @@ def _code_digest() -> str:
     h = hashlib.sha256()
     for name in _ANALYSIS_MODULES:
         h.update((here / name).read_bytes())
-    from .plugins import host
-
-    for imp in host().importers():
-        mod = __import__(type(imp).__module__, fromlist=["_"])
-        if getattr(mod, "__file__", None):
-            h.update(Path(mod.__file__).read_bytes())
     return h.hexdigest()[:16]
 
 
-def _source_key(path: Path, params: dict) -> str:
+@lru_cache(maxsize=16)
+def _module_digest(module: str) -> str:
+    """Hash of an importer's module source ('' when it has no file)."""
+    import sys
+
+    f = getattr(sys.modules.get(module), "__file__", None)
+    return hashlib.sha256(Path(f).read_bytes()).hexdigest()[:16] if f else ""
+
+
+def _source_key(path: Path, params: dict, importer=None) -> str:
+    """Cache key of an analysis: the analysis code, the importer's code, the files and ``params``."""
     h = hashlib.sha256()
     h.update(_code_digest().encode())
+    if importer is not None:
+        h.update(f"{importer.name}:{_module_digest(type(importer).__module__)}".encode())
     files = sorted(path.rglob("*")) if path.is_dir() else [path]
     for f in files:
         if f.is_file():
@@ -406,13 +412,17 @@ def _load(path: Path) -> TakeAnalysis:
                         d["segment_frames"], d["motion_raw"], d.get("music_raw"), d["beat_times"], meta["info"])
 
 
-def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
+def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
                  use_cache: bool = True, scale_prior: float | None = None,
                  sync_method: str = "beats", beat_shift: int = 0) -> list[TakeAnalysis]:
-    """Import ``path`` and analyse each of its takes, through the cache."""
+    """Import ``path`` with its importer from ``plugins`` (a
+    :class:`dancekit.plugins.PluginHost`) and analyse each of its takes, through the cache."""
+    from .take import find_importer
+
     path = Path(path)
+    importer = find_importer(path, plugins)
     key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior, "sync": sync_method,
-                             **({"beat_shift": int(beat_shift)} if beat_shift else {})})
+                             **({"beat_shift": int(beat_shift)} if beat_shift else {})}, importer)
     cached = cache_dir() / f"{path.name}-{key}.npz"
     if use_cache and cached.exists():
         try:
@@ -421,7 +431,7 @@ def analyse_path(path, unit: str = "beat", fps: float = PACK_FPS, genre: str | N
             return [a]
         except Exception:  # a stale or broken cache entry is recomputed
             cached.unlink(missing_ok=True)
-    takes = read_takes(path)
+    takes = importer.read(path)
     out = []
     for take in takes:
         if genre:
@@ -459,7 +469,8 @@ def trusted_sync(sync: dict | None) -> bool:
 
 
 def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre: str | None,
-                    use_cache: bool = True, sync_method: str = "beats") -> tuple[list[TakeAnalysis], list[str]]:
+                    use_cache: bool = True, sync_method: str = "beats", *,
+                    plugins) -> tuple[list[TakeAnalysis], list[str]]:
     """Re-analyse takes whose clock is not trusted (:func:`trusted_sync`).
 
     Such an estimate is a failure of the alignment, not a clock (the captures
@@ -479,7 +490,7 @@ def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre:
     for a, p in zip(analyses, paths):
         s = a.info.get("sync")
         if s and s.get("estimated") and not trusted_sync(s) and isinstance(p, (str, Path)):
-            a = analyse_path(p, unit=unit, genre=genre, use_cache=use_cache, scale_prior=median,
+            a = analyse_path(p, plugins, unit=unit, genre=genre, use_cache=use_cache, scale_prior=median,
                              sync_method=sync_method)[0]
             redone.append(a.name)
         out.append(a)
@@ -511,7 +522,7 @@ def bar_shift_cost(a: TakeAnalysis, k: int) -> float:
 
 
 def align_bars(analyses: list[TakeAnalysis], paths: list, genre: str | None, use_cache: bool = True,
-               sync_method: str = "beats") -> tuple[list[TakeAnalysis], dict]:
+               sync_method: str = "beats", *, plugins) -> tuple[list[TakeAnalysis], dict]:
     """The bar-level clock: move takes whose dancer's bar sits one beat off the music's.
 
     The beat clock (:func:`dancekit.sync.estimate_beat_sync`) fixes the
@@ -539,7 +550,7 @@ def align_bars(analyses: list[TakeAnalysis], paths: list, genre: str | None, use
             k = (b["offset"] - o0) % m
             k = k if k <= m // 2 else k - m
             if abs(k) == 1 and bar_shift_cost(a, k) <= BAR_SHIFT_TOLERANCE_SD:
-                a = analyse_path(p, unit="beat", genre=genre, use_cache=use_cache,
+                a = analyse_path(p, plugins, unit="beat", genre=genre, use_cache=use_cache,
                                  scale_prior=(a.info.get("sync") or {}).get("scale_prior"),
                                  sync_method=sync_method, beat_shift=k)[0]
                 shifted[a.name] = int(k)

@@ -29,11 +29,12 @@ def run_demo(out_dir, seconds: float = 30.0, preview: str | None = "mp4", solver
     tmp = out / ".demo.wav.tmp.wav"
     sf.write(tmp, np.asarray(song.samples, dtype=np.float32), 22050)
     tmp.replace(wav)
-    pack = load_pack("starter")
-    result = synthesise(wav, pack, solver=solver, progress=progress)
     from .plugins import host  # a flow: it resolves its providers itself
 
-    report = write_clip(result, out, "demo", "glb", fps=30.0, exporter=host().exporter_for("glb"))
+    plugins = host()
+    pack = load_pack("starter", plugins)
+    result = synthesise(wav, pack, solver=solver, progress=progress)
+    report = write_clip(result, out, "demo", "glb", fps=30.0, exporter=plugins.exporter_for("glb"))
     if preview:
         from .preview import render_video
 

@@ -22,10 +22,10 @@ def describe_audio(path) -> dict:
     }
 
 
-def describe_motion(path, importer: str | None = None, **options) -> dict:
+def describe_motion(path, plugins, importer: str | None = None, **options) -> dict:
     """fps, frames, duration, joints, rig mapping and reconstruction error."""
-    takes = read_takes(path, importer, with_audio=False, **options) if Path(path).is_dir() else \
-        read_takes(path, importer, **options)
+    takes = read_takes(path, plugins, importer, with_audio=False, **options) if Path(path).is_dir() else \
+        read_takes(path, plugins, importer, **options)
     out = []
     for take in takes:
         m = take.motion
@@ -70,12 +70,12 @@ def describe_motion(path, importer: str | None = None, **options) -> dict:
     return result
 
 
-def describe_sync(path) -> dict | None:
+def describe_sync(path, plugins) -> dict | None:
     """The motion-to-music clock of a take with music: scale, offset, confidence and the
     capture's beat alignment under the raw clock and the chosen one (None without music)."""
     from .corpus import analyse_path
 
-    got = analyse_path(path)
+    got = analyse_path(path, plugins)
     if len(got) != 1 or not got[0].has_music or not got[0].info.get("sync"):
         return None
     s = got[0].info["sync"]
@@ -84,11 +84,13 @@ def describe_sync(path) -> dict | None:
                                                   "beats_per_bar": got[0].info.get("beats_per_bar")}
 
 
-def describe(path, importer: str | None = None, **options) -> dict:
+def describe(path, plugins, importer: str | None = None, **options) -> dict:
+    """What ``inspect`` shows of ``path`` (audio, a motion file or a take folder), with the
+    importers of ``plugins`` (a :class:`dancekit.plugins.PluginHost`)."""
     p = require_file(path, "file or folder")
     if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES and importer is None:
         return describe_audio(p)
-    d = describe_motion(p, importer, **options)
+    d = describe_motion(p, plugins, importer, **options)
     if p.is_dir() and len(d["takes"]) == 1 and any(f.suffix.lower() in AUDIO_SUFFIXES for f in p.iterdir()):
-        d["sync"] = describe_sync(p)
+        d["sync"] = describe_sync(p, plugins)
     return d

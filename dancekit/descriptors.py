@@ -124,6 +124,51 @@ def song_music_vectors(music_raw: np.ndarray) -> np.ndarray:
     return (m - m.mean(axis=0)) / np.where(sd > 1e-12, sd, 1.0)
 
 
+#: Pairs of reference music segments (from different takes) the music metric is fitted on.
+METRIC_PAIRS = 60000
+
+
+def music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, take: np.ndarray,
+                 rng: np.random.Generator, pairs: int = METRIC_PAIRS) -> np.ndarray:
+    """Per-feature weights ``(F,)`` >= 0 of the music distance the neighbours are found with.
+
+    Music that sounds alike asks for motion alike only for the features that
+    carry the dance: the weights are the non-negative least-squares fit of
+    ``Dist_m(M_a, M_b)`` (metres, the motions danced to music segments ``a``
+    and ``b``) on ``(x_a - x_b)^2`` per feature plus an intercept, over
+    ``pairs`` random pairs of segments from different takes, scaled to mean 1.
+    All ones (the plain Euclidean distance) when no pair or no positive weight
+    is found.
+
+    Parameters
+    ----------
+    music_vectors : (R, F) per-segment music vectors (:func:`song_music_vectors`)
+    motion_distances : (R, R) metres, ``Dist_m`` between the motions danced to them
+    take : (R,) int, take of each segment
+    """
+    from scipy.optimize import nnls
+
+    x = np.asarray(music_vectors, dtype=float)
+    D = np.asarray(motion_distances, dtype=float)
+    t = np.asarray(take)
+    R, F = x.shape
+    if D.shape != (R, R) or t.shape != (R,):
+        raise ArgumentError(f"music metric needs (R, F) vectors, (R, R) distances and (R,) takes; "
+                            f"got {x.shape}, {D.shape}, {t.shape}")
+    flat = np.ones(F)
+    if R < 2:
+        return flat
+    a = rng.integers(0, R, pairs)
+    b = rng.integers(0, R, pairs)
+    ok = (t[a] != t[b]) & np.isfinite(D[a, b])
+    a, b = a[ok], b[ok]
+    if len(a) < 2 * F:
+        return flat
+    A = np.column_stack([(x[a] - x[b]) ** 2, np.ones(len(a))])
+    w = nnls(A, D[a, b], maxiter=50 * A.shape[1])[0][:F]
+    return w / w.mean() if w.sum() > 0 else flat
+
+
 def neighbour_weights(query: np.ndarray, references: np.ndarray, k: int = NEIGHBOURS,
                       exclude: np.ndarray | None = None) -> np.ndarray:
     """``(n, R)`` averaging weights over each query's ``k`` nearest references (Euclidean).

@@ -473,8 +473,6 @@ class SegmentDistanceTable:
     """
 
     def __init__(self, analyses, fps: float):
-        from .build import segment_positions
-
         names = [a.name for a in analyses]
         if len(set(names)) != len(names):
             raise ArgumentError("segment distance table: take names must be unique")
@@ -508,3 +506,16 @@ class SegmentDistanceTable:
             return None
         g = self.global_index(library)
         return self.table[g[np.asarray(idx_a)], g[np.asarray(idx_b)]]
+
+
+def segment_positions(analyses: list) -> list[np.ndarray]:
+    """Root-relative key-joint positions ``(F_s, K, 3)`` of every segment of ``analyses``
+    (:class:`dancekit.corpus.TakeAnalysis`), in order."""
+    out = []
+    for a in analyses:
+        pos = a.motion.positions
+        names = a.motion.skeleton.names
+        for f0, f1 in a.segment_frames:
+            i0, i1 = int(np.floor(f0)), int(np.ceil(f1)) + 1
+            out.append(segment_key_positions(pos[i0:min(i1, len(pos))], names))
+    return out

@@ -18,6 +18,11 @@ Runs of bad frames of one point no longer than :data:`MAX_GAP_S` are filled
 by linear interpolation between the good frames around them (held at the
 ends); a longer run cannot be filled safely and is an error naming the
 frame and the point.
+
+Channel capture (BVH) loses frames differently: an exporter writes a lost
+frame as every channel 0 (the root at the origin in the rest pose).
+:func:`dropout_frames` finds those; :func:`repair_points` fills them the
+same way, over the channel values (angles unwrapped first).
 """
 from __future__ import annotations
 
@@ -81,8 +86,8 @@ def repair_points(pos: np.ndarray, bad: np.ndarray, fps: float, names=None, wher
 
     Parameters
     ----------
-    pos : (F, P, 3) metres
-    bad : (F, P) bool, from :func:`bad_points`
+    pos : (F, P, K), e.g. (F, P, 3) metres, or (F, 1, C) channel values
+    bad : (F, P) bool, from :func:`bad_points` (or :func:`dropout_frames`)
     fps : frames per second
     names : P point names for messages (default their indices)
     where : the take, for messages
@@ -119,10 +124,39 @@ def repair_points(pos: np.ndarray, bad: np.ndarray, fps: float, names=None, wher
                     f"{where}: {label(p)} is missing or broken on frames {s}-{e - 1} ({(e - s) / fps:.2f} s, "
                     f"longer than the {max_gap_s:g} s that can be filled safely); fix the capture or cut the take there")
         good = np.flatnonzero(~b)
-        for k in range(3):
+        for k in range(pos.shape[2]):
             pos[b, p, k] = np.interp(np.flatnonzero(b), good, pos[good, p, k])
     rows = bad.any(axis=1)
     edges = np.flatnonzero(np.diff(np.r_[0, rows.astype(np.int8), 0]))
     spans = [[int(s), int(e - 1)] for s, e in zip(edges[::2], edges[1::2])]
     return pos, {"frames": int(rows.sum()), "points": int(bad.sum()), "spans": spans[:10],
                  "max_gap_frames": int(longest)}
+
+
+def dropout_frames(values: np.ndarray) -> np.ndarray:
+    """``(F,)`` bool: frames of channel data ``values (F, C)`` whose every channel is 0.
+
+    A take whose every frame is 0 (a file holding only the rest pose) has none.
+    """
+    v = np.asarray(values, dtype=float)
+    zero = ~np.any(v != 0.0, axis=1) if v.ndim == 2 and v.shape[1] else np.zeros(len(v), dtype=bool)
+    return zero if not zero.all() else np.zeros(len(v), dtype=bool)
+
+
+def repair_channels(values: np.ndarray, bad: np.ndarray, fps: float, angle_columns: np.ndarray,
+                    where: str = "capture") -> tuple[np.ndarray, dict]:
+    """Fill the dropout frames ``bad (F,)`` of channel data ``values (F, C)``.
+
+    Angles (``angle_columns (C,)`` bool, degrees) are unwrapped over the good
+    frames first, so a gap across +-180 degrees is bridged the short way.
+    Returns ``(values (F, C) repaired copy, report)`` as :func:`repair_points`.
+    """
+    v = np.array(values, dtype=np.float64)
+    good = ~np.asarray(bad, dtype=bool)
+    ang = np.asarray(angle_columns, dtype=bool)
+    if good.any() and ang.any():
+        v[np.ix_(good, ang)] = np.rad2deg(np.unwrap(np.deg2rad(v[np.ix_(good, ang)]), axis=0))
+    fixed, report = repair_points(v[:, None, :], ~good[:, None], fps,
+                                  names=["every channel (frames written as all zeros: dropouts)"], where=where)
+    return fixed[:, 0, :], report
+

@@ -346,17 +346,7 @@ def heldout_bar_phase(analysis) -> np.ndarray:
     return np.asarray(ph, dtype=np.int64) if ph is not None and len(ph) == n else np.full(n, -1, np.int64)
 
 
-def row_spearman(a: np.ndarray, b: np.ndarray) -> float:
-    """Mean over rows of the Spearman correlation between ``a`` and ``b`` (n, w)."""
-    from scipy.stats import rankdata
-
-    ra = rankdata(a, axis=1)
-    rb = rankdata(b, axis=1)
-    ra -= ra.mean(1, keepdims=True)
-    rb -= rb.mean(1, keepdims=True)
-    den = np.sqrt((ra * ra).sum(1) * (rb * rb).sum(1))
-    r = np.where(den > 0, (ra * rb).sum(1) / np.where(den > 0, den, 1), 0.0)
-    return float(r.mean())
+from .rating import row_spearman  # noqa: E402  (re-exported: the held-out rating figures)
 
 
 def paired_wilcoxon(x, y) -> float | None:
@@ -485,7 +475,7 @@ def heldout_music_descriptors(analysis, bounds: np.ndarray) -> dict:
             "bar_phase": phase, "music_vectors": song_music_vectors(analysis.music_raw)}
 
 
-def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = None, solver: str = "cpu",
+def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = None, solver=None,
                   keep_beats: bool = False, walks: int = N_WALKS, known: dict | None = None,
                   foot_lock: bool = True) -> tuple[dict, dict]:
     """Every method on one held-out take.
@@ -502,8 +492,6 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     from .feet import foot_contacts, foot_figures, lock_feet
     from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
     from .skeleton import Skeleton
-    from .plugins import host  # a flow: it resolves the solver by name once
-
     fps = float(pack.manifest["fps"])
     bounds = music_bounds_of(analysis)
     cap_segs = capture_segments_of(analysis)
@@ -511,7 +499,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     audio = src / "audio.mp3" if (src / "audio.mp3").exists() else None
     ctx = ChoreographyContext(pack, bounds, _normalised_music(pack, analysis), analysis.music_raw,
                               seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam,
-                              solver=host().get("solver", solver) if isinstance(solver, str) else solver,
+                              solver=solver,
                               music_descriptors=heldout_music_descriptors(analysis, bounds))
     if known is not None:
         ctx.answer = scripted_answer(known, analysis.name, bounds, pack, ctx.nodes)
@@ -648,16 +636,15 @@ def _normalised_music(pack, analysis) -> np.ndarray:
 
 
 # -- the protocol ---------------------------------------------------------------
-def resolve_methods(methods, known_answer: bool = False) -> list:
+def resolve_methods(methods, plugins, known_answer: bool = False) -> list:
     """Method objects for names (from the method plugins) or objects; adds random and oracle,
     and with ``known_answer`` (generated songs) the answer references
     (:data:`dancekit.methods.ANSWER_REFERENCES`)."""
     from .methods import ANSWER_REFERENCES
-    from .plugins import host
 
     if isinstance(methods, str):
         methods = [m.strip() for m in methods.split(",") if m.strip()]
-    provided = dict(host().providers("method"))
+    provided = dict(plugins.providers("method"))
     answer = [cls() for cls in ANSWER_REFERENCES] if known_answer else []
     provided.update({m.name: m for m in answer})
     out, seen = [], set()
@@ -684,7 +671,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              learner_params: dict | None = None, lam: float | None = None, solver: str = "cpu",
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
-             foot_lock: bool = True) -> dict:
+             foot_lock: bool = True, plugins=None, balance_rule: str = "energy") -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -726,7 +713,11 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
 
     tick = progress or (lambda stage, done, total: None)
     t_all = time.perf_counter()
-    methods = resolve_methods(methods, known_answer=known is not None)
+    from .plugins import host
+
+    plugins = plugins or host()  # a flow: it resolves its providers here, once
+    solver_obj = plugins.get("solver", solver)
+    methods = resolve_methods(methods, plugins, known_answer=known is not None)
     from .take import Take
 
     data_paths = [p if isinstance(p, Take) else Path(p) for p in data_paths]
@@ -756,7 +747,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             got = [analyse_take(p, unit="beat", sync_method=sync_method)]
             got[0].genre = genre
         else:
-            got = analyse_path(p, unit="beat", genre=genre, sync_method=sync_method)
+            got = analyse_path(p, plugins, unit="beat", genre=genre, sync_method=sync_method)
         if len(got) != 1 or not got[0].has_music:
             raise DancekitError(f"{p}: eval needs one take with music per path")
         analysed.append(got[0])
@@ -764,10 +755,10 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     # takes whose clock is not trusted get the genre-median scale, as build-pack does
     from .corpus import resync_outliers
 
-    analysed, _ = resync_outliers(analysed, items, "beat", genre, sync_method=sync_method)
+    analysed, _ = resync_outliers(analysed, items, "beat", genre, sync_method=sync_method, plugins=plugins)
     from .corpus import align_bars
 
-    analysed, bar_clock = align_bars(analysed, items, genre, sync_method=sync_method)
+    analysed, bar_clock = align_bars(analysed, items, genre, sync_method=sync_method, plugins=plugins)
     n_data = len(data_paths)
     # bars: the training takes cut at their dancers' bar (as build-pack does, the genre's bar
     # offset from all the data), the held-out takes at their music's own downbeats only
@@ -818,8 +809,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                 summary = build_pack([analysed[j] for j in train], genre, out, learner=learner, seed=seed,
                                      unit=unit, negative_ratio=negative_ratio, learner_params=learner_params,
                                      rating=rating, sync_method=sync_method, solver=solver,
-                                     segment_distances=table)
-                pack = load_pack(out)
+                                     segment_distances=table, plugins=plugins, balance_rule=balance_rule)
+                pack = load_pack(out, plugins)
                 accuracies.append(summary["accuracy"])
                 if test_paths:
                     shared_pack = pack
@@ -828,7 +819,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             b = time.perf_counter() - t
             build_s.append(b)
             t = time.perf_counter()
-            figures, extras = evaluate_song(pack, heldout[test], methods, seed=seed + k, lam=lam, solver=solver,
+            figures, extras = evaluate_song(pack, heldout[test], methods, seed=seed + k, lam=lam, solver=solver_obj,
                                             keep_beats=(k == 0), walks=walks, known=known, foot_lock=foot_lock)
             figures["train_takes"] = [analysed[j].name for j in train]
             figures["build_s"] = round(b, 2)
@@ -842,7 +833,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                   songs=[f["song"] for f in per_song],
                   test_takes=[analysed[tp].name for tp, _ in plans])
     result["settings"] = {
-        "rating": rating, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
+        "rating": rating, "balance": balance_rule, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
         "unit": unit, "meter": meter, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,

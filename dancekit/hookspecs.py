@@ -31,6 +31,28 @@ def dancekit_importers():
     """
 
 
+@hookspec(firstresult=True)
+def dancekit_importer_for(path):
+    """Return the :class:`~dancekit.plugins.Importer` that reads ``path``
+    (a ``pathlib.Path``, file or folder), or None to let the next plugin answer.
+
+    The first plugin that answers wins; the host then falls back to asking
+    each listed importer's ``claims(path)`` (plugins that implement only
+    :func:`dancekit_importers`).
+    """
+
+
+@hookspec
+def dancekit_commands(app):
+    """Add commands to the ``dancekit`` command line.
+
+    ``app`` is its ``typer.Typer``: register with ``@app.command("name")``,
+    options as typer parameters. A command may not take the name of one of
+    dancekit's own (the plugin's commands are then refused, and ``dancekit
+    plugins`` says why). Kind: ``commands``.
+    """
+
+
 @hookspec
 def dancekit_learners():
     """Return a list of :class:`~dancekit.plugins.Learner` subclasses.

@@ -307,21 +307,24 @@ def verify_files(pack_dir, manifest: dict):
             raise PackIntegrityError(f"{d}: manifest lists no {needed}; rebuild the pack")
 
 
-def load_pack(name_or_dir, with_model: bool = True) -> GenrePack:
-    """Find, verify and load a pack by name or folder."""
-    d = find_pack(name_or_dir)
+def load_pack(name_or_dir, plugins, with_model: bool = True) -> GenrePack:
+    """Find, verify and load a pack by name or folder.
+
+    ``plugins`` (a :class:`dancekit.plugins.PluginHost`) gives the packs' folders
+    of plugins and the learner class that rebuilds the model from its stored
+    state (JSON and arrays; a pack's content is never executed).
+    """
+    d = find_pack(name_or_dir, plugin_pack_dirs(plugins))
     manifest = read_manifest(d)
     verify_files(d, manifest)
     arrays = {n: _read_npz(d / n) for n in ARRAY_FILES}
     pack = GenrePack(manifest, arrays["library.npz"], arrays["features.npz"], arrays["graph.npz"], path=d)
     if with_model:
-        from .plugins import host
-
         try:
             model_json = json.loads((d / "model.json").read_text())
         except ValueError as e:
             raise PackIntegrityError(f"{d / 'model.json'}: not valid JSON ({e})") from None
-        learner_cls = host().get("learner", manifest["learner"]["name"])
+        learner_cls = plugins.get("learner", manifest["learner"]["name"])
         pack.model = learner_cls.from_state(model_json, arrays["model.npz"])
     check_arrays(pack, d)
     return pack
@@ -405,6 +408,9 @@ def check_arrays(pack: GenrePack, where) -> None:
         if R is None or M is None or R.ndim != 2 or R.shape[0] != S or M.shape != (R.shape[1], 38) \
                 or not np.isfinite(R).all() or not np.isfinite(M).all():
             bad("reference distances or reference music are missing, of the wrong shape or not finite")
+        Mw = Fe.get("music_metric")
+        if Mw is not None and (Mw.shape != (38,) or not np.isfinite(Mw).all() or (Mw < 0).any()):
+            bad("the music metric is not 38 finite non-negative weights")
         used = pack.manifest["rating"].get("descriptors_used") or list(DESCRIPTOR_NAMES)
         if not isinstance(used, list) or not used or any(u not in DESCRIPTOR_NAMES for u in used):
             bad("the rating's descriptors_used are not known descriptors")
@@ -443,25 +449,28 @@ def user_pack_dir() -> Path:
     return Path(base) / "dancekit" / "packs"
 
 
-def pack_search_path() -> list[Path]:
-    """Folders searched for packs, in order: DANCEKIT_PACKS, per-user, the built-in ``dancekit/genres``, plugins."""
+def plugin_pack_dirs(plugins) -> list[Path]:
+    """The pack folders the plugins of ``plugins`` (a PluginHost, or None) add; a broken plugin adds none."""
+    try:
+        return list(plugins.pack_dirs()) if plugins is not None else []
+    except Exception:  # a broken plugin must not hide the other packs
+        return []
+
+
+def pack_search_path(extra_dirs=()) -> list[Path]:
+    """Folders searched for packs, in order: DANCEKIT_PACKS, per-user, the built-in
+    ``dancekit/genres``, then ``extra_dirs`` (the plugins', :func:`plugin_pack_dirs`)."""
     dirs = [Path(p) for p in os.environ.get("DANCEKIT_PACKS", "").split(os.pathsep) if p]
     from .resources import bundled_packs_dir
 
     dirs += [user_pack_dir(), bundled_packs_dir()]
-    try:
-        from .plugins import host
-
-        dirs += host().pack_dirs()
-    except Exception:  # a broken plugin must not hide the other packs
-        pass
-    return dirs
+    return dirs + [Path(d) for d in extra_dirs]
 
 
-def list_packs() -> list[dict]:
+def list_packs(extra_dirs=()) -> list[dict]:
     """Every pack found on the search path (first of a name wins)."""
     seen, out = set(), []
-    for base in pack_search_path():
+    for base in pack_search_path(extra_dirs):
         if not base.is_dir():
             continue
         for d in sorted(base.iterdir()):
@@ -480,16 +489,17 @@ def list_packs() -> list[dict]:
     return out
 
 
-def find_pack(name_or_dir) -> Path:
+def find_pack(name_or_dir, extra_dirs=()) -> Path:
+    """The folder of a pack given by folder or by name (searched on :func:`pack_search_path`)."""
     p = Path(name_or_dir)
     if (p / MANIFEST).exists():
         return p
     if p.exists() and p.is_dir() and os.sep in str(name_or_dir):
         raise PackError(f"{p}: no {MANIFEST}; this folder is not a genre pack")
-    for base in pack_search_path():
+    for base in pack_search_path(extra_dirs):
         cand = base / str(name_or_dir)
         if (cand / MANIFEST).exists():
             return cand
-    known = sorted({e["name"] for e in list_packs()})
+    known = sorted({e["name"] for e in list_packs(extra_dirs)})
     raise PackError(f"unknown pack {str(name_or_dir)!r}; known packs: {', '.join(known) or 'none'}. "
                     "Give a pack folder, set DANCEKIT_PACKS, or build one with `dancekit build-pack`")

@@ -27,6 +27,7 @@ KIND_OF_HOOK = {
     "dancekit_exporters": "exporter",
     "dancekit_pack_dirs": "packs",
     "dancekit_methods": "method",
+    "dancekit_commands": "commands",
 }
 
 
@@ -313,6 +314,28 @@ class PluginHost:
 
     def importers(self) -> list[Importer]:
         return list(self.providers("importer").values())
+
+    def importer_for(self, path, name: str | None = None) -> Importer:
+        """The importer of ``path``: the one named, else the first plugin's answer to
+        the ``dancekit_importer_for`` hook, else the first importer that claims it."""
+        from .errors import MotionFormatError
+
+        if name:
+            return self.get("importer", name)
+        p = Path(path)
+        found = self.pm.hook.dancekit_importer_for(path=p)
+        if found is not None:
+            bad = contract_problems("importer", found)
+            if bad:
+                raise PluginError(f"the importer answered for {p} breaks the provider contract: "
+                                  + ", ".join(bad) + "; fix or uninstall the plugin that gave it")
+            return found
+        for imp in self.importers():
+            if imp.claims(p):
+                return imp
+        names = ", ".join(sorted(self.providers("importer"))) or "none"
+        raise MotionFormatError(f"{p}: no importer reads this (importers: {names}); "
+                                "give a .bvh file or a Tang take folder, or name one with --importer")
 
     def formats(self) -> dict[str, Exporter]:
         """Clip formats (file suffixes without the dot) -> the exporter writing them

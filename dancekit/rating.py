@@ -153,3 +153,16 @@ def accuracy_table(learner_factories: Mapping[str, Callable[[], object]], X, y, 
     """
     return {name: cross_validated_accuracy(f, X, y, folds, seed, groups)
             for name, f in learner_factories.items()}
+
+
+def row_spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Mean over rows of the Spearman correlation between ``a`` and ``b`` (n, w)."""
+    from scipy.stats import rankdata
+
+    ra = rankdata(a, axis=1)
+    rb = rankdata(b, axis=1)
+    ra -= ra.mean(1, keepdims=True)
+    rb -= rb.mean(1, keepdims=True)
+    den = np.sqrt((ra * ra).sum(1) * (rb * rb).sum(1))
+    r = np.where(den > 0, (ra * rb).sum(1) / np.where(den > 0, den, 1), 0.0)
+    return float(r.mean())

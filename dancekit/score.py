@@ -88,7 +88,8 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
         from .descriptors import neighbour_weights
 
         prior = pack.manifest["rating"]["prior"]
-        nb = neighbour_weights(music["music_vectors"], F["reference_music"])
+        scale = np.sqrt(F["music_metric"]) if "music_metric" in F else 1.0  # older packs: Euclidean
+        nb = neighbour_weights(music["music_vectors"] * scale, F["reference_music"] * scale)
         D = F["reference_distances"][nodes].astype(np.float64)  # (W, R)
         music = dict(music, neighbours_z=((nb @ D.T) - prior["mean_m"]) / prior["std_m"])
     motion = {"prior_z": F["motion_prior_z"][nodes], "intensity_rank": F["motion_intensity_rank"][nodes],

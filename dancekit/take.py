@@ -46,24 +46,14 @@ class Take:
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".mp3", ".aif", ".aiff")
 
 
-def find_importer(path, importer: str | None = None):
-    """The importer plugin that claims ``path`` (or the one named)."""
-    from pathlib import Path
+def find_importer(path, plugins, importer: str | None = None):
+    """The importer plugin that reads ``path`` (or the one named), from ``plugins``
+    (a :class:`dancekit.plugins.PluginHost`)."""
+    from .errors import require_file
 
-    from .errors import MotionFormatError, require_file
-    from .plugins import host
-
-    p = require_file(path, "file or folder")
-    if importer:
-        return host().get("importer", importer)
-    for imp in host().importers():
-        if imp.claims(p):
-            return imp
-    names = ", ".join(sorted(host().providers("importer"))) or "none"
-    raise MotionFormatError(f"{Path(p)}: no importer reads this (importers: {names}); "
-                            "give a .bvh file or a Tang take folder, or name one with --importer")
+    return plugins.importer_for(require_file(path, "file or folder"), importer)
 
 
-def read_takes(path, importer: str | None = None, **options) -> list[Take]:
-    """Read ``path`` with the importer that claims it; returns canonical-rig Takes."""
-    return find_importer(path, importer).read(path, **options)
+def read_takes(path, plugins, importer: str | None = None, **options) -> list[Take]:
+    """Read ``path`` with the importer that reads it (from ``plugins``); returns canonical-rig Takes."""
+    return find_importer(path, plugins, importer).read(path, **options)

@@ -419,6 +419,22 @@ def _is_number(token: str) -> bool:
         return False
 
 
+def repaired_file(bvh: BvhFile) -> tuple[BvhFile, dict | None]:
+    """``bvh`` with its dropout frames (every channel 0) filled from the frames around
+    them (:func:`dancekit.dropouts.repair_channels`), and the repair report (None: none
+    found). A run longer than :data:`dancekit.dropouts.MAX_GAP_S` is an error naming it."""
+    from dataclasses import replace
+
+    from dancekit.dropouts import dropout_frames, repair_channels
+
+    bad = dropout_frames(bvh.values)
+    if not bad.any():
+        return bvh, None
+    angles = np.array([c.endswith("rotation") for chans in bvh.channels for c in chans], dtype=bool)
+    values, report = repair_channels(bvh.values, bad, bvh.fps, angles, where=bvh.path)
+    return replace(bvh, values=values), report
+
+
 def read_bvh(path) -> BvhFile:
     """Read and parse a BVH file (see :func:`parse_bvh`)."""
     p = require_file(path, "BVH file")
@@ -652,7 +668,7 @@ class BvhImporter(Importer):
         ``direct`` (canonical skeleton read as is) and ``reconstruction``
         (error figures of the canonical motion against the file's FK).
         """
-        bvh = read_bvh(path)
+        bvh, repaired = repaired_file(read_bvh(path))
         if units == "auto":
             unit, scale = detect_unit_scale(bvh)
         elif units in UNIT_SCALES:
@@ -676,6 +692,8 @@ class BvhImporter(Importer):
             "unit_scale": scale,
             "rest_extent_m": float(np.max(np.ptp(rest, axis=0))) if len(rest) > 1 else 0.0,
         }
+        if repaired is not None:
+            report["repaired"] = repaired
         if not mapping and _is_canonical_file(bvh):
             motion = _canonical_motion(bvh, scale, src_fps, source)
             order = [bvh.names.index(n) for n in CANONICAL_JOINTS]
@@ -824,6 +842,12 @@ def _json_default(o):
 @hookimpl
 def dancekit_importers():
     return [BvhImporter()]
+
+
+@hookimpl
+def dancekit_importer_for(path):
+    imp = BvhImporter()
+    return imp if imp.claims(path) else None
 
 
 @hookimpl

@@ -176,3 +176,9 @@ class TangImporter(Importer):
 @hookimpl
 def dancekit_importers():
     return [TangImporter()]
+
+
+@hookimpl
+def dancekit_importer_for(path):
+    imp = TangImporter()
+    return imp if imp.claims(path) else None

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from dancekit.corpus import align_bars, analyse_path, bar_agreement, cut_bars, genre_meter
+from dancekit.plugins import host
 from tests.datapaths import data_dir
 
 TAKES = ("DANCE_W_1", "DANCE_W_15", "DANCE_W_17", "DANCE_W_21", "DANCE_W_25", "DANCE_W_3")
@@ -14,7 +15,7 @@ TAKES = ("DANCE_W_1", "DANCE_W_15", "DANCE_W_17", "DANCE_W_21", "DANCE_W_25", "D
 def waltz():
     root = data_dir("tang2018")
     paths = [root / t for t in TAKES]
-    analyses = [analyse_path(p, genre="waltz")[0] for p in paths]
+    analyses = [analyse_path(p, host(), genre="waltz")[0] for p in paths]
     return paths, analyses
 
 
@@ -30,7 +31,7 @@ def test_waltz_music_is_in_three_and_the_dancers_repeat_every_bar(waltz):
 def test_bar_clock_puts_every_dancers_bar_on_the_musics(waltz):
     paths, analyses = waltz
     before = bar_agreement(analyses)
-    aligned, report = align_bars(analyses, paths, "waltz")
+    aligned, report = align_bars(analyses, paths, "waltz", plugins=host())
     after = bar_agreement(aligned)
     assert report["before"] == before
     assert after["meter"] == 3 and after["share"] >= before["share"]

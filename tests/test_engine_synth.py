@@ -13,13 +13,13 @@ from dancekit.synth import synthesise
 from tests.datapaths import data_dir
 from tests.test_browser import sample_in_browser, served  # noqa: F401  (fixture)
 from tests.test_gltf import validator_or_skip
+from dancekit.plugins import host
 
 
 @pytest.fixture(scope="module")
 def synth_clip(small_pack, tmp_path_factory):
     out = tmp_path_factory.mktemp("engine")
-    result = synthesise(data_dir("music", "supertuxkart-data", "kart_grand_prix.ogg"), load_pack(small_pack[0]))
-    from dancekit.plugins import host
+    result = synthesise(data_dir("music", "supertuxkart-data", "kart_grand_prix.ogg"), load_pack(small_pack[0], host()))
 
     write_clip(result, out, "kart", "glb", exporter=host().exporter_for("glb"))
     write_clip(result, out, "kart", "bvh", exporter=host().exporter_for("bvh"))

@@ -5,6 +5,7 @@ import numpy as np
 import soundfile as sf
 
 from dancekit.cli import main
+from dancekit.plugins import host
 
 BVH = """HIERARCHY
 ROOT Hips
@@ -123,7 +124,7 @@ def test_short_tracking_dropouts_are_repaired_and_reported(capsys, tmp_path):
 
     for edit, frames in ((_zero_frame, [[100, 100]]), (_nan_and_huge, [[200, 200], [300, 301]])):
         d = _faulty_tang_take(tmp_path / edit.__name__, edit)
-        rep = describe(d)["takes"][0]
+        rep = describe(d, host())["takes"][0]
         assert rep["repaired"]["spans"] == frames, rep.get("repaired")
         assert main(["inspect", str(d)]) == 0
         assert "repaired:" in capsys.readouterr().out

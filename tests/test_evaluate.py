@@ -10,6 +10,7 @@ import pytest
 from dancekit import evaluate as ev
 from dancekit import methods as me
 from tests.datapaths import data_dir
+from dancekit.plugins import host
 
 FPS = 30.0
 
@@ -101,7 +102,6 @@ def synthetic_context(n=30, w=40, seed=0):
     pack = types.SimpleNamespace(graph={"nodes": np.arange(w), "costs": T, "edge_sources": src, "edge_targets": dst},
                                  manifest={"fps": FPS})
     bounds = np.stack([np.arange(n) * 0.6, np.arange(1, n + 1) * 0.6], axis=1)
-    from dancekit.plugins import host
 
     return me.ChoreographyContext(pack, bounds, np.zeros((n, 6, 38)), seed=seed, lam=0.6,
                                   solver=host().get("solver", "cpu")), keep
@@ -166,14 +166,14 @@ def test_plugin_registers_every_method():
     got = h.providers("method")
     assert set(got) == {"dancekit", "sms", "rhythm", "random", "oracle"}
     assert all(hasattr(m, "choose") for m in got.values())
-    names = [m.name for m in ev.resolve_methods("dancekit,sms")]
+    names = [m.name for m in ev.resolve_methods("dancekit,sms", host())]
     assert names == ["dancekit", "sms", "random", "oracle"]
     with pytest.raises(Exception, match="unknown method"):
-        ev.resolve_methods(["nope"])
+        ev.resolve_methods(["nope"], host())
 
 
 def test_answer_references_only_with_a_known_answer():
-    names = [m.name for m in ev.resolve_methods("dancekit", known_answer=True)]
+    names = [m.name for m in ev.resolve_methods("dancekit", host(), known_answer=True)]
     assert names == ["dancekit", "random", "oracle", "family_oracle", "section_oracle"]
     ctx = me.ChoreographyContext(pack=None, bounds=np.zeros((2, 2)), music_features=np.zeros((2, 6, 38)))
     with pytest.raises(Exception, match="--starter"):
@@ -216,10 +216,10 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
     from dancekit.solve import objective
 
     build_pack(waltz_takes[1:], "waltz", tmp_path / "pack", learner="ridge")
-    pack = load_pack(tmp_path / "pack")
-    held = analyse_path(waltz_takes[0], genre="waltz")[0]
-    methods = ev.resolve_methods(["dancekit", "sms", "rhythm"])
-    figures, extras = ev.evaluate_song(pack, held, methods, seed=0, walks=3)
+    pack = load_pack(tmp_path / "pack", host())
+    held = analyse_path(waltz_takes[0], host(), genre="waltz")[0]
+    methods = ev.resolve_methods(["dancekit", "sms", "rhythm"], host())
+    figures, extras = ev.evaluate_song(pack, held, methods, seed=0, walks=3, solver=host().get("solver", "cpu"))
     ms = figures["methods"]
     assert ms["oracle"]["G"] == pytest.approx(1.0) and ms["random"]["G"] == pytest.approx(0.0)
     # the claim: on a song the pack never saw, ours is closer to the real dance than random walks

@@ -71,11 +71,12 @@ def test_example_plugin_is_listed_and_reachable(venv_python, tmp_path):
         "import sys, numpy as np\n"
         "from dancekit.build import build_pack\n"
         "from dancekit.pack import load_pack\n"
+        "from dancekit.plugins import host\n"
         "from dancekit.starter.choreographer import starter_takes\n"
         "takes = starter_takes(n_songs=3, seconds=20, seed=0)\n"
         "for t in takes: t.report['time_mapping_known'] = True\n"
         "s = build_pack(takes, 'starter', sys.argv[1], learner='knn', seed=0)\n"
-        "p = load_pack(sys.argv[1])\n"
+        "p = load_pack(sys.argv[1], host())\n"
         "print(type(p.model).__module__, type(p.model).__name__, p.manifest['learner']['name'])\n")
     out = _run([venv_python, "-c", code, tmp_path / "knn-pack"], tmp_path, env).stdout.split()
     assert out[-3:] == ["dancekit_example", "KnnLearner", "knn"]

@@ -9,6 +9,7 @@ from dancekit.feet import (contact_runs, floor_profile, foot_contacts, foot_figu
                            lowest_foot_heights)
 from dancekit.motion import Motion
 from dancekit.skeleton import canonical_skeleton
+from dancekit.plugins import host
 
 
 def test_floor_profile_follows_a_slow_drift_under_stepping_feet():
@@ -123,7 +124,7 @@ def test_captures_stand_on_a_level_floor():
     from dancekit.take import read_takes
     from tests.datapaths import data_dir
 
-    take = read_takes(data_dir("tang2018", "DANCE_W_1"), with_audio=False)[0]
+    take = read_takes(data_dir("tang2018", "DANCE_W_1"), host(), with_audio=False)[0]
     rep = take.report["reconstruction"]
     assert rep["floor_drift_m"] > 0.2  # the drift the issue measured, removed
     m = take.motion

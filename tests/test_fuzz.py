@@ -18,6 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from dancekit.errors import DancekitError
+from dancekit.plugins import host
 from tests.test_errors import BVH as BVH_HEAD, ROW
 
 EXAMPLES = int(os.environ.get("DANCEKIT_FUZZ_EXAMPLES", "200"))
@@ -189,7 +190,7 @@ def test_pack_manifest_raises_only_dancekit_errors(tmp_path, m, resign):
         except (ValueError, TypeError):
             return  # not JSON-able: dancekit's writer would never have produced it
     (d / "pack.json").write_text(json.dumps(m))
-    pack = _only_dancekit_errors(load_pack, d)
+    pack = _only_dancekit_errors(load_pack, d, host())
     if pack is not None:
         assert pack.n_segments > 0
 
@@ -225,7 +226,7 @@ def test_pack_arrays_raise_only_dancekit_errors(tmp_path, data):
         del arrays[key]
     write_npz(d / part, arrays)
     resign(d)
-    _only_dancekit_errors(load_pack, d)
+    _only_dancekit_errors(load_pack, d, host())
 
 
 # -- markers and constraints files --------------------------------------------------------

@@ -4,7 +4,7 @@ import pytest
 
 from dancekit import evaluate as ev
 from dancekit.cli import main, spread_multi_options
-from dancekit.descriptors import motion_prior, neighbour_weights, pair_descriptors, segment_bar_phase
+from dancekit.descriptors import motion_prior, music_metric, neighbour_weights, pair_descriptors, segment_bar_phase
 from dancekit.sync import beat_speed_profile, estimate_beat_sync
 
 
@@ -74,6 +74,26 @@ def test_neighbour_weights_average_the_nearest_and_respect_exclusions():
     np.testing.assert_allclose(W, [[0, 0.5, 0.5, 0]])
 
 
+def test_music_metric_weights_the_features_that_carry_the_dance():
+    """Motion distance driven by features 0 and 3 only: the metric puts its weight
+    there, and the neighbours it finds are the ones whose dances are alike."""
+    rng = np.random.default_rng(4)
+    R, F = 300, 8
+    x = rng.standard_normal((R, F))
+    take = np.arange(R) % 6
+    D = 0.2 + 0.5 * (x[:, None, 0] - x[None, :, 0]) ** 2 + 0.2 * (x[:, None, 3] - x[None, :, 3]) ** 2
+    w = music_metric(x, D, take, np.random.default_rng(0))
+    assert w.shape == (F,) and np.all(w >= 0) and w.mean() == pytest.approx(1.0)
+    assert w[0] > w[3] > 3 * np.delete(w, [0, 3]).max()
+    other = take[:, None] == take[None, :]
+    plain = neighbour_weights(x, x, k=10, exclude=other)
+    learned = neighbour_weights(x * np.sqrt(w), x * np.sqrt(w), k=10, exclude=other)
+    assert (learned * D).sum(axis=1).mean() < 0.8 * (plain * D).sum(axis=1).mean()
+    # no pairs across takes: the plain Euclidean distance
+    np.testing.assert_array_equal(music_metric(x[:20], D[:20, :20], np.zeros(20, int), np.random.default_rng(0)),
+                                  np.ones(F))
+
+
 def test_intensity_and_structure_figures():
     a = np.array([0.1, 0.5, 0.9, 0.3, 0.7])
     assert ev.intensity_correlation(a, 2 * a + 1) == pytest.approx(1.0)
@@ -132,3 +152,44 @@ def test_balance_prefers_low_w_among_smooth_non_replay_paths():
     assert rows[(10.0, 0.0)]["replay"] == 1.0 and rows[(10.0, 0.0)]["W"] == pytest.approx(0.5)
     assert rows[(0.01, 0.0)]["W"] == pytest.approx(0.2) and rows[(0.01, 0.0)]["replay"] <= MAX_REPLAY
     assert out["lambda"] == 0.01 and out["W"] == pytest.approx(0.2)
+
+
+def test_balance_picks_the_music_weight_that_dances_as_energetically_as_the_dancers():
+    """Calm 'hub' nodes lie a little nearer every captured segment (lower W) but the dancers
+    moved at every intensity: the W-only rule keeps the calm dance, the intensity rule
+    takes the lowest-W music weight whose dance is as energetic as the captures."""
+    from dancekit.balance import INTENSITY_TOLERANCE, choose_balance
+    from dancekit.plugins import host
+
+    rng = np.random.default_rng(2)
+    n, w = 40, 20
+    node_rank = np.linspace(0.0, 1.0, w)
+    music_rank = rng.random(n)
+    truth = 0.5 + 0.1 * node_rank[None, :] + 0.05 * rng.random((n, w))  # calm nodes: lower W
+    mismatch = np.abs(music_rank[:, None] - node_rank[None, :])
+    costs = np.full((w, w), 0.1, dtype=np.float32)
+    np.fill_diagonal(costs, np.inf)
+    succ = np.zeros((w, w), dtype=bool)
+
+    def rate(k, mw):
+        return (truth + mw * mismatch).astype(np.float32)
+
+    kw = dict(lambdas=(0.01,), successor_costs=(0.0,), music_weights=(0.0, 0.05, 0.2, 1.0))
+    solver = host().get("solver", "numpy")
+    w_only = choose_balance(rate, [truth], costs, succ, 1.0, solver, **kw)
+    faithful = choose_balance(rate, [truth], costs, succ, 1.0, solver, intensity=(node_rank, [0.5]), **kw)
+    assert w_only["music_weight"] < faithful["music_weight"]
+    rows = {r["music_weight"]: r for r in faithful["table"]}
+    assert rows[0.0]["intensity_gap"] > 0.3  # the W-best dance is the calmest
+    assert faithful["music_weight"] > 0 and abs(rows[faithful["music_weight"]]["intensity_gap"]) <= INTENSITY_TOLERANCE
+    lower = [m for m in rows if abs(rows[m]["intensity_gap"]) <= INTENSITY_TOLERANCE]
+    assert faithful["W"] == min(rows[m]["W"] for m in lower)
+
+
+def test_build_pack_refuses_an_unknown_balance_rule(tmp_path):
+    from dancekit.build import build_pack
+    from dancekit.errors import ArgumentError
+
+    with pytest.raises(ArgumentError, match="--balance"):
+        build_pack(["nowhere"], "waltz", tmp_path / "p", balance_rule="fastest")
+    assert not (tmp_path / "p").exists()

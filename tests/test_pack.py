@@ -12,6 +12,7 @@ import pytest
 from dancekit.cli import main
 from dancekit.errors import PackError, PackIntegrityError
 from dancekit.pack import find_pack, list_packs, load_pack, load_schema
+from dancekit.plugins import host
 from tests.datapaths import data_dir
 
 
@@ -56,13 +57,13 @@ def test_summary_and_manifest(small_pack):
 
 def test_loads_agree_and_graph_keeps_successors(small_pack):
     out, _ = small_pack
-    pack = load_pack(out)
+    pack = load_pack(out, host())
     W = pack.n_segments
     assert pack.graph["costs"].shape == (W, W)
     from dancekit.descriptors import DESCRIPTOR_NAMES
 
     X = np.random.default_rng(0).uniform(-1, 1, size=(50, pack.model.n_features_in_))
-    again = load_pack(out)
+    again = load_pack(out, host())
     np.testing.assert_array_equal(pack.model.predict(X), again.model.predict(X))
     # The graph keeps natural successors: playing a take on costs nothing.
     src, dst = pack.graph["edge_sources"], pack.graph["edge_targets"]
@@ -110,7 +111,7 @@ def test_one_changed_byte_fails_with_checksum_message(small_pack, tmp_path):
     data[len(data) // 2] ^= 0x01
     f.write_bytes(bytes(data))
     with pytest.raises(PackIntegrityError, match="sha256"):
-        load_pack(d)
+        load_pack(d, host())
 
 
 def test_truncated_and_missing_files_fail(small_pack, tmp_path):
@@ -118,10 +119,10 @@ def test_truncated_and_missing_files_fail(small_pack, tmp_path):
     f = d / "library.npz"
     f.write_bytes(f.read_bytes()[:100])
     with pytest.raises(PackIntegrityError, match="truncated"):
-        load_pack(d)
+        load_pack(d, host())
     (d / "library.npz").unlink()
     with pytest.raises(PackIntegrityError, match="missing"):
-        load_pack(d)
+        load_pack(d, host())
 
 
 def test_manifest_that_breaks_the_schema_fails(small_pack, tmp_path):
@@ -130,7 +131,7 @@ def test_manifest_that_breaks_the_schema_fails(small_pack, tmp_path):
     del m["learner"]
     (d / "pack.json").write_text(json.dumps(m))
     with pytest.raises(PackError, match="invalid"):
-        load_pack(d)
+        load_pack(d, host())
 
 
 class Boom:
@@ -146,7 +147,7 @@ def test_pickled_model_is_refused_without_unpickling(small_pack, tmp_path, monke
     (d / "model.npz").write_bytes(blob)
     resign(d)  # even with the manifest re-signed to match, the pickle is refused
     with pytest.raises(PackError, match="pickle"):
-        load_pack(d)
+        load_pack(d, host())
     assert not flag.exists()
 
 
@@ -171,9 +172,9 @@ def test_cached_analysis_equals_fresh(tmp_path, monkeypatch):
     monkeypatch.setenv("DANCEKIT_CACHE", str(tmp_path / "cache"))
     take = data_dir("tang2018", "DANCE_W_23")
     monkeypatch.chdir(take.parent)
-    fresh = analyse_path(Path(take.name))[0]  # a relative path ...
+    fresh = analyse_path(Path(take.name), host())[0]  # a relative path ...
     monkeypatch.chdir(tmp_path)
-    cached = analyse_path(take)[0]  # ... read back from another folder
+    cached = analyse_path(take, host())[0]  # ... read back from another folder
     assert any((tmp_path / "cache").rglob("*.npz"))
     assert Path(cached.info["audio_file"]).is_file() and Path(cached.source).is_dir()
     np.testing.assert_array_equal(fresh.motion.rotations, cached.motion.rotations)
@@ -193,7 +194,7 @@ def test_resigned_pack_with_bad_arrays_is_refused(small_pack, tmp_path):
     write_npz(d / "graph.npz", g)
     resign(d)
     with pytest.raises(PackError, match="graph nodes"):
-        load_pack(d)
+        load_pack(d, host())
 
 
 @pytest.mark.parametrize("part, key, change, message", [
@@ -203,6 +204,8 @@ def test_resigned_pack_with_bad_arrays_is_refused(small_pack, tmp_path):
     ("library", "rotations", lambda a: np.where(np.arange(a.shape[0])[:, None, None] == 5, np.nan, a), "NaN"),
     ("library", "rotations", lambda a: a * 2.0, "unit quaternions"),
     ("graph", "costs", lambda a: np.where(np.eye(len(a), dtype=bool), -1.0, a).astype(a.dtype), "negative"),
+    ("features", "music_metric", lambda a: -a, "music metric"),
+    ("features", "music_metric", lambda a: a[:5], "music metric"),
 ])
 def test_resigned_pack_with_bad_array_content_is_refused(small_pack, tmp_path, part, key, change, message):
     from dancekit.pack import write_npz
@@ -214,7 +217,7 @@ def test_resigned_pack_with_bad_array_content_is_refused(small_pack, tmp_path, p
     write_npz(d / f"{part}.npz", arrays)
     resign(d)
     with pytest.raises(PackError, match=message):
-        load_pack(d)
+        load_pack(d, host())
 
 
 def test_edited_manifest_fails_on_its_digest_and_resigned_edits_on_their_meaning(small_pack, tmp_path):
@@ -224,20 +227,20 @@ def test_edited_manifest_fails_on_its_digest_and_resigned_edits_on_their_meaning
     for edit in ({"takes": m["takes"][:1]}, {"description": "mine"}):
         (d / "pack.json").write_text(json.dumps(dict(m, **edit)))
         with pytest.raises(PackIntegrityError, match="digest does not match"):
-            load_pack(d)
+            load_pack(d, host())
     resign(d, takes=m["takes"][:1])  # the tool's own signature over a cut takes list
     with pytest.raises(PackError, match="lists 1 takes but the library holds 2"):
-        load_pack(d)
+        load_pack(d, host())
     names = m["rig"]["skeleton"]["names"]
     resign(d, takes=m["takes"], rig=dict(m["rig"], skeleton=dict(m["rig"]["skeleton"], names=names[:-1])))
     with pytest.raises(PackError, match="do not agree"):
-        load_pack(d)
+        load_pack(d, host())
     t0 = dict(m["takes"][0], name=m["takes"][1]["name"])
     resign(d, rig=m["rig"], takes=[t0] + m["takes"][1:])
     with pytest.raises(PackError, match="share a name"):
-        load_pack(d)
+        load_pack(d, host())
     resign(d, takes=m["takes"])
-    assert load_pack(d).n_segments > 0  # the tool's re-signing of the original loads again
+    assert load_pack(d, host()).n_segments > 0  # the tool's re-signing of the original loads again
 
 
 def test_symlinks_extra_files_and_zip_bombs_are_refused(small_pack, tmp_path, monkeypatch):
@@ -246,25 +249,25 @@ def test_symlinks_extra_files_and_zip_bombs_are_refused(small_pack, tmp_path, mo
     d = copy_pack(small_pack[0], tmp_path)
     (d / "notes.txt").write_text("hi")
     with pytest.raises(PackIntegrityError, match="not part of a pack"):
-        load_pack(d)
+        load_pack(d, host())
     (d / "notes.txt").unlink()
     outside = tmp_path / "outside.npz"
     (d / "model.npz").rename(outside)
     (d / "model.npz").symlink_to(outside)
     with pytest.raises(PackIntegrityError, match="symbolic link"):
-        load_pack(d)
+        load_pack(d, host())
     (d / "model.npz").unlink()
     outside.rename(d / "model.npz")
     # a member that would unpack to more than the limit is refused before it is read
     monkeypatch.setenv("DANCEKIT_MAX_PACK_BYTES", str(1 << 16))
     with pytest.raises(PackError, match="over the limit"):
-        load_pack(d)
+        load_pack(d, host())
     monkeypatch.delenv("DANCEKIT_MAX_PACK_BYTES")
     with zipfile.ZipFile(d / "model.npz", "a") as zf:
         zf.writestr("payload.py", "print('hi')")
     resign(d)
     with pytest.raises(PackIntegrityError, match="members other than"):
-        load_pack(d)
+        load_pack(d, host())
 
 
 def test_bad_out_fails_before_any_work(tmp_path):
@@ -303,7 +306,7 @@ def test_paper_rating_stays_selectable(tmp_path):
                          rating="paper")
     m = json.loads((out / "pack.json").read_text())
     assert m["rating"]["kind"] == "paper" and len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
-    pack = load_pack(out)
+    pack = load_pack(out, host())
     nodes = pack.graph["nodes"][:20]
     music = np.full((5, 6, 38), 0.5, dtype=np.float32)  # normalised music features
     R = pack_scores(pack, nodes, music)

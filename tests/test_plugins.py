@@ -135,3 +135,129 @@ def test_load_plugins_switch_keeps_builtins_and_named_ones(tmp_path, monkeypatch
     host = PluginHost()
     assert "toy" in host.providers("importer")
     assert {i.name: i for i in host.infos}["toy"].origin.endswith("dancekit_toy.py")
+
+
+def _answering_plugin():
+    """A plugin answering the firstresult importer hook for ``.seq`` files only."""
+    import types
+
+    from dancekit.hookspecs import hookimpl
+    from dancekit.plugins import Importer
+
+    class SeqImporter(Importer):
+        name = "seq"
+
+        asked: list = []
+
+        def claims(self, path):  # the fallback for paths no plugin answered for
+            self.asked.append(path.name)
+            return False
+
+        def read(self, path, **options):
+            return []
+
+    plug = types.ModuleType("answering")
+    plug.importer = SeqImporter()
+    plug.dancekit_importers = hookimpl(lambda: [plug.importer])
+    plug.dancekit_importer_for = hookimpl(lambda path: plug.importer if path.suffix == ".seq" else None)
+    return plug
+
+
+def test_importer_is_found_by_the_firstresult_hook_then_by_claims(tmp_path, monkeypatch):
+    import pytest
+
+    from dancekit.errors import MotionFormatError
+
+    plug = _answering_plugin()
+    make_distribution(tmp_path)  # the toy plugin lists an importer but does not answer the hook
+    monkeypatch.syspath_prepend(str(tmp_path))
+    host = PluginHost(extra_plugins=[("answering", plug)])
+    seq, bvh, toy, other = (tmp_path / n for n in ("a.seq", "b.bvh", "c.toy", "d.xyz"))
+    for f in (seq, bvh, toy, other):
+        f.write_text("")
+    assert host.importer_for(seq) is plug.importer          # this plugin's answer
+    assert host.importer_for(bvh).name == "bvh"             # the built-in bvh plugin's answer
+    assert host.importer_for(toy).name == "toy"             # nobody answers: claims()
+    assert host.importer_for(other, "toy").name == "toy"    # named
+    with pytest.raises(MotionFormatError, match="no importer reads this"):
+        host.importer_for(other)
+    assert "a.seq" not in plug.importer.asked and "c.toy" in plug.importer.asked
+
+
+def test_only_the_cli_and_the_flows_look_plugins_up_and_imports_have_no_cycle():
+    """Providers are passed down: no module under dancekit/ but the CLI and the flows calls
+    host(), and the package's import graph (function-level imports too) has no cycle."""
+    import ast
+    from pathlib import Path
+
+    import dancekit
+
+    root = Path(dancekit.__file__).parent
+    edge = {"cli", "build", "synth", "evaluate", "batch", "demo", "plugins"}
+    mods = {".".join(f.relative_to(root).with_suffix("").parts).replace(".__init__", "") or "__init__": f
+            for f in root.rglob("*.py")}
+    callers, graph = set(), {m: set() for m in mods}
+    for m, f in mods.items():
+        pkg = m.split(".")[:-1] if f.name != "__init__.py" else m.split(".")
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "host":
+                callers.add(m)
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = pkg[:len(pkg) - node.level + 1] + ([node.module] if node.module else [])
+                for t in [".".join(base)] + [".".join(base + [a.name]) for a in node.names]:
+                    if t in mods and t != m:
+                        graph[m].add(t)
+    assert callers - edge == set(), f"modules looking plugins up themselves: {sorted(callers - edge)}"
+    state = {}
+
+    def visit(m, trail):
+        state[m] = "open"
+        for t in graph[m]:
+            assert state.get(t) != "open", "import cycle: " + " -> ".join(trail + [m, t])
+            if t not in state:
+                visit(t, trail + [m])
+        state[m] = "done"
+
+    for m in mods:
+        if m not in state:
+            visit(m, [])
+
+
+def _commands_plugin(name, clash=False):
+    import types
+
+    import typer
+
+    from dancekit.hookspecs import hookimpl
+
+    plug = types.ModuleType(name)
+
+    def dancekit_commands(app):
+        @app.command("synth" if clash else "hello")
+        def hello(who: str = typer.Option("world", help="Whom to greet."),
+                  as_json: bool = typer.Option(False, "--json")):
+            """Greet (a plugin's command)."""
+            typer.echo(json.dumps({"hello": who}) if as_json else f"hello {who}")
+
+    plug.dancekit_commands = hookimpl(dancekit_commands)
+    return plug
+
+
+def test_plugins_add_commands_and_cannot_take_dancekits_own(monkeypatch, capsys):
+    from dancekit import cli
+
+    n_before = len(cli.app.registered_commands)
+    monkeypatch.setattr(cli, "PLUGIN_COMMANDS", {})
+    monkeypatch.setattr(cli, "REFUSED_COMMANDS", {})
+    monkeypatch.setattr(cli.app, "registered_commands", list(cli.app.registered_commands))
+    host = PluginHost(extra_plugins=[("greeter", _commands_plugin("greeter")),
+                                     ("squatter", _commands_plugin("squatter", clash=True))])
+    assert cli.main(["hello", "--who", "dancer", "--json"], plugins=host) == 0
+    assert json.loads(capsys.readouterr().out) == {"hello": "dancer"}
+    assert cli.PLUGIN_COMMANDS == {"hello": "greeter"}
+    assert "synth" in cli.REFUSED_COMMANDS["squatter"] and "already taken" in cli.REFUSED_COMMANDS["squatter"]
+    assert len(cli.app.registered_commands) == n_before + 1  # the squatter's command is gone
+    assert cli.main(["hello", "--bogus"], plugins=host) == 2  # typer's usage error, as for any command
+    assert cli.main(["plugins", "--json"], plugins=host) == 0
+    listed = json.loads(capsys.readouterr().out)
+    assert listed["commands"] == {"hello": "greeter"} and "squatter" in listed["refused_commands"]

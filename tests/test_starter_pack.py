@@ -6,6 +6,7 @@ import pytest
 
 from dancekit.pack import load_pack
 from dancekit.starter.pack import STARTER_DIR, build_starter_pack
+from dancekit.plugins import host
 
 
 @pytest.fixture(scope="module")
@@ -16,7 +17,7 @@ def rebuilt(tmp_path_factory):
 
 
 def test_committed_pack_loads_and_is_small():
-    pack = load_pack("starter")
+    pack = load_pack("starter", host())
     assert pack.path.resolve() == STARTER_DIR.resolve()
     total = sum(f.stat().st_size for f in STARTER_DIR.iterdir())
     assert total < 5 * 1024 * 1024
@@ -34,7 +35,7 @@ def test_rebuild_matches_the_committed_pack(rebuilt):
     assert a["selected_coefficients"] == b["selected_coefficients"]
     assert a["graph"] == b["graph"]
     assert [t["name"] for t in a["takes"]] == [t["name"] for t in b["takes"]]
-    committed, fresh = load_pack(STARTER_DIR), load_pack(rebuilt)
+    committed, fresh = load_pack(STARTER_DIR, host()), load_pack(rebuilt, host())
     for part in ("library", "features", "graph"):
         A, B = getattr(committed, part), getattr(fresh, part)
         assert set(A) == set(B)

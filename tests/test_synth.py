@@ -11,6 +11,7 @@ from dancekit.markers import validate_markers
 from dancekit.pack import load_pack, load_schema
 from dancekit.synth import synthesise
 from tests.datapaths import data_dir
+from dancekit.plugins import host
 
 
 @pytest.fixture(scope="module")
@@ -20,7 +21,7 @@ def song():
 
 @pytest.fixture(scope="module")
 def pack(small_pack):
-    return load_pack(small_pack[0])
+    return load_pack(small_pack[0], host())
 
 
 @pytest.fixture(scope="module")
@@ -203,7 +204,6 @@ def test_a_second_writer_of_the_same_clip_fails_at_once(song, small_pack, tmp_pa
 
 def test_interrupted_publish_rolls_forward_and_stale_temporaries_go(results, tmp_path, monkeypatch):
     import dancekit.clip as clip
-    from dancekit.plugins import host
 
     glb = host().exporter_for("glb")
     out = tmp_path / "clip-out"
@@ -271,7 +271,6 @@ def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
             raise OSError("disk full")
         return real(motion, out_path, exporter, markers, **kw)
 
-    from dancekit.plugins import host
 
     glb = host().exporter_for("glb")
     monkeypatch.setattr(clip, "export_motion", failing)
