@@ -20,16 +20,21 @@ not replays (share of natural-successor transitions at most
 :data:`MAX_REPLAY`), the lowest ``W`` with no music weight; then, at that
 ``lambda`` and successor cost, the music weight:
 
-- ``intensity`` given (the descriptor rating): the lowest-``W`` music weight
-  whose dance is as energetic as the held-out dancers, i.e. whose chosen
-  segments' mean motion-intensity rank is within :data:`INTENSITY_TOLERANCE`
-  of the held-out captures' own (else the one nearest to it). ``W`` alone
-  rewards "hub" segments, calm ones that lie near every dance: on tang2018
-  cha-cha the lowest-``W`` weight danced 15 distinct segments to a 161-beat
-  song, a foot planted in 81 % of frames against the captures' 48 %;
-- otherwise the largest music weight whose ``W`` is within
-  :data:`MUSIC_TOLERANCE` of the best.
+- rule ``w`` (the default): the largest music weight whose ``W`` is within
+  :data:`MUSIC_TOLERANCE` of the best;
+- rule ``energy`` (``intensity`` given): the lowest-``W`` music weight whose
+  dance is as energetic as the held-out dancers, i.e. whose chosen segments'
+  mean motion-intensity rank is within :data:`INTENSITY_TOLERANCE` (or the
+  spread of the held-out dancers' own mean ranks, if more) of theirs (else
+  the one nearest to it). ``W`` alone rewards "hub" segments, calm ones that
+  lie near every dance: on tang2018 cha-cha (leave one song out) rule ``w``
+  dances 15 distinct segments to a 158-beat song with a foot planted in 81 %
+  of frames (captures 48 %); rule ``energy`` 35 segments and 43 %, but G
+  0.14 against 0.22 and foot skating 15.6 % against 10.4 % (captures 10.1 %);
+  on waltz (25 songs) it costs G 0.012 and changes the contact share by
+  nothing, hence not the default.
 
+A music weight whose dance is not smooth or is a replay is not chosen.
 The music weights are tried at that ``lambda`` and successor cost only.
 """
 from __future__ import annotations
@@ -42,7 +47,10 @@ LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 #: Successor costs, in units of a good jump (the 1 % quantile of the costs of
 #: transitions that are not natural successors, :data:`dancekit.build.JUMP_QUANTILE`).
 SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
-MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
+MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
+#: The rule ``energy`` also tries these larger music weights. (Rule ``w`` with them
+#: took weights up to 0.5 within its W tolerance: waltz G 0.233 -> 0.218.)
+ENERGY_MUSIC_WEIGHTS = (0.2, 0.3, 0.5)
 #: The dance's mean motion-intensity rank may lie this far (rank units, [0, 1])
 #: from the held-out captures' own, or as far as the held-out dancers' own mean
 #: ranks spread (their standard deviation), whichever is more: the dance should
@@ -58,9 +66,10 @@ MAX_REPLAY = 0.6
 #: Smooth enough: the mean transition cost along the path at most this many good jumps.
 MAX_TRANSITION = 1.0
 HELDOUT_TAKES = 12
-#: How the music weight is chosen: ``energy`` (as energetic as the held-out
-#: dancers) or ``w`` (the largest within :data:`MUSIC_TOLERANCE` of the lowest W).
-BALANCE_RULES = ("energy", "w")
+#: How the music weight is chosen: ``w`` (the default: the largest within
+#: :data:`MUSIC_TOLERANCE` of the lowest W) or ``energy`` (as energetic as the
+#: held-out dancers).
+BALANCE_RULES = ("w", "energy")
 
 
 def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.ndarray,
@@ -141,13 +150,16 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
 
     mw0 = min(music_weights)
     rows = [point(c, lam, mw0) for c in successor_costs for lam in lambdas]
-    smooth = [r for r in rows if r["transition"] <= MAX_TRANSITION * scale and r["replay"] <= MAX_REPLAY] or \
-        [r for r in rows if r["transition"] <= MAX_TRANSITION * scale] or \
+    def ok(r):
+        return r["transition"] <= MAX_TRANSITION * scale and r["replay"] <= MAX_REPLAY
+
+    smooth = [r for r in rows if ok(r)] or [r for r in rows if r["transition"] <= MAX_TRANSITION * scale] or \
         [max(rows, key=lambda r: (r["lambda"], -r["W"]))]
     base = min(smooth, key=lambda r: r["W"])
-    same = [base] + [point(base["successor_cost_rel"], base["lambda"], mw)
-                     for mw in sorted(music_weights) if mw != mw0]
-    rows += same[1:]
+    weights = sorted(set(music_weights) | (set(ENERGY_MUSIC_WEIGHTS) if node_rank is not None else set()))
+    tried = [point(base["successor_cost_rel"], base["lambda"], mw) for mw in weights if mw != mw0]
+    rows += tried
+    same = [base] + [r for r in tried if ok(r)]  # a weight that makes the dance a replay is not chosen
     if node_rank is not None:
         tolerance = max(INTENSITY_TOLERANCE, float(np.std(capture_rank)))
         faithful = [r for r in same if abs(r["intensity_gap"]) <= tolerance]

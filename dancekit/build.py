@@ -104,7 +104,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
                sync_method: str = "beats", solver: str = "cpu", segment_distances=None, plugins=None,
-               balance_rule: str = "energy") -> dict:
+               balance_rule: str = "w") -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -128,8 +128,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     plugins : the :class:`dancekit.plugins.PluginHost` whose importers, learners and
         solvers the build uses (default: the installed plugins)
     balance_rule : how the descriptor rating's music weight is chosen
-        (:data:`dancekit.balance.BALANCE_RULES`): ``energy`` (default) for a dance as
-        energetic as the held-out dancers, ``w`` for the lowest held-out ``W``
+        (:data:`dancekit.balance.BALANCE_RULES`): ``w`` (default) for the lowest
+        held-out ``W``, ``energy`` for a dance as energetic as the held-out dancers
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -516,7 +516,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
 
 
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
-                       heldout: np.ndarray, solver, rule: str = "energy") -> dict:
+                       heldout: np.ndarray, solver, rule: str = "w") -> dict:
     """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
 
     Each held-out take gets a model fitted without it and a motion prior that

@@ -671,7 +671,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              learner_params: dict | None = None, lam: float | None = None, solver: str = "cpu",
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
-             foot_lock: bool = True, plugins=None, balance_rule: str = "energy") -> dict:
+             foot_lock: bool = True, plugins=None, balance_rule: str = "w") -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
