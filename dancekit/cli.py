@@ -56,7 +56,7 @@ def _read_json(path: Path, what: str):
 def plugins_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """List every plugin: name, kinds, distribution, version and origin, or why it is not loaded;
     then the clip formats the exporters write."""
-    from .plugins import LOAD_PLUGINS_ENV, host
+    from .plugins import LOAD_PLUGINS_ENV
 
     h = host()
     infos = [i.to_dict() for i in h.infos]
@@ -445,8 +445,6 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
 
 def _exporter_for(fmt: str):
     """The exporter of ``--format`` (None for dancekit's own npz), resolved once at the edge."""
-    from .plugins import host
-
     if fmt.lstrip(".").lower() == NATIVE_FORMAT:
         return None
     return host().exporter_for(fmt)
@@ -578,8 +576,6 @@ def preview_cmd(clip: Path = typer.Argument(..., help="A clip: .npz/.bvh, or .gl
     if html:
         glb = clip if clip.suffix.lower() == ".glb" else None
         if glb is None:
-            from .plugins import host
-
             glb = out.with_suffix(".glb")
             host().get("exporter", "gltf").write(_load_clip_motion(clip), glb, markers=markers)
         three_source = three if three != "auto" else ("embed" if pv.find_three_dir() is not None else "cdn")

@@ -86,6 +86,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from .errors import ArgumentError, DancekitError
 from .methods import ChoreographyContext, kinetic_speed, local_minima
+from .rating import row_spearman
 
 BAS_SIGMA_S = 3.0 / 60.0
 BAS_SMOOTH_S = 5.0 / 60.0
@@ -344,9 +345,6 @@ def heldout_bar_phase(analysis) -> np.ndarray:
         return np.zeros(n, np.int64) if analysis.info.get("bar_source") == "music" else np.full(n, -1, np.int64)
     ph = analysis.info.get("segment_bar_phase")
     return np.asarray(ph, dtype=np.int64) if ph is not None and len(ph) == n else np.full(n, -1, np.int64)
-
-
-from .rating import row_spearman  # noqa: E402  (re-exported: the held-out rating figures)
 
 
 def paired_wilcoxon(x, y) -> float | None:

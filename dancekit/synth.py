@@ -237,6 +237,12 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     R = pack_scores(pack, nodes, music_f, music_d, backend=score_backend)
     R = idle_scores(R, mg.idle, pack, nodes)
     timings["score_s"] = time.perf_counter() - t
+    from .sections import music_sections
+
+    t = time.perf_counter()
+    sections = music_sections(audio.samples, audio.sample_rate, bounds)
+    section_starts = phrase_starts(sections, mg.idle)
+    timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
     costs = pack.graph["costs"]
@@ -254,10 +260,6 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         trans = Transitions.dense(dense)
     else:
         raise ArgumentError(f"--graph must be dense or sparse, got {graph!r}")
-    from .sections import music_sections
-
-    sections = music_sections(audio.samples, audio.sample_rate, bounds)
-    section_starts = phrase_starts(sections, mg.idle)
     phrase = phrase_transitions(trans, pack, nodes, phrase_seams) if section_starts and phrase_seams > 0 else None
     result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
                    phrase_starts=section_starts if phrase is not None else None, phrase_transitions=phrase)
