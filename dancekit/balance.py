@@ -45,7 +45,7 @@ from .errors import ArgumentError
 
 LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 #: Successor costs, in units of a good jump (the 1 % quantile of the costs of
-#: transitions that are not natural successors, :data:`dancekit.build.JUMP_QUANTILE`).
+#: transitions that are not natural successors, :data:`dancekit.graph.JUMP_QUANTILE`).
 SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
 MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
 #: The rule ``energy`` also tries these larger music weights. (Rule ``w`` with them
@@ -150,6 +150,7 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
 
     mw0 = min(music_weights)
     rows = [point(c, lam, mw0) for c in successor_costs for lam in lambdas]
+
     def ok(r):
         return r["transition"] <= MAX_TRANSITION * scale and r["replay"] <= MAX_REPLAY
 

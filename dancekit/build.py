@@ -23,7 +23,7 @@ from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
 from .feature.normalise import fit_normaliser, normalise
-from .graph import boundary_states, build_graph, segment_speeds, transition_costs
+from .graph import boundary_states, build_graph, good_jump_cost, segment_speeds, transition_costs
 from .pack import write_pack
 from .storage import build_time
 from .plugins import host
@@ -411,11 +411,6 @@ UNITS = ("auto", "beat", "bar")
 # -- the descriptor rating (default) ---------------------------------------------------
 RATINGS = ("descriptors", "paper")
 ROWS_PER_REFERENCE = 24  # library segments paired with each reference music segment in training
-#: The balance's unit of transition cost: this quantile of the graph's jumps
-#: (transitions that are not natural successors), "a good jump" of this library.
-JUMP_QUANTILE = 0.01
-
-
 def reference_segments(segment_take: np.ndarray, has_music: np.ndarray, rng: np.random.Generator,
                        keep_takes=(), limit: int | None = None) -> np.ndarray:
     """Indices ``(R,)`` of the music segments the motion prior is measured against.
@@ -573,12 +568,11 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         R[:, own] = np.inf
         return R
 
-    off = costs[~succ & np.isfinite(costs) & (costs > 0)]
-    jump = float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
-    # how energetic each held-out dancer is: the mean motion-intensity rank of the take's own segments
-    capture_rank = [float(tr["intensity_rank"][seg_take == t].mean()) for t in kept]
-    out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver,
-                         intensity=(tr["intensity_rank"][nodes], capture_rank) if rule == "energy" else None)
+    jump = good_jump_cost(costs, succ)
+    intensity = None
+    if rule == "energy":  # how energetic each held-out dancer is: the mean intensity rank of its own segments
+        intensity = (tr["intensity_rank"][nodes], [float(tr["intensity_rank"][seg_take == t].mean()) for t in kept])
+    out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity)
     out["rule"] = rule
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]

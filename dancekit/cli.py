@@ -678,6 +678,7 @@ def spread_multi_options(argv: list[str], option: str = "--test") -> list[str]:
 #: Commands plugins added to ``app`` (name -> plugin), and plugins whose commands were refused.
 PLUGIN_COMMANDS: dict[str, str] = {}
 REFUSED_COMMANDS: dict[str, str] = {}
+_COMMANDS_ADDED = False
 
 
 def _command_name(c) -> str:
@@ -690,8 +691,10 @@ def add_plugin_commands(plugins) -> None:
     A plugin whose hook raises, or whose commands take a name already taken, adds none
     (:data:`REFUSED_COMMANDS` says why); the others are not affected.
     """
-    if PLUGIN_COMMANDS or REFUSED_COMMANDS:
+    global _COMMANDS_ADDED
+    if _COMMANDS_ADDED:
         return
+    _COMMANDS_ADDED = True
     for impl in plugins.pm.hook.dancekit_commands.get_hookimpls():
         taken = {_command_name(c) for c in app.registered_commands} | {g.name for g in app.registered_groups}
         before = len(app.registered_commands)

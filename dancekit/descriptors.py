@@ -25,8 +25,9 @@ The rating here is a regression of the eq.-1 label on a few descriptors of a
 ``music_neighbours``
     The library segment's mean ``Dist_m`` to the motions that were danced to
     the :data:`NEIGHBOURS` training music segments most like this one (music
-    features, standardised within each song), standardised like the prior:
-    music that sounds alike asks for motion alike.
+    features, standardised within each song, compared under the pack's
+    :func:`music_metric`), standardised like the prior: music that sounds
+    alike asks for motion alike.
 
 A learner plugin (ridge by default) fits the label on these; the synthesis
 rating adds ``music_weight * intensity_mismatch`` on top (chosen at build

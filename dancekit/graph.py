@@ -201,3 +201,19 @@ def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: 
     a = np.flatnonzero(ok)
     M[a, pos[nb[a]]] = True
     return M
+
+
+#: A good jump is the :data:`JUMP_QUANTILE` quantile of the costs of transitions
+#: that are not natural successors: the unit of the successor and phrase-seam costs.
+JUMP_QUANTILE = 0.01
+
+
+def good_jump_cost(costs: np.ndarray, successors: np.ndarray) -> float:
+    """The cost of a good jump (> 0): the :data:`JUMP_QUANTILE` quantile of the finite,
+    positive costs ``(W, W)`` of the transitions that are neither natural successors
+    (``successors (W, W)`` bool) nor a segment to itself; 1 when there are none."""
+    c = np.asarray(costs)
+    jump = ~np.asarray(successors, dtype=bool) & ~np.eye(len(c), dtype=bool) & np.isfinite(c) & (c > 0)
+    off = c[jump]
+    return float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
+

@@ -174,7 +174,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
                start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True,
-               phrase_seams: float = None) -> SynthResult:
+               phrase_seams: float | None = None) -> SynthResult:
     """Choreograph ``music`` (a path) with ``pack``; see the module docstring.
 
     ``phrase_seams`` (good jumps, default :data:`PHRASE_SEAM`; 0 turns it
@@ -245,12 +245,12 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
+    from .graph import successor_mask
+
+    succ = successor_mask(nodes, pack.library["segment_take"], pack.library["segment_frames"])
     costs = pack.graph["costs"]
     if balance["successor_cost"] > 0:
-        from .graph import successor_mask
-
-        costs = costs + np.float32(balance["successor_cost"]) * successor_mask(
-            nodes, pack.library["segment_take"], pack.library["segment_frames"]).astype(np.float32)
+        costs = costs + np.float32(balance["successor_cost"]) * succ.astype(np.float32)
     if graph == "sparse":
         trans = Transitions.sparse(pack.graph["edge_sources"], pack.graph["edge_targets"],
                                    costs[pack.graph["edge_sources"], pack.graph["edge_targets"]], len(nodes))
@@ -260,7 +260,8 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         trans = Transitions.dense(dense)
     else:
         raise ArgumentError(f"--graph must be dense or sparse, got {graph!r}")
-    phrase = phrase_transitions(trans, pack, nodes, phrase_seams) if section_starts and phrase_seams > 0 else None
+    phrase = phrase_transitions(trans, succ, phrase_seams * good_jump(pack.manifest, costs, succ)) \
+        if section_starts and phrase_seams > 0 else None
     result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
                    phrase_starts=section_starts if phrase is not None else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
@@ -313,7 +314,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                                   "downbeats": int(len(beats.downbeats))},
                         "coverage": coverage_report(bounds, mg.idle, audio.duration),
                         "sections": len(sections), "phrase_seams": phrase_seam_report(
-                            result.path, pack, section_starts, phrase_seams), "feet": feet,
+                            result.path, succ, section_starts, phrase_seams), "feet": feet,
                         "score_mean": float(R.mean())}, audio.path, mg.idle, sections)
 
 
@@ -329,42 +330,32 @@ def phrase_starts(sections: list[dict], idle: np.ndarray) -> list[int]:
                    if 0 < int(s["first_segment"]) < len(idle) and not idle[int(s["first_segment"])]})
 
 
-def typical_jump(pack, costs: np.ndarray, successors: np.ndarray) -> float:
-    """A good jump's cost: the pack's cross-validated one, or the 1 % quantile of its
-    graph's finite costs that are not natural successors (``costs, successors (W, W)``)."""
-    bal = (pack.manifest.get("rating") or {}).get("balance") or {}
-    if bal.get("typical_jump"):
-        return float(bal["typical_jump"])
-    from .build import JUMP_QUANTILE
+def good_jump(manifest: dict, costs: np.ndarray, successors: np.ndarray) -> float:
+    """A good jump's cost: the pack's own, from its cross-validated balance, else
+    :func:`dancekit.graph.good_jump_cost` of its graph ``costs, successors (W, W)``."""
+    from .graph import good_jump_cost
 
-    off = costs[~successors & np.isfinite(costs) & (costs > 0)]
-    return float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
+    bal = (manifest.get("rating") or {}).get("balance") or {}
+    return float(bal["typical_jump"]) if bal.get("typical_jump") else good_jump_cost(costs, successors)
 
 
-def phrase_transitions(trans, pack, nodes: np.ndarray, weight: float):
-    """``trans`` with each natural successor ``weight`` good jumps dearer: the
-    transitions into a section's first music segment (:func:`dancekit.solve.solve`)."""
-    from .graph import successor_mask
+def phrase_transitions(trans, successors: np.ndarray, extra: float):
+    """``trans`` with each natural successor (``successors (W, W)`` bool) ``extra``
+    dearer: the transitions into a section's first music segment (:func:`dancekit.solve.solve`)."""
     from .solve import Transitions
 
-    succ = successor_mask(nodes, pack.library["segment_take"], pack.library["segment_frames"])
-    dense = trans.to_dense()
-    extra = np.float32(weight * typical_jump(pack, dense, succ)) * succ.astype(np.float32)
+    add = np.float32(extra) * successors.astype(np.float32)
     if trans.is_sparse:
         tgt = np.repeat(np.arange(trans.w), np.diff(trans.in_indptr))
-        return Transitions.sparse(trans.in_sources, tgt, trans.in_costs + extra[trans.in_sources, tgt], trans.w)
-    return Transitions.dense(dense + extra)
+        return Transitions.sparse(trans.in_sources, tgt, trans.in_costs + add[trans.in_sources, tgt], trans.w)
+    return Transitions.dense(trans.matrix + add)
 
 
-def phrase_seam_report(path: np.ndarray, pack, starts: list[int], weight: float) -> dict:
+def phrase_seam_report(path: np.ndarray, successors: np.ndarray, starts: list[int], weight: float) -> dict:
     """How the dance meets the section starts: the share of them where it changes
     move (a seam, not a natural successor) against the share of seams elsewhere."""
-    from .graph import successor_mask
-
-    nodes = pack.graph["nodes"]
-    succ = successor_mask(nodes, pack.library["segment_take"], pack.library["segment_frames"])
     p = np.asarray(path, dtype=np.int64)
-    seam = ~succ[p[:-1], p[1:]]  # seam[j - 1]: a seam into music segment j
+    seam = ~successors[p[:-1], p[1:]]  # seam[j - 1]: a seam into music segment j
     at = np.zeros(len(seam), dtype=bool)
     at[[j - 1 for j in starts if 1 <= j < len(p)]] = True
     return {"weight_jumps": weight, "section_starts": int(at.sum()),

@@ -311,3 +311,23 @@ def test_paper_rating_stays_selectable(tmp_path):
     music = np.full((5, 6, 38), 0.5, dtype=np.float32)  # normalised music features
     R = pack_scores(pack, nodes, music)
     assert R.shape == (5, 20) and np.isfinite(R).all()
+
+
+def test_analysis_cache_key_follows_the_importer_that_read_the_take(tmp_path):
+    """The cache key covers the importer's own code: another importer (or another version
+    of its module) gives another key; the same one gives the same key."""
+    from dancekit import corpus
+
+    take = tmp_path / "take.bvh"
+    take.write_text("HIERARCHY\n")
+    bvh, tang = host().get("importer", "bvh"), host().get("importer", "tang")
+    key = corpus._source_key(take, {"unit": "beat"}, bvh)
+    assert key == corpus._source_key(take, {"unit": "beat"}, bvh)
+    assert key != corpus._source_key(take, {"unit": "beat"}, tang)
+    corpus._module_digest.cache_clear()
+    real = corpus._module_digest
+    try:
+        corpus._module_digest = lambda module: "edited"
+        assert key != corpus._source_key(take, {"unit": "beat"}, bvh)
+    finally:
+        corpus._module_digest = real

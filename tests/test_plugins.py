@@ -249,6 +249,7 @@ def test_plugins_add_commands_and_cannot_take_dancekits_own(monkeypatch, capsys)
     n_before = len(cli.app.registered_commands)
     monkeypatch.setattr(cli, "PLUGIN_COMMANDS", {})
     monkeypatch.setattr(cli, "REFUSED_COMMANDS", {})
+    monkeypatch.setattr(cli, "_COMMANDS_ADDED", False)
     monkeypatch.setattr(cli.app, "registered_commands", list(cli.app.registered_commands))
     host = PluginHost(extra_plugins=[("greeter", _commands_plugin("greeter")),
                                      ("squatter", _commands_plugin("squatter", clash=True))])

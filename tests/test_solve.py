@@ -75,9 +75,11 @@ def solver(request):
 # -- against brute force ------------------------------------------------------------
 @pytest.mark.parametrize("sparse", [False, True])
 def test_solvers_match_brute_force(solver, sparse):
+    """Every solver finds the brute-force optimum, with pins and, on every other trial,
+    other costs into some phrase starts (one-way, one-way from the end, two-way parts)."""
     rng = np.random.default_rng(7)
-    checked = infeasible = 0
-    for trial in range(40):
+    checked = infeasible = phrased = moved = 0
+    for trial in range(60):
         n = int(rng.integers(1, 7))
         w = int(rng.integers(2, 5))
         R, T = random_problem(rng, n, w, p_forbidden=0.35)
@@ -85,18 +87,27 @@ def test_solvers_match_brute_force(solver, sparse):
         pins = {}
         for _ in range(int(rng.integers(0, 3))):
             pins[int(rng.integers(0, n))] = int(rng.integers(0, w))
-        bp, bc = brute_force(R, T, lam, pins)
+        phrase = {}
+        if trial % 2 and n > 1:
+            A = np.where(np.isfinite(T), T + 3.0 * rng.random((w, w)), np.inf).astype(np.float32)
+            phrase = {"phrase_starts": sorted({int(j) for j in rng.integers(1, n, size=int(rng.integers(1, n)))}),
+                      "phrase_transitions": graph(A, sparse)}
+        bp, bc = brute_force(R, T, lam, pins, **phrase)
         tr = graph(T, sparse)
         if bp is None:
             with pytest.raises((SynthesisError, ArgumentError)):
-                solve(R, tr, lam, pins=pins, solver=solver, g=None)
+                solve(R, tr, lam, pins=pins, solver=solver, g=None, **phrase)
             infeasible += 1
             continue
-        res = solve(R, tr, lam, pins=pins, solver=solver, g=None)
-        np.testing.assert_array_equal(res.path, bp, err_msg=f"trial {trial}: n={n} w={w} pins={pins}")
+        res = solve(R, tr, lam, pins=pins, solver=solver, g=None, **phrase)
+        np.testing.assert_array_equal(res.path, bp, err_msg=f"trial {trial}: n={n} w={w} pins={pins} {phrase}")
         assert res.cost == pytest.approx(bc, rel=1e-6, abs=1e-6)
         checked += 1
+        if phrase:
+            phrased += 1
+            moved += not np.array_equal(bp, brute_force(R, T, lam, pins)[0])
     assert checked >= 20 and infeasible >= 1  # both branches were exercised
+    assert phrased >= 10 and moved >= 2  # and the phrase costs changed some optima
 
 
 def test_chain_cost_matches_brute_force_with_both_ends(solver):
@@ -111,31 +122,6 @@ def test_chain_cost_matches_brute_force_with_both_ends(solver):
         path, cost = solver.solve_chain(R, Transitions.dense(T), 0.6, start=1, end=2)
         np.testing.assert_array_equal(path, bp)
         assert cost == pytest.approx(bc, rel=1e-6)
-
-
-@pytest.mark.parametrize("sparse", [False, True])
-def test_phrase_starts_match_brute_force(solver, sparse):
-    """Other costs into the phrase starts: every solver finds the brute-force optimum
-    with them, with pins at either end (one-way from the end, two-way) and without."""
-    rng = np.random.default_rng(11)
-    checked = moved = 0
-    for trial in range(40):
-        n = int(rng.integers(2, 7))
-        w = int(rng.integers(2, 5))
-        R, T = random_problem(rng, n, w, p_forbidden=0.2)
-        A = np.where(np.isfinite(T), T + 3.0 * rng.random((w, w)), np.inf).astype(np.float32)
-        starts = sorted({int(j) for j in rng.integers(1, n, size=int(rng.integers(1, n)))})
-        pins = {int(rng.integers(0, n)): int(rng.integers(0, w))} if trial % 2 else {}
-        bp, bc = brute_force(R, T, 1.0, pins, starts, A)
-        if bp is None:
-            continue
-        res = solve(R, graph(T, sparse), 1.0, pins=pins, solver=solver, g=None, phrase_starts=starts,
-                    phrase_transitions=graph(A, sparse))
-        np.testing.assert_array_equal(res.path, bp, err_msg=f"trial {trial}: n={n} w={w} starts={starts} pins={pins}")
-        assert res.cost == pytest.approx(bc, rel=1e-6, abs=1e-6)
-        moved += not np.array_equal(bp, brute_force(R, T, 1.0, pins)[0])
-        checked += 1
-    assert checked >= 25 and moved >= 3  # the phrase costs changed some optima
 
 
 def test_phrase_starts_are_checked():
