@@ -62,9 +62,9 @@ def load_audio(path, sample_rate: int = DEFAULT_SAMPLE_RATE, allow_silent: bool 
     if not np.all(np.isfinite(mono)):
         raise AudioError(f"{p}: audio contains NaN or infinite samples")
     if sr != sample_rate:
-        import librosa
+        from .spectral import resample
 
-        mono = librosa.resample(mono, orig_sr=sr, target_sr=sample_rate, res_type="soxr_hq")
+        mono = resample(mono, sr, sample_rate)
     mono = np.ascontiguousarray(mono, dtype=np.float32)
     rms = float(np.sqrt(np.mean(mono.astype(np.float64) ** 2)))
     if rms < SILENCE_RMS and not allow_silent:

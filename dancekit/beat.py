@@ -1,7 +1,8 @@
 """Beat tracking: onset envelope, beats, tempo octave and downbeats.
 
 The beat tracker is Ellis' dynamic-programming tracker (the paper's [9],
-``librosa.beat.beat_track``) run on librosa's onset-strength envelope. Two
+``librosa.beat.beat_track``; :func:`ellis_beats`) run on librosa's onset-strength
+envelope (computed by :mod:`dancekit.spectral`, which follows librosa). Two
 things are added on top of it:
 
 * **Tempo octave.** librosa's global tempo estimate is often doubled or halved
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import AudioError
+from .spectral import segment_means
 
 #: Tempo range (BPM) preferred when nothing else decides the tempo octave.
 PREFERRED_TEMPO_BPM = (70.0, 180.0)
@@ -96,8 +98,10 @@ class Beats:
         return self.times[self.downbeats]
 
 
-def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512, aggregate: str = "mean"):
-    """Onset-strength envelope (``librosa.onset.onset_strength``).
+def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512, aggregate: str = "mean",
+                   spectrum=None):
+    """Onset-strength envelope (``librosa.onset.onset_strength``, computed by
+    :mod:`dancekit.spectral`).
 
     Parameters
     ----------
@@ -110,15 +114,28 @@ def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512,
 
     Returns
     -------
+    spectrum : :class:`dancekit.spectral.Spectrum`, optional
+        The song's analysis at ``hop_length``, when the caller has it.
+
+    Returns
+    -------
     env : ndarray, (T,) float, onset strength per frame (>= 0)
     frame_rate : float, Hz; frame ``t`` is at ``t / frame_rate`` seconds
     """
-    import librosa
+    from . import spectral
 
-    y = np.asarray(samples, dtype=np.float32)
-    agg = {"mean": np.mean, "median": np.median}[aggregate]
-    env = librosa.onset.onset_strength(y=y, sr=sample_rate, hop_length=hop_length, aggregate=agg)
+    spec = _spectrum(samples, sample_rate, hop_length, spectrum)
+    env = spectral.onset_strength(spec.mel_db, spec.n_fft, hop_length, aggregate)
     return env.astype(np.float64), sample_rate / hop_length
+
+
+def _spectrum(samples, sample_rate, hop_length, spectrum=None):
+    """``spectrum`` when it is the analysis at ``hop_length``, else a new one."""
+    from . import spectral
+
+    if spectrum is not None and spectrum.hop == hop_length and spectrum.sample_rate == int(sample_rate):
+        return spectrum
+    return spectral.analyse(samples, sample_rate, hop=hop_length)
 
 
 def onset_autocorrelation(env: np.ndarray) -> np.ndarray:
@@ -270,14 +287,14 @@ def choose_tempo(env: np.ndarray, frame_rate: float, librosa_tempo_bpm: float,
     return float(cands[int(np.argmax(scores))]), cands, scores
 
 
-def refine_tempo(env: np.ndarray, sample_rate: int, hop_length: int, tempo_bpm: float) -> float:
+def refine_tempo(env: np.ndarray, sample_rate: int, hop_length: int, tempo_bpm: float, tempogram=None) -> float:
     """The tempogram peak nearest ``tempo_bpm`` (librosa's tempo estimate with
     a narrow prior, 0.1 octave, around it); ``tempo_bpm`` itself if that peak
-    is more than 8 % away."""
-    import librosa
+    is more than 8 % away. ``tempogram``: ``env``'s
+    :func:`dancekit.spectral.tempogram`, when the caller has it."""
+    from .spectral import tempo
 
-    t = float(librosa.feature.tempo(onset_envelope=env, sr=sample_rate, hop_length=hop_length,
-                                    start_bpm=tempo_bpm, std_bpm=0.1)[0])
+    t = tempo(env, sample_rate, hop_length, start_bpm=tempo_bpm, std_bpm=0.1, tempogram_=tempogram)
     return t if abs(np.log(t / tempo_bpm)) <= 0.08 else float(tempo_bpm)
 
 
@@ -371,21 +388,22 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
     return int(m), int(p), float(t)
 
 
-def accent_features(samples, sample_rate, hop_length, env):
+def accent_features(samples, sample_rate, hop_length, env, spectrum=None):
     """Frame-level features the accent cues are read from: the onset
     envelope ``env`` (T,), a low-band (< ~150 Hz) onset envelope (T,) and
-    chroma (12, T). Computed once per song, read at any beat frames by
+    chroma (12, T). Computed once per song (from ``spectrum``, the song's
+    :class:`dancekit.spectral.Spectrum`, when given), read at any beat frames by
     :func:`accent_cues`."""
-    import librosa
+    from . import spectral
 
-    y = np.asarray(samples, dtype=np.float32)
+    spec = _spectrum(samples, sample_rate, hop_length, spectrum)
     fmax = min(8000.0, sample_rate / 2)
-    mel = librosa.feature.melspectrogram(y=y, sr=sample_rate, hop_length=hop_length, n_mels=64, fmax=fmax)
-    logmel = librosa.power_to_db(mel, ref=np.max)
-    low = max(int(np.sum(librosa.mel_frequencies(n_mels=64, fmax=fmax) < 150.0)), 2)
-    low_env = librosa.onset.onset_strength(S=logmel[:low], sr=sample_rate, hop_length=hop_length)
-    # tuning=0: a beat-to-beat harmony change needs no tuning estimate (which costs ~1 s)
-    chroma = librosa.feature.chroma_stft(y=y, sr=sample_rate, hop_length=hop_length, tuning=0.0)
+    mel = spectral.mel_filters(int(sample_rate), spec.n_fft, 64, fmax) @ spec.power
+    logmel = spectral.power_to_db(mel, ref="max")
+    low = max(int(np.sum(spectral.mel_frequencies(64, fmax=fmax) < 150.0)), 2)
+    low_env = spectral.onset_strength(logmel[:low], spec.n_fft, hop_length)
+    # standard tuning: a beat-to-beat harmony change needs no tuning estimate (which costs ~1 s)
+    chroma = spectral.chroma(spec)
     n = min(len(env), len(low_env), chroma.shape[1])
     return {"onset": np.asarray(env)[:n], "low": low_env[:n], "chroma": chroma[:, :n]}
 
@@ -394,14 +412,11 @@ def accent_cues(features: dict, frames: np.ndarray) -> np.ndarray:
     """(3, B) standardised accent cues at beat ``frames`` (B,): onset
     strength, low-band onset strength and the chroma change from the previous
     beat interval (harmonies change at bar lines)."""
-    import librosa
-
     frames = np.asarray(frames, dtype=int)
     on = _beat_values(features["onset"], frames)
     lo = _beat_values(features["low"], frames)
     # boundaries >= 1, so sync keeps the interval before the first beat (it drops a repeated 0)
-    seg = librosa.util.sync(features["chroma"], np.clip(frames, 1, features["chroma"].shape[1] - 1),
-                            aggregate=np.mean)
+    seg = segment_means(features["chroma"], np.clip(frames, 1, features["chroma"].shape[1] - 1))
     seg = seg / (np.linalg.norm(seg, axis=0, keepdims=True) + 1e-9)
     # segment i (i>=1) starts at beat i-1; change at beat b = 1 - cos(seg[b], seg[b+1])
     change = 1.0 - np.sum(seg[:, :-1] * seg[:, 1:], axis=0)
@@ -415,7 +430,7 @@ def accent_cues(features: dict, frames: np.ndarray) -> np.ndarray:
 
 def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | None = None,
                 prefer_periods_seconds=None, hop_length: int = 512, tightness: float = 100.0,
-                downbeats: bool = True, name: str | None = None) -> Beats:
+                downbeats: bool = True, name: str | None = None, spectrum=None) -> Beats:
     """Beat-track music with Ellis' DP tracker and a tempo-octave rule.
 
     Parameters
@@ -433,6 +448,8 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     downbeats : bool, estimate meter and bar phase (costs a chroma and mel
         analysis)
     name : str, optional, the file name for error messages
+    spectrum : :class:`dancekit.spectral.Spectrum`, optional, the song's
+        analysis when the caller has it (else it is computed here)
 
     Returns
     -------
@@ -444,28 +461,31 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         When the music has no steady pulse (see :data:`MIN_PULSE_CLARITY`)
         or fewer than 2 beats are found.
     """
-    import librosa
+    from .spectral import tempo as global_tempo
+    from .spectral import tempogram
 
     where = name if name is not None else "the audio"
     no_beats = f"no beats found in {where}; give music with a steady pulse"
     y = np.asarray(samples, dtype=np.float32)
     if y.ndim != 1 or len(y) < 2 * hop_length:
         raise AudioError(no_beats)
-    env, rate = onset_envelope(y, sample_rate, hop_length)
+    spec = _spectrum(y, sample_rate, hop_length, spectrum)
+    env, rate = onset_envelope(y, sample_rate, hop_length, spectrum=spec)
     if not np.isfinite(env).all() or env.max() <= 1e-8:
         raise AudioError(no_beats)
     clarity = pulse_clarity(env, rate)
     if clarity < MIN_PULSE_CLARITY:
         raise AudioError(f"{no_beats} (pulse clarity {clarity:.1f} < {MIN_PULSE_CLARITY})")
     # tempo and beats from the median-aggregated envelope, as librosa.beat.beat_track does
-    env_b, _ = onset_envelope(y, sample_rate, hop_length, aggregate="median")
-    t0 = float(librosa.feature.tempo(onset_envelope=env_b, sr=sample_rate, hop_length=hop_length)[0])
+    env_b, _ = onset_envelope(y, sample_rate, hop_length, aggregate="median", spectrum=spec)
+    tg = tempogram(env_b, sample_rate, hop_length)
+    t0 = global_tempo(env_b, sample_rate, hop_length, tempogram_=tg)
     tempo, cands, scores = choose_tempo(env, rate, t0, tempo_hint_bpm, prefer_periods_seconds)
     level = metrical_level(tempo / t0)
     # the tracker runs at the music's own beat (where it is most reliable) whenever the
     # dance tempo is a metrical level of it; the dance beats are then every other music
     # beat (level 1/2), the music beats (1), or those plus the onset peak between them (2)
-    track_bpm = refine_tempo(env_b, sample_rate, hop_length, t0 if level else tempo)
+    track_bpm = refine_tempo(env_b, sample_rate, hop_length, t0 if level else tempo, tempogram=tg)
     frames, times, strength = _tracked(env_b, rate, sample_rate, hop_length, track_bpm, tightness)
     if len(frames) < 2:
         raise AudioError(no_beats)
@@ -473,7 +493,7 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
             "pulse_clarity": clarity, "level": level, "music_beat_times": times,
             "music_tempo_bpm": track_bpm if level else None,
             "music_beats": int(len(frames))}
-    feats = accent_features(y, sample_rate, hop_length, env) if (downbeats or level == 0.5) else None
+    feats = accent_features(y, sample_rate, hop_length, env, spec) if (downbeats or level == 0.5) else None
     if level == 0.5:
         # the dance beats are every other music beat: the parity whose bar pattern is
         # clearer (or, with none, whose beats are more accented)
@@ -520,15 +540,95 @@ def _onset_times(env, rate, frames):
     return (frames + _peak_offset(env, frames)) / rate - (ONSET_LATENCY_SECONDS + 0.5 / rate)
 
 
-def _tracked(env, rate, sample_rate, hop_length, bpm, tightness):
-    """Ellis' tracker at ``bpm`` without librosa's trimming, then the weak
-    leading and trailing beats dropped (:func:`_trim_weak_ends`). Returns
-    frames (B,), latency-corrected times (B,) s and onset strength (B,)."""
-    import librosa
+def ellis_beats(env: np.ndarray, frame_rate: float, bpm: float, tightness: float = 100.0) -> np.ndarray:
+    """Ellis' dynamic-programming beat tracker (Ellis 2007, the paper's [9]).
 
-    _, frames = librosa.beat.beat_track(onset_envelope=env, sr=sample_rate, hop_length=hop_length,
-                                        bpm=bpm, tightness=tightness, trim=False, units="frames")
-    frames = np.asarray(frames, dtype=int)
+    The same algorithm, parameters and edge rules as ``librosa.beat.beat_track(...,
+    trim=False)``, written here so that synth need not import ``librosa.beat``
+    (whose uncached numba kernel costs about 5 s in every fresh process); the test
+    suite checks the two agree frame for frame.
+
+    1. The local score is the envelope divided by its standard deviation and
+       smoothed by a Gaussian of standard deviation ``period / 32`` frames,
+       ``period = round(frame_rate * 60 / bpm)`` (the first frame left out).
+    2. ``C(t) = local(t) + max_p [C(p) - tightness * log((t - p) / period)^2]``
+       over predecessors ``p`` from ``2 period`` to ``period / 2`` frames back
+       (ties to the nearer). Leading frames below 1 % of the peak local score
+       start no chain.
+    3. The path is read back from the last local maximum of ``C`` that reaches
+       half the median of its local maxima; frames at the ends whose local
+       score is not positive are dropped.
+
+    Parameters
+    ----------
+    env : ndarray, (T,) onset strength per frame
+    frame_rate : float, Hz
+    bpm : float, the tempo to track, > 0
+    tightness : float, > 0
+
+    Returns
+    -------
+    frames : ndarray, (B,) int, increasing
+    """
+    x = np.asarray(env, dtype=np.float64)
+    n = len(x)
+    if n == 0 or not x.any():
+        return np.zeros(0, dtype=int)
+    period = float(np.round(frame_rate * 60.0 / bpm))
+    if not (period >= 1.0):
+        raise AudioError(f"tempo {bpm:.1f} BPM is too fast to track at {frame_rate:.1f} frames per second")
+    x = x / (x.std(ddof=1) + np.finfo(np.float64).tiny)
+    x[0] = 0.0
+    half = int(period)
+    window = np.exp(-0.5 * (np.arange(-half, half + 1) * 32.0 / period) ** 2)
+    local = np.convolve(x, window, mode="full")[half:half + n]
+    near, far = int(np.round(period / 2)), int(2 * period)
+    gaps = np.arange(near, far + 1)  # predecessors t - near, ..., t - far: nearest first
+    penalty = tightness * (np.log(gaps) - np.log(period)) ** 2
+    cum = np.empty(n)
+    back = np.full(n, -1, dtype=np.int64)
+    threshold = 0.01 * local.max()
+    started = False
+    for t in range(n):
+        k = min(far, t) - near + 1  # predecessors that exist
+        if k > 0:
+            scores = cum[t - near - np.arange(k)] - penalty[:k]
+            j = int(np.argmax(scores))
+            cum[t] = local[t] + scores[j]
+            best = t - near - j
+        else:
+            cum[t] = local[t]
+            best = -1
+        if started or local[t] >= threshold:
+            back[t] = best
+            started = True
+    peaks = np.zeros(n, dtype=bool)
+    peaks[1:-1] = (cum[1:-1] > cum[:-2]) & (cum[1:-1] >= cum[2:])
+    if n > 1:
+        peaks[-1] = cum[-1] > cum[-2]
+    tail = n - 1
+    if peaks.any():
+        ok = np.flatnonzero(peaks & (cum >= 0.5 * np.median(cum[peaks])))
+        if len(ok):
+            tail = int(ok[-1])
+    beats = np.zeros(n, dtype=bool)
+    t = tail
+    while t >= 0:
+        beats[t] = True
+        t = back[t]
+    positive = np.flatnonzero(local > 0)
+    if len(positive) == 0:
+        return np.zeros(0, dtype=int)
+    beats[: positive[0]] = False
+    beats[positive[-1] + 1:] = False
+    return np.flatnonzero(beats)
+
+
+def _tracked(env, rate, sample_rate, hop_length, bpm, tightness):
+    """Ellis' tracker at ``bpm`` (:func:`ellis_beats`), then the weak leading and
+    trailing beats dropped (:func:`_trim_weak_ends`). Returns frames (B,),
+    latency-corrected times (B,) s and onset strength (B,)."""
+    frames = ellis_beats(env, rate, bpm, tightness)
     if len(frames) < 2:
         return frames, np.zeros(len(frames)), np.zeros(len(frames))
     times = np.maximum(_onset_times(env, rate, frames), 0.0)

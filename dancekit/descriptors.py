@@ -65,14 +65,26 @@ def descriptor_columns(names=RATING_DESCRIPTORS) -> np.ndarray:
 PRIOR_REFERENCES = 1200
 
 
+def mean_ranks(x) -> np.ndarray:
+    """Ranks 1..N of ``x (N,)``, ties sharing their mean rank (``scipy.stats.rankdata``,
+    without importing scipy.stats, 0.7 s per fresh process)."""
+    x = np.asarray(x, dtype=float)
+    order = np.argsort(x, kind="mergesort")
+    xs = x[order]
+    first = np.flatnonzero(np.r_[True, xs[1:] != xs[:-1]])
+    last = np.r_[first[1:], len(x)] - 1
+    group = np.cumsum(np.r_[True, xs[1:] != xs[:-1]]) - 1
+    ranks = np.empty(len(x))
+    ranks[order] = 0.5 * (first + last)[group] + 1.0
+    return ranks
+
+
 def normalised_rank(x) -> np.ndarray:
     """Ranks of ``x (N,)`` scaled to [0, 1] (ties share their mean rank; 0.5 for N < 2)."""
-    from scipy.stats import rankdata
-
     x = np.asarray(x, dtype=float)
     if len(x) < 2:
         return np.full(len(x), 0.5)
-    return (rankdata(x) - 1.0) / (len(x) - 1.0)
+    return (mean_ranks(x) - 1.0) / (len(x) - 1.0)
 
 
 def music_intensity(music_raw: np.ndarray) -> np.ndarray:

@@ -68,13 +68,13 @@ RHYTHM_ALIGN_SIGMA_S = 0.1
 
 
 def normalised_rank(x: np.ndarray) -> np.ndarray:
-    """Ranks of ``x (N,)`` scaled to [0, 1] (ties share their mean rank)."""
-    from scipy.stats import rankdata
+    """Ranks of ``x (N,)`` scaled to [0, 1] (ties share their mean rank; 0 for N < 2)."""
+    from .descriptors import mean_ranks
 
     x = np.asarray(x, dtype=float)
     if len(x) < 2:
         return np.zeros(len(x))
-    return (rankdata(x) - 1.0) / (len(x) - 1.0)
+    return (mean_ranks(x) - 1.0) / (len(x) - 1.0)
 
 
 def kinetic_speed(positions: np.ndarray, fps: float) -> np.ndarray:

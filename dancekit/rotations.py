@@ -2,12 +2,13 @@
 
 The same order as glTF and :class:`scipy.spatial.transform.Rotation`, so
 arrays pass to either without reordering. All functions broadcast over
-leading axes.
+leading axes. The conversions a synth needs (matrix, rotation vector) are
+numpy; matrix-to-quaternion and Euler angles use scipy, imported when first
+called (scipy.spatial costs ~0.5 s to import in every fresh process).
 """
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -65,15 +66,21 @@ def from_two_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def from_matrix(m: np.ndarray) -> np.ndarray:
     """Quaternions ``(..., 4)`` from rotation matrices ``(..., 3, 3)``."""
+    from scipy.spatial.transform import Rotation
+
     shape = m.shape[:-2]
     q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
     return q.reshape(shape + (4,))
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` from quaternions ``(..., 4)``."""
-    shape = q.shape[:-1]
-    return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(shape + (3, 3))
+    """Rotation matrices ``(..., 3, 3)`` from quaternions ``(..., 4)`` (normalised first)."""
+    x, y, z, w = np.moveaxis(normalize(np.asarray(q, dtype=float)), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=-2)
 
 
 def from_euler(order: str, angles_radians: np.ndarray) -> np.ndarray:
@@ -82,6 +89,8 @@ def from_euler(order: str, angles_radians: np.ndarray) -> np.ndarray:
     ``order`` is e.g. ``"ZXY"``: the rotation is Rz @ Rx @ Ry as BVH means it
     (the first named axis is outermost).
     """
+    from scipy.spatial.transform import Rotation
+
     shape = angles_radians.shape[:-1]
     q = Rotation.from_euler(order.upper(), angles_radians.reshape(-1, 3)).as_quat()
     return q.reshape(shape + (4,))
@@ -89,6 +98,8 @@ def from_euler(order: str, angles_radians: np.ndarray) -> np.ndarray:
 
 def to_euler(order: str, q: np.ndarray) -> np.ndarray:
     """Intrinsic Euler angles ``(..., 3)`` radians in ``order`` (see from_euler)."""
+    from scipy.spatial.transform import Rotation
+
     shape = q.shape[:-1]
     return Rotation.from_quat(q.reshape(-1, 4)).as_euler(order.upper()).reshape(shape + (3,))
 
@@ -141,12 +152,23 @@ def about_y(yaw_radians: np.ndarray) -> np.ndarray:
 
 def to_rotvec(q: np.ndarray) -> np.ndarray:
     """Rotation vectors ``(..., 3)`` (axis times angle in radians, angle <= pi) of quaternions ``(..., 4)``."""
-    shape = q.shape[:-1]
-    return Rotation.from_quat(q.reshape(-1, 4)).as_rotvec().reshape(shape + (3,))
+    q = normalize(np.asarray(q, dtype=float))
+    q = np.where(q[..., 3:] < 0, -q, q)  # the short way round: angle <= pi
+    v, w = q[..., :3], q[..., 3]
+    sin_half = np.linalg.norm(v, axis=-1)
+    a = 2.0 * np.arctan2(sin_half, w)
+    small = a <= 1e-3
+    # a / sin(a/2), by its series where the angle is tiny
+    scale = np.where(small, 2.0 + a ** 2 / 12.0 + 7.0 * a ** 4 / 2880.0,
+                     a / np.where(small, 1.0, np.sin(a / 2.0)))
+    return scale[..., None] * v
 
 
 def from_rotvec(v: np.ndarray) -> np.ndarray:
     """Quaternions ``(..., 4)`` of rotation vectors ``(..., 3)`` (radians)."""
     v = np.asarray(v, dtype=float)
-    shape = v.shape[:-1]
-    return Rotation.from_rotvec(v.reshape(-1, 3)).as_quat().reshape(shape + (4,))
+    a = np.linalg.norm(v, axis=-1)
+    small = a <= 1e-3
+    # sin(a/2) / a, by its series where the angle is tiny
+    scale = np.where(small, 0.5 - a ** 2 / 48.0 + a ** 4 / 3840.0, np.sin(a / 2.0) / np.where(small, 1.0, a))
+    return np.concatenate([scale[..., None] * v, np.cos(a / 2.0)[..., None]], axis=-1)

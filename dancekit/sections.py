@@ -1,10 +1,11 @@
 """Music sections: where a song's texture changes (intro, verse, chorus ...).
 
 The song's music segments (beats or bars) are described by their mean MFCC
-and chroma; ``librosa.segment.agglomerative`` cuts the sequence into
+and chroma; Ward clustering constrained to neighbours (``librosa.segment.agglomerative``,
+here :func:`dancekit.spectral.ward_segments`) cuts the sequence into
 contiguous sections (one per :data:`SECTION_SECONDS` of music, at least one),
 and sections that sound alike share a letter label (A, B, ...), by
-agglomerative clustering of their mean descriptions. The markers carry them,
+unconstrained Ward clustering of their mean descriptions. The markers carry them,
 so an engine can cue on a chorus.
 """
 from __future__ import annotations
@@ -18,7 +19,7 @@ MAX_SECTIONS = 24
 
 
 def segment_descriptions(samples: np.ndarray, sample_rate: int, bounds: np.ndarray,
-                         hop_length: int = 512) -> np.ndarray:
+                         hop_length: int = 512, spectrum=None) -> np.ndarray:
     """(n, 25) standardised mean MFCC (13) and chroma (12) per music segment.
 
     Parameters
@@ -26,13 +27,14 @@ def segment_descriptions(samples: np.ndarray, sample_rate: int, bounds: np.ndarr
     samples : (N,) mono audio
     sample_rate : Hz
     bounds : (n, 2) seconds, the music segments
+    spectrum : :class:`dancekit.spectral.Spectrum`, optional, the song's
+        analysis at ``hop_length`` when the caller has it
     """
-    import librosa
+    from . import spectral
 
-    y = np.asarray(samples, dtype=np.float32)
-    mfcc = librosa.feature.mfcc(y=y, sr=sample_rate, n_mfcc=13, hop_length=hop_length)
-    chroma = librosa.feature.chroma_stft(y=y, sr=sample_rate, hop_length=hop_length, tuning=0.0)
-    X = np.vstack([mfcc, chroma])
+    if spectrum is None or spectrum.hop != hop_length or spectrum.sample_rate != int(sample_rate):
+        spectrum = spectral.analyse(samples, sample_rate, hop=hop_length)
+    X = np.vstack([spectral.mfcc(spectrum, 13), spectral.chroma(spectrum)])
     T = X.shape[1]
     f = np.clip(np.round(np.asarray(bounds, dtype=float) * sample_rate / hop_length).astype(int), 0, T - 1)
     D = np.stack([X[:, a:max(b, a + 1)].mean(axis=1) for a, b in f])
@@ -40,17 +42,17 @@ def segment_descriptions(samples: np.ndarray, sample_rate: int, bounds: np.ndarr
     return (D - D.mean(axis=0)) / np.where(sd > 1e-9, sd, 1.0)
 
 
-def music_sections(samples: np.ndarray, sample_rate: int, bounds: np.ndarray) -> list[dict]:
+def music_sections(samples: np.ndarray, sample_rate: int, bounds: np.ndarray, spectrum=None) -> list[dict]:
     """Sections of a song over its music segments.
 
     Returns
     -------
     list of dict, in time order, covering ``bounds``: ``start``, ``end``
     (seconds of the music), ``label`` (letter; alike sections share one) and
-    ``first_segment`` (index into ``bounds``).
+    ``first_segment`` (index into ``bounds``). ``spectrum``: the song's
+    :class:`dancekit.spectral.Spectrum`, when the caller has it.
     """
-    import librosa
-    from sklearn.cluster import AgglomerativeClustering
+    from .spectral import ward_segments
 
     b = np.asarray(bounds, dtype=float)
     n = len(b)
@@ -61,12 +63,12 @@ def music_sections(samples: np.ndarray, sample_rate: int, bounds: np.ndarray) ->
         starts = np.array([0])
         labels = np.array([0])
     else:
-        D = segment_descriptions(samples, sample_rate, b)
-        starts = np.unique(librosa.segment.agglomerative(D.T, k))
+        D = segment_descriptions(samples, sample_rate, b, spectrum=spectrum)
+        starts = np.flatnonzero(np.diff(ward_segments(D, k), prepend=-1))
         ends = np.append(starts[1:], n)
         means = np.stack([D[s:e].mean(axis=0) for s, e in zip(starts, ends)])
         n_labels = max(2, int(np.ceil(len(starts) / 2))) if len(starts) > 2 else len(starts)
-        raw = AgglomerativeClustering(n_clusters=n_labels).fit_predict(means) if len(starts) > 1 else np.zeros(1, int)
+        raw = ward_segments(means, n_labels, contiguous=False) if len(starts) > 1 else np.zeros(1, int)
         order = {c: i for i, c in enumerate(dict.fromkeys(raw.tolist()))}  # letters by first appearance
         labels = np.array([order[c] for c in raw])
     ends = np.append(starts[1:], n)

@@ -89,6 +89,8 @@ class MusicGrid:
     bounds : (n, 2) seconds, the music segments (beats or bars) to dance
     idle : (n,) bool, segments outside the tracked beats (danced with the
         pack's calmest motion and declared ``idle`` in the markers)
+    spectrum : the song's :class:`dancekit.spectral.Spectrum` (one STFT, read
+        by the beats and the sections)
     """
 
     beats: object
@@ -98,6 +100,7 @@ class MusicGrid:
     last: int
     bounds: np.ndarray
     idle: np.ndarray
+    spectrum: object = None
 
 
 def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, duration_s: float):
@@ -136,8 +139,11 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
     """
     from .beat import track_beats
     from .pairs import pairs_from_beats
+    from .spectral import analyse
 
-    beats = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=tempo_hint_bpm, name=str(audio.path))
+    spectrum = analyse(audio.samples, audio.sample_rate)
+    beats = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=tempo_hint_bpm, name=str(audio.path),
+                        spectrum=spectrum)
     if len(beats.times) < 3:
         raise AudioError(f"{audio.path}: only {len(beats.times)} beats found; give music at least "
                          "two beats long with a steady pulse")
@@ -166,7 +172,7 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
             raise ArgumentError(f"--start {lo:g} / --end {hi:g} s keep fewer than two music segments of "
                                 f"{audio.path} ({audio.duration:.1f} s); widen the span")
         bounds, idle = bounds[keep], idle[keep]
-    return MusicGrid(beats, grid, np.asarray(gdown, dtype=int), first, last, bounds, idle)
+    return MusicGrid(beats, grid, np.asarray(gdown, dtype=int), first, last, bounds, idle, spectrum)
 
 
 @one_blas_thread()
@@ -240,7 +246,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     from .sections import music_sections
 
     t = time.perf_counter()
-    sections = music_sections(audio.samples, audio.sample_rate, bounds)
+    sections = music_sections(audio.samples, audio.sample_rate, bounds, spectrum=mg.spectrum)
     section_starts = phrase_starts(sections, mg.idle)
     timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()

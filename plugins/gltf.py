@@ -108,6 +108,47 @@ def split_root_motion(motion: Motion, root_motion: bool = True):
 
 
 # -- proxy body ---------------------------------------------------------------
+def capsule(length: float, radius: float, sections: int = 10):
+    """A closed capsule along +Z centred at the origin: a cylinder of ``length``
+    (between the centres of its end caps) and ``radius`` with hemispherical caps.
+
+    ``sections`` (even, >= 4) points around each ring and rings from pole to pole.
+    Written here (numpy) rather than taken from trimesh, whose import costs 0.4 s
+    in every fresh synth process.
+
+    Returns
+    -------
+    vertices : (V, 3) float64 metres, V = sections^2 + 2
+    normals : (V, 3) float64 unit outward normals
+    faces : (2 sections^2, 3) int, counter-clockwise seen from outside
+    """
+    n = int(sections)
+    if n < 4 or n % 2:
+        raise ArgumentError(f"a capsule needs an even number of sections >= 4, got {sections}")
+    polar = np.linspace(0.0, np.pi, n + 1)[1:-1]              # ring angles from the -Z pole
+    polar = np.insert(polar, n // 2, polar[n // 2 - 1])         # the equator twice: the cylinder's ends
+    upper = np.arange(len(polar)) >= n // 2
+    around = 2.0 * np.pi * np.arange(n) / n
+    ring_n = np.stack([np.sin(polar)[:, None] * np.cos(around)[None, :],
+                       np.sin(polar)[:, None] * np.sin(around)[None, :],
+                       -np.cos(polar)[:, None] * np.ones(n)[None, :]], axis=-1)   # (rings, n, 3)
+    centre_z = np.where(upper, 0.5 * length, -0.5 * length)
+    ring_v = radius * ring_n + np.stack([np.zeros_like(centre_z), np.zeros_like(centre_z), centre_z],
+                                        axis=-1)[:, None, :]
+    poles_v = np.array([[0.0, 0.0, -0.5 * length - radius], [0.0, 0.0, 0.5 * length + radius]])
+    vertices = np.concatenate([poles_v[:1], ring_v.reshape(-1, 3), poles_v[1:]])
+    normals = np.concatenate([[[0.0, 0.0, -1.0]], ring_n.reshape(-1, 3), [[0.0, 0.0, 1.0]]])
+    rings, top = len(polar), len(vertices) - 1
+    idx = 1 + np.arange(rings * n).reshape(rings, n)
+    nxt = np.roll(idx, -1, axis=1)
+    faces = [np.stack([np.zeros(n, int), nxt[0], idx[0]], axis=1)]                # bottom fan
+    for r in range(rings - 1):
+        a, b, c, d = idx[r], nxt[r], idx[r + 1], nxt[r + 1]
+        faces += [np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)]
+    faces.append(np.stack([np.full(n, top), idx[-1], nxt[-1]], axis=1))            # top fan
+    return vertices, normals, np.concatenate(faces)
+
+
 def proxy_body(skeleton, sections: int = 10):
     """A capsule per bone in the rest pose, each skinned rigidly to one joint.
 
@@ -124,8 +165,6 @@ def proxy_body(skeleton, sections: int = 10):
     joints : (V, 4) uint8, [joint, 0, 0, 0]
     weights : (V, 4) float32, [1, 0, 0, 0]
     """
-    import trimesh
-
     rest = skeleton.rest_positions()
     parents = skeleton.parents
     pieces = []  # (start, end, joint)
@@ -146,16 +185,13 @@ def proxy_body(skeleton, sections: int = 10):
         if length < 1e-4:
             continue
         radius = min(float(np.clip(0.2 * length, 0.02, 0.06)), 0.3 * length)
-        cap = trimesh.creation.capsule(height=length - 2 * radius, radius=radius, count=[sections, sections])
-        m = np.eye(4)
-        m[:3, :3] = rot.to_matrix(rot.from_two_vectors(np.array([0.0, 0.0, 1.0]), d))
-        m[:3, 3] = 0.5 * (a + b)
-        cap.apply_transform(m)
-        verts.append(cap.vertices)
-        norms.append(cap.vertex_normals)
-        faces.append(cap.faces + base)
-        joint_of.append(np.full(len(cap.vertices), joint))
-        base += len(cap.vertices)
+        v, nrm, f = capsule(length - 2 * radius, radius, sections)
+        turn = rot.to_matrix(rot.from_two_vectors(np.array([0.0, 0.0, 1.0]), d))
+        verts.append(v @ turn.T + 0.5 * (a + b))
+        norms.append(nrm @ turn.T)
+        faces.append(f + base)
+        joint_of.append(np.full(len(v), joint))
+        base += len(v)
     positions = np.concatenate(verts).astype(np.float32)
     n = np.concatenate(norms)
     normals = (n / np.linalg.norm(n, axis=1, keepdims=True)).astype(np.float32)

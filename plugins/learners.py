@@ -24,14 +24,6 @@ import warnings
 
 import numpy as np
 from threadpoolctl import threadpool_limits
-from sklearn.base import BaseEstimator, RegressorMixin
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.kernel_ridge import KernelRidge
-from sklearn.linear_model import LinearRegression, Ridge
-from sklearn.neighbors import KNeighborsRegressor
-from sklearn.neural_network import MLPRegressor
-from sklearn.svm import SVR
-from sklearn.tree import DecisionTreeRegressor
 
 from dancekit.errors import ArgumentError, PackError, keep_interrupts
 from dancekit.hookspecs import hookimpl
@@ -58,20 +50,53 @@ KERNEL_RIDGE_CAP = 300
 # Above the cap they train on a random subsample of the (already weighted)
 # bootstrap, and still predict for every sample. Measured costs are in
 # BoostedLearner's docstring.
-BASE_LEARNERS: dict[str, tuple[type, dict, int | None]] = {
-    "linear": (LinearRegression, {}, None),
-    "ridge": (Ridge, {"alpha": 1.0}, None),
-    "knn": (KNeighborsRegressor, {"n_neighbors": 10, "weights": "distance", "algorithm": "brute"}, KNN_CAP),
-    "tree": (DecisionTreeRegressor, {"max_depth": 8, "min_samples_leaf": 5}, None),
-    "svr": (SVR, {"kernel": "rbf", "C": 1.0, "epsilon": 0.02, "gamma": "scale"}, SVR_CAP),
-    "mlp": (MLPRegressor, {"hidden_layer_sizes": (32,), "alpha": 1e-3, "max_iter": 150,
-                           "learning_rate_init": 3e-3}, 3000),
-    "kernel_ridge": (KernelRidge, {"kernel": "rbf", "alpha": 0.1}, KERNEL_RIDGE_CAP),
+# The classes are named, not imported: scikit-learn (1.7 s to import) is loaded only
+# when a base model is fitted or loaded, not by every process that loads this plugin
+# (a ridge pack's synth never needs it).
+BASE_LEARNERS: dict[str, tuple[str, dict, int | None]] = {
+    "linear": ("sklearn.linear_model.LinearRegression", {}, None),
+    "ridge": ("sklearn.linear_model.Ridge", {"alpha": 1.0}, None),
+    "knn": ("sklearn.neighbors.KNeighborsRegressor",
+            {"n_neighbors": 10, "weights": "distance", "algorithm": "brute"}, KNN_CAP),
+    "tree": ("sklearn.tree.DecisionTreeRegressor", {"max_depth": 8, "min_samples_leaf": 5}, None),
+    "svr": ("sklearn.svm.SVR", {"kernel": "rbf", "C": 1.0, "epsilon": 0.02, "gamma": "scale"}, SVR_CAP),
+    "mlp": ("sklearn.neural_network.MLPRegressor", {"hidden_layer_sizes": (32,), "alpha": 1e-3,
+                                                    "max_iter": 150, "learning_rate_init": 3e-3}, 3000),
+    "kernel_ridge": ("sklearn.kernel_ridge.KernelRidge", {"kernel": "rbf", "alpha": 0.1}, KERNEL_RIDGE_CAP),
 }
 COST_ORDER: tuple[str, ...] = ("linear", "ridge", "tree", "mlp", "svr", "kernel_ridge", "knn")
 """Base types from cheapest to dearest to evaluate (measured on 1.2M x 30 rows,
 see :class:`BoostedLearner`); the tie-break of ``prefer_cheap``."""
 _RANDOMISED = {"tree", "mlp"}
+
+
+def estimator_class(kind: str) -> type:
+    """The scikit-learn class of base type ``kind`` (a key of :data:`BASE_LEARNERS`), imported now."""
+    import importlib
+
+    module, _, cls = BASE_LEARNERS[kind][0].rpartition(".")
+    return getattr(importlib.import_module(module), cls)
+
+
+def _kernel_model(model) -> bool:
+    """True for a fitted RBF ``SVR`` or ``KernelRidge`` (saved with a :class:`KernelExpansion`)."""
+    return type(model) in (estimator_class("svr"), estimator_class("kernel_ridge"))
+
+
+class _Estimator:
+    """scikit-learn's estimator conventions without importing it: ``get_params`` and
+    ``set_params`` over the ``__init__`` arguments (build-pack records them)."""
+
+    def get_params(self, deep: bool = True) -> dict:
+        import inspect
+
+        names = [p for p in inspect.signature(type(self).__init__).parameters if p != "self"]
+        return {n: getattr(self, n) for n in names}
+
+    def set_params(self, **params):
+        for k, v in params.items():
+            setattr(self, k, v)
+        return self
 
 
 def _check_xy(X, y=None):
@@ -89,7 +114,8 @@ def _check_xy(X, y=None):
 
 
 def _make_base(kind: str, seed: int):
-    cls, kwargs, _ = BASE_LEARNERS[kind]
+    _, kwargs, _ = BASE_LEARNERS[kind]
+    cls = estimator_class(kind)
     kw = dict(kwargs)
     if kind in _RANDOMISED:
         kw["random_state"] = int(seed)
@@ -103,6 +129,8 @@ def _fit_base(kind: str, X, y, seed: int):
         X, y = X[:cap], y[:cap]
     model = _make_base(kind, seed)
     with warnings.catch_warnings(), keep_interrupts():  # the MLP swallows Ctrl-C: raise it again
+        from sklearn.exceptions import ConvergenceWarning
+
         warnings.simplefilter("ignore", ConvergenceWarning)
         model.fit(X, y)
     return model
@@ -155,6 +183,9 @@ class KernelExpansion:
     @classmethod
     def from_model(cls, model) -> "KernelExpansion":
         """The expansion of a fitted RBF ``SVR`` or ``KernelRidge``."""
+        from sklearn.kernel_ridge import KernelRidge
+        from sklearn.svm import SVR
+
         if isinstance(model, SVR):
             return cls(model.support_vectors_, model.dual_coef_[0], model._gamma, model.intercept_[0])
         if isinstance(model, KernelRidge):
@@ -211,7 +242,7 @@ class KernelExpansion:
                             "rebuild the pack")
         self = cls(centres, coef, float(gi[0]), float(gi[1]))
         if model is not None:
-            ref = model.support_vectors_ if isinstance(model, SVR) else model.X_fit_
+            ref = model.support_vectors_ if hasattr(model, "support_vectors_") else model.X_fit_
             if ref.shape != self.centres.shape:
                 raise PackError(f"a saved kernel expansion {prefix} has {self.centres.shape} centres, "
                                 f"its model {ref.shape}; the pack is inconsistent, rebuild it")
@@ -221,7 +252,7 @@ class KernelExpansion:
 def evaluator(model):
     """What predicts for a fitted base model: its :class:`KernelExpansion` for SVR and
     kernel ridge, the model itself otherwise."""
-    return KernelExpansion.from_model(model) if isinstance(model, (SVR, KernelRidge)) else model
+    return KernelExpansion.from_model(model) if _kernel_model(model) else model
 
 
 # -- saving base models without pickle ------------------------------------
@@ -335,13 +366,13 @@ def choose_base(losses, kinds, prefer_cheap: float = 0.02) -> int:
 
 
 def _load_evaluator(model, arrays, prefix: str):
-    if isinstance(model, (SVR, KernelRidge)):
+    if _kernel_model(model):
         return KernelExpansion.from_arrays(arrays, prefix, model)
     return model
 
 
 # -- learners --------------------------------------------------------------
-class BaseRegressor(Learner, RegressorMixin, BaseEstimator):
+class BaseRegressor(_Estimator, Learner):
     """One base regressor of :class:`BoostedLearner` on its own (for accuracy tables).
 
     Parameters
@@ -389,13 +420,13 @@ class BaseRegressor(Learner, RegressorMixin, BaseEstimator):
         if kind not in BASE_LEARNERS:
             raise PackError(f"unknown base learner {kind!r} in a saved model; rebuild the pack")
         self = cls(kind, int(params.get("random_state", 0)))
-        self.model_ = load_model(arrays["model"], BASE_LEARNERS[kind][0])
+        self.model_ = load_model(arrays["model"], estimator_class(kind))
         self.evaluator_ = _load_evaluator(self.model_, arrays, "model")
         self.n_features_in_ = int(params["n_features"])
         return self
 
 
-class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
+class BoostedLearner(_Estimator, Learner):
     """Seven base regressors combined by AdaBoost.R2 (Drucker 1997).
 
     Each round draws a bootstrap sample with the current sample weights,
@@ -652,7 +683,7 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
             key = f"model_{t:03d}"
             if key not in arrays:
                 raise PackError(f"a saved boosted model lacks {key}; rebuild the pack")
-            models.append(load_model(arrays[key], BASE_LEARNERS[kind][0]))
+            models.append(load_model(arrays[key], estimator_class(kind)))
         self.models_, self.kinds_ = models, kinds
         self.evaluators_ = [_load_evaluator(m, arrays, f"model_{t:03d}") for t, m in enumerate(models)]
         self.estimator_weights_, self.estimator_losses_ = weights, losses
@@ -662,7 +693,7 @@ class BoostedLearner(Learner, RegressorMixin, BaseEstimator):
         return self
 
 
-class RidgeLearner(Learner, RegressorMixin, BaseEstimator):
+class RidgeLearner(_Estimator, Learner):
     """A single ridge regression, saved as its coefficients.
 
     Parameters
@@ -678,6 +709,8 @@ class RidgeLearner(Learner, RegressorMixin, BaseEstimator):
 
     def fit(self, X, y):
         X, y = _check_xy(X, y)
+        from sklearn.linear_model import Ridge
+
         m = Ridge(alpha=float(self.alpha)).fit(X, y)
         self.coef_ = np.asarray(m.coef_, dtype=np.float64)
         self.intercept_ = float(m.intercept_)

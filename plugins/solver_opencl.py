@@ -24,10 +24,7 @@ from dancekit.errors import DancekitError
 from dancekit.hookspecs import hookimpl
 from dancekit.plugins import ForwardPassSolver
 
-try:
-    import pyopencl as cl
-except Exception:  # pragma: no cover - optional dependency
-    cl = None
+cl = None  # pyopencl, imported by device() on first use (0.1 s a process that never asks for it saves)
 
 INSTALL_HINT = "pip install 'dancekit[opencl]'"
 
@@ -87,10 +84,14 @@ _lock = threading.Lock()  # kernel arguments are per kernel object: one pass at 
 
 def device() -> _Device:
     """The process-wide OpenCL device; raises DancekitError when none can be had."""
-    global _device
+    global _device, cl
     if _device is None:
         if cl is None:
-            raise DancekitError(f"the opencl solver needs pyopencl and an OpenCL device: {INSTALL_HINT}")
+            try:
+                import pyopencl
+            except Exception:
+                raise DancekitError(f"the opencl solver needs pyopencl and an OpenCL device: {INSTALL_HINT}") from None
+            cl = pyopencl
         try:
             _device = _Device()
         except Exception as e:

@@ -209,3 +209,48 @@ def test_grid_fills_the_song_in_whole_bars():
     # the bar phase runs on through the filled beats
     assert np.all(np.diff(gdown) == 3) and grid[gdown[0]] < 1.5 + 1e-9
     assert set(down + front) <= set(gdown)
+
+
+def _librosa_frames(env, bpm, tightness):
+    import librosa
+
+    _, ref = librosa.beat.beat_track(onset_envelope=env, sr=SR, hop_length=512, bpm=bpm,
+                                     tightness=tightness, trim=False, units="frames")
+    return np.asarray(ref)
+
+
+@pytest.mark.parametrize("bpm,track_bpm", [(90.0, 90.0), (128.0, 64.0), (128.0, 133.0), (75.0, 176.0)])
+def test_ellis_beats_match_librosa_on_click_tracks(bpm, track_bpm):
+    """dancekit's own Ellis tracker (synth does not import librosa.beat) gives
+    librosa's frames, including at a tempo the clicks do not have."""
+    from dancekit.beat import ellis_beats
+
+    y, _ = click_track(bpm, 20.0, accent_every=3, seed=int(bpm))
+    env, rate = onset_envelope(y, SR, aggregate="median")
+    for tightness in (100.0, 400.0):
+        ours = ellis_beats(env, rate, track_bpm, tightness)
+        assert len(ours) > 5
+        np.testing.assert_array_equal(ours, _librosa_frames(env, track_bpm, tightness))
+
+
+def test_ellis_beats_match_librosa_on_real_music():
+    from tests.datapaths import data_dir
+
+    from dancekit.audio import load_audio
+    from dancekit.beat import ellis_beats
+
+    audio = load_audio(data_dir("music", "supertuxkart-data", "hacienda.ogg"), sample_rate=SR)
+    env, rate = onset_envelope(audio.samples, SR, aggregate="median")
+    for bpm in (64.6, 129.2, 151.0):
+        np.testing.assert_array_equal(ellis_beats(env, rate, bpm), _librosa_frames(env, bpm, 100.0))
+
+
+def test_ellis_beats_edge_cases():
+    from dancekit.beat import ellis_beats
+
+    assert len(ellis_beats(np.zeros(500), 43.07, 120.0)) == 0
+    short = np.zeros(10)
+    short[3] = 1.0
+    assert ellis_beats(short, 43.07, 120.0).tolist() == _librosa_frames(short, 120.0, 100.0).tolist()
+    with pytest.raises(AudioError, match="too fast"):
+        ellis_beats(np.ones(100), 43.07, 1e6)

@@ -318,3 +318,14 @@ def test_normaliser_maps_corpus_range_to_unit_interval():
     assert np.all(normalise(new, nz, clip=False)[:4] > 1.0)
     with pytest.raises(ArgumentError):
         normalise(corpus, nz[:, :3])
+
+
+def test_mean_ranks_match_scipy():
+    from scipy.stats import rankdata
+
+    from dancekit.descriptors import mean_ranks
+
+    rng = np.random.default_rng(2)
+    for x in (rng.standard_normal(50), rng.integers(0, 5, 40).astype(float), np.ones(7), np.array([3.0]),
+              np.array([2.0, -1.0, 2.0, 2.0, -5.0])):
+        np.testing.assert_array_equal(mean_ranks(x), rankdata(x))

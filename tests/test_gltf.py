@@ -537,3 +537,26 @@ def test_real_capture_exports_clean_and_matches_fk(tmp_path):
     if shutil.which("node") is not None or os.environ.get("CI", "").lower() == "true":
         report = validator_or_skip()(out)
         assert report["errors"] == 0 and report["warnings"] == 0, report["messages"][:5]
+
+
+def test_capsule_is_closed_outward_and_the_right_size():
+    """The proxy body's capsule: every edge shared by two faces (closed), faces wound
+    outward (their normals agree with the vertex normals), end to end length + 2 radius."""
+    from dancekit.errors import ArgumentError
+    from dancekit_plugins.gltf import capsule
+
+    for length, radius, sections in ((0.3, 0.05, 10), (0.0, 0.02, 4), (1.0, 0.1, 16)):
+        v, n, f = capsule(length, radius, sections)
+        assert v.shape == (sections ** 2 + 2, 3) and f.shape == (2 * sections ** 2, 3)
+        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        assert np.all(counts == 2)
+        face_n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        real = np.linalg.norm(face_n, axis=1) > 1e-12       # a zero-length cylinder has flat bands
+        assert real.sum() >= 2 * sections * (sections - 1)
+        assert np.all(np.sum(face_n * n[f].mean(axis=1), axis=1)[real] > 0)
+        np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
+        assert v[:, 2].max() - v[:, 2].min() == pytest.approx(length + 2 * radius)
+        np.testing.assert_allclose(np.hypot(v[:, 0], v[:, 1]).max(), radius, rtol=1e-12)
+    with pytest.raises(ArgumentError):
+        capsule(0.1, 0.01, 5)

@@ -87,3 +87,25 @@ def test_bad_motion_arrays_raise():
         Motion(sk, 30, q2, np.zeros((5, 3)))
     with pytest.raises(RigError):
         Skeleton(("a", "b"), np.array([-1, 1]), np.zeros((2, 3)))
+
+
+def test_numpy_rotation_conversions_match_scipy():
+    """rotations' numpy to_matrix / to_rotvec / from_rotvec agree with scipy's Rotation,
+    including tiny angles (the series branch), angles near pi and unnormalised input."""
+    from scipy.spatial.transform import Rotation
+
+    from dancekit import rotations as rot
+
+    rng = np.random.default_rng(5)
+    q = rng.standard_normal((400, 4)) * rng.uniform(0.5, 2.0, (400, 1))
+    q[:50, :3] *= 1e-5                 # angles ~1e-5 rad
+    q[50:100, 3] *= 1e-6               # angles near pi, both signs of w
+    ref = Rotation.from_quat(q)
+    np.testing.assert_allclose(rot.to_matrix(q), ref.as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(rot.to_rotvec(q), ref.as_rotvec(), atol=1e-12)
+    v = ref.as_rotvec()
+    back = rot.from_rotvec(v)
+    np.testing.assert_allclose(np.abs(np.sum(back * Rotation.from_rotvec(v).as_quat(), axis=-1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(rot.to_matrix(back), Rotation.from_rotvec(v).as_matrix(), atol=1e-12)
+    assert rot.to_matrix(q.reshape(20, 20, 4)).shape == (20, 20, 3, 3)
+    assert rot.to_rotvec(q.reshape(20, 20, 4)).shape == (20, 20, 3)

@@ -81,7 +81,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-import scipy.fft
+from numpy import fft as _fft
 import scipy.sparse
 
 from dancekit.errors import ArgumentError, AudioError
@@ -120,10 +120,9 @@ def frame_parameters(sample_rate: int) -> tuple[int, int]:
 
 @lru_cache(maxsize=8)
 def _mel_filters(sample_rate: int, n_fft: int) -> np.ndarray:
-    import librosa
+    from dancekit.spectral import mel_filters
 
-    fb = librosa.filters.mel(sr=sample_rate, n_fft=n_fft, n_mels=_N_MELS, fmin=0.0,
-                             fmax=sample_rate / 2.0, norm=None, htk=True)
+    fb = mel_filters(sample_rate, n_fft, _N_MELS, sample_rate / 2.0, htk=True, area_norm=False)
     return np.ascontiguousarray(fb.T.astype(np.float32))  # (bins, mels)
 
 
@@ -300,14 +299,14 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     mag = np.empty((T, nb), dtype=np.float32)
     for s in range(0, T, _BLOCK):
         e = min(T, s + _BLOCK)
-        mag[s:e] = np.abs(scipy.fft.rfft(frames_all[s:e] * win, axis=1))
+        mag[s:e] = np.abs(_fft.rfft(frames_all[s:e] * win, axis=1))
     spec_mean = avg @ mag                                     # (M, nb)
     mel_power = (mag * mag) @ _mel_filters(sr, n_fft)         # (T, mels)
     del mag
     mel_db = 10.0 * np.log10(np.maximum(mel_power, np.float32(10.0 ** (_DB_FLOOR / 10.0))))
 
     # --- cepstrum of the window's mean spectrum ----------------------------
-    cep = scipy.fft.irfft(np.log(np.maximum(spec_mean, _LOG_FLOOR)), n=n_fft, axis=1)[:, 1:n_fft // 2 + 1]
+    cep = _fft.irfft(np.log(np.maximum(spec_mean, _LOG_FLOOR)), n=n_fft, axis=1)[:, 1:n_fft // 2 + 1]
 
     # --- spectrum histogram ----------------------------------------------
     level = np.floor((mel_db - _SH_LOW) / _SH_STEP).astype(np.int64)
@@ -329,8 +328,8 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     onset_p = np.concatenate([np.zeros(half), onset, np.zeros(ctx)])
     loud_p = np.concatenate([np.full(half, loud[0]), loud, np.full(ctx, loud[-1])])
     ob = np.lib.stride_tricks.sliding_window_view(onset_p, ctx)[centre] * ctx_win
-    spec = scipy.fft.rfft(ob, n=2 * ctx, axis=1)
-    ac = scipy.fft.irfft(spec.real ** 2 + spec.imag ** 2, n=2 * ctx, axis=1)[:, :ctx]
+    spec = _fft.rfft(ob, n=2 * ctx, axis=1)
+    ac = _fft.irfft(spec.real ** 2 + spec.imag ** 2, n=2 * ctx, axis=1)[:, :ctx]
     a0 = ac[:, :1]
     ph = np.where(a0 > 1e-12, ac / np.where(a0 > 1e-12, a0, 1.0), 0.0)[:, 1:]
     mod_f = np.arange(ctx // 2 + 1) * frame_rate / ctx
@@ -338,7 +337,7 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     fm = mod_f[1:kmax + 1]
     lb = np.lib.stride_tricks.sliding_window_view(loud_p, ctx)[centre]
     lb = (lb - lb.mean(axis=1, keepdims=True)) * ctx_win
-    fp = np.abs(scipy.fft.rfft(lb, axis=1)[:, 1:kmax + 1]) / (fm / 4.0 + 4.0 / fm)
+    fp = np.abs(_fft.rfft(lb, axis=1)[:, 1:kmax + 1]) / (fm / 4.0 + 4.0 / fm)
 
     # --- envelope gather (masked) and low-energy rate ---------------------
     lmax = int(cnt.max())
