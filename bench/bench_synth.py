@@ -44,6 +44,9 @@ def main():
     a = ap.parse_args()
     from dancekit.pack import load_pack
     from dancekit.plugins import host
+    from dancekit_plugins import solver_cpu
+
+    solver_cpu.NUMPY_FIRST_WORK = 0.0  # warm means the numba kernels (a fresh process starts on numpy)
 
     t = time.perf_counter()
     pack = load_pack(a.pack, host())

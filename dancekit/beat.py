@@ -153,10 +153,10 @@ def onset_autocorrelation(env: np.ndarray) -> np.ndarray:
     -------
     ac : ndarray, (T,), ``ac[l]`` = correlation at lag ``l`` frames
     """
-    from scipy.ndimage import uniform_filter1d
+    from .filters import uniform_filter1d
 
     x = np.asarray(env, dtype=np.float64)
-    x = x - uniform_filter1d(x, 65, mode="nearest")
+    x = x - uniform_filter1d(x, 65)
     n = len(x)
     spec = np.fft.rfft(x, 2 * n)
     ac = np.fft.irfft(np.abs(spec) ** 2)[:n]

@@ -182,15 +182,27 @@ def music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, take: 
     return w / w.mean() if w.sum() > 0 else flat
 
 
+def euclidean_distances(a: np.ndarray, b: np.ndarray, block_bytes: int = 1 << 26) -> np.ndarray:
+    """``(n, m)`` Euclidean distances between the rows of ``a (n, d)`` and ``b (m, d)``, from
+    the differences themselves (``scipy.spatial.distance.cdist``'s arithmetic, not the
+    cancelling ``|a|^2 + |b|^2 - 2 a.b``), in blocks of ``a``'s rows."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    out = np.empty((len(a), len(b)))
+    step = max(1, block_bytes // max(8 * b.size, 1))
+    for s in range(0, len(a), step):
+        diff = a[s:s + step, None, :] - b[None, :, :]
+        out[s:s + step] = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    return out
+
+
 def neighbour_weights(query: np.ndarray, references: np.ndarray, k: int = NEIGHBOURS,
                       exclude: np.ndarray | None = None) -> np.ndarray:
     """``(n, R)`` averaging weights over each query's ``k`` nearest references (Euclidean).
 
     ``exclude (n, R)`` bool, optional: references a query may not use (its own take).
     """
-    from scipy.spatial.distance import cdist
-
-    d = cdist(np.asarray(query, dtype=float), np.asarray(references, dtype=float))
+    d = euclidean_distances(query, references)
     if exclude is not None:
         d[exclude] = np.inf
     k = int(min(k, d.shape[1]))
@@ -294,11 +306,11 @@ def segment_beat_alignment(positions: np.ndarray, fps: float, segment_frames: np
     fps : frames per second
     segment_frames : (S, 2) boundary frames
     """
-    from scipy.ndimage import gaussian_filter1d
+    from .filters import gaussian_filter1d
 
     p = np.asarray(positions, dtype=float)
     v = np.linalg.norm(np.gradient(p, axis=0), axis=-1).mean(axis=1) * fps if len(p) > 1 else np.zeros(len(p))
-    v = gaussian_filter1d(v, 2.5, mode="nearest") if len(v) > 2 else v
+    v = gaussian_filter1d(v, 2.5) if len(v) > 2 else v
     m = np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:])) + 1 if len(v) > 2 else np.zeros(0, int)
     f = np.asarray(segment_frames, dtype=float)
     if m.size == 0:

@@ -82,7 +82,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+from .filters import gaussian_filter1d
 
 from .errors import ArgumentError, DancekitError
 from .methods import ChoreographyContext, kinetic_speed, local_minima
@@ -119,7 +119,7 @@ def motion_beats(positions: np.ndarray, fps: float, smooth_s: float = BAS_SMOOTH
     """
     v = kinetic_speed(positions, fps)
     if smooth_s > 0 and len(v) > 2:
-        v = gaussian_filter1d(v, smooth_s * fps, mode="nearest")
+        v = gaussian_filter1d(v, smooth_s * fps)
     return local_minima(v) / float(fps)
 
 

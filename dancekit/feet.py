@@ -58,7 +58,7 @@ def floor_profile(lowest_m: np.ndarray, fps: float, window_s: float = FLOOR_WIND
     point ``lowest_m (F,)``: its ``q``-th percentile over ``window_s``, smoothed
     by a ``smooth_s`` moving average (a dancer has a foot down within any couple
     of seconds; the capture's drift is slower than that)."""
-    from scipy.ndimage import uniform_filter1d
+    from .filters import uniform_filter1d
 
     x = np.asarray(lowest_m, dtype=float)
     if len(x) < 3:
@@ -66,7 +66,7 @@ def floor_profile(lowest_m: np.ndarray, fps: float, window_s: float = FLOOR_WIND
     w = int(np.clip(round(window_s * fps), 3, len(x)))
     low = _rolling_percentile(x, w, q)
     s = int(np.clip(round(smooth_s * fps), 1, len(x)))
-    return uniform_filter1d(low, s, mode="nearest")
+    return uniform_filter1d(low, s)
 
 
 def level_heights(lowest_m: np.ndarray, fps: float) -> tuple[np.ndarray, dict]:
@@ -261,7 +261,7 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
     motion : the locked Motion
     report : dict ``pinned_frames`` (per foot), ``root_drop_max_m``
     """
-    from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+    from .filters import gaussian_filter1d, maximum_filter1d
 
     names = motion.skeleton.names
     F = motion.n_frames
@@ -301,7 +301,7 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
         drop = np.maximum(drop, np.maximum(dist - 0.995 * reach, 0.0) * (weights[side] > 0))
     if drop.any():
         # widened then smoothed, so the root eases down and up (>= the shortfall nearly everywhere)
-        drop = gaussian_filter1d(maximum_filter1d(drop, 4 * blend + 1, mode="nearest"), blend, mode="nearest")
+        drop = gaussian_filter1d(maximum_filter1d(drop, 4 * blend + 1), blend)
         root[:, 1] -= drop
         motion = motion.replace(root_translation=root)
         pos = motion.positions

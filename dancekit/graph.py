@@ -13,8 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from . import rotations as rot
 from .skeleton import CANONICAL_JOINTS
@@ -167,6 +165,9 @@ def build_graph(T: np.ndarray, successors: np.ndarray, keep_quantile: float = 0.
     if exclude is not None:
         keep[exclude, :] = False
         keep[:, exclude] = False
+    from scipy.sparse import csr_matrix  # build time only: synth never needs scipy.sparse
+    from scipy.sparse.csgraph import connected_components
+
     src, dst = np.nonzero(keep)
     n_comp, labels = connected_components(csr_matrix((np.ones(len(src)), (src, dst)), shape=(S, S)),
                                           directed=True, connection="strong")

@@ -25,7 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+from .filters import gaussian_filter1d, uniform_filter1d
 
 from .errors import ArgumentError
 
@@ -97,7 +97,7 @@ def kinetic_envelope(positions: np.ndarray, fps: float, smooth_seconds: float = 
         return np.zeros(len(p))
     speed = np.linalg.norm(np.gradient(p, axis=0), axis=2).sum(axis=1) * fps
     if smooth_seconds > 0:
-        speed = gaussian_filter1d(speed, smooth_seconds * fps, mode="nearest")
+        speed = gaussian_filter1d(speed, smooth_seconds * fps)
     return speed
 
 
@@ -105,7 +105,7 @@ def _highpass(x: np.ndarray, rate: float, seconds: float) -> np.ndarray:
     if seconds <= 0:
         return x - x.mean()
     width = max(int(round(seconds * rate)) | 1, 3)
-    return x - uniform_filter1d(x, width, mode="nearest")
+    return x - uniform_filter1d(x, width)
 
 
 def motion_accent(kinetic: np.ndarray, fps: float, feature: str = "rise",
@@ -233,7 +233,7 @@ def estimate_sync(kinetic: np.ndarray, fps: float, onset_env: np.ndarray, onset_
     g_motion = motion_accent(kin, fps, feature, detrend_seconds)
     f_full = env
     if smooth_seconds > 0:
-        f_full = gaussian_filter1d(f_full, smooth_seconds * onset_rate, mode="nearest")
+        f_full = gaussian_filter1d(f_full, smooth_seconds * onset_rate)
     f_full = _highpass(f_full, onset_rate, detrend_seconds)
 
     n_dev = int(round(max_scale_dev / scale_step))
@@ -442,7 +442,7 @@ def capture_beat_alignment(positions: np.ndarray, fps: float, beat_times, scale:
     v = kinetic_envelope(positions, fps, 0.0)  # minima are the same for the sum and the mean
     t = np.arange(len(v)) / fps
     t60 = np.arange(0.0, t[-1], 1.0 / 60.0)
-    v60 = gaussian_filter1d(np.interp(t60, t, v), BEAT_SMOOTH_S * 60.0, mode="nearest")
+    v60 = gaussian_filter1d(np.interp(t60, t, v), BEAT_SMOOTH_S * 60.0)
     m = np.flatnonzero((v60[1:-1] < v60[:-2]) & (v60[1:-1] <= v60[2:])) + 1
     if m.size == 0:
         return 0.0

@@ -329,3 +329,26 @@ def test_mean_ranks_match_scipy():
     for x in (rng.standard_normal(50), rng.integers(0, 5, 40).astype(float), np.ones(7), np.array([3.0]),
               np.array([2.0, -1.0, 2.0, 2.0, -5.0])):
         np.testing.assert_array_equal(mean_ranks(x), rankdata(x))
+
+
+def test_numpy_filters_and_distances_match_scipy():
+    """dancekit.filters (synth does not import scipy.ndimage) and descriptors'
+    euclidean_distances (nor scipy.spatial) give scipy's results."""
+    import scipy.ndimage as nd
+    from scipy.spatial.distance import cdist
+
+    from dancekit import filters
+    from dancekit.descriptors import euclidean_distances
+
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 7, 64, 301):
+        x = np.cumsum(rng.standard_normal(n))
+        for size in (1, 2, 3, 4, 65, 100):
+            np.testing.assert_allclose(filters.uniform_filter1d(x, size), nd.uniform_filter1d(x, size, mode="nearest"),
+                                       rtol=1e-10, atol=1e-10)
+            np.testing.assert_array_equal(filters.maximum_filter1d(x, size), nd.maximum_filter1d(x, size, mode="nearest"))
+        for sigma in (0.1, 0.7, 2.5, 6.25, 30.0):
+            np.testing.assert_allclose(filters.gaussian_filter1d(x, sigma), nd.gaussian_filter1d(x, sigma, mode="nearest"),
+                                       rtol=1e-10, atol=1e-10)
+    a, b = rng.standard_normal((40, 38)), rng.standard_normal((300, 38))
+    np.testing.assert_allclose(euclidean_distances(a, b, block_bytes=10_000), cdist(a, b), rtol=1e-13)

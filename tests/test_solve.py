@@ -346,8 +346,11 @@ def test_bad_inputs_raise():
 def test_opencl_missing_raises_with_install_hint(monkeypatch):
     from dancekit_plugins import solver_opencl
 
+    import sys
+
     monkeypatch.setattr(solver_opencl, "cl", None)
     monkeypatch.setattr(solver_opencl, "_device", None)
+    monkeypatch.setitem(sys.modules, "pyopencl", None)  # "import pyopencl" raises ImportError
     R, T = random_problem(np.random.default_rng(0), 4, 3)
     with pytest.raises(DancekitError, match=r"pip install 'dancekit\[opencl\]'"):
         solver_opencl.OpenCLSolver().solve_chain(R, Transitions.dense(T), 0.6)
@@ -432,3 +435,33 @@ def test_threads_follow_the_load(monkeypatch):
         sc.solver_threads()
     others = sc.runnable_others()
     assert others is None or others >= 0
+
+
+def test_first_small_solve_of_a_process_skips_numba():
+    """A fresh process's first small cpu solves run numpy's forward pass (same result) without
+    importing numba; a larger one, or more small work than NUMPY_FIRST_WORK, loads the kernels."""
+    import subprocess
+    import sys
+
+    code = r"""
+import sys, numpy as np
+from dancekit.solve import Transitions, forward_pass_numpy
+from dancekit_plugins import solver_cpu as sc
+rng = np.random.default_rng(1)
+def problem(n, w):
+    R = rng.random((n, w), dtype=np.float32); T = rng.random((w, w), dtype=np.float32)
+    return R, Transitions.dense(T).weighted(0.6)
+R, W = problem(50, 300)
+H, back = sc.forward_pass_cpu(R[0], W, R[1:])
+Hr, br = forward_pass_numpy(R[0], W, R[1:])
+assert np.array_equal(H, Hr) and np.array_equal(back, br)
+print("numba" in sys.modules, sc._kernels is None)
+R, W = problem(200, 800)          # 1.3e8 relaxations: over the budget
+H, back = sc.forward_pass_cpu(R[0], W, R[1:])
+Hr, br = forward_pass_numpy(R[0], W, R[1:])
+assert np.array_equal(H, Hr) and np.array_equal(back, br)
+print("numba" in sys.modules, sc._kernels is None)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True", "True", "False"]

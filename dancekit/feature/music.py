@@ -20,9 +20,8 @@ Frame analysis (done once per song, never per window)
 
 A window ``[a, b)`` seconds owns the frames whose centre lies in it (at least
 one frame). The window's mean spectrum and spectrum histogram are means over
-those frames, computed for all windows at once with one sparse averaging
-matrix (windows x frames); the context curves (5, 6) are computed only at the
-windows' centres. Cost: one STFT of the song plus O(windows) work.
+those frames, computed for all windows at once from running sums over the
+frames; the context curves (5, 6) are computed only at the windows' centres. Cost: one STFT of the song plus O(windows) work.
 
 The six curves of a window
 --------------------------
@@ -82,7 +81,6 @@ from functools import lru_cache
 
 import numpy as np
 from numpy import fft as _fft
-import scipy.sparse
 
 from dancekit.errors import ArgumentError, AudioError
 from dancekit.feature.normalise import fit_normaliser, normalise
@@ -209,13 +207,13 @@ def _window_frames(bounds_s: np.ndarray, sample_rate: int, hop: int, n_frames: i
     return t0, t1 - t0
 
 
-def _averaging_matrix(t0: np.ndarray, count: np.ndarray, n_frames: int) -> scipy.sparse.csr_matrix:
-    M = len(t0)
-    rows = np.repeat(np.arange(M), count)
-    starts = np.repeat(np.cumsum(count) - count, count)
-    cols = np.repeat(t0, count) + (np.arange(rows.size) - starts)
-    vals = np.repeat(1.0 / count, count)
-    return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(M, n_frames))
+def _window_means(frames: np.ndarray, t0: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """``(M, ...)`` float64 mean of ``frames (T, ...)`` over each window's frames
+    ``t0 .. t0 + count - 1``, from running sums in float64 (one pass over the song)."""
+    c = np.zeros((len(frames) + 1,) + frames.shape[1:])
+    np.cumsum(frames, axis=0, dtype=np.float64, out=c[1:])
+    shape = (-1,) + (1,) * (frames.ndim - 1)
+    return (c[t0 + count] - c[t0]) / count.reshape(shape)
 
 
 def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndarray) -> np.ndarray:
@@ -272,7 +270,6 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     T = 1 + y.size // hop
     M = wb.shape[0]
     t0, cnt = _window_frames(wb, sr, hop, T)
-    avg = _averaging_matrix(t0, cnt, T)
 
     # --- sample-domain energy: window RMS and frame RMS envelope ----------
     c2 = np.empty(y.size + 1)
@@ -300,7 +297,7 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     for s in range(0, T, _BLOCK):
         e = min(T, s + _BLOCK)
         mag[s:e] = np.abs(_fft.rfft(frames_all[s:e] * win, axis=1))
-    spec_mean = avg @ mag                                     # (M, nb)
+    spec_mean = _window_means(mag, t0, cnt)                                     # (M, nb)
     mel_power = (mag * mag) @ _mel_filters(sr, n_fft)         # (T, mels)
     del mag
     mel_db = 10.0 * np.log10(np.maximum(mel_power, np.float32(10.0 ** (_DB_FLOOR / 10.0))))
@@ -314,7 +311,7 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     level = np.minimum(level, _SH_BINS - 1)
     fidx = np.broadcast_to(np.arange(T)[:, None], level.shape)
     sh_frames = np.bincount((fidx * _SH_BINS + level)[keep], minlength=T * _SH_BINS)
-    sh = avg @ (sh_frames.reshape(T, _SH_BINS) / float(_N_MELS))
+    sh = _window_means(sh_frames.reshape(T, _SH_BINS) / float(_N_MELS), t0, cnt)
 
     # --- local periodicity and fluctuation, 3 s centred on each window -----
     flux = np.maximum(np.diff(mel_db, axis=0), 0.0).mean(axis=1)
