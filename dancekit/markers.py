@@ -165,6 +165,13 @@ def _segment(seg: dict) -> dict:
     return out
 
 
+@lru_cache(maxsize=1)
+def _validator():
+    import jsonschema
+
+    return jsonschema.Draft202012Validator(_schema())
+
+
 def validate_markers(obj: dict) -> dict:
     """Check a markers object against the schema and its own consistency.
 
@@ -178,10 +185,7 @@ def validate_markers(obj: dict) -> dict:
     dict
         ``obj`` unchanged, for chaining.
     """
-    import jsonschema
-
-    validator = jsonschema.Draft202012Validator(_schema())
-    errors = sorted(validator.iter_errors(obj), key=lambda e: list(e.absolute_path))
+    errors = sorted(_validator().iter_errors(obj), key=lambda e: list(e.absolute_path))
     if errors:
         e = errors[0]
         where = "/".join(str(p) for p in e.absolute_path) or "(top level)"

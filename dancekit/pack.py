@@ -14,6 +14,7 @@ import os
 import shutil
 import tempfile
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -109,12 +110,21 @@ class GenrePack:
         return int(len(self.graph["nodes"]))
 
 
-def _validate_manifest(manifest: dict, where: str):
+@lru_cache(maxsize=4)
+def schema_validator(name: str):
+    """A jsonschema validator of the shipped schema ``name``, built once per process
+    (``jsonschema.validate`` re-checks the schema itself on every call)."""
     import jsonschema
 
-    try:
-        jsonschema.validate(manifest, load_schema("pack.schema.json"))
-    except jsonschema.ValidationError as e:
+    schema = load_schema(name)
+    return jsonschema.validators.validator_for(schema)(schema)
+
+
+def _validate_manifest(manifest: dict, where: str):
+    from jsonschema.exceptions import best_match
+
+    e = best_match(schema_validator("pack.schema.json").iter_errors(manifest))
+    if e is not None:
         loc = "/".join(str(p) for p in e.absolute_path) or "(top)"
         raise PackError(f"{where}: manifest is invalid at {loc}: {e.message}; rebuild the pack "
                         "with `dancekit build-pack`") from None

@@ -331,3 +331,14 @@ def test_analysis_cache_key_follows_the_importer_that_read_the_take(tmp_path):
         assert key != corpus._source_key(take, {"unit": "beat"}, bvh)
     finally:
         corpus._module_digest = real
+
+
+def test_shipped_pack_schema_is_a_valid_schema():
+    """Loading validates against a cached validator that no longer re-checks the schema."""
+    import jsonschema
+
+    from dancekit.pack import load_schema, schema_validator
+
+    schema = load_schema("pack.schema.json")
+    jsonschema.validators.validator_for(schema).check_schema(schema)
+    assert schema_validator("pack.schema.json") is schema_validator("pack.schema.json")
