@@ -218,3 +218,178 @@ def good_jump_cost(costs: np.ndarray, successors: np.ndarray) -> float:
     off = c[jump]
     return float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
 
+
+
+# -- sparse transitions for large libraries ---------------------------------------------
+def _joint_weights(joint_weights=None) -> np.ndarray:
+    return np.array([DEFAULT_JOINT_WEIGHTS[n] for n in CANONICAL_JOINTS]) if joint_weights is None \
+        else np.asarray(joint_weights, dtype=float)
+
+
+def pair_transition_costs(end_pose, end_omega, start_pose, start_omega, sources, targets,
+                          joint_weights=None, velocity_weight: float = 0.05, chunk: int = 1 << 16) -> np.ndarray:
+    """``T[sources[e], targets[e]]`` of :func:`transition_costs` for the listed pairs only, ``(E,)`` float32.
+
+    Parameters
+    ----------
+    end_pose, start_pose : (W, J, 4) unit quaternions
+    end_omega, start_omega : (W, J, 3) radians per second
+    sources, targets : (E,) int, segment indices
+    """
+    w = _joint_weights(joint_weights)
+    src = np.asarray(sources, dtype=np.int64)
+    dst = np.asarray(targets, dtype=np.int64)
+    out = np.empty(len(src), dtype=np.float32)
+    for s in range(0, len(src), chunk):
+        a, b = src[s:s + chunk], dst[s:s + chunk]
+        dv = end_omega[a] - start_omega[b]                                   # (e, J, 3)
+        c = velocity_weight * np.einsum("j,ejk,ejk->e", w, dv, dv)
+        d = np.abs(np.einsum("ejk,ejk->ej", end_pose[a], start_pose[b]))
+        c += np.einsum("j,ej->e", w, (2.0 * np.arccos(np.clip(d, 0.0, 1.0))) ** 2)
+        out[s:s + chunk] = c
+    return out
+
+
+def boundary_features(pose, omega, joint_weights=None, velocity_weight: float = 0.05) -> np.ndarray:
+    """``(W, 7 J)`` float32 vectors whose squared Euclidean distance approximates the
+    transition cost: ``2 sqrt(w_j) q_j`` (quaternions with w >= 0, so ``4 |q_a - q_b|^2``
+    ~ the squared angle for small angles) and ``sqrt(velocity_weight w_j) omega_j``.
+    For an index of nearest neighbours; the costs themselves come from
+    :func:`pair_transition_costs`."""
+    w = _joint_weights(joint_weights)
+    q = np.where(pose[..., 3:4] < 0, -pose, pose)
+    f = np.concatenate([2.0 * np.sqrt(w)[None, :, None] * q,
+                        np.sqrt(velocity_weight * w)[None, :, None] * omega], axis=2)
+    return np.ascontiguousarray(f.reshape(len(pose), -1), dtype=np.float32)
+
+
+#: Transitions kept out of each segment, and into each (so that no segment is left
+#: without a way in), and how hard the HNSW index searches.
+KNN_OUT = 48
+KNN_IN = 12
+KNN_SEARCH = 128
+
+
+def _nearest(faiss, queries: np.ndarray, base: np.ndarray, ask: int, exact: bool, search: int) -> np.ndarray:
+    """``(len(queries), ask)`` indices into ``base`` of each query's nearest rows (-1: none)."""
+    if exact or len(base) <= 4 * ask:
+        index = faiss.IndexFlatL2(base.shape[1])
+    else:
+        index = faiss.IndexHNSWFlat(base.shape[1], 32)
+        index.hnsw.efConstruction = 80
+        index.hnsw.efSearch = max(int(search), ask)
+    index.add(base)
+    return index.search(queries, ask)[1]
+
+
+def _cheapest(rows, cols, cost, per: int, by_rows: bool = True):
+    """The ``per`` cheapest pairs of each row (``by_rows``) or column."""
+    key = rows if by_rows else cols
+    order = np.lexsort((cols if by_rows else rows, cost, key))
+    rows, cols, cost, key = rows[order], cols[order], cost[order], key[order]
+    first = np.r_[True, key[1:] != key[:-1]] if len(key) else np.zeros(0, bool)
+    rank = np.arange(len(key)) - np.maximum.accumulate(np.where(first, np.arange(len(key)), 0))
+    keep = rank < per
+    return rows[keep], cols[keep], cost[keep]
+
+
+def knn_transitions(end_pose, end_omega, start_pose, start_omega, k_out: int = KNN_OUT, k_in: int = KNN_IN,
+                    successors: np.ndarray | None = None, exclude: np.ndarray | None = None,
+                    joint_weights=None, velocity_weight: float = 0.05, exact: bool = False,
+                    search: int = KNN_SEARCH):
+    """Each segment's ``k_out`` cheapest transitions out and ``k_in`` cheapest in, found
+    through nearest-neighbour indexes over :func:`boundary_features` (faiss: HNSW, or
+    ``exact`` brute force) and re-costed exactly with :func:`pair_transition_costs`;
+    plus every natural successor. Time and memory grow as ``W k``, not ``W^2``.
+
+    The features' distance approximates the cost, so each index is asked for twice
+    the candidates and the cheapest by the exact cost are kept.
+
+    Parameters
+    ----------
+    end_pose, start_pose : (W, J, 4); end_omega, start_omega : (W, J, 3)
+    k_out, k_in : int, transitions kept per segment, out of it and into it
+    successors : (W,) int, the natural next segment or -1 (always kept)
+    exclude : (W,) bool, segments that may not be used (no edges in or out)
+
+    Returns
+    -------
+    sources, targets : (E,) int64, by source then cost; costs : (E,) float32
+    """
+    try:
+        import faiss
+    except ImportError:
+        from .errors import ArgumentError
+
+        raise ArgumentError("sparse transitions need faiss: pip install 'dancekit[scale]'") from None
+    W = len(end_pose)
+    ok = np.ones(W, dtype=bool) if exclude is None else ~np.asarray(exclude, dtype=bool)
+    ids = np.flatnonzero(ok)
+    out_f = boundary_features(end_pose, end_omega, joint_weights, velocity_weight)[ids]
+    in_f = boundary_features(start_pose, start_omega, joint_weights, velocity_weight)[ids]
+    parts = []
+    for per, queries, base, forward in ((k_out, out_f, in_f, True), (k_in, in_f, out_f, False)):
+        ask = int(min(2 * per + 1, len(ids)))
+        if per <= 0 or ask <= 0:
+            continue
+        nn = _nearest(faiss, queries, base, ask, exact, search)
+        q = np.repeat(ids, ask)
+        b = np.where(nn >= 0, ids[np.clip(nn, 0, None)], -1).ravel()
+        rows, cols = (q, b) if forward else (b, q)
+        keep = (b >= 0) & (rows != cols)
+        rows, cols = rows[keep], cols[keep]
+        cost = pair_transition_costs(end_pose, end_omega, start_pose, start_omega, rows, cols,
+                                     joint_weights, velocity_weight)
+        parts.append(_cheapest(rows, cols, cost, per, by_rows=forward))
+    if successors is not None:
+        nxt = np.asarray(successors, dtype=np.int64)
+        a = np.flatnonzero((nxt >= 0) & ok)
+        a = a[ok[nxt[a]]]
+        parts.append((a, nxt[a], pair_transition_costs(end_pose, end_omega, start_pose, start_omega, a, nxt[a],
+                                                       joint_weights, velocity_weight)))
+    rows = np.concatenate([p[0] for p in parts])
+    cols = np.concatenate([p[1] for p in parts])
+    cost = np.concatenate([p[2] for p in parts])
+    _, first = np.unique(rows * W + cols, return_index=True)
+    rows, cols, cost = rows[first], cols[first], cost[first]
+    order = np.lexsort((cost, rows))
+    return rows[order], cols[order], cost[order]
+
+
+@dataclass
+class SparseMotionGraph:
+    """The well-connected part of a sparse transition graph.
+
+    Attributes
+    ----------
+    nodes : (W,) int, kept segments (library indices), ascending
+    edge_sources, edge_targets : (E,) int, indices into ``nodes``
+    edge_costs : (E,) float32
+    """
+
+    nodes: np.ndarray
+    edge_sources: np.ndarray
+    edge_targets: np.ndarray
+    edge_costs: np.ndarray
+
+
+def build_sparse_graph(sources, targets, costs, n_segments: int) -> SparseMotionGraph:
+    """Keep the largest strongly connected component of the edges ``sources -> targets``
+    (indices into ``n_segments`` segments), as :func:`build_graph` does for a dense one."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    src = np.asarray(sources, dtype=np.int64)
+    dst = np.asarray(targets, dtype=np.int64)
+    S = int(n_segments)
+    _, labels = connected_components(csr_matrix((np.ones(len(src)), (src, dst)), shape=(S, S)),
+                                     directed=True, connection="strong")
+    used = np.zeros(S, dtype=bool)
+    used[src] = used[dst] = True
+    counts = np.bincount(labels[used], minlength=labels.max() + 1)
+    nodes = np.flatnonzero((labels == counts.argmax()) & used)
+    remap = -np.ones(S, dtype=np.int64)
+    remap[nodes] = np.arange(len(nodes))
+    keep = (remap[src] >= 0) & (remap[dst] >= 0)
+    return SparseMotionGraph(nodes, remap[src[keep]], remap[dst[keep]],
+                             np.asarray(costs, dtype=np.float32)[keep])
