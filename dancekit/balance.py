@@ -80,7 +80,8 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
     ----------
     path_nodes : (n,) int, graph node per music segment
     truth_distances : (n, W) metres, ``Dist_m`` of captured segment j to node u
-    costs : (W, W) transition costs (without the successor cost)
+    costs : (W, W) transition costs (without the successor cost), or a sparse
+        graph's :class:`dancekit.graph.EdgeList` (then ``successor`` is not read)
     successor : (W, W) bool, natural successors
     node_intensity : (W,) motion-intensity rank of each node in [0, 1], optional
     """
@@ -93,6 +94,10 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
     if n < 2:
         return out
     a, b = p[:-1], p[1:]
+    from .graph import EdgeList
+
+    if isinstance(costs, EdgeList):
+        return dict(out, transition=float(costs.cost(a, b).mean()), replay=float(costs.is_successor(a, b).mean()))
     return dict(out, transition=float(costs[a, b].mean()), replay=float(successor[a, b].mean()))
 
 
@@ -106,8 +111,9 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     rate : callable ``(k, music_weight) -> R (n_k, W)``, the rating of held-out take ``k``
         (its own nodes already made unreachable)
     truths : list of ``truth_distances (n_k, W)`` metres per held-out take
-    costs : (W, W) float32 dense transition costs (diagonal inf), successors at 0
-    successor : (W, W) bool, natural successors
+    costs : (W, W) float32 dense transition costs (diagonal inf), successors at 0;
+        or a sparse graph's :class:`dancekit.graph.EdgeList`
+    successor : (W, W) bool, natural successors (None with an EdgeList)
     threshold : float, a good jump's cost (> 0; the unit of the successor
         costs and of the smoothness limit)
     solver : a solver object (``dancekit.solve.solve``'s ``solver``)
@@ -131,11 +137,16 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     ratings: dict = {}
     graphs: dict = {}
 
+    from .graph import EdgeList
+
     def point(c, lam, mw) -> dict:
         if c not in graphs:
-            C = costs.astype(np.float32, copy=True)
-            C[successor] += np.float32(c * scale)
-            graphs[c] = Transitions.dense(C)
+            if isinstance(costs, EdgeList):
+                graphs[c] = costs.transitions(c * scale)
+            else:
+                C = costs.astype(np.float32, copy=True)
+                C[successor] += np.float32(c * scale)
+                graphs[c] = Transitions.dense(C)
         figs = []
         for k, D in enumerate(truths):
             if (k, mw) not in ratings:

@@ -36,7 +36,7 @@ class SynthSettings:
     lam: float | None = None
     g: float = 0.86
     score_backend: str = "numpy"
-    graph: str = "dense"
+    graph: str = "auto"
     blend_seconds: float = 0.5
     start_s: float | None = None
     end_s: float | None = None

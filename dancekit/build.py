@@ -23,7 +23,8 @@ from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
 from .feature.normalise import fit_normaliser, normalise
-from .graph import boundary_states, build_graph, good_jump_cost, segment_speeds, transition_costs
+from .graph import (KNN_IN, KNN_OUT, EdgeList, boundary_states, build_graph, build_sparse_graph, good_jump_cost,
+                    knn_transitions, sampled_good_jump_cost, segment_speeds, transition_costs)
 from .pack import write_pack
 from .storage import build_time
 from .plugins import host
@@ -44,6 +45,38 @@ class Stages:
         yield
         self.timings[name] = round(time.perf_counter() - t0, 3)
         self.progress(name, 1, 1)
+
+
+#: build-pack's transition graphs (see :func:`build_pack`).
+GRAPHS = ("auto", "dense", "knn")
+#: ``--graph auto`` builds the sparse kNN graph above this many segments: there the
+#: dense costs take 14 s and 1 GiB and grow as W^2 (62 s and 3.1 GiB at 10,000;
+#: bench/bench_scale.py), while the kNN graph's DP optimum matched the dense one's.
+KNN_ABOVE = 5000
+
+
+def _has_faiss() -> bool:
+    try:
+        import faiss  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _need_faiss() -> None:
+    if not _has_faiss():
+        raise ArgumentError("--graph knn needs faiss: pip install 'dancekit[scale]'")
+
+
+def _edge_list(g, successors: np.ndarray) -> EdgeList:
+    """The sparse graph ``g`` (:class:`dancekit.graph.SparseMotionGraph`) with each node's
+    natural successor (``successors (S,)`` segment -> next segment or -1) as a node index."""
+    S = len(successors)
+    pos = np.full(S, -1, dtype=np.int64)
+    pos[g.nodes] = np.arange(len(g.nodes))
+    nxt = successors[g.nodes]
+    next_node = np.where(nxt >= 0, pos[np.clip(nxt, 0, S - 1)], -1)
+    return EdgeList(len(g.nodes), g.edge_sources, g.edge_targets, g.edge_costs, next_node)
 
 
 def negative_pairs(pair_genre: np.ndarray, ratio: float, rng: np.random.Generator):
@@ -104,7 +137,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
                sync_method: str = "beats", solver: str = "cpu", segment_distances=None, plugins=None,
-               balance_rule: str = "w") -> dict:
+               balance_rule: str = "w", graph: str = "auto") -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -130,6 +163,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     balance_rule : how the descriptor rating's music weight is chosen
         (:data:`dancekit.balance.BALANCE_RULES`): ``w`` (default) for the lowest
         held-out ``W``, ``energy`` for a dance as energetic as the held-out dancers
+    graph : ``dense`` (every pair's cost, a (W, W) matrix), ``knn`` (each segment's
+        cheapest transitions from a nearest-neighbour index,
+        :func:`dancekit.graph.knn_transitions`; needs the ``scale`` extra) or ``auto``:
+        ``knn`` above :data:`KNN_ABOVE` segments
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -141,6 +178,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         raise ArgumentError(f"--balance must be one of {', '.join(BALANCE_RULES)}, got {balance_rule!r}")
     if rating not in RATINGS:
         raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
+    if graph not in GRAPHS:
+        raise ArgumentError(f"--graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
+    if graph == "knn":
+        _need_faiss()
     learner = learner or ("ridge" if rating == "descriptors" else "boosted")
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
@@ -289,19 +330,31 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             offset += n
         ep = np.concatenate([e[0] for e in ends]); eo = np.concatenate([e[1] for e in ends])
         sp = np.concatenate([s[0] for s in starts]); so = np.concatenate([s[1] for s in starts])
-        T = transition_costs(ep, eo, sp, so, velocity_weight=graph_velocity_weight)
+        S_all = len(ep)
         # Still segments (the dancer waiting, frozen capture) would make a standing
         # loop the cheapest choreography: they stay in training but not in the graph.
         speed = np.concatenate([segment_speeds(a.motion.positions, a.segment_frames, PACK_FPS)
                                 for a in library])
         still = speed < min_motion * float(np.median(speed))
         successors = np.concatenate(succ)
-        graph = build_graph(T, successors, keep_quantile=keep_quantile, exclude=still)
+        sparse = graph == "knn" or (graph == "auto" and S_all > KNN_ABOVE and _has_faiss())
+        if sparse:
+            src, dst, cst = knn_transitions(ep, eo, sp, so, successors=successors, exclude=still,
+                                            velocity_weight=graph_velocity_weight)
+            motion_graph = build_sparse_graph(src, dst, cst, S_all)
+            edges = _edge_list(motion_graph, successors)
+            jump = sampled_good_jump_cost(ep, eo, sp, so, motion_graph.nodes, edges.next_node, seed=seed,
+                                          velocity_weight=graph_velocity_weight)
+            threshold = float("nan")
+        else:
+            T = transition_costs(ep, eo, sp, so, velocity_weight=graph_velocity_weight)
+            motion_graph = build_graph(T, successors, keep_quantile=keep_quantile, exclude=still)
+            edges, jump, threshold = None, None, float(motion_graph.threshold)
     balance = None
     if rating == "descriptors" and len(heldout):
         with st.stage("balance"):
-            balance = descriptor_balance(tr, make, graph, successors, seg_take_all, heldout,
-                                         plugins.get("solver", solver), rule=balance_rule)
+            balance = descriptor_balance(tr, make, motion_graph, successors, seg_take_all, heldout,
+                                         plugins.get("solver", solver), rule=balance_rule, edges=edges, jump=jump)
     with st.stage("write"):
         skeleton = pack_skeleton(library)
         frame_start = np.cumsum([0] + [a.motion.n_frames for a in library])
@@ -339,10 +392,11 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                     "music_metric": tr["music_metric"].astype(np.float32)}),
             },
             "graph.npz": {
-                "nodes": graph.nodes.astype(np.int64),
-                "costs": graph.costs.astype(np.float32),
-                "edge_sources": graph.edge_sources.astype(np.int64),
-                "edge_targets": graph.edge_targets.astype(np.int64),
+                "nodes": motion_graph.nodes.astype(np.int64),
+                **({"edge_costs": motion_graph.edge_costs.astype(np.float32)} if sparse else
+                   {"costs": motion_graph.costs.astype(np.float32)}),
+                "edge_sources": motion_graph.edge_sources.astype(np.int64),
+                "edge_targets": motion_graph.edge_targets.astype(np.int64),
             },
         }
         params, model_arrays = model.to_state()
@@ -380,8 +434,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                           "seed": seed, "label_mean": float(y[P:].mean())} if rating == "paper" else
                          {"pairs": int(P), "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
                           "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean())}),
-            "graph": {"nodes": int(len(graph.nodes)), "edges": int(len(graph.edge_sources)),
-                      "segments_before_pruning": int(len(T)), "threshold": float(graph.threshold),
+            "graph": {"nodes": int(len(motion_graph.nodes)), "edges": int(len(motion_graph.edge_sources)),
+                      **({"kind": "sparse", "knn_out": KNN_OUT, "knn_in": KNN_IN} if sparse else {}),
+                      "segments_before_pruning": int(S_all),
+                      **({} if sparse else {"threshold": threshold}),
                       "velocity_weight": graph_velocity_weight, "keep_quantile": keep_quantile,
                       "min_motion": min_motion, "still_segments": int(still.sum()),
                       "median_segment_speed_mps": round(float(np.median(speed)), 4)},
@@ -393,7 +449,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     return {
         "pack": str(out), "takes": len(library), "music_takes": len(music_takes),
         "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(P),
-        "segments": int(len(T)), "graph_nodes": int(len(graph.nodes)), "graph_edges": int(len(graph.edge_sources)),
+        "segments": int(S_all), "graph": "knn" if sparse else "dense", "graph_nodes": int(len(motion_graph.nodes)),
+        "graph_edges": int(len(motion_graph.edge_sources)),
         "still_segments": int(still.sum()),
         "unit": unit, "meter": meter,
         "sync": {a.name: a.info.get("sync") for a in music_takes},
@@ -511,13 +568,16 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
 
 
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
-                       heldout: np.ndarray, solver, rule: str = "w") -> dict:
+                       heldout: np.ndarray, solver, rule: str = "w", edges: EdgeList | None = None,
+                       jump: float | None = None) -> dict:
     """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
 
     Each held-out take gets a model fitted without it and a motion prior that
     leaves it out; its own segments are not candidates. Also returns the
     held-out Spearman correlation of the rating (and of the motion prior
-    alone) with the true ``Dist_m``, per take.
+    alone) with the true ``Dist_m``, per take. A sparse graph comes as ``edges``
+    (:class:`dancekit.graph.EdgeList`) with its good-jump cost ``jump``
+    (:func:`dancekit.graph.sampled_good_jump_cost`); a dense one is read from ``graph``.
     """
     from .balance import choose_balance
     from .descriptors import pair_descriptors
@@ -525,14 +585,17 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
 
     nodes = np.asarray(graph.nodes, dtype=np.int64)
     W = len(nodes)
-    costs = np.asarray(graph.costs, dtype=np.float32).copy()
-    np.fill_diagonal(costs, np.inf)
-    succ = np.zeros((W, W), dtype=bool)
-    pos = {int(s): i for i, s in enumerate(nodes)}
-    for i, s in enumerate(nodes):
-        nx = int(successors[s])
-        if nx >= 0 and nx in pos:
-            succ[i, pos[nx]] = True
+    if edges is None:
+        costs = np.asarray(graph.costs, dtype=np.float32).copy()
+        np.fill_diagonal(costs, np.inf)
+        succ = np.zeros((W, W), dtype=bool)
+        pos = {int(s): i for i, s in enumerate(nodes)}
+        for i, s in enumerate(nodes):
+            nx = int(successors[s])
+            if nx >= 0 and nx in pos:
+                succ[i, pos[nx]] = True
+    else:
+        costs, succ = edges, None
     refs, D = tr["refs"], tr["distances"]
     cases, spearman, spearman_prior, kept = [], {}, {}, []
     for t in heldout:
@@ -568,7 +631,8 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         R[:, own] = np.inf
         return R
 
-    jump = good_jump_cost(costs, succ)
+    if jump is None:
+        jump = good_jump_cost(costs, succ)
     intensity = None
     if rule == "energy":  # how energetic each held-out dancer is: the mean intensity rank of its own segments
         intensity = (tr["intensity_rank"][nodes], [float(tr["intensity_rank"][seg_take == t].mean()) for t in kept])

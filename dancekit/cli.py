@@ -186,6 +186,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    sync: str = typer.Option("beats", help="Motion-to-music clock: beats (music beats on the dancer's kinetic minima) or envelope (onset cross-correlation)."),
                    balance: str = typer.Option("w", "--balance", help="Music weight of the descriptor rating: w (the largest whose held-out W is within 2 % of the lowest) or energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
+                   graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
                    min_motion: float = typer.Option(0.15, "--min-motion", help="Leave segments moving slower than this fraction of the median segment out of the graph (0: keep all)."),
@@ -204,7 +205,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
         summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
                              negative_ratio=negatives, motion_only=tuple(motion_only),
                              min_motion=min_motion, use_cache=not no_cache, progress=progress,
-                             rating=rating, sync_method=sync, balance_rule=balance)
+                             rating=rating, sync_method=sync, balance_rule=balance, graph=graph)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
@@ -212,7 +213,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     typer.echo(f"pack {summary['pack']}: {summary['takes']} takes ({summary['music_takes']} with music), "
                f"{summary['beats']} beats, {summary['pairs']} pairs, {summary['graph_nodes']} graph nodes "
                f"of {summary['segments']} segments ({summary['still_segments']} still ones left out), "
-               f"{summary['graph_edges']} edges")
+               f"{summary['graph_edges']} edges ({summary['graph']} graph)")
     typer.echo("sync per take (scale, offset s, confidence; capture's beat alignment under the raw clock -> chosen):")
     for k, v in summary["sync"].items():
         if v:
@@ -301,7 +302,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               constraints: Optional[Path] = typer.Option(None, help="JSON constraints file (dancekit/schemas/constraints.schema.json)."),
               lam: Optional[float] = typer.Option(None, "--lambda", help="Weight of smoothness against music matching (default: the pack's cross-validated value)."),
               gap: float = typer.Option(0.86, "--division-gap", help="Division-segment threshold g."),
-              graph: str = typer.Option("dense", help="Transition graph: dense or sparse (kept edges only)."),
+              graph: str = typer.Option("auto", help="Transition graph: auto (the pack's: dense costs, or a large pack's nearest transitions), dense, or sparse (kept edges only)."),
               blend: float = typer.Option(0.5, "--blend", help="Seconds over which each seam's jump decays."),
               score_backend: str = typer.Option("numpy", "--score-backend", help="Correlation stage: numpy or opencl."),
               seed: int = typer.Option(0, help="Random seed (recorded; the optimum is deterministic)."),

@@ -180,8 +180,9 @@ def build_graph(T: np.ndarray, successors: np.ndarray, keep_quantile: float = 0.
     return MotionGraph(nodes, costs, remap[src[inside]], remap[dst[inside]], threshold)
 
 
-def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: np.ndarray) -> np.ndarray:
-    """``(W, W)`` bool: node ``b`` plays on from node ``a`` in the same take (contiguous frames).
+def successor_nodes(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: np.ndarray) -> np.ndarray:
+    """``(W,)`` int: the node that plays on from each node in the same take (contiguous
+    frames), or -1.
 
     Parameters
     ----------
@@ -198,9 +199,16 @@ def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: 
     nb = np.where(valid, nxt, 0)
     ok = valid & (segment_take[nb] == segment_take[nodes]) \
         & (np.abs(segment_frames[nb, 0] - segment_frames[nodes, 1]) < 0.5) & (pos[nb] >= 0)
-    M = np.zeros((W, W), dtype=bool)
-    a = np.flatnonzero(ok)
-    M[a, pos[nb[a]]] = True
+    return np.where(ok, pos[nb], -1)
+
+
+def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: np.ndarray) -> np.ndarray:
+    """``(W, W)`` bool: node ``b`` plays on from node ``a`` in the same take
+    (:func:`successor_nodes` as a matrix)."""
+    nxt = successor_nodes(nodes, segment_take, segment_frames)
+    M = np.zeros((len(nxt), len(nxt)), dtype=bool)
+    a = np.flatnonzero(nxt >= 0)
+    M[a, nxt[a]] = True
     return M
 
 
@@ -393,3 +401,75 @@ def build_sparse_graph(sources, targets, costs, n_segments: int) -> SparseMotion
     keep = (remap[src] >= 0) & (remap[dst] >= 0)
     return SparseMotionGraph(nodes, remap[src[keep]], remap[dst[keep]],
                              np.asarray(costs, dtype=np.float32)[keep])
+
+
+@dataclass(frozen=True)
+class EdgeList:
+    """A sparse pack's transition graph: ``w`` nodes, edges ``sources -> targets`` with
+    ``costs`` (without any successor cost), and each node's natural successor.
+
+    What the dense ``(W, W)`` costs and successor mask give the balance and synth,
+    for graphs too large for a matrix.
+
+    Attributes
+    ----------
+    w : int
+    sources, targets : (E,) int, node indices
+    costs : (E,) float32
+    next_node : (W,) int, the natural successor of each node or -1
+    """
+
+    w: int
+    sources: np.ndarray
+    targets: np.ndarray
+    costs: np.ndarray
+    next_node: np.ndarray
+
+    @property
+    def successor_edges(self) -> np.ndarray:
+        """(E,) bool: the edge is a natural successor."""
+        return self.next_node[self.sources] == self.targets
+
+    def transitions(self, successor_extra: float = 0.0):
+        """:class:`dancekit.solve.Transitions` (sparse) with ``successor_extra`` added to
+        the natural successors' costs."""
+        from .solve import Transitions
+
+        c = self.costs.astype(np.float32, copy=True)
+        if successor_extra:
+            c[self.successor_edges] += np.float32(successor_extra)
+        return Transitions.sparse(self.sources, self.targets, c, self.w)
+
+    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Costs of the transitions ``a[i] -> b[i]`` (inf where there is no edge)."""
+        key = self.sources.astype(np.int64) * self.w + self.targets
+        order = np.argsort(key, kind="stable")
+        q = np.asarray(a, dtype=np.int64) * self.w + np.asarray(b, dtype=np.int64)
+        i = np.clip(np.searchsorted(key[order], q), 0, len(key) - 1)
+        hit = key[order][i] == q
+        return np.where(hit, self.costs[order][i], np.inf)
+
+    def is_successor(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.next_node[np.asarray(a, dtype=np.int64)] == np.asarray(b, dtype=np.int64)
+
+
+#: Pairs sampled for a sparse graph's good-jump cost (the quantile is over all pairs,
+#: as for a dense graph, not over the kept nearest edges).
+JUMP_SAMPLE = 200_000
+
+
+def sampled_good_jump_cost(end_pose, end_omega, start_pose, start_omega, nodes: np.ndarray,
+                           next_node: np.ndarray, seed: int = 0, joint_weights=None,
+                           velocity_weight: float = 0.05) -> float:
+    """:func:`good_jump_cost` of a graph too large for its dense costs: the
+    :data:`JUMP_QUANTILE` quantile of the exact costs of :data:`JUMP_SAMPLE` random
+    pairs of distinct nodes that are not natural successors."""
+    rng = np.random.default_rng(seed)
+    W = len(nodes)
+    a = rng.integers(0, W, JUMP_SAMPLE)
+    b = rng.integers(0, W, JUMP_SAMPLE)
+    keep = (a != b) & (next_node[a] != b)
+    c = pair_transition_costs(end_pose, end_omega, start_pose, start_omega, nodes[a[keep]], nodes[b[keep]],
+                              joint_weights, velocity_weight)
+    c = c[np.isfinite(c) & (c > 0)]
+    return float(np.quantile(c, JUMP_QUANTILE)) if c.size else 1.0

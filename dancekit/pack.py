@@ -109,6 +109,24 @@ class GenrePack:
     def n_segments(self) -> int:
         return int(len(self.graph["nodes"]))
 
+    @property
+    def graph_kind(self) -> str:
+        """``dense`` (``graph["costs"]``, every pair) or ``sparse`` (``graph["edge_costs"]``
+        of the kept edges only: a kNN graph of a large library)."""
+        return str(self.manifest["graph"].get("kind", "dense"))
+
+    def edge_list(self):
+        """The graph as a :class:`dancekit.graph.EdgeList`: kept edges with their costs and
+        each node's natural successor (for a dense pack, the kept edges of ``costs``)."""
+        from .graph import EdgeList, successor_nodes
+
+        G = self.graph
+        src = np.asarray(G["edge_sources"], dtype=np.int64)
+        dst = np.asarray(G["edge_targets"], dtype=np.int64)
+        costs = G["edge_costs"] if self.graph_kind == "sparse" else G["costs"][src, dst]
+        nxt = successor_nodes(G["nodes"], self.library["segment_take"], self.library["segment_frames"])
+        return EdgeList(self.n_segments, src, dst, np.asarray(costs, dtype=np.float32), nxt)
+
 
 @lru_cache(maxsize=4)
 def schema_validator(name: str):
@@ -343,8 +361,10 @@ def load_pack(name_or_dir, plugins, with_model: bool = True) -> GenrePack:
 _REQUIRED = {
     "library": ("rotations", "root_translation", "take_frame_start", "segment_take", "segment_frames"),
     "features": ("motion_features", "music_range", "motion_range"),
-    "graph": ("nodes", "costs", "edge_sources", "edge_targets"),
+    "graph": ("nodes", "edge_sources", "edge_targets"),
 }
+#: The graph's costs: the (W, W) matrix of a dense pack, the (E,) kept edges' of a sparse one.
+_GRAPH_COSTS = {"dense": "costs", "sparse": "edge_costs"}
 
 
 def check_arrays(pack: GenrePack, where) -> None:
@@ -352,9 +372,12 @@ def check_arrays(pack: GenrePack, where) -> None:
     def bad(msg):
         raise PackError(f"{where}: {msg}; rebuild the pack with `dancekit build-pack`")
 
+    kind = pack.manifest["graph"].get("kind", "dense")
+    if kind not in _GRAPH_COSTS:
+        bad(f"the manifest's graph kind {kind!r} is not one of {', '.join(_GRAPH_COSTS)}")
     for part, keys in _REQUIRED.items():
         arrays = getattr(pack, part)
-        for k in keys:
+        for k in keys + ((_GRAPH_COSTS[kind],) if part == "graph" else ()):
             if k not in arrays:
                 bad(f"{part} arrays lack {k!r}")
     L, Fe, G = pack.library, pack.features, pack.graph
@@ -371,7 +394,7 @@ def check_arrays(pack: GenrePack, where) -> None:
         if getattr(pack, part)[k].dtype.kind not in "iu":
             bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not integer indices")
     for part, k in (("library", "rotations"), ("library", "root_translation"), ("library", "segment_frames"),
-                    ("graph", "costs")):
+                    ("graph", _GRAPH_COSTS[kind])):
         if getattr(pack, part)[k].dtype.kind not in "fiu":
             bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not numbers")
     if not (np.isfinite(L["rotations"]).all() and np.isfinite(L["root_translation"]).all()):
@@ -396,12 +419,16 @@ def check_arrays(pack: GenrePack, where) -> None:
     take_len = np.diff(L["take_frame_start"])[L["segment_take"]]
     if np.any(SF[:, 1] > take_len + 1e-3):
         bad("library segments run past the end of their takes")
-    if np.isnan(G["costs"]).any() or (G["costs"] < 0).any():
+    C = G[_GRAPH_COSTS[kind]]
+    if np.isnan(C).any() or (C < 0).any():
         bad("graph transition costs hold NaN or negative values")
     if Fe["motion_features"].shape[0] != S or Fe["music_range"].shape != (2, 38):
         bad("feature arrays do not match the segments")
-    if W == 0 or nodes.min() < 0 or nodes.max() >= S or G["costs"].shape != (W, W):
+    cost_shape = (W, W) if kind == "dense" else G["edge_sources"].shape
+    if W == 0 or nodes.min() < 0 or nodes.max() >= S or C.shape != cost_shape:
         bad("graph nodes or costs do not match the segments")
+    if kind == "sparse" and (G["edge_targets"].shape != G["edge_sources"].shape or not np.isfinite(C).all()):
+        bad("sparse graph edges and their costs do not match")
     for k in ("edge_sources", "edge_targets"):
         e = G[k]
         if e.size and (e.min() < 0 or e.max() >= W):

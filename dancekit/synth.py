@@ -177,7 +177,7 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
 
 @one_blas_thread()
 def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float | None = None,
-               pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "dense",
+               pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "auto",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
                start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True,
                phrase_seams: float | None = None) -> SynthResult:
@@ -185,8 +185,11 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
 
     ``phrase_seams`` (good jumps, default :data:`PHRASE_SEAM`; 0 turns it
     off): what playing a take on across a section boundary of the music costs
-    (:func:`phrase_transitions`), so the dance changes move where the music
-    starts a phrase.
+    (the natural successors made that much dearer into a section's first music
+    segment), so the dance changes move where the music starts a phrase.
+
+    ``graph``: ``auto`` (the pack's own: its dense costs, or a sparse pack's kept
+    edges), ``dense`` or ``sparse`` (a dense pack's kept edges only).
 
     ``start_s`` / ``end_s`` (seconds of the music) dance only that span;
     by default the whole song is danced (:func:`music_segments`). ``foot_lock``
@@ -251,23 +254,32 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
-    from .graph import successor_mask
+    from .graph import successor_nodes
 
-    succ = successor_mask(nodes, pack.library["segment_take"], pack.library["segment_frames"])
-    costs = pack.graph["costs"]
-    if balance["successor_cost"] > 0:
-        costs = costs + np.float32(balance["successor_cost"]) * succ.astype(np.float32)
+    nxt = successor_nodes(nodes, pack.library["segment_take"], pack.library["segment_frames"])
+    graph = ("sparse" if pack.graph_kind == "sparse" else "dense") if graph in (None, "auto") else graph
+    if graph not in ("dense", "sparse"):
+        raise ArgumentError(f"--graph must be auto, dense or sparse, got {graph!r}")
+    if graph == "dense" and pack.graph_kind == "sparse":
+        raise ArgumentError(f"pack {pack.name} keeps only its nearest transitions (a sparse graph of "
+                            f"{len(nodes)} segments); use --graph sparse or auto")
     if graph == "sparse":
-        trans = Transitions.sparse(pack.graph["edge_sources"], pack.graph["edge_targets"],
-                                   costs[pack.graph["edge_sources"], pack.graph["edge_targets"]], len(nodes))
-    elif graph == "dense":
+        edges = pack.edge_list()
+        trans = edges.transitions(balance["successor_cost"])
+        jump = good_jump(pack.manifest, edges=edges)
+        phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump) \
+            if section_starts and phrase_seams > 0 else None
+    else:
+        succ = np.zeros((len(nodes), len(nodes)), dtype=bool)
+        succ[np.flatnonzero(nxt >= 0), nxt[nxt >= 0]] = True
+        costs = pack.graph["costs"]
+        if balance["successor_cost"] > 0:
+            costs = costs + np.float32(balance["successor_cost"]) * succ.astype(np.float32)
         dense = costs.copy()
         np.fill_diagonal(dense, np.inf)  # a segment does not follow itself (as in the graph)
         trans = Transitions.dense(dense)
-    else:
-        raise ArgumentError(f"--graph must be dense or sparse, got {graph!r}")
-    phrase = phrase_transitions(trans, succ, phrase_seams * good_jump(pack.manifest, costs, succ)) \
-        if section_starts and phrase_seams > 0 else None
+        phrase = Transitions.dense(dense + np.float32(phrase_seams * good_jump(pack.manifest, costs, succ))
+                                   * succ.astype(np.float32)) if section_starts and phrase_seams > 0 else None
     result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
                    phrase_starts=section_starts if phrase is not None else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
@@ -320,7 +332,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                                   "downbeats": int(len(beats.downbeats))},
                         "coverage": coverage_report(bounds, mg.idle, audio.duration),
                         "sections": len(sections), "phrase_seams": phrase_seam_report(
-                            result.path, succ, section_starts, phrase_seams), "feet": feet,
+                            result.path, nxt, section_starts, phrase_seams), "feet": feet,
                         "score_mean": float(R.mean())}, audio.path, mg.idle, sections)
 
 
@@ -336,32 +348,31 @@ def phrase_starts(sections: list[dict], idle: np.ndarray) -> list[int]:
                    if 0 < int(s["first_segment"]) < len(idle) and not idle[int(s["first_segment"])]})
 
 
-def good_jump(manifest: dict, costs: np.ndarray, successors: np.ndarray) -> float:
+def good_jump(manifest: dict, costs: np.ndarray | None = None, successors: np.ndarray | None = None,
+              edges=None) -> float:
     """A good jump's cost: the pack's own, from its cross-validated balance, else
-    :func:`dancekit.graph.good_jump_cost` of its graph ``costs, successors (W, W)``."""
-    from .graph import good_jump_cost
+    :func:`dancekit.graph.good_jump_cost` of its dense graph ``costs, successors (W, W)``,
+    else (a sparse graph's :class:`dancekit.graph.EdgeList` ``edges``) the same quantile
+    of its kept edges' costs that are not natural successors (an underestimate: those are
+    each segment's cheapest transitions)."""
+    from .graph import JUMP_QUANTILE, good_jump_cost
 
     bal = (manifest.get("rating") or {}).get("balance") or {}
-    return float(bal["typical_jump"]) if bal.get("typical_jump") else good_jump_cost(costs, successors)
+    if bal.get("typical_jump"):
+        return float(bal["typical_jump"])
+    if edges is not None:
+        c = edges.costs[~edges.successor_edges]
+        c = c[np.isfinite(c) & (c > 0)]
+        return float(np.quantile(c, JUMP_QUANTILE)) if c.size else 1.0
+    return good_jump_cost(costs, successors)
 
 
-def phrase_transitions(trans, successors: np.ndarray, extra: float):
-    """``trans`` with each natural successor (``successors (W, W)`` bool) ``extra``
-    dearer: the transitions into a section's first music segment (:func:`dancekit.solve.solve`)."""
-    from .solve import Transitions
-
-    add = np.float32(extra) * successors.astype(np.float32)
-    if trans.is_sparse:
-        tgt = np.repeat(np.arange(trans.w), np.diff(trans.in_indptr))
-        return Transitions.sparse(trans.in_sources, tgt, trans.in_costs + add[trans.in_sources, tgt], trans.w)
-    return Transitions.dense(trans.matrix + add)
-
-
-def phrase_seam_report(path: np.ndarray, successors: np.ndarray, starts: list[int], weight: float) -> dict:
+def phrase_seam_report(path: np.ndarray, next_node: np.ndarray, starts: list[int], weight: float) -> dict:
     """How the dance meets the section starts: the share of them where it changes
-    move (a seam, not a natural successor) against the share of seams elsewhere."""
+    move (a seam, not a natural successor; ``next_node (W,)`` each node's, or -1)
+    against the share of seams elsewhere."""
     p = np.asarray(path, dtype=np.int64)
-    seam = ~successors[p[:-1], p[1:]]  # seam[j - 1]: a seam into music segment j
+    seam = np.asarray(next_node)[p[:-1]] != p[1:]  # seam[j - 1]: a seam into music segment j
     at = np.zeros(len(seam), dtype=bool)
     at[[j - 1 for j in starts if 1 <= j < len(p)]] = True
     return {"weight_jumps": weight, "section_starts": int(at.sum()),

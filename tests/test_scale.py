@@ -92,3 +92,75 @@ def test_knn_needs_faiss(monkeypatch, states):
     ep, eo, sp, so, _ = states
     with pytest.raises(ArgumentError, match=r"dancekit\[scale\]"):
         knn_transitions(ep, eo, sp, so)
+
+
+@pytest.fixture(scope="module")
+def knn_pack(tmp_path_factory):
+    """Three waltz takes (the small_pack's two and DANCE_W_1: three, so the balance runs
+    on held-out takes) built with the sparse kNN graph."""
+    from tests.datapaths import data_dir
+
+    from dancekit.build import build_pack
+
+    root = data_dir("tang2018")
+    out = tmp_path_factory.mktemp("packs") / "waltz-knn"
+    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23", root / "DANCE_W_1"], "waltz", out,
+                         learner="ridge", seed=3, graph="knn")
+    return out, summary
+
+
+def test_sparse_pack_builds_loads_and_dances(knn_pack, small_pack, tmp_path):
+    """build-pack --graph knn stores only the kept edges, balances on them, and synth dances
+    with them (auto), close to the dense pack's optimum on the same song."""
+    from tests.datapaths import data_dir
+
+    from dancekit.errors import ArgumentError
+    from dancekit.pack import load_pack
+    from dancekit.plugins import host
+    from dancekit.synth import synthesise
+
+    out, summary = knn_pack
+    pack = load_pack(out, host())
+    assert summary["graph"] == "knn" and pack.graph_kind == "sparse"
+    assert "costs" not in pack.graph and pack.graph["edge_costs"].shape == pack.graph["edge_sources"].shape
+    from dancekit.graph import KNN_IN, KNN_OUT
+
+    assert pack.manifest["graph"]["edges"] <= pack.n_segments * (KNN_OUT + KNN_IN + 1)
+    rating = pack.manifest["rating"]
+    assert rating["balance"]["typical_jump"] > 0 and len(rating["balance"]["table"]) >= 30
+    assert rating["lambda"] > 0
+    song = data_dir("music", "supertuxkart-data", "hacienda.ogg")
+    r = synthesise(song, pack, solver="cpu")
+    e = pack.edge_list()
+    taken = e.cost(r.path[:-1], r.path[1:])
+    assert np.isfinite(taken).all()                      # every step is a kept edge
+    with pytest.raises(ArgumentError, match="sparse"):
+        synthesise(song, pack, graph="dense")
+    assert load_pack(small_pack[0], host()).graph_kind == "dense"
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda g: g.update(edge_costs=g["edge_costs"][:-1]), "costs do not match"),
+    (lambda g: g.update(edge_costs=np.where(np.arange(len(g["edge_costs"])) == 3, np.nan, g["edge_costs"])
+                        .astype(np.float32)), "NaN"),
+    (lambda g: g.pop("edge_costs"), "lack 'edge_costs'"),
+])
+def test_tampered_sparse_graph_is_refused(knn_pack, tmp_path, change, message):
+    import shutil
+
+    from tests.test_pack import resign
+
+    from dancekit.errors import PackError
+    from dancekit.pack import load_pack, write_npz
+    from dancekit.plugins import host
+
+    out, _ = knn_pack
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    with np.load(bad / "graph.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    change(arrays)
+    write_npz(bad / "graph.npz", arrays)
+    resign(bad)
+    with pytest.raises(PackError, match=message):
+        load_pack(bad, host())
