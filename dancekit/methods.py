@@ -161,7 +161,7 @@ class ChoreographyContext:
     @cached_property
     def costs(self) -> np.ndarray:
         """Dense transition costs ``(w, w)`` float32 between graph nodes."""
-        if self.pack.graph_kind != "dense":
+        if "costs" not in self.pack.graph:  # a sparse pack keeps only its kept edges' costs
             raise ArgumentError(f"the evaluation methods need a dense pack; {self.pack.name} keeps only its "
                                 "nearest transitions (build it with --graph dense)")
         return np.asarray(self.pack.graph["costs"], dtype=np.float32)

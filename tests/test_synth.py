@@ -285,3 +285,22 @@ def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
     assert sorted(p.name for p in out.iterdir()) == ["song.beats.json", "song.choreography.json", "song.glb",
                                                      "song.npz"]
     assert written["clip"] == str(out / "song.glb")
+
+
+def test_fresh_synth_imports_no_heavy_library(tmp_path):
+    """What the README's start-up section claims: a fresh `dancekit synth` with the starter
+    pack imports neither librosa, scikit-learn, scipy, numba nor pyopencl."""
+    import subprocess
+    import sys
+
+    song = data_dir("music", "supertuxkart-data", "hacienda.ogg")
+    code = ("import sys, atexit\n"
+            "atexit.register(lambda: print('TOP', ' '.join(sorted({m.split('.')[0] for m in sys.modules}))))\n"
+            f"sys.argv = ['dancekit', 'synth', {str(song)!r}, '--pack', 'starter', '--out', {str(tmp_path)!r}, '--json']\n"
+            "from dancekit.cli import run\nrun()\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert (tmp_path / "hacienda.glb").exists()
+    loaded = set(next(line for line in out.stdout.splitlines() if line.startswith("TOP ")).split()[1:])
+    assert {"numpy", "dancekit", "pygltflib"} <= loaded
+    assert not loaded & {"librosa", "sklearn", "scipy", "numba", "pyopencl", "trimesh"}, loaded
