@@ -79,6 +79,63 @@ def _edge_list(g, successors: np.ndarray) -> EdgeList:
     return EdgeList(len(g.nodes), g.edge_sources, g.edge_targets, g.edge_costs, next_node)
 
 
+def _take_files(path: Path) -> dict[str, bytes]:
+    """A take file or folder as ``{path relative to its parent: bytes}``."""
+    path = Path(path)
+    files = sorted(f for f in path.rglob("*") if f.is_file()) if path.is_dir() else [path]
+    return {str(f.relative_to(path.parent)): f.read_bytes() for f in files}
+
+
+def _analyse_sent(name: str, files: dict[str, bytes], genre: str, sync_method: str):
+    """On a Dask worker: analyse one take sent as its files; return ``(folder, analyses)``.
+
+    The worker needs no shared file system and uses its own plugins; the folder the
+    take was written to is returned so the client can put its own path back."""
+    import tempfile
+
+    from .plugins import host
+
+    with tempfile.TemporaryDirectory(prefix="dancekit-take-") as tmp:
+        for rel, blob in files.items():
+            f = Path(tmp) / rel
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_bytes(blob)
+        found = analyse_path(Path(tmp) / name, host(), unit="beat", genre=genre, use_cache=False,
+                             sync_method=sync_method)
+    return tmp, found
+
+
+def analyse_on_cluster(client, paths, analyse_here, genre: str, sync_method: str, on_done=None) -> list:
+    """Each take's analysis on a Dask cluster (takes travel as their files' bytes), in
+    the order of ``paths``; analyses and takes made in memory run here (``analyse_here``).
+    The results are the sequential run's: analysis runs BLAS on one thread, and file
+    paths in them are the client's."""
+    from dataclasses import replace
+
+    futures = {}
+    for i, p in enumerate(paths):
+        if isinstance(p, (str, Path)):
+            p = Path(p)
+            futures[i] = client.submit(_analyse_sent, p.name, _take_files(p), genre, sync_method, pure=False)
+    out: list = []
+    for i, p in enumerate(paths):
+        if i not in futures:
+            out += analyse_here(p)
+        else:
+            tmp, found = futures[i].result()
+            here = str(Path(p).resolve())
+
+            def local(x):
+                return x.replace(str(Path(tmp) / Path(p).name), here) if isinstance(x, str) else x
+
+            for a in found:
+                info = {k: local(v) for k, v in a.info.items()}
+                out.append(replace(a, source=local(a.source), info=info))
+        if on_done is not None:
+            on_done(i + 1)
+    return out
+
+
 def negative_pairs(pair_genre: np.ndarray, ratio: float, rng: np.random.Generator):
     """Random (motion i, music j) with i != j of the same genre, ``ratio`` per positive."""
     P = len(pair_genre)
@@ -137,7 +194,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
                sync_method: str = "beats", solver: str = "cpu", segment_distances=None, plugins=None,
-               balance_rule: str = "w", graph: str = "auto") -> dict:
+               balance_rule: str = "w", graph: str = "auto", client=None) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -167,6 +224,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         cheapest transitions from a nearest-neighbour index,
         :func:`dancekit.graph.knn_transitions`; needs the ``scale`` extra) or ``auto``:
         ``knn`` above :data:`KNN_ABOVE` segments
+    client : a ``distributed.Client``: the takes' analysis runs on its workers
+        (:func:`analyse_on_cluster`); the rest of the build runs here
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -206,11 +265,17 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                 return [a]
             return analyse_path(p, plugins, unit="beat", genre=genre, use_cache=use_cache, sync_method=sync_method)
 
-        # Per-take analysis is independent: threads (librosa, numpy and numba release the GIL).
-        with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
-            for k, found in enumerate(pool.map(analyse, paths)):
-                analyses += found
-                st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
+        if client is not None:
+            def done(k):
+                st.progress("analyse takes", k, len(paths) + len(motion_only))
+
+            analyses = analyse_on_cluster(client, paths, analyse, genre, sync_method, on_done=done)
+        else:
+            # Per-take analysis is independent: threads (numpy and numba release the GIL).
+            with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
+                for k, found in enumerate(pool.map(analyse, paths)):
+                    analyses += found
+                    st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
         if len(analyses) == len(paths):
             analyses, resynced = resync_outliers(analyses, list(paths), "beat", genre, use_cache, plugins=plugins,
                                                  sync_method=sync_method)

@@ -187,6 +187,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    balance: str = typer.Option("w", "--balance", help="Music weight of the descriptor rating: w (the largest whose held-out W is within 2 % of the lowest) or energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments)."),
+                   scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
                    min_motion: float = typer.Option(0.15, "--min-motion", help="Leave segments moving slower than this fraction of the median segment out of the graph (0: keep all)."),
@@ -201,11 +202,21 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     takes, skipped = expand_takes(data, genre)
     if not takes:
         raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
-    with _progress() as progress:
-        summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
-                             negative_ratio=negatives, motion_only=tuple(motion_only),
-                             min_motion=min_motion, use_cache=not no_cache, progress=progress,
-                             rating=rating, sync_method=sync, balance_rule=balance, graph=graph)
+    client = None
+    if scheduler:
+        from .batch import dask_client
+
+        client = dask_client(scheduler, workers=jobs or 2)
+    try:
+        with _progress() as progress:
+            summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
+                                 negative_ratio=negatives, motion_only=tuple(motion_only),
+                                 min_motion=min_motion, use_cache=not no_cache, progress=progress,
+                                 rating=rating, sync_method=sync, balance_rule=balance, graph=graph,
+                                 client=client)
+    finally:
+        if client is not None:
+            client.close()
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)

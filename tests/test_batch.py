@@ -74,10 +74,12 @@ def test_plan_skips_complete_sets_and_refuses_stem_clashes(tmp_path):
         plan_batch([a, c], out, "glb")
 
 
-def _cli(*args, cwd):
+def _cli(*args, cwd, env=None):
+    import os
+
     code = "import sys; from dancekit.cli import main; sys.exit(main(sys.argv[1:]))"
     return subprocess.run([sys.executable, "-c", code, *map(str, args)], cwd=cwd, capture_output=True, text=True,
-                          timeout=600)
+                          timeout=600, env=None if env is None else {**os.environ, **env})
 
 
 @pytest.mark.slow
@@ -173,3 +175,25 @@ def test_recovery_matches_only_its_own_stem(tmp_path):
     assert other.is_dir()
     assert recover_clips(tmp_path, "Title [Remix]") == ["finished publishing .Title [Remix].tmp-1"]
     assert (tmp_path / "Title [Remix].glb").read_bytes() == b"new" and not own.exists()
+
+
+def test_build_pack_analysis_on_dask_gives_the_same_pack(tmp_path):
+    """build-pack --scheduler local: the takes' analysis runs on 2 Dask worker processes
+    (takes sent as their files, no cache); the pack is the sequential build's, file for file."""
+    import distributed  # noqa: F401  (a test dependency: a missing one fails, never skips)
+
+    from tests.datapaths import data_dir
+
+    root = data_dir("tang2018")
+    takes = [root / n for n in ("DANCE_W_10", "DANCE_W_23", "DANCE_W_1")]
+    env = {"SOURCE_DATE_EPOCH": "1700000000"}
+    seq = _cli("build-pack", *takes, "--genre", "waltz", "--out", "seq", "--name", "w", "--no-cache", "--json",
+               cwd=tmp_path, env=env)
+    assert seq.returncode == 0, seq.stderr
+    r = _cli("build-pack", *takes, "--genre", "waltz", "--out", "dask", "--name", "w", "--scheduler", "local",
+             "--jobs", "2", "--json", cwd=tmp_path, env=env)
+    assert r.returncode == 0, r.stderr
+    a, b = json.loads((tmp_path / "seq" / "pack.json").read_text()), json.loads((tmp_path / "dask" / "pack.json").read_text())
+    assert a["digest"] == b["digest"]
+    for name in a["files"]:
+        assert (tmp_path / "seq" / name).read_bytes() == (tmp_path / "dask" / name).read_bytes(), name
