@@ -14,8 +14,8 @@ holds whole takes with their natural successors.
 Per size, each stage's wall time and its peak resident memory (the process's high-water
 mark, reset before the stage through /proc/self/clear_refs):
 
-* ``dense``: :func:`dancekit.graph.transition_costs` (W, W) and :func:`build_graph` (the
-  build-pack stage today), up to ``--dense-up-to`` segments;
+* ``dense``: :func:`dancekit.graph.transition_costs` (W, W), the dense build-pack's
+  costs (its :func:`build_graph` runs after, untimed), up to ``--dense-up-to`` segments;
 * ``knn``: :func:`dancekit.graph.knn_transitions` (faiss HNSW, 48 out and 12 in per
   segment, exact costs) and :func:`build_sparse_graph`;
 * ``dp sparse``: the cpu solver over the kNN graph for a 211-segment song (subsea's

@@ -111,11 +111,8 @@ def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512,
     aggregate : ``mean`` (librosa's default) or ``median`` over frequency
         bands (what ``librosa.beat.beat_track`` tracks, less swayed by one
         loud band)
-
-    Returns
-    -------
-    spectrum : :class:`dancekit.spectral.Spectrum`, optional
-        The song's analysis at ``hop_length``, when the caller has it.
+    spectrum : :class:`dancekit.spectral.Spectrum`, optional, the song's analysis at
+        ``hop_length`` when the caller has it
 
     Returns
     -------

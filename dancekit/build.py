@@ -49,9 +49,11 @@ class Stages:
 
 #: build-pack's transition graphs (see :func:`build_pack`).
 GRAPHS = ("auto", "dense", "knn")
-#: ``--graph auto`` builds the sparse kNN graph above this many segments: there the
-#: dense costs take 14 s and 1 GiB and grow as W^2 (62 s and 3.1 GiB at 10,000;
-#: bench/bench_scale.py), while the kNN graph's DP optimum matched the dense one's.
+#: ``--graph auto`` builds the sparse kNN graph above this many segments (counted before
+#: still ones are left out), when faiss is installed: there the dense costs take 14 s and
+#: 1 GiB and grow as W^2 (62 s and 3.1 GiB at 10,000; bench/bench_scale.py), while the
+#: DP over the kNN graph reached the dense optimum's cost (random ratings) to 5 digits at
+#: 5,000 segments and within 0.06 % at 10,000.
 KNN_ABOVE = 5000
 
 
@@ -123,17 +125,30 @@ def analyse_on_cluster(client, paths, analyse_here, genre: str, sync_method: str
             out += analyse_here(p)
         else:
             tmp, found = futures[i].result()
-            here = str(Path(p).resolve())
-
-            def local(x):
-                return x.replace(str(Path(tmp) / Path(p).name), here) if isinstance(x, str) else x
-
+            theirs = Path(tmp) / Path(p).name
+            swap = _path_swapper((str(theirs), str(theirs.resolve())), str(Path(p).resolve()))
             for a in found:
-                info = {k: local(v) for k, v in a.info.items()}
-                out.append(replace(a, source=local(a.source), info=info))
+                motion = a.motion.replace(source=swap(a.motion.source)) if a.motion.source else a.motion
+                out.append(replace(a, source=swap(a.source), info=swap(a.info), motion=motion))
         if on_done is not None:
             on_done(i + 1)
     return out
+
+
+def _path_swapper(theirs: tuple[str, ...], here: str):
+    """A function that replaces the worker's take path (any of ``theirs``) by ``here`` in a
+    string, and in every string inside nested dicts, lists and tuples."""
+    def swap(x):
+        if isinstance(x, str):
+            for t in theirs:
+                x = x.replace(t, here)
+            return x
+        if isinstance(x, dict):
+            return {k: swap(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return type(x)(swap(v) for v in x)
+        return x
+    return swap
 
 
 def negative_pairs(pair_genre: np.ndarray, ratio: float, rng: np.random.Generator):
@@ -271,7 +286,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
 
             analyses = analyse_on_cluster(client, paths, analyse, genre, sync_method, on_done=done)
         else:
-            # Per-take analysis is independent: threads (numpy and numba release the GIL).
+            # Per-take analysis is independent: threads (numpy releases the GIL in its loops).
             with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
                 for k, found in enumerate(pool.map(analyse, paths)):
                     analyses += found
@@ -403,6 +418,13 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         still = speed < min_motion * float(np.median(speed))
         successors = np.concatenate(succ)
         sparse = graph == "knn" or (graph == "auto" and S_all > KNN_ABOVE and _has_faiss())
+        if graph == "auto" and S_all > KNN_ABOVE and not sparse:
+            import warnings
+
+            warnings.warn(f"{S_all} segments: the dense graph's costs grow as W^2 (about 60 s and 3 GiB at "
+                          "10,000); pip install 'dancekit[scale]' for the kNN graph", stacklevel=2)
+        if sparse and still.all():
+            raise DancekitError("every motion segment is still (no joint moves); the takes hold no dance")
         if sparse:
             src, dst, cst = knn_transitions(ep, eo, sp, so, successors=successors, exclude=still,
                                             velocity_weight=graph_velocity_weight)
@@ -410,7 +432,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             edges = _edge_list(motion_graph, successors)
             jump = sampled_good_jump_cost(ep, eo, sp, so, motion_graph.nodes, edges.next_node, seed=seed,
                                           velocity_weight=graph_velocity_weight)
-            threshold = float("nan")
+            threshold = None
         else:
             T = transition_costs(ep, eo, sp, so, velocity_weight=graph_velocity_weight)
             motion_graph = build_graph(T, successors, keep_quantile=keep_quantile, exclude=still)
@@ -503,7 +525,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                       **({"kind": "sparse", "knn_out": KNN_OUT, "knn_in": KNN_IN} if sparse else {}),
                       "segments_before_pruning": int(S_all),
                       **({} if sparse else {"threshold": threshold}),
-                      "velocity_weight": graph_velocity_weight, "keep_quantile": keep_quantile,
+                      "velocity_weight": graph_velocity_weight,
+                      **({} if sparse else {"keep_quantile": keep_quantile}),
                       "min_motion": min_motion, "still_segments": int(still.sum()),
                       "median_segment_speed_mps": round(float(np.median(speed)), 4)},
             "rating": rating_entry(rating, tr if rating == "descriptors" else None, balance),

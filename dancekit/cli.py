@@ -186,7 +186,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    sync: str = typer.Option("beats", help="Motion-to-music clock: beats (music beats on the dancer's kinetic minima) or envelope (onset cross-correlation)."),
                    balance: str = typer.Option("w", "--balance", help="Music weight of the descriptor rating: w (the largest whose held-out W is within 2 % of the lowest) or energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
-                   graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments)."),
+                   graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
                    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
@@ -216,7 +216,10 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                                  client=client)
     finally:
         if client is not None:
+            cluster = getattr(client, "cluster", None)  # a LocalCluster started for this call
             client.close()
+            if scheduler == "local" and cluster is not None:
+                cluster.close()
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)

@@ -25,6 +25,8 @@ def uniform_filter1d(x: np.ndarray, size: int) -> np.ndarray:
     size = int(size)
     if size < 1:
         raise ValueError(f"size must be >= 1, got {size}")
+    if np.size(x) == 0:
+        return np.zeros(0)
     h = size // 2
     p = _held(x, h, size - 1 - h)
     c = np.concatenate(([0.0], np.cumsum(p)))
@@ -34,10 +36,11 @@ def uniform_filter1d(x: np.ndarray, size: int) -> np.ndarray:
 def gaussian_filter1d(x: np.ndarray, sigma: float, truncate: float = 4.0) -> np.ndarray:
     """Gaussian smoothing, standard deviation ``sigma`` samples, kernel cut at
     ``truncate`` sigma (radius ``int(truncate sigma + 0.5)``), weights summing to 1
-    (ends held). ``x (N,)`` -> ``(N,)`` float."""
+    (ends held). ``x (N,)`` -> ``(N,)`` float (an integer signal comes back as float,
+    where scipy keeps its dtype)."""
     sigma = float(sigma)
     r = int(truncate * sigma + 0.5)
-    if sigma <= 0 or r == 0:
+    if sigma <= 0 or r == 0 or np.size(x) == 0:
         return np.asarray(x, dtype=float).copy()
     k = np.exp(-0.5 / sigma ** 2 * np.arange(-r, r + 1) ** 2)
     k /= k.sum()
@@ -50,6 +53,8 @@ def maximum_filter1d(x: np.ndarray, size: int) -> np.ndarray:
     size = int(size)
     if size < 1:
         raise ValueError(f"size must be >= 1, got {size}")
+    if np.size(x) == 0:
+        return np.zeros(0)
     h = size // 2
     p = _held(x, h, size - 1 - h)
     return np.lib.stride_tricks.sliding_window_view(p, size).max(axis=1)

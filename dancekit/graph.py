@@ -11,6 +11,7 @@ costs exactly zero.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -403,7 +404,7 @@ def build_sparse_graph(sources, targets, costs, n_segments: int) -> SparseMotion
                              np.asarray(costs, dtype=np.float32)[keep])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class EdgeList:
     """A sparse pack's transition graph: ``w`` nodes, edges ``sources -> targets`` with
     ``costs`` (without any successor cost), and each node's natural successor.
@@ -440,14 +441,20 @@ class EdgeList:
             c[self.successor_edges] += np.float32(successor_extra)
         return Transitions.sparse(self.sources, self.targets, c, self.w)
 
-    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Costs of the transitions ``a[i] -> b[i]`` (inf where there is no edge)."""
+    @cached_property
+    def _sorted(self):
         key = self.sources.astype(np.int64) * self.w + self.targets
         order = np.argsort(key, kind="stable")
+        return key[order], self.costs[order]
+
+    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Costs of the transitions ``a[i] -> b[i]`` (inf where there is no edge)."""
         q = np.asarray(a, dtype=np.int64) * self.w + np.asarray(b, dtype=np.int64)
-        i = np.clip(np.searchsorted(key[order], q), 0, len(key) - 1)
-        hit = key[order][i] == q
-        return np.where(hit, self.costs[order][i], np.inf)
+        key, costs = self._sorted
+        if not len(key):
+            return np.full(q.shape, np.inf)
+        i = np.clip(np.searchsorted(key, q), 0, len(key) - 1)
+        return np.where(key[i] == q, costs[i], np.inf)
 
     def is_successor(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return self.next_node[np.asarray(a, dtype=np.int64)] == np.asarray(b, dtype=np.int64)

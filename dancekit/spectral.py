@@ -45,11 +45,6 @@ class Spectrum:
     n_fft: int = N_FFT
     hop: int = HOP
 
-    @property
-    def frame_rate(self) -> float:
-        """Frames per second."""
-        return self.sample_rate / self.hop
-
 
 def hann(n: int) -> np.ndarray:
     """Periodic Hann window of ``n`` samples (float64; ``scipy.signal.get_window('hann', n)``)."""

@@ -266,7 +266,12 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     if graph == "sparse":
         edges = pack.edge_list()
         trans = edges.transitions(balance["successor_cost"])
-        jump = good_jump(pack.manifest, edges=edges)
+        if pack.graph_kind == "dense":  # a dense pack's kept edges: its good jump over every pair
+            succ = np.zeros((len(nodes), len(nodes)), dtype=bool)
+            succ[np.flatnonzero(nxt >= 0), nxt[nxt >= 0]] = True
+            jump = good_jump(pack.manifest, pack.graph["costs"], succ)
+        else:
+            jump = good_jump(pack.manifest, edges=edges)
         phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump) \
             if section_starts and phrase_seams > 0 else None
     else:

@@ -350,5 +350,8 @@ def test_numpy_filters_and_distances_match_scipy():
         for sigma in (0.1, 0.7, 2.5, 6.25, 30.0):
             np.testing.assert_allclose(filters.gaussian_filter1d(x, sigma), nd.gaussian_filter1d(x, sigma, mode="nearest"),
                                        rtol=1e-10, atol=1e-10)
+    for f in (filters.uniform_filter1d, filters.maximum_filter1d):
+        assert f(np.zeros(0), 3).shape == (0,)
+    assert filters.gaussian_filter1d(np.zeros(0), 2.0).shape == (0,)
     a, b = rng.standard_normal((40, 38)), rng.standard_normal((300, 38))
     np.testing.assert_allclose(euclidean_distances(a, b, block_bytes=10_000), cdist(a, b), rtol=1e-13)

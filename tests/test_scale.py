@@ -55,8 +55,8 @@ def test_knn_transitions_find_the_cheapest_and_cost_them_exactly(states):
 
 
 def test_sparse_graph_loses_nothing_in_the_dp(states):
-    """The choreography DP over the kNN graph reaches the dense optimum's cost (real costs,
-    random ratings): the cheap transitions it drops are not ones an optimum takes."""
+    """The choreography DP over the kNN graph comes within 0.1 % of the dense optimum's cost
+    (real costs, random ratings): the transitions it drops are not ones an optimum takes."""
     from dancekit.solve import Transitions, solve
 
     ep, eo, sp, so, succ = states
@@ -80,7 +80,7 @@ def test_sparse_graph_loses_nothing_in_the_dp(states):
     R = np.random.default_rng(0).random((60, W), dtype=np.float32) * 0.3
     sparse = solve(R, Transitions.sparse(g.edge_sources, g.edge_targets, g.edge_costs, W), lam=0.3, solver=cpu, g=None)
     dense = solve(R, Transitions.dense(T), lam=0.3, solver=cpu, g=None)
-    assert dense.cost * (1 - 1e-9) <= sparse.cost <= dense.cost * 1.01
+    assert dense.cost * (1 - 1e-9) <= sparse.cost <= dense.cost * 1.001
 
 
 def test_knn_needs_faiss(monkeypatch, states):
@@ -111,7 +111,7 @@ def knn_pack(tmp_path_factory):
 
 def test_sparse_pack_builds_loads_and_dances(knn_pack, small_pack, tmp_path):
     """build-pack --graph knn stores only the kept edges, balances on them, and synth dances
-    with them (auto), close to the dense pack's optimum on the same song."""
+    with them (auto): every step of the dance is a kept edge."""
     from tests.datapaths import data_dir
 
     from dancekit.errors import ArgumentError
@@ -164,3 +164,39 @@ def test_tampered_sparse_graph_is_refused(knn_pack, tmp_path, change, message):
     resign(bad)
     with pytest.raises(PackError, match=message):
         load_pack(bad, host())
+
+
+def test_edge_list_lookups_and_sampled_jump(states):
+    from dancekit.graph import EdgeList, good_jump_cost, sampled_good_jump_cost
+
+    ep, eo, sp, so, succ = states
+    W = len(ep)
+    src, dst, cost = knn_transitions(ep, eo, sp, so, k_out=8, k_in=2, successors=succ, exact=True)
+    e = EdgeList(W, src, dst, cost, succ)
+    np.testing.assert_array_equal(e.cost(src[::7], dst[::7]), cost[::7])
+    missing = np.ones((W, W), dtype=bool)
+    missing[src, dst] = False
+    a, b = np.nonzero(missing)
+    assert np.isinf(e.cost(a[:100], b[:100])).all()
+    assert np.isinf(EdgeList(W, src[:0], dst[:0], cost[:0], succ).cost(a[:3], b[:3])).all()
+    np.testing.assert_array_equal(e.successor_edges, succ[src] == dst)
+    # the sampled good jump estimates the dense graph's (the 1 % quantile over all pairs)
+    T = transition_costs(ep, eo, sp, so)
+    mask = np.zeros((W, W), dtype=bool)
+    ok = succ >= 0
+    mask[np.flatnonzero(ok), succ[ok]] = True
+    dense = good_jump_cost(T, mask)
+    sampled = sampled_good_jump_cost(ep, eo, sp, so, np.arange(W), succ)
+    assert sampled == pytest.approx(dense, rel=0.1)
+
+
+def test_auto_graph_is_knn_above_the_threshold(monkeypatch, tmp_path):
+    """--graph auto: dense up to KNN_ABOVE segments, knn above (here with the bar lowered)."""
+    from tests.datapaths import data_dir
+
+    from dancekit import build
+
+    monkeypatch.setattr(build, "KNN_ABOVE", 50)
+    root = data_dir("tang2018")
+    s = build.build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", tmp_path / "p", learner="ridge", seed=3)
+    assert s["graph"] == "knn" and s["segments"] > 50

@@ -451,16 +451,16 @@ rng = np.random.default_rng(1)
 def problem(n, w):
     R = rng.random((n, w), dtype=np.float32); T = rng.random((w, w), dtype=np.float32)
     return R, Transitions.dense(T).weighted(0.6)
-R, W = problem(50, 300)
-H, back = sc.forward_pass_cpu(R[0], W, R[1:])
-Hr, br = forward_pass_numpy(R[0], W, R[1:])
-assert np.array_equal(H, Hr) and np.array_equal(back, br)
+R1, W1 = problem(50, 300)
+H1, back1 = sc.forward_pass_cpu(R1[0], W1, R1[1:])   # the numpy path
 print("numba" in sys.modules, sc._kernels is None)
 R, W = problem(200, 800)          # 1.3e8 relaxations: over the budget
 H, back = sc.forward_pass_cpu(R[0], W, R[1:])
 Hr, br = forward_pass_numpy(R[0], W, R[1:])
 assert np.array_equal(H, Hr) and np.array_equal(back, br)
 print("numba" in sys.modules, sc._kernels is None)
+H2, back2 = sc.forward_pass_cpu(R1[0], W1, R1[1:])   # the first problem again, now on the kernels
+assert np.array_equal(H1, H2) and np.array_equal(back1, back2)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
