@@ -399,8 +399,9 @@ def check_arrays(pack: GenrePack, where) -> None:
             bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not numbers")
     if not (np.isfinite(L["rotations"]).all() and np.isfinite(L["root_translation"]).all()):
         bad("library rotations or root translation hold NaN or infinite values")
-    norms = np.linalg.norm(L["rotations"].astype(np.float64), axis=-1)
-    if N and np.abs(norms - 1.0).max() > 1e-2:
+    # |q| in [0.99, 1.01], read as |q|^2 in one float32 pass (no float64 copy of the library)
+    sq = np.einsum("...i,...i->...", L["rotations"], L["rotations"]) if N else np.ones(1)
+    if N and (sq.min() < 0.99 ** 2 or sq.max() > 1.01 ** 2):
         bad("library rotations are not unit quaternions")
     if len(pack.manifest["takes"]) != T:
         bad(f"the manifest lists {len(pack.manifest['takes'])} takes but the library holds {T}")
