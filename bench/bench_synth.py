@@ -84,10 +84,12 @@ def cold_start(music, pack, pack_arg, runs):
 
     from dancekit.clip import write_clip
 
+    exporter = _exporter()
+
     def warm(out):
         t = time.perf_counter()
         r = synthesise_cpu(music, pack)
-        write_clip(r, out, "warm", "glb", exporter=_exporter())
+        write_clip(r, out, "warm", "glb", exporter=exporter)
         return time.perf_counter() - t
 
     fresh_t, warm_t = [], []

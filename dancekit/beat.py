@@ -121,18 +121,9 @@ def onset_envelope(samples: np.ndarray, sample_rate: int, hop_length: int = 512,
     """
     from . import spectral
 
-    spec = _spectrum(samples, sample_rate, hop_length, spectrum)
+    spec = spectral.analysis(samples, sample_rate, hop_length, spectrum)
     env = spectral.onset_strength(spec.mel_db, spec.n_fft, hop_length, aggregate)
     return env.astype(np.float64), sample_rate / hop_length
-
-
-def _spectrum(samples, sample_rate, hop_length, spectrum=None):
-    """``spectrum`` when it is the analysis at ``hop_length``, else a new one."""
-    from . import spectral
-
-    if spectrum is not None and spectrum.hop == hop_length and spectrum.sample_rate == int(sample_rate):
-        return spectrum
-    return spectral.analyse(samples, sample_rate, hop=hop_length)
 
 
 def onset_autocorrelation(env: np.ndarray) -> np.ndarray:
@@ -393,7 +384,7 @@ def accent_features(samples, sample_rate, hop_length, env, spectrum=None):
     :func:`accent_cues`."""
     from . import spectral
 
-    spec = _spectrum(samples, sample_rate, hop_length, spectrum)
+    spec = spectral.analysis(samples, sample_rate, hop_length, spectrum)
     fmax = min(8000.0, sample_rate / 2)
     mel = spectral.mel_filters(int(sample_rate), spec.n_fft, 64, fmax) @ spec.power
     logmel = spectral.power_to_db(mel, ref="max")
@@ -458,6 +449,7 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         When the music has no steady pulse (see :data:`MIN_PULSE_CLARITY`)
         or fewer than 2 beats are found.
     """
+    from . import spectral
     from .spectral import tempo as global_tempo
     from .spectral import tempogram
 
@@ -466,7 +458,7 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     y = np.asarray(samples, dtype=np.float32)
     if y.ndim != 1 or len(y) < 2 * hop_length:
         raise AudioError(no_beats)
-    spec = _spectrum(y, sample_rate, hop_length, spectrum)
+    spec = spectral.analysis(y, sample_rate, hop_length, spectrum)
     env, rate = onset_envelope(y, sample_rate, hop_length, spectrum=spec)
     if not np.isfinite(env).all() or env.max() <= 1e-8:
         raise AudioError(no_beats)

@@ -24,7 +24,8 @@ from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
 from .feature.normalise import fit_normaliser, normalise
 from .graph import (KNN_IN, KNN_OUT, EdgeList, boundary_states, build_graph, build_sparse_graph, good_jump_cost,
-                    knn_transitions, sampled_good_jump_cost, segment_speeds, transition_costs)
+                    knn_transitions, node_successors, sampled_good_jump_cost, segment_speeds,
+                    successor_matrix, transition_costs)
 from .pack import write_pack
 from .storage import build_time
 from .plugins import host
@@ -73,12 +74,8 @@ def _need_faiss() -> None:
 def _edge_list(g, successors: np.ndarray) -> EdgeList:
     """The sparse graph ``g`` (:class:`dancekit.graph.SparseMotionGraph`) with each node's
     natural successor (``successors (S,)`` segment -> next segment or -1) as a node index."""
-    S = len(successors)
-    pos = np.full(S, -1, dtype=np.int64)
-    pos[g.nodes] = np.arange(len(g.nodes))
-    nxt = successors[g.nodes]
-    next_node = np.where(nxt >= 0, pos[np.clip(nxt, 0, S - 1)], -1)
-    return EdgeList(len(g.nodes), g.edge_sources, g.edge_targets, g.edge_costs, next_node)
+    return EdgeList(len(g.nodes), g.edge_sources, g.edge_targets, g.edge_costs,
+                    node_successors(g.nodes, successors))
 
 
 def _take_files(path: Path) -> dict[str, bytes]:
@@ -676,12 +673,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     if edges is None:
         costs = np.asarray(graph.costs, dtype=np.float32).copy()
         np.fill_diagonal(costs, np.inf)
-        succ = np.zeros((W, W), dtype=bool)
-        pos = {int(s): i for i, s in enumerate(nodes)}
-        for i, s in enumerate(nodes):
-            nx = int(successors[s])
-            if nx >= 0 and nx in pos:
-                succ[i, pos[nx]] = True
+        succ = successor_matrix(node_successors(nodes, successors))
     else:
         costs, succ = edges, None
     refs, D = tr["refs"], tr["distances"]

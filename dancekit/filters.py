@@ -19,16 +19,25 @@ def _held(x: np.ndarray, before: int, after: int) -> np.ndarray:
     return np.pad(x, (before, after), mode="edge")
 
 
-def uniform_filter1d(x: np.ndarray, size: int) -> np.ndarray:
-    """Mean over ``size`` samples ``i - size // 2 .. i - size // 2 + size - 1`` of each ``i``
-    (ends held). ``x (N,)`` -> ``(N,)`` float."""
+def _window_padded(x: np.ndarray, size: int) -> np.ndarray:
+    """``x`` with its ends held so that output ``i`` reads the ``size`` samples
+    ``i - size // 2 .. i - size // 2 + size - 1`` (scipy's window, origin 0)."""
     size = int(size)
     if size < 1:
         raise ValueError(f"size must be >= 1, got {size}")
     if np.size(x) == 0:
         return np.zeros(0)
     h = size // 2
-    p = _held(x, h, size - 1 - h)
+    return _held(x, h, size - 1 - h)
+
+
+def uniform_filter1d(x: np.ndarray, size: int) -> np.ndarray:
+    """Mean over ``size`` samples ``i - size // 2 .. i - size // 2 + size - 1`` of each ``i``
+    (ends held). ``x (N,)`` -> ``(N,)`` float."""
+    p = _window_padded(x, size)
+    if not len(p):
+        return p
+    size = int(size)
     c = np.concatenate(([0.0], np.cumsum(p)))
     return (c[size:] - c[:-size]) / size
 
@@ -50,11 +59,7 @@ def gaussian_filter1d(x: np.ndarray, sigma: float, truncate: float = 4.0) -> np.
 def maximum_filter1d(x: np.ndarray, size: int) -> np.ndarray:
     """Largest of the ``size`` samples ``i - size // 2 .. i - size // 2 + size - 1`` of each ``i``
     (ends held). ``x (N,)`` -> ``(N,)`` float."""
-    size = int(size)
-    if size < 1:
-        raise ValueError(f"size must be >= 1, got {size}")
-    if np.size(x) == 0:
-        return np.zeros(0)
-    h = size // 2
-    p = _held(x, h, size - 1 - h)
-    return np.lib.stride_tricks.sliding_window_view(p, size).max(axis=1)
+    p = _window_padded(x, size)
+    if not len(p):
+        return p
+    return np.lib.stride_tricks.sliding_window_view(p, int(size)).max(axis=1)

@@ -203,14 +203,30 @@ def successor_nodes(nodes: np.ndarray, segment_take: np.ndarray, segment_frames:
     return np.where(ok, pos[nb], -1)
 
 
-def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: np.ndarray) -> np.ndarray:
-    """``(W, W)`` bool: node ``b`` plays on from node ``a`` in the same take
-    (:func:`successor_nodes` as a matrix)."""
-    nxt = successor_nodes(nodes, segment_take, segment_frames)
+def successor_matrix(next_node: np.ndarray) -> np.ndarray:
+    """``(W, W)`` bool from each node's natural successor ``next_node (W,)`` (-1: none)."""
+    nxt = np.asarray(next_node, dtype=np.int64)
     M = np.zeros((len(nxt), len(nxt)), dtype=bool)
     a = np.flatnonzero(nxt >= 0)
     M[a, nxt[a]] = True
     return M
+
+
+def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: np.ndarray) -> np.ndarray:
+    """``(W, W)`` bool: node ``b`` plays on from node ``a`` in the same take
+    (:func:`successor_nodes` as a matrix)."""
+    return successor_matrix(successor_nodes(nodes, segment_take, segment_frames))
+
+
+def node_successors(nodes: np.ndarray, successors: np.ndarray) -> np.ndarray:
+    """``(W,)`` int: the graph node of each node's natural successor, or -1, from
+    ``successors (S,)`` (each segment's next segment or -1) and the kept ``nodes (W,)``."""
+    nodes = np.asarray(nodes, dtype=np.int64)
+    S = len(successors)
+    pos = np.full(S, -1, dtype=np.int64)
+    pos[nodes] = np.arange(len(nodes))
+    nxt = np.asarray(successors, dtype=np.int64)[nodes]
+    return np.where(nxt >= 0, pos[np.clip(nxt, 0, S - 1)], -1)
 
 
 #: A good jump is the :data:`JUMP_QUANTILE` quantile of the costs of transitions

@@ -32,8 +32,7 @@ def segment_descriptions(samples: np.ndarray, sample_rate: int, bounds: np.ndarr
     """
     from . import spectral
 
-    if spectrum is None or spectrum.hop != hop_length or spectrum.sample_rate != int(sample_rate):
-        spectrum = spectral.analyse(samples, sample_rate, hop=hop_length)
+    spectrum = spectral.analysis(samples, sample_rate, hop_length, spectrum)
     X = np.vstack([spectral.mfcc(spectrum, 13), spectral.chroma(spectrum)])
     T = X.shape[1]
     f = np.clip(np.round(np.asarray(bounds, dtype=float) * sample_rate / hop_length).astype(int), 0, T - 1)

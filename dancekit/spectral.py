@@ -169,6 +169,14 @@ def analyse(samples: np.ndarray, sample_rate: int, n_fft: int = N_FFT, hop: int 
     return Spectrum(power, power_to_db(mel), int(sample_rate), n_fft, hop)
 
 
+def analysis(samples: np.ndarray, sample_rate: int, hop: int = HOP, spectrum: Spectrum | None = None) -> Spectrum:
+    """``spectrum`` when it is this song's analysis at ``hop`` (the caller's, computed
+    once), else :func:`analyse` now."""
+    if spectrum is not None and spectrum.hop == hop and spectrum.sample_rate == int(sample_rate):
+        return spectrum
+    return analyse(samples, sample_rate, hop=hop)
+
+
 def onset_strength(bands_db: np.ndarray, n_fft: int = N_FFT, hop: int = HOP, aggregate: str = "mean"):
     """Onset strength of a (bands, T) dB spectrogram: the positive first
     difference over frames, averaged (or ``median``) over bands, delayed to the

@@ -254,7 +254,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
-    from .graph import successor_nodes
+    from .graph import successor_matrix, successor_nodes
 
     nxt = successor_nodes(nodes, pack.library["segment_take"], pack.library["segment_frames"])
     graph = ("sparse" if pack.graph_kind == "sparse" else "dense") if graph in (None, "auto") else graph
@@ -267,16 +267,13 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         edges = pack.edge_list()
         trans = edges.transitions(balance["successor_cost"])
         if pack.graph_kind == "dense":  # a dense pack's kept edges: its good jump over every pair
-            succ = np.zeros((len(nodes), len(nodes)), dtype=bool)
-            succ[np.flatnonzero(nxt >= 0), nxt[nxt >= 0]] = True
-            jump = good_jump(pack.manifest, pack.graph["costs"], succ)
+            jump = good_jump(pack.manifest, pack.graph["costs"], successor_matrix(nxt))
         else:
             jump = good_jump(pack.manifest, edges=edges)
         phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump) \
             if section_starts and phrase_seams > 0 else None
     else:
-        succ = np.zeros((len(nodes), len(nodes)), dtype=bool)
-        succ[np.flatnonzero(nxt >= 0), nxt[nxt >= 0]] = True
+        succ = successor_matrix(nxt)
         costs = pack.graph["costs"]
         if balance["successor_cost"] > 0:
             costs = costs + np.float32(balance["successor_cost"]) * succ.astype(np.float32)

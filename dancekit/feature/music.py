@@ -83,6 +83,7 @@ import numpy as np
 from numpy import fft as _fft
 
 from dancekit.errors import ArgumentError, AudioError
+from dancekit.spectral import hann
 from dancekit.feature.normalise import fit_normaliser, normalise
 
 __all__ = [
@@ -286,7 +287,7 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     frame_rms = np.sqrt(np.maximum(c2[hi] - c2[lo], 0.0) / (2 * hop))
 
     # --- STFT, once for the song ------------------------------------------
-    win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n_fft) / n_fft)
+    win = hann(n_fft)
     win = (win * (2.0 / win.sum())).astype(np.float32)         # amplitude-calibrated Hann
     pad = n_fft // 2
     yp = np.zeros(y.size + 2 * pad + n_fft, dtype=np.float32)
@@ -320,7 +321,7 @@ def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndar
     frame_rate = sr / hop
     ctx = max(8, int(round(_CONTEXT_SECONDS * frame_rate)))
     half = ctx // 2
-    ctx_win = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(ctx) / ctx)
+    ctx_win = hann(ctx)
     centre = np.clip(np.round(wb.mean(axis=1) * frame_rate).astype(np.int64), 0, T - 1)
     onset_p = np.concatenate([np.zeros(half), onset, np.zeros(ctx)])
     loud_p = np.concatenate([np.full(half, loud[0]), loud, np.full(ctx, loud[-1])])
