@@ -45,9 +45,9 @@ class Library:
     @classmethod
     def from_pack(cls, pack) -> "Library":
         L = pack.library
-        fc = L["foot_contacts"].astype(bool) if "foot_contacts" in L else None
-        return cls(L["rotations"].astype(np.float64), L["root_translation"].astype(np.float64),
-                   L["take_frame_start"], L["segment_take"], L["segment_frames"], float(pack.manifest["fps"]), fc)
+        fc = L.foot_contacts.astype(bool) if L.foot_contacts is not None else None
+        return cls(L.rotations.astype(np.float64), L.root_translation.astype(np.float64),
+                   L.take_frame_start, L.segment_take, L.segment_frames, float(pack.manifest["fps"]), fc)
 
     def frame_index(self, segment: int, u: np.ndarray) -> np.ndarray:
         """Nearest library frame ``(T,)`` (global row) at fractions ``u`` of a segment."""

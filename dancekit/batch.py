@@ -44,6 +44,7 @@ class SynthSettings:
     phrase_seams: float | None = None
     mesh: bool = True
     pins: tuple = field(default_factory=tuple)
+    layout: str = "flat"
 
 
 def expand_songs(paths) -> list[Path]:
@@ -87,25 +88,26 @@ def expand_songs(paths) -> list[Path]:
     return out
 
 
-def clip_files(out_dir, stem: str, fmt: str) -> list[Path]:
-    """The files :func:`dancekit.clip.write_clip` writes for one song."""
-    from .clip import NATIVE_FORMAT
+def clip_files(out_dir, stem: str, fmt: str, layout: str = "flat") -> list[Path]:
+    """The files :func:`dancekit.clip.write_clip` writes for one song (:data:`dancekit.clip.LAYOUTS`)."""
+    from .clip import NATIVE_FORMAT, clip_dir
 
-    out = Path(out_dir)
+    out = clip_dir(out_dir, stem, layout)
     names = [f"{stem}.{fmt}"] + ([f"{stem}.{NATIVE_FORMAT}"] if fmt != NATIVE_FORMAT else [])
     return [out / n for n in names + [f"{stem}.beats.json", f"{stem}.choreography.json"]]
 
 
-def is_complete(out_dir, stem: str, fmt: str) -> bool:
+def is_complete(out_dir, stem: str, fmt: str, layout: str = "flat") -> bool:
     """True when the song's clip set in ``fmt`` was published whole by one writer
     (:func:`dancekit.clip.clip_set_complete`: the choreography's file table matches)."""
     from .clip import clip_set_complete
 
     # the set in this format: each of its files is in the manifest (not left by an older run)
-    return clip_set_complete(out_dir, stem, required=[f.name for f in clip_files(out_dir, stem, fmt)[:-1]])
+    return clip_set_complete(out_dir, stem, required=[f.name for f in clip_files(out_dir, stem, fmt, layout)[:-1]],
+                             layout=layout)
 
 
-def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> list[dict]:
+def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False, layout: str = "flat") -> list[dict]:
     """One entry per song: ``song``, ``stem`` and ``skip`` (its clip set is complete and not ``force``).
 
     Raises
@@ -128,8 +130,8 @@ def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False) -> lis
             raise ArgumentError(f"{by_stem[folded[stem.casefold()]]} and {s} differ only in case ({stem}); on a "
                                 "case-insensitive file system their clips would overwrite each other: rename one")
         folded[stem.casefold()] = stem
-        check_clip_out(out_dir, stem)
-        plan.append({"song": s, "stem": stem, "skip": (not force) and is_complete(out_dir, stem, fmt)})
+        check_clip_out(out_dir, stem, layout)
+        plan.append({"song": s, "stem": stem, "skip": (not force) and is_complete(out_dir, stem, fmt, layout)})
     return plan
 
 
@@ -147,7 +149,7 @@ def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, ex
                             phrase_seams=settings.phrase_seams)
         t1 = time.perf_counter()
         report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
-                            exporter=exporter, lock=lock)
+                            exporter=exporter, lock=lock, layout=settings.layout)
     report.update({"objective": result.cost, "solver": settings.solver, "pack": pack.name,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
                    "segments_used": len(result.segments),
@@ -193,13 +195,13 @@ def _worker_song(entry: dict, out_dir: str) -> dict:
                                               w["settings"], w["exporter"]))
 
 
-def _skipped(plan: list[dict], out_dir, fmt: str, tell) -> tuple[dict, list[int]]:
+def _skipped(plan: list[dict], out_dir, fmt: str, tell, layout: str = "flat") -> tuple[dict, list[int]]:
     """The results of the songs ``plan`` skips (reported through ``tell``) and the indices to dance."""
     results, todo = {}, []
     for i, e in enumerate(plan):
         if e["skip"]:
             results[i] = {"song": str(e["song"]), "stem": e["stem"], "status": "skipped",
-                          "clip": str(clip_files(out_dir, e["stem"], fmt)[0]), "seconds": 0.0}
+                          "clip": str(clip_files(out_dir, e["stem"], fmt, layout)[0]), "seconds": 0.0}
             tell(results[i])
         else:
             todo.append(i)
@@ -226,7 +228,7 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
     if jobs < 1:
         raise ArgumentError(f"--jobs must be at least 1, got {jobs}")
     tell = on_result or (lambda r: None)
-    results, todo = _skipped(plan, out_dir, settings.fmt, tell)
+    results, todo = _skipped(plan, out_dir, settings.fmt, tell, settings.layout)
     if jobs == 1 or len(todo) <= 1:
         for i in todo:
             e = plan[i]
@@ -273,7 +275,7 @@ def _dask_song(pack, song_name: str, audio: bytes, stem: str, settings: dict) ->
     from .clip import NATIVE_FORMAT
     from .plugins import host
 
-    cfg = SynthSettings(**settings)
+    cfg = SynthSettings(**dict(settings, layout="flat"))  # the client publishes in its own layout
     # One song at a time per worker process: BLAS is limited to one thread process-wide while
     # a song is danced (storage.one_blas_thread), so songs overlapping on a multi-thread
     # worker would turn it back on for each other and change the clips' last bits.
@@ -319,7 +321,7 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
     from .clip import ClipLock, publish_files
 
     tell = on_result or (lambda r: None)
-    results, todo = _skipped(plan, out_dir, settings.fmt, tell)
+    results, todo = _skipped(plan, out_dir, settings.fmt, tell, settings.layout)
     if not todo:
         return [results[i] for i in range(len(plan))]
     threads = sum(client.nthreads().values()) or 1
@@ -360,7 +362,7 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
         if res["status"] == "ok":
             try:
                 with ClipLock(out_dir, e["stem"]) as lock:
-                    publish_files(out_dir, e["stem"], files, lock)
+                    publish_files(out_dir, e["stem"], files, lock, layout=settings.layout)
                 res["clip"] = str(Path(out_dir) / Path(res["clip"]).name)
             except DancekitError as err:
                 res = {**res, "status": "failed", "error": " ".join(str(err).split())}

@@ -1,19 +1,26 @@
 """build-pack: learn a genre from captured dance and its music (paper 3-5.1).
 
-Data flows one way: takes -> per-take analysis (:mod:`dancekit.corpus`) ->
-normalised features -> training pairs with labels (eq. 1) -> correlation
-coefficients -> mRMR selection -> learner -> motion graph -> pack.
+Data flows one way, one named stage after another (:func:`build_pack`):
+
+1. :func:`analyse_corpus`: per-take analysis (:mod:`dancekit.corpus`), clocks, bars;
+2. :func:`normalised_features`: the paper's features, normalised over the corpus;
+3. the rating: :func:`descriptor_rating` (default) or :func:`paper_rating` (eq.-1
+   labels, correlation coefficients, mRMR selection, learner);
+4. :func:`motion_graph_of`: the motion graph, dense or kNN;
+5. :func:`descriptor_balance`: lambda, successor cost and music weight on held-out takes;
+6. :func:`pack_manifest` and the arrays (:mod:`dancekit.pack_arrays`), written by
+   :func:`dancekit.pack.write_pack`.
 """
 from __future__ import annotations
 
 import time
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from sklearn.dummy import DummyRegressor
 
-from . import rotations as rot
 from .correlations import correlation_names, correlations
 from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_take, choose_unit, cut_bars,
                      pack_skeleton, resync_outliers)
@@ -27,6 +34,7 @@ from .graph import (KNN_IN, KNN_OUT, EdgeList, boundary_states, build_graph, bui
                     knn_transitions, node_successors, sampled_good_jump_cost, segment_speeds,
                     successor_matrix, transition_costs)
 from .pack import write_pack
+from .pack_arrays import FeatureArrays, GraphArrays, LibraryArrays
 from .storage import build_time
 from .plugins import host
 from .take import Take
@@ -265,61 +273,172 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     rng = np.random.default_rng(seed)
 
     with st.stage("analyse takes"):
-        analyses: list[TakeAnalysis] = []
-        from concurrent.futures import ThreadPoolExecutor
-
-        def analyse(p):
-            if isinstance(p, TakeAnalysis):  # analysed already (evaluation folds)
-                return [p]
-            if isinstance(p, Take):  # takes made in memory (the starter material)
-                a = analyse_take(p, unit="beat", sync_method=sync_method)
-                a.genre = a.genre or genre
-                return [a]
-            return analyse_path(p, plugins, unit="beat", genre=genre, use_cache=use_cache, sync_method=sync_method)
-
-        if client is not None:
-            def done(k):
-                st.progress("analyse takes", k, len(paths) + len(motion_only))
-
-            analyses = analyse_on_cluster(client, paths, analyse, genre, sync_method, on_done=done)
-        else:
-            # Per-take analysis is independent: threads (numpy releases the GIL in its loops).
-            with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
-                for k, found in enumerate(pool.map(analyse, paths)):
-                    analyses += found
-                    st.progress("analyse takes", k + 1, len(paths) + len(motion_only))
-        if len(analyses) == len(paths):
-            analyses, resynced = resync_outliers(analyses, list(paths), "beat", genre, use_cache, plugins=plugins,
-                                                 sync_method=sync_method)
-            analyses, bar_clock = align_bars(analyses, list(paths), genre, use_cache, sync_method=sync_method,
-                                             plugins=plugins)
-        else:
-            resynced, bar_clock = [], {"before": None, "shifted": {}}
-        music_takes = [a for a in analyses if a.has_music]
-        extra = []
-        for p in motion_only:
-            extra += analyse_path(p, plugins, unit="beat", use_cache=use_cache)
-        if not music_takes:
-            raise DancekitError("none of the takes has music; build-pack needs takes danced to music")
-        unit, meter = choose_unit(unit, music_takes, bar_clock)
-        if unit == "bar":
-            def bars(a):  # evaluation folds may hand in takes cut in bars already
-                return a if a.info.get("unit") == "bar" else cut_bars(a, meter["meter"], meter["offset"])
-
-            music_takes = [bars(a) for a in music_takes]
-            extra = [bars(a) for a in extra]
-        library = music_takes + extra
+        corpus = analyse_corpus(paths, motion_only, genre, unit, plugins, st, jobs=jobs, use_cache=use_cache,
+                                sync_method=sync_method, client=client)
     with st.stage("features"):
-        music_raw = np.concatenate([a.music_raw for a in music_takes])
-        motion_raw_all = np.concatenate([a.motion_raw for a in library])
-        music_range = fit_normaliser(music_raw)
-        motion_range = fit_normaliser(motion_raw_all)
-        music_f = normalise(music_raw, music_range)
-        motion_f = normalise(motion_raw_all, motion_range)
-        P = len(music_f)  # pairs = the segments of the music takes, in order
-        pair_genre = np.zeros(P, dtype=np.int64)  # one genre per pack
-    if P < 10:
-        raise DancekitError(f"only {P} motion-music pairs were cut; give longer or more takes")
+        feats = normalised_features(corpus)
+    if feats.pairs < 10:
+        raise DancekitError(f"only {feats.pairs} motion-music pairs were cut; give longer or more takes")
+    dist_fn = segment_distance_fn(corpus.library, segment_distances)
+
+    def make():
+        return make_learner(learner_cls, seed, learner_params)
+
+    if rating == "paper":
+        learned = paper_rating(feats, dist_fn, make, learner, learner_cls, plugins, st, rng,
+                               negative_ratio=negative_ratio, seed=seed)
+    else:
+        learned = descriptor_rating(corpus, dist_fn, make, learner, st, rng, seed=seed)
+    with st.stage("graph"):
+        built = motion_graph_of(corpus.library, graph, min_motion=min_motion, velocity_weight=graph_velocity_weight,
+                                keep_quantile=keep_quantile, seed=seed)
+    balance = None
+    if rating == "descriptors" and len(learned.heldout):
+        with st.stage("balance"):
+            balance = descriptor_balance(learned.training_rows, make, built.graph, built.successors,
+                                         corpus.segment_take, learned.heldout, plugins.get("solver", solver),
+                                         rule=balance_rule, edges=built.edges, jump=built.jump)
+    with st.stage("write"):
+        genres = sorted({a.genre or genre for a in corpus.library})
+        library = LibraryArrays.from_takes(
+            corpus.library, [genres.index(a.genre or genre) for a in corpus.library],
+            [foot_contacts(a.motion.positions, a.motion.skeleton.names, a.motion.fps) for a in corpus.library])
+        features = feature_arrays(feats, learned.training_rows)
+        params, model_arrays = learned.model.to_state()
+        manifest = pack_manifest(corpus, learned, built, balance, genres, genre=genre,
+                                 name=name or Path(out).resolve().name, created=created, description=description,
+                                 learner=learner, rating=rating, graph_velocity_weight=graph_velocity_weight,
+                                 keep_quantile=keep_quantile, min_motion=min_motion, negative_ratio=negative_ratio,
+                                 seed=seed)
+        write_pack(out, manifest, library, features, GraphArrays.from_graph(built.graph, built.sparse), params,
+                   model_arrays)
+    music_takes = corpus.music_takes
+    return {
+        "pack": str(out), "takes": len(corpus.library), "music_takes": len(music_takes),
+        "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(learned.pairs),
+        "segments": int(built.n_segments), "graph": "knn" if built.sparse else "dense",
+        "graph_nodes": int(len(built.graph.nodes)), "graph_edges": int(len(built.graph.edge_sources)),
+        "still_segments": int(built.still.sum()),
+        "unit": corpus.unit, "meter": corpus.meter,
+        "sync": {a.name: a.info.get("sync") for a in music_takes},
+        "resynced_with_genre_median_scale": corpus.resynced,
+        "selected_coefficients": int(len(learned.selected)), "selection_order": learned.order_method,
+        "accuracy": manifest["accuracy"], "rating": manifest["rating"],
+        "timings_s": st.timings,
+    }
+
+
+# -- the build's stages, in order ----------------------------------------------------
+
+
+@dataclass
+class Corpus:
+    """The analysed takes a pack is built from, cut in the pack's unit (build stage 1).
+
+    ``music_takes`` were danced to music (their segments are the training pairs);
+    ``extra`` are motion-only captures (graph nodes only). ``library`` is both, in
+    pack order: the order of the pack's takes and segments.
+    """
+
+    music_takes: list
+    extra: list
+    unit: str
+    meter: dict
+    resynced: list
+
+    @property
+    def library(self) -> list:
+        return self.music_takes + self.extra
+
+    @property
+    def segment_take(self) -> np.ndarray:
+        """(S,) int, the library take of each segment."""
+        return np.concatenate([np.full(len(a.segment_frames), t) for t, a in enumerate(self.library)])
+
+    @property
+    def segment_has_music(self) -> np.ndarray:
+        """(S,) bool, the segment was danced to music."""
+        return np.concatenate([np.full(len(a.segment_frames), a.has_music) for a in self.library])
+
+
+def analyse_corpus(paths, motion_only, genre: str, unit: str, plugins, st: Stages, jobs: int | None = None,
+                   use_cache: bool = True, sync_method: str = "beats", client=None) -> Corpus:
+    """Analyse every take (in threads, or on a Dask ``client``), put outlier clocks on the
+    genre's median, align the takes' bars, choose the unit and cut bars where it is ``bar``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def analyse(p):
+        if isinstance(p, TakeAnalysis):  # analysed already (evaluation folds)
+            return [p]
+        if isinstance(p, Take):  # takes made in memory (the starter material)
+            a = analyse_take(p, unit="beat", sync_method=sync_method)
+            a.genre = a.genre or genre
+            return [a]
+        return analyse_path(p, plugins, unit="beat", genre=genre, use_cache=use_cache, sync_method=sync_method)
+
+    total = len(paths) + len(motion_only)
+    analyses: list[TakeAnalysis] = []
+    if client is not None:
+        analyses = analyse_on_cluster(client, paths, analyse, genre, sync_method,
+                                      on_done=lambda k: st.progress("analyse takes", k, total))
+    else:
+        # Per-take analysis is independent: threads (numpy releases the GIL in its loops).
+        with ThreadPoolExecutor(max_workers=max(1, jobs or 1)) as pool:
+            for k, found in enumerate(pool.map(analyse, paths)):
+                analyses += found
+                st.progress("analyse takes", k + 1, total)
+    if len(analyses) == len(paths):
+        analyses, resynced = resync_outliers(analyses, list(paths), "beat", genre, use_cache, plugins=plugins,
+                                             sync_method=sync_method)
+        analyses, bar_clock = align_bars(analyses, list(paths), genre, use_cache, sync_method=sync_method,
+                                         plugins=plugins)
+    else:
+        resynced, bar_clock = [], {"before": None, "shifted": {}}
+    music_takes = [a for a in analyses if a.has_music]
+    extra = []
+    for p in motion_only:
+        extra += analyse_path(p, plugins, unit="beat", use_cache=use_cache)
+    if not music_takes:
+        raise DancekitError("none of the takes has music; build-pack needs takes danced to music")
+    unit, meter = choose_unit(unit, music_takes, bar_clock)
+    if unit == "bar":
+        def bars(a):  # evaluation folds may hand in takes cut in bars already
+            return a if a.info.get("unit") == "bar" else cut_bars(a, meter["meter"], meter["offset"])
+
+        music_takes = [bars(a) for a in music_takes]
+        extra = [bars(a) for a in extra]
+    return Corpus(music_takes, extra, unit, meter, resynced)
+
+
+@dataclass
+class NormalisedFeatures:
+    """The paper's per-segment features (3.2), min-max normalised over the corpus.
+
+    music : (P, 6, 38) one row per music segment (the training pairs, in order);
+    motion : (S, 6, M) one row per library segment; the ranges (2, 38) / (2, M).
+    """
+
+    music: np.ndarray
+    motion: np.ndarray
+    music_range: np.ndarray
+    motion_range: np.ndarray
+
+    @property
+    def pairs(self) -> int:
+        return int(len(self.music))
+
+
+def normalised_features(corpus: Corpus) -> NormalisedFeatures:
+    music_raw = np.concatenate([a.music_raw for a in corpus.music_takes])
+    motion_raw = np.concatenate([a.motion_raw for a in corpus.library])
+    music_range, motion_range = fit_normaliser(music_raw), fit_normaliser(motion_raw)
+    return NormalisedFeatures(normalise(music_raw, music_range), normalise(motion_raw, motion_range),
+                              np.asarray(music_range), np.asarray(motion_range))
+
+
+def segment_distance_fn(library: list, segment_distances=None):
+    """``(idx_a, idx_b) -> Dist_m (N,)`` metres between library segments (eq. 1), from
+    ``segment_distances`` (a shared table) where it answers, else computed."""
     seg_pos = segment_positions(library)
 
     def dist_fn(ia, ib):
@@ -328,221 +447,227 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             if d is not None:
                 return np.asarray(d, dtype=np.float64)
         return pair_distances(seg_pos, seg_pos, ia, ib, PACK_FPS, mirror_indices=key_mirror_indices(KEY_JOINTS))
+    return dist_fn
 
-    seg_take_all = np.concatenate([np.full(len(a.segment_frames), t) for t, a in enumerate(library)])
-    has_music_all = np.concatenate([np.full(len(a.segment_frames), a.has_music) for a in library])
-    if rating == "paper":
-        with st.stage("labels"):
-            neg_i, neg_j = negative_pairs(pair_genre, negative_ratio, rng)
-            dist = dist_fn(neg_i, neg_j)
-            motion_idx = np.concatenate([np.arange(P), neg_i])
-            music_idx = np.concatenate([np.arange(P), neg_j])
-            y = np.concatenate([np.zeros(P), labels(dist)]).astype(np.float64)
-        with st.stage("correlations"):
-            X = correlations(motion_f[motion_idx], music_f[music_idx])
-        with st.stage("selection"):
-            from .rating import cross_validated_accuracy
-            from .selection import selection_order, select_features
 
-            quick = plugins.get("learner", "ridge")
+@dataclass
+class LearnedRating:
+    """The rating function a pack carries (build stage 2).
 
-            def evaluate(idx):
-                return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed,
-                                                groups=music_idx)
+    model : the fitted learner; selected, history, order_method : the paper's chosen
+    correlation coefficients and how (empty for descriptors); accuracy : eq.-2 accuracy
+    per learner on held-out groups; training : the manifest's ``training`` entry;
+    training_rows : the descriptor rating's training data
+    (:func:`descriptor_training`; None for ``paper``); heldout : the takes the balance
+    is chosen on; pairs : motion-music pairs.
+    """
 
-            order, order_method = selection_order(X, y)
-            selected, history = select_features(X, y, evaluate, order=order)
-            selected = np.asarray(selected, dtype=np.int64)
-        with st.stage("learner"):
-            from .rating import accuracy_table
+    model: object
+    selected: np.ndarray
+    history: list
+    order_method: str
+    accuracy: dict
+    training: dict
+    pairs: int
+    training_rows: dict | None = None
+    heldout: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
-            def make():
-                return make_learner(learner_cls, seed, learner_params)
 
-            model = make().fit(X[:, selected], y)
-            factories = dict(learner_cls.base_factories(seed)) if hasattr(learner_cls, "base_factories") else {}
-            factories[learner] = make
-            factories["constant"] = lambda: DummyRegressor(strategy="median")  # the floor to beat
-            accuracy = accuracy_table(factories, X[:, selected], y, folds=10, seed=seed, groups=music_idx)
-    else:
-        from .balance import HELDOUT_TAKES
+def paper_rating(feats: NormalisedFeatures, dist_fn, make, learner: str, learner_cls, plugins, st: Stages,
+                 rng: np.random.Generator, negative_ratio: float, seed: int) -> LearnedRating:
+    """The paper's rating (3-5.1): eq.-1 labels of random pairs, correlation coefficients,
+    mRMR selection, the learner, and the accuracy table against the constant predictor."""
+    P = feats.pairs
+    pair_genre = np.zeros(P, dtype=np.int64)  # one genre per pack
+    with st.stage("labels"):
+        neg_i, neg_j = negative_pairs(pair_genre, negative_ratio, rng)
+        dist = dist_fn(neg_i, neg_j)
+        motion_idx = np.concatenate([np.arange(P), neg_i])
+        music_idx = np.concatenate([np.arange(P), neg_j])
+        y = np.concatenate([np.zeros(P), labels(dist)]).astype(np.float64)
+    with st.stage("correlations"):
+        X = correlations(feats.motion[motion_idx], feats.music[music_idx])
+    with st.stage("selection"):
+        from .rating import cross_validated_accuracy
+        from .selection import select_features, selection_order
 
-        music_ids = np.unique(seg_take_all[has_music_all])
-        heldout = np.sort(rng.choice(music_ids, size=min(HELDOUT_TAKES, len(music_ids)), replace=False)) \
-            if len(music_ids) >= 3 else np.zeros(0, dtype=np.int64)
-        with st.stage("prior"):
-            tr = descriptor_training(library, dist_fn, seg_take_all, has_music_all, rng, heldout)
-        with st.stage("learner"):
-            from .rating import accuracy_table
+        quick = plugins.get("learner", "ridge")
 
-            def make():
-                return make_learner(learner_cls, seed, learner_params)
+        def evaluate(idx):
+            return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed, groups=music_idx)
 
-            model = make().fit(tr["X"], tr["y"])
-            factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median")}
-            n_groups = len(np.unique(tr["row_music_take"]))
-            accuracy = accuracy_table(factories, tr["X"], tr["y"], folds=min(10, n_groups), seed=seed,
-                                      groups=tr["row_music_take"]) if n_groups >= 2 else \
-                {learner: None, "constant": None}
-            if n_groups >= 2:  # the motion prior alone, for comparison (not used by the rating)
-                accuracy["prior only"] = accuracy_table({"p": lambda: _FirstColumn(make)}, tr["X_all"], tr["y"],
-                                                        folds=min(10, n_groups), seed=seed,
-                                                        groups=tr["row_music_take"])["p"]
-            selected, history, order_method = np.zeros(0, dtype=np.int64), [], "descriptors"
-            P = int(has_music_all.sum())
-    with st.stage("graph"):
-        ends, starts, succ = [], [], []
-        offset = 0
-        for a in library:
-            r = a.motion.rotations
-            ep, eo = boundary_states(r, PACK_FPS, a.segment_frames[:, 1])
-            sp, so = boundary_states(r, PACK_FPS, a.segment_frames[:, 0])
-            ends.append((ep, eo))
-            starts.append((sp, so))
-            n = len(a.segment_frames)
-            nxt = np.arange(1, n + 1) + offset
-            contiguous = np.abs(a.segment_frames[1:, 0] - a.segment_frames[:-1, 1]) < 0.5
-            nxt = np.where(np.r_[contiguous, False], nxt, -1)
-            succ.append(nxt)
-            offset += n
-        ep = np.concatenate([e[0] for e in ends]); eo = np.concatenate([e[1] for e in ends])
-        sp = np.concatenate([s[0] for s in starts]); so = np.concatenate([s[1] for s in starts])
-        S_all = len(ep)
-        # Still segments (the dancer waiting, frozen capture) would make a standing
-        # loop the cheapest choreography: they stay in training but not in the graph.
-        speed = np.concatenate([segment_speeds(a.motion.positions, a.segment_frames, PACK_FPS)
-                                for a in library])
-        still = speed < min_motion * float(np.median(speed))
-        successors = np.concatenate(succ)
-        sparse = graph == "knn" or (graph == "auto" and S_all > KNN_ABOVE and _has_faiss())
-        if graph == "auto" and S_all > KNN_ABOVE and not sparse:
-            import warnings
+        order, order_method = selection_order(X, y)
+        selected, history = select_features(X, y, evaluate, order=order)
+        selected = np.asarray(selected, dtype=np.int64)
+    with st.stage("learner"):
+        from .rating import accuracy_table
 
-            warnings.warn(f"{S_all} segments: the dense graph's costs grow as W^2 (about 60 s and 3 GiB at "
-                          "10,000); pip install 'dancekit[scale]' for the kNN graph", stacklevel=2)
-        if sparse and still.all():
-            raise DancekitError("every motion segment is still (no joint moves); the takes hold no dance")
-        if sparse:
-            src, dst, cst = knn_transitions(ep, eo, sp, so, successors=successors, exclude=still,
-                                            velocity_weight=graph_velocity_weight)
-            motion_graph = build_sparse_graph(src, dst, cst, S_all)
-            edges = _edge_list(motion_graph, successors)
-            jump = sampled_good_jump_cost(ep, eo, sp, so, motion_graph.nodes, edges.next_node, seed=seed,
-                                          velocity_weight=graph_velocity_weight)
-            threshold = None
-        else:
-            T = transition_costs(ep, eo, sp, so, velocity_weight=graph_velocity_weight)
-            motion_graph = build_graph(T, successors, keep_quantile=keep_quantile, exclude=still)
-            edges, jump, threshold = None, None, float(motion_graph.threshold)
-    balance = None
-    if rating == "descriptors" and len(heldout):
-        with st.stage("balance"):
-            balance = descriptor_balance(tr, make, motion_graph, successors, seg_take_all, heldout,
-                                         plugins.get("solver", solver), rule=balance_rule, edges=edges, jump=jump)
-    with st.stage("write"):
-        skeleton = pack_skeleton(library)
-        frame_start = np.cumsum([0] + [a.motion.n_frames for a in library])
-        seg_take = np.concatenate([np.full(len(a.segment_frames), t) for t, a in enumerate(library)])
-        genres = sorted({a.genre or genre for a in library})
-        seg_genre = np.concatenate([np.full(len(a.segment_frames), genres.index(a.genre or genre))
-                                    for a in library])
-        arrays = {
-            "library.npz": {
-                "rotations": np.concatenate([rot.make_continuous(a.motion.rotations) for a in library]).astype(np.float32),
-                "root_translation": np.concatenate([a.motion.root_translation for a in library]).astype(np.float32),
-                "take_frame_start": frame_start.astype(np.int64),
-                "take_offsets": np.stack([a.motion.skeleton.offsets for a in library]).astype(np.float32),
-                "segment_take": seg_take.astype(np.int64),
-                "segment_frames": np.concatenate([a.segment_frames for a in library]).astype(np.float64),
-                "segment_genre": seg_genre.astype(np.int64),
-                "segment_has_music": np.concatenate([np.full(len(a.segment_frames), a.has_music)
-                                                     for a in library]),
-                # per frame, left and right foot planted on the (levelled) floor
-                "foot_contacts": np.concatenate([foot_contacts(a.motion.positions, a.motion.skeleton.names,
-                                                               a.motion.fps) for a in library]).astype(np.uint8),
-            },
-            "features.npz": {
-                "motion_features": motion_f.astype(np.float32),
-                "music_range": np.asarray(music_range, dtype=np.float32),
-                "motion_range": np.asarray(motion_range, dtype=np.float32),
-                **({} if rating == "paper" else {
-                    "motion_prior_z": tr["prior_z"].astype(np.float32),
-                    "motion_intensity_rank": tr["intensity_rank"].astype(np.float32),
-                    "segment_duration_s": tr["duration_s"].astype(np.float32),
-                    "segment_bar_phase": tr["bar_phase"].astype(np.int64),
-                    "segment_beat_alignment": tr["beat_alignment"].astype(np.float32),
-                    "reference_distances": tr["distances"].astype(np.float16),
-                    "reference_music": tr["ref_music"].astype(np.float32),
-                    "music_metric": tr["music_metric"].astype(np.float32)}),
-            },
-            "graph.npz": {
-                "nodes": motion_graph.nodes.astype(np.int64),
-                **({"edge_costs": motion_graph.edge_costs.astype(np.float32)} if sparse else
-                   {"costs": motion_graph.costs.astype(np.float32)}),
-                "edge_sources": motion_graph.edge_sources.astype(np.int64),
-                "edge_targets": motion_graph.edge_targets.astype(np.int64),
-            },
-        }
-        params, model_arrays = model.to_state()
-        arrays["model.npz"] = model_arrays
-        names = correlation_names()
-        take_entries = []
-        for a in library:
-            take_entries.append({
-                "name": a.name, "source": a.source, "genre": a.genre or genre, "frames": a.motion.n_frames,
-                "fps": a.motion.fps, "sync": a.info.get("sync"), "beats": int(a.info.get("beats", 0)),
-                "segments": int(len(a.segment_frames)), "tempo_bpm": a.info.get("tempo_bpm"),
-                "has_music": a.has_music,
-            })
-        manifest = {
-            "name": name or Path(out).resolve().name,
-            **({"description": description} if description else {}),
-            "genre": genre,
-            "created": created,
-            "rig": {"name": "canonical-vrm1", "skeleton": skeleton.to_dict()},
-            "fps": PACK_FPS,
-            "unit": unit,
-            **({"beats_per_bar": int(meter["meter"])} if meter["meter"] else {}),
-            "meter": meter,
-            "genres": genres,
-            "features": {"music": {"names": list(MUSIC_FEATURE_NAMES)},
-                         "motion": {"names": list(MOTION_FEATURE_NAMES), "joints": list(FEATURE_JOINTS)},
-                         "windows": 6, "normaliser": "min-max over the training corpus, clipped to [0, 1]"},
-            "selected_coefficients": selected.tolist(),
-            "selected_names": [names[i] for i in selected],
-            "selection_history": [list(map(float, h)) for h in history],
-            "selection_order": order_method,
-            "learner": {"name": learner, "params": model.get_params() if hasattr(model, "get_params") else {}},
-            "accuracy": {k: (None if v is None else round(float(v), 4)) for k, v in accuracy.items()},
-            "training": ({"pairs": int(P), "negatives": int(len(neg_i)), "negative_ratio": negative_ratio,
-                          "seed": seed, "label_mean": float(y[P:].mean())} if rating == "paper" else
-                         {"pairs": int(P), "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
-                          "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean())}),
-            "graph": {"nodes": int(len(motion_graph.nodes)), "edges": int(len(motion_graph.edge_sources)),
-                      **({"kind": "sparse", "knn_out": KNN_OUT, "knn_in": KNN_IN} if sparse else {}),
-                      "segments_before_pruning": int(S_all),
-                      **({} if sparse else {"threshold": threshold}),
-                      "velocity_weight": graph_velocity_weight,
-                      **({} if sparse else {"keep_quantile": keep_quantile}),
-                      "min_motion": min_motion, "still_segments": int(still.sum()),
-                      "median_segment_speed_mps": round(float(np.median(speed)), 4)},
-            "rating": rating_entry(rating, tr if rating == "descriptors" else None, balance),
-            "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in music_takes])),
-            "takes": take_entries,
-        }
-        write_pack(out, manifest, arrays, params)
+        model = make().fit(X[:, selected], y)
+        factories = dict(learner_cls.base_factories(seed)) if hasattr(learner_cls, "base_factories") else {}
+        factories[learner] = make
+        factories["constant"] = lambda: DummyRegressor(strategy="median")  # the floor to beat
+        accuracy = accuracy_table(factories, X[:, selected], y, folds=10, seed=seed, groups=music_idx)
+    training = {"pairs": int(P), "negatives": int(len(neg_i)), "negative_ratio": negative_ratio, "seed": seed,
+                "label_mean": float(y[P:].mean())}
+    return LearnedRating(model, selected, history, order_method, accuracy, training, P)
+
+
+def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, rng: np.random.Generator,
+                      seed: int) -> LearnedRating:
+    """The descriptor rating (:mod:`dancekit.descriptors`): the motion prior against
+    reference music segments, the learner on pair descriptors, its accuracy against the
+    constant predictor and the prior alone, and the takes held out for the balance."""
+    from .balance import HELDOUT_TAKES
+    from .rating import accuracy_table
+
+    seg_take, has_music = corpus.segment_take, corpus.segment_has_music
+    music_ids = np.unique(seg_take[has_music])
+    heldout = np.sort(rng.choice(music_ids, size=min(HELDOUT_TAKES, len(music_ids)), replace=False)) \
+        if len(music_ids) >= 3 else np.zeros(0, dtype=np.int64)
+    with st.stage("prior"):
+        tr = descriptor_training(corpus.library, dist_fn, seg_take, has_music, rng, heldout)
+    with st.stage("learner"):
+        model = make().fit(tr["X"], tr["y"])
+        factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median")}
+        n_groups = len(np.unique(tr["row_music_take"]))
+        accuracy = accuracy_table(factories, tr["X"], tr["y"], folds=min(10, n_groups), seed=seed,
+                                  groups=tr["row_music_take"]) if n_groups >= 2 else {learner: None, "constant": None}
+        if n_groups >= 2:  # the motion prior alone, for comparison (not used by the rating)
+            accuracy["prior only"] = accuracy_table({"p": lambda: _FirstColumn(make)}, tr["X_all"], tr["y"],
+                                                    folds=min(10, n_groups), seed=seed,
+                                                    groups=tr["row_music_take"])["p"]
+    P = int(has_music.sum())
+    training = {"pairs": P, "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
+                "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean())}
+    return LearnedRating(model, np.zeros(0, dtype=np.int64), [], "descriptors", accuracy, training, P, tr, heldout)
+
+
+@dataclass
+class BuiltGraph:
+    """The motion graph (paper 4; build stage 3).
+
+    graph : :class:`dancekit.graph.MotionGraph` (dense) or its sparse kin; successors :
+    (S,) each segment's natural successor segment or -1; still, speed : (S,) segments
+    left out as still, and their mean joint speed m/s; edges, jump : a sparse graph's
+    :class:`dancekit.graph.EdgeList` and sampled good-jump cost (None when dense);
+    threshold : a dense graph's good-jump cost; n_segments : segments before pruning.
+    """
+
+    graph: object
+    successors: np.ndarray
+    still: np.ndarray
+    speed: np.ndarray
+    sparse: bool
+    edges: EdgeList | None
+    jump: float | None
+    threshold: float | None
+
+    @property
+    def n_segments(self) -> int:
+        return int(len(self.successors))
+
+
+def motion_graph_of(library: list, graph: str, min_motion: float, velocity_weight: float, keep_quantile: float,
+                    seed: int) -> BuiltGraph:
+    """The library's motion graph: boundary states of every segment, natural successors,
+    still segments left out, then the dense costs or the kNN graph (``graph``)."""
+    ends, starts, succ = [], [], []
+    offset = 0
+    for a in library:
+        r = a.motion.rotations
+        ends.append(boundary_states(r, PACK_FPS, a.segment_frames[:, 1]))
+        starts.append(boundary_states(r, PACK_FPS, a.segment_frames[:, 0]))
+        n = len(a.segment_frames)
+        nxt = np.arange(1, n + 1) + offset
+        contiguous = np.abs(a.segment_frames[1:, 0] - a.segment_frames[:-1, 1]) < 0.5
+        succ.append(np.where(np.r_[contiguous, False], nxt, -1))
+        offset += n
+    ep = np.concatenate([e[0] for e in ends]); eo = np.concatenate([e[1] for e in ends])
+    sp = np.concatenate([s[0] for s in starts]); so = np.concatenate([s[1] for s in starts])
+    S_all = len(ep)
+    # Still segments (the dancer waiting, frozen capture) would make a standing
+    # loop the cheapest choreography: they stay in training but not in the graph.
+    speed = np.concatenate([segment_speeds(a.motion.positions, a.segment_frames, PACK_FPS) for a in library])
+    still = speed < min_motion * float(np.median(speed))
+    successors = np.concatenate(succ)
+    sparse = graph == "knn" or (graph == "auto" and S_all > KNN_ABOVE and _has_faiss())
+    if graph == "auto" and S_all > KNN_ABOVE and not sparse:
+        import warnings
+
+        warnings.warn(f"{S_all} segments: the dense graph's costs grow as W^2 (about 60 s and 3 GiB at "
+                      "10,000); pip install 'dancekit[scale]' for the kNN graph", stacklevel=3)
+    if sparse and still.all():
+        raise DancekitError("every motion segment is still (no joint moves); the takes hold no dance")
+    if sparse:
+        src, dst, cst = knn_transitions(ep, eo, sp, so, successors=successors, exclude=still,
+                                        velocity_weight=velocity_weight)
+        g = build_sparse_graph(src, dst, cst, S_all)
+        edges = _edge_list(g, successors)
+        jump = sampled_good_jump_cost(ep, eo, sp, so, g.nodes, edges.next_node, seed=seed,
+                                      velocity_weight=velocity_weight)
+        return BuiltGraph(g, successors, still, speed, True, edges, jump, None)
+    T = transition_costs(ep, eo, sp, so, velocity_weight=velocity_weight)
+    g = build_graph(T, successors, keep_quantile=keep_quantile, exclude=still)
+    return BuiltGraph(g, successors, still, speed, False, None, None, float(g.threshold))
+
+
+def feature_arrays(feats: NormalisedFeatures, tr: dict | None) -> FeatureArrays:
+    """The pack's ``features.npz``: normalised motion features and normalisers, and the
+    descriptor rating's per-segment descriptors and references (``tr``; None for ``paper``)."""
+    descriptors = {} if tr is None else {
+        "motion_prior_z": tr["prior_z"], "motion_intensity_rank": tr["intensity_rank"],
+        "segment_duration_s": tr["duration_s"], "segment_bar_phase": tr["bar_phase"],
+        "segment_beat_alignment": tr["beat_alignment"], "reference_distances": tr["distances"],
+        "reference_music": tr["ref_music"], "music_metric": tr["music_metric"]}
+    return FeatureArrays(motion_features=feats.motion, music_range=feats.music_range,
+                         motion_range=feats.motion_range, **descriptors)
+
+
+def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, balance: dict | None,
+                  genres: list[str], genre: str, name: str, created: str, description: str | None, learner: str,
+                  rating: str, graph_velocity_weight: float, keep_quantile: float, min_motion: float,
+                  negative_ratio: float, seed: int) -> dict:
+    """pack.json without its files table and digest (:func:`dancekit.pack.write_pack` adds them)."""
+    names = correlation_names()
+    meter = corpus.meter
+    take_entries = [{
+        "name": a.name, "source": a.source, "genre": a.genre or genre, "frames": a.motion.n_frames,
+        "fps": a.motion.fps, "sync": a.info.get("sync"), "beats": int(a.info.get("beats", 0)),
+        "segments": int(len(a.segment_frames)), "tempo_bpm": a.info.get("tempo_bpm"), "has_music": a.has_music,
+    } for a in corpus.library]
+    model, selected, sparse = learned.model, learned.selected, built.sparse
     return {
-        "pack": str(out), "takes": len(library), "music_takes": len(music_takes),
-        "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(P),
-        "segments": int(S_all), "graph": "knn" if sparse else "dense", "graph_nodes": int(len(motion_graph.nodes)),
-        "graph_edges": int(len(motion_graph.edge_sources)),
-        "still_segments": int(still.sum()),
-        "unit": unit, "meter": meter,
-        "sync": {a.name: a.info.get("sync") for a in music_takes},
-        "resynced_with_genre_median_scale": resynced,
-        "selected_coefficients": int(len(selected)), "selection_order": order_method,
-        "accuracy": manifest["accuracy"], "rating": manifest["rating"],
-        "timings_s": st.timings,
+        "name": name,
+        **({"description": description} if description else {}),
+        "genre": genre,
+        "created": created,
+        "rig": {"name": "canonical-vrm1", "skeleton": pack_skeleton(corpus.library).to_dict()},
+        "fps": PACK_FPS,
+        "unit": corpus.unit,
+        **({"beats_per_bar": int(meter["meter"])} if meter["meter"] else {}),
+        "meter": meter,
+        "genres": genres,
+        "features": {"music": {"names": list(MUSIC_FEATURE_NAMES)},
+                     "motion": {"names": list(MOTION_FEATURE_NAMES), "joints": list(FEATURE_JOINTS)},
+                     "windows": 6, "normaliser": "min-max over the training corpus, clipped to [0, 1]"},
+        "selected_coefficients": selected.tolist(),
+        "selected_names": [names[i] for i in selected],
+        "selection_history": [list(map(float, h)) for h in learned.history],
+        "selection_order": learned.order_method,
+        "learner": {"name": learner, "params": model.get_params() if hasattr(model, "get_params") else {}},
+        "accuracy": {k: (None if v is None else round(float(v), 4)) for k, v in learned.accuracy.items()},
+        "training": learned.training,
+        "graph": {"nodes": int(len(built.graph.nodes)), "edges": int(len(built.graph.edge_sources)),
+                  **({"kind": "sparse", "knn_out": KNN_OUT, "knn_in": KNN_IN} if sparse else {}),
+                  "segments_before_pruning": built.n_segments,
+                  **({} if sparse else {"threshold": built.threshold}),
+                  "velocity_weight": graph_velocity_weight,
+                  **({} if sparse else {"keep_quantile": keep_quantile}),
+                  "min_motion": min_motion, "still_segments": int(built.still.sum()),
+                  "median_segment_speed_mps": round(float(np.median(built.speed)), 4)},
+        "rating": rating_entry(rating, learned.training_rows, balance),
+        "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in corpus.music_takes])),
+        "takes": take_entries,
     }
 
 
@@ -763,6 +888,6 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
                                   "heldout_spearman": {str(k): round(v, 4) for k, v in balance["heldout_spearman"].items()},
                                   "heldout_spearman_prior": {str(k): round(v, 4) for k, v in
                                                              balance["heldout_spearman_prior"].items()},
-                                  "table": [{k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()}
-                                            for r in balance["table"]]}})
+                                  "table": [{k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()
+                                             if k != "W_takes"} for r in balance["table"]]}})
     return entry

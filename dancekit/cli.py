@@ -329,6 +329,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
               force: bool = typer.Option(False, "--force", help="Batch: dance songs whose clips are already complete in --out again."),
               scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Batch on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers); a batch without it uses DASK_SCHEDULER_ADDRESS when set."),
+              layout: str = typer.Option("flat", "--layout", help="flat: OUT/NAME.glb beside NAME.npz, NAME.beats.json, NAME.choreography.json (published file by file, the choreography last); folder: the same files in OUT/NAME/, a link swapped in one atomic step, so a reader always finds a whole set."),
               as_json: bool = typer.Option(False, "--json", help="Print the report as JSON (a batch: one JSON line per song, then a summary line).")):
     """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json.
 
@@ -346,20 +347,21 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
                             constraints=constraints, settings=dict(
                                 solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
                                 blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
-                                phrase_seams=phrase_seams, mesh=not no_mesh))
+                                phrase_seams=phrase_seams, mesh=not no_mesh, layout=layout))
     music = music[0]
     from .clip import ClipLock, check_clip_out
 
-    check_clip_out(out, name or music.stem)  # before any work
+    check_clip_out(out, name or music.stem, layout)  # before any work
     with ClipLock(out, name or music.stem) as lock:  # a second writer of this clip fails now, not later
         _synth_one(music, pack, out, fmt, exporter, lock, name=name, pin=pin, constraints=constraints,
                    solver=solver, fps=fps, lam=lam, gap=gap, score_backend=score_backend, graph=graph,
                    blend=blend, start=start, end=end, no_foot_lock=no_foot_lock, no_mesh=no_mesh, seed=seed,
-                   as_json=as_json, phrase_seams=phrase_seams)
+                   as_json=as_json, phrase_seams=phrase_seams, layout=layout)
 
 
 def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, solver, fps, lam, gap,
-               score_backend, graph, blend, start, end, no_foot_lock, no_mesh, seed, as_json, phrase_seams=None):
+               score_backend, graph, blend, start, end, no_foot_lock, no_mesh, seed, as_json, phrase_seams=None,
+               layout="flat"):
     """``dancekit synth`` of one song, with its clip name locked."""
     import time
 
@@ -379,7 +381,8 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, so
                             foot_lock=not no_foot_lock, phrase_seams=phrase_seams)
     stem = name or music.stem
     t1 = time.perf_counter()
-    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter, lock=lock)
+    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter, lock=lock,
+                        layout=layout)
     clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
     report.update({"objective": result.cost, "solver": solver, "pack": p.name, "seed": seed,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
@@ -417,7 +420,7 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
     t0 = time.perf_counter()
     songs = expand_songs(music)
     fmt = fmt.lstrip(".").lower()
-    plan = plan_batch(songs, out, fmt, force=force)  # before any work: stems, writable --out
+    plan = plan_batch(songs, out, fmt, force=force, layout=settings["layout"])  # before any work: stems, --out
     p = load_pack(pack, host())  # an unknown or broken pack fails here, once
     cfg = SynthSettings(fmt=fmt, **settings)
     todo = sum(not e["skip"] for e in plan)

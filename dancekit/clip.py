@@ -11,11 +11,35 @@ from .storage import write_atomic
 
 #: dancekit's own motion format, written by the core; every other format is an exporter's.
 NATIVE_FORMAT = "npz"
+#: How a clip set lies in ``--out``:
+#:
+#: - ``flat`` (the default): ``OUT/<stem>.glb`` beside ``<stem>.npz``, ``<stem>.beats.json`` and
+#:   ``<stem>.choreography.json``. The set is published file by file, the choreography
+#:   last; its ``files`` table tells a reader whether the files are one writer's set
+#:   (:func:`clip_set_complete`), and the next writer finishes a publish cut short.
+#: - ``folder``: the same files in ``OUT/<stem>/``, a symbolic link to a hidden version
+#:   folder ``OUT/.<stem>.v-*``. A new set is written into a new version folder and
+#:   published by renaming a new link over ``OUT/<stem>``: one atomic step, so at every
+#:   moment, kill -9 included, a reader finds the previous complete set or the new one.
+LAYOUTS = ("flat", "folder")
 
 
-def check_clip_out(out_dir, stem: str) -> None:
+def clip_dir(out_dir, stem: str, layout: str = "flat") -> Path:
+    """The folder a clip set's files are in: ``out_dir`` (``flat``) or ``out_dir/stem`` (``folder``)."""
+    return Path(out_dir) if layout == "flat" else Path(out_dir) / stem
+
+
+def _check_layout(layout: str) -> None:
+    from .errors import ArgumentError
+
+    if layout not in LAYOUTS:
+        raise ArgumentError(f"--layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+
+
+def check_clip_out(out_dir, stem: str, layout: str = "flat") -> None:
     """Fail before any work if a clip could not be written: ``stem`` must be a plain
-    file name and ``out_dir`` a folder this process can create and write in.
+    file name and ``out_dir`` a folder this process can create and write in; with the
+    ``folder`` layout, ``out_dir/stem`` must be absent or a clip folder link dancekit made.
 
     Raises
     ------
@@ -27,6 +51,7 @@ def check_clip_out(out_dir, stem: str) -> None:
 
     from .errors import ArgumentError
 
+    _check_layout(layout)
     if not re.fullmatch(r"[^/\\\x00]+", stem) or stem in (".", "..") or stem.startswith("."):
         raise ArgumentError(f"clip name {stem!r} must be a plain file name (no folders, not hidden); "
                             "pass another --name")
@@ -44,6 +69,34 @@ def check_clip_out(out_dir, stem: str) -> None:
                 pass
         except OSError as e:
             raise ArgumentError(f"{out}: cannot write there ({e.strerror}); give a writable --out folder") from None
+    if layout == "folder":
+        _version_of(out, stem)
+
+
+def _version_of(out: Path, stem: str) -> str | None:
+    """The version folder ``OUT/<stem>`` links to (None when there is no clip folder yet).
+
+    Raises
+    ------
+    ArgumentError
+        ``OUT/<stem>`` is something else (a real folder or file, a link elsewhere)
+    """
+    import os
+    import re
+
+    from .errors import ArgumentError
+
+    link = out / stem
+    if not link.is_symlink():
+        if os.path.lexists(link):
+            raise ArgumentError(f"{link}: exists and is not a clip folder dancekit made (a link to a hidden "
+                                f".{stem}.v-* folder); move it away, or give another --name or --layout flat")
+        return None
+    target = os.readlink(link)
+    if not re.fullmatch(re.escape(f".{stem}.v-") + r"[A-Za-z0-9_]+", target):
+        raise ArgumentError(f"{link}: links to {target}, not to a clip version folder dancekit made; move it "
+                            "away, or give another --name or --layout flat")
+    return target
 
 
 def markers_for(result, fps: float) -> dict:
@@ -191,15 +244,28 @@ def recover_clips(out_dir, stem: str) -> list[str]:
     done = []
     import glob
 
-    for tmp in sorted(Path(out_dir).glob(f".{glob.escape(stem)}.tmp-*")):
+    out = Path(out_dir)
+    for tmp in sorted(out.glob(f".{glob.escape(stem)}.tmp-*")):
         if not tmp.is_dir():
             continue
         if (tmp / PUBLISH_MARK).exists():
-            _publish(tmp, Path(out_dir), stem)
+            _publish(tmp, out, stem)
             done.append(f"finished publishing {tmp.name}")
         else:
             done.append(f"removed unfinished {tmp.name}")
         shutil.rmtree(tmp, ignore_errors=True)
+    # the folder layout: versions the link does not point at (unfinished, or replaced), stray links
+    for link in sorted(out.glob(f".{glob.escape(stem)}.link-*")):
+        link.unlink(missing_ok=True)
+        done.append(f"removed unused link {link.name}")
+    try:
+        current = _version_of(out, stem)
+    except Exception:  # OUT/<stem> is not ours: leave every version alone
+        return done
+    for v in sorted(out.glob(f".{glob.escape(stem)}.v-*")):
+        if v.is_dir() and not v.is_symlink() and v.name != current:
+            shutil.rmtree(v, ignore_errors=True)
+            done.append(f"removed unused version {v.name}")
     return done
 
 
@@ -214,7 +280,7 @@ def _publish(work: Path, out: Path, stem: str) -> None:
         (work / last).replace(out / last)
 
 
-def publish_files(out_dir, stem: str, files: dict, lock: ClipLock) -> None:
+def publish_files(out_dir, stem: str, files: dict, lock: ClipLock, layout: str = "flat") -> None:
     """Publish a clip set made elsewhere (``files``: file name -> bytes, as :func:`write_clip`
     wrote them, the choreography included) the same atomic way (call with ``lock`` held)."""
     from .errors import ArgumentError
@@ -224,7 +290,8 @@ def publish_files(out_dir, stem: str, files: dict, lock: ClipLock) -> None:
     bad = [n for n in files if Path(n).name != n or not n.startswith(stem + ".") or n == PUBLISH_MARK]
     if bad or f"{stem}.choreography.json" not in files:
         raise ArgumentError(f"not a clip set of {stem}: {', '.join(bad) or 'no choreography'}")
-    with _staged(out_dir, stem) as work:
+    _check_layout(layout)
+    with (_staged(out_dir, stem) if layout == "flat" else _staged_version(out_dir, stem)) as work:
         for name, data in files.items():
             write_atomic(work / name, data)
 
@@ -252,6 +319,48 @@ def _staged(out_dir, stem: str):
             shutil.rmtree(work, ignore_errors=True)
 
 
+@contextmanager
+def _staged_version(out_dir, stem: str):
+    """A new version folder ``OUT/.<stem>.v-*`` to write a complete set into; on leaving, it
+    is fsynced and ``OUT/<stem>`` is made to link to it by renaming a new link over the old
+    one (atomic: a reader follows the old link or the new), then the old version is
+    removed. A failure (or a kill) before the rename leaves the previous set as it was;
+    what a kill leaves unused is removed by the next writer (:func:`recover_clips`)."""
+    import os
+    import secrets
+    import shutil
+    import tempfile
+
+    from .errors import ArgumentError
+
+    out = Path(out_dir)
+    previous = _version_of(out, stem)
+    work = Path(tempfile.mkdtemp(prefix=f".{stem}.v-", dir=out))
+    swapped = False
+    try:
+        yield work
+        os.chmod(work, 0o755)  # mkdtemp makes it private; clips are meant to be shared
+        _sync_dir(work)
+        link = out / f".{stem}.link-{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            os.symlink(work.name, link, target_is_directory=True)
+        except OSError as e:
+            raise ArgumentError(f"{out}: cannot make the clip folder link ({e.strerror}); this file system or "
+                                "user may not make symbolic links: use --layout flat") from None
+        try:
+            os.replace(link, out / stem)
+        except BaseException:
+            link.unlink(missing_ok=True)
+            raise
+        swapped = True
+        _sync_dir(out)
+    finally:
+        if not swapped:
+            shutil.rmtree(work, ignore_errors=True)
+    if previous is not None and previous != work.name:
+        shutil.rmtree(out / previous, ignore_errors=True)
+
+
 def _sync_dir(path: Path) -> None:
     """fsync a folder, so the names in it are on disk (POSIX; Windows cannot open folders)."""
     import os
@@ -265,13 +374,13 @@ def _sync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def clip_set_complete(out_dir, stem: str, required=()) -> bool:
+def clip_set_complete(out_dir, stem: str, required=(), layout: str = "flat") -> bool:
     """True when ``<stem>.choreography.json`` exists and every file its ``files`` table lists
     is there with that sha256: the set one writer published, not a mix of two. ``required``
     file names must be in the table too (a set of another format does not count)."""
     from .storage import sha256_of
 
-    out = Path(out_dir)
+    out = clip_dir(out_dir, stem, layout)
     try:
         files = json.loads((out / f"{stem}.choreography.json").read_text())["files"]
         return (bool(files) and all(n in files for n in required)
@@ -281,7 +390,7 @@ def clip_set_complete(out_dir, stem: str, required=()) -> bool:
 
 
 def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, mesh: bool = True,
-               exporter=None, lock: ClipLock | None = None) -> dict:
+               exporter=None, lock: ClipLock | None = None, layout: str = "flat") -> dict:
     """Write ``<stem>.<fmt>``, ``<stem>.npz``, ``<stem>.beats.json`` and ``<stem>.choreography.json``.
 
     ``exporter`` writes ``fmt`` (one of its ``extensions``); the caller picks
@@ -292,8 +401,10 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
     the choreography last (it lists the others' sha256:
     :func:`clip_set_complete`). A failure before the mark leaves the previous
     set untouched; a kill during the moves is finished by the next writer
-    (:func:`recover_clips`). ``lock`` is the caller's :class:`ClipLock` on
-    ``stem``; without one, one is taken for the write. Returns the paths.
+    (:func:`recover_clips`). With ``layout`` ``folder`` the set goes into
+    ``out_dir/stem/``, published in one atomic step (:data:`LAYOUTS`). ``lock`` is
+    the caller's :class:`ClipLock` on ``stem``; without one, one is taken for the
+    write. Returns the paths.
     """
     from .errors import ArgumentError
     from .storage import sha256_of
@@ -304,12 +415,14 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
             raise ArgumentError(f"writing a .{fmt} clip needs its exporter (dancekit.plugins.PluginHost.exporter_for)")
         if f".{fmt}" not in exporter.extensions:
             raise ArgumentError(f"exporter {exporter.name!r} writes {', '.join(exporter.extensions)}, not .{fmt}")
+    _check_layout(layout)
     out = Path(out_dir)
     if lock is None:
         with ClipLock(out, stem) as held:
-            return write_clip(result, out, stem, fmt, fps=fps, mesh=mesh, exporter=exporter, lock=held)
+            return write_clip(result, out, stem, fmt, fps=fps, mesh=mesh, exporter=exporter, lock=held,
+                              layout=layout)
     markers = markers_for(result, fps)
-    with _staged(out, stem) as work:
+    with (_staged(out, stem) if layout == "flat" else _staged_version(out, stem)) as work:
         if fmt != NATIVE_FORMAT:
             export_motion(result.motion, work / f"{stem}.{fmt}", exporter, markers, mesh=mesh)
         export_motion(result.motion, work / f"{stem}.{NATIVE_FORMAT}", None, None)
@@ -318,5 +431,6 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
         choreo = {"objective": result.cost, "tempo_bpm": result.tempo_bpm, "timings_s": result.timings,
                   "report": result.report, "segments": result.segments, "files": files}
         write_atomic(work / f"{stem}.choreography.json", (json.dumps(choreo, indent=1) + "\n").encode())
-    return {"clip": str(out / f"{stem}.{fmt}"), "beats": str(out / f"{stem}.beats.json"),
-            "choreography": str(out / f"{stem}.choreography.json")}
+    where = clip_dir(out, stem, layout)
+    return {"clip": str(where / f"{stem}.{fmt}"), "beats": str(where / f"{stem}.beats.json"),
+            "choreography": str(where / f"{stem}.choreography.json")}

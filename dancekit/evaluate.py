@@ -299,25 +299,25 @@ def coverage(paths, n_nodes: int) -> float:
     return float(len(used) / n_nodes)
 
 
-def successor_share(segments: np.ndarray, library: dict) -> float:
+def successor_share(segments: np.ndarray, library) -> float:
     """Share of a path's transitions that play a take on (segment ``s`` to ``s + 1``, contiguous).
 
-    ``segments (n,)`` library segment indices; ``library`` the pack's library
-    arrays (``segment_take``, ``segment_frames``).
+    ``segments (n,)`` library segment indices; ``library`` the pack's
+    :class:`dancekit.pack_arrays.LibraryArrays` (``segment_take``, ``segment_frames``).
     """
     s = np.asarray(segments, dtype=np.int64)
     if len(s) < 2:
         return 0.0
     a, b = s[:-1], s[1:]
-    take = np.asarray(library["segment_take"])
-    fr = np.asarray(library["segment_frames"], dtype=float)
+    take = np.asarray(library.segment_take)
+    fr = np.asarray(library.segment_frames, dtype=float)
     ok = (b == a + 1) & (b < len(take))
     bb = np.minimum(b, len(take) - 1)
     ok &= (take[a] == take[bb]) & (np.abs(fr[bb, 0] - fr[a, 1]) < 0.5)
     return float(ok.mean())
 
 
-def bar_line_seams(segments: np.ndarray, library: dict, music_bar_phase: np.ndarray) -> float:
+def bar_line_seams(segments: np.ndarray, library, music_bar_phase: np.ndarray) -> float:
     """Share of a path's seams (transitions that do not play a take on) that fall
     on a bar line: music segments whose bar phase is 0. Seams into segments of
     unknown phase (-1) are left out; NaN when no seam is left.
@@ -328,8 +328,8 @@ def bar_line_seams(segments: np.ndarray, library: dict, music_bar_phase: np.ndar
     ph = np.asarray(music_bar_phase, dtype=np.int64)
     if len(s) < 2:
         return float("nan")
-    take = np.asarray(library["segment_take"])
-    fr = np.asarray(library["segment_frames"], dtype=float)
+    take = np.asarray(library.segment_take)
+    fr = np.asarray(library.segment_frames, dtype=float)
     a, b = s[:-1], s[1:]
     bb = np.minimum(b, len(take) - 1)
     on = (b == a + 1) & (b < len(take)) & (take[a] == take[bb]) & (np.abs(fr[bb, 0] - fr[a, 1]) < 0.5)
@@ -415,11 +415,11 @@ def library_families(known: dict, pack, nodes: np.ndarray) -> np.ndarray:
     L = pack.library
     lib_fam = np.full(len(nodes), "", dtype=object)
     fps = float(pack.manifest["fps"])
-    for t in np.unique(L["segment_take"][nodes]):
-        sel = np.flatnonzero(L["segment_take"][nodes] == t)
+    for t in np.unique(L.segment_take[nodes]):
+        sel = np.flatnonzero(L.segment_take[nodes] == t)
         name = takes[int(t)]["name"]
         if name in known:
-            lib_fam[sel] = _families_at(known[name], L["segment_frames"][nodes[sel], 0] / fps)[0]
+            lib_fam[sel] = _families_at(known[name], L.segment_frames[nodes[sel], 0] / fps)[0]
     return lib_fam
 
 
@@ -489,7 +489,6 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     from .assemble import Library, assemble, assembled_contacts
     from .feet import foot_contacts, foot_figures, lock_feet
     from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
-    from .skeleton import Skeleton
     fps = float(pack.manifest["fps"])
     bounds = music_bounds_of(analysis)
     cap_segs = capture_segments_of(analysis)
@@ -502,7 +501,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     if known is not None:
         ctx.answer = scripted_answer(known, analysis.name, bounds, pack, ctx.nodes)
     library = Library.from_pack(pack)
-    skeleton = Skeleton.from_dict(pack.manifest["rig"]["skeleton"])
+    skeleton = pack.skeleton
     mirror = key_mirror_indices(KEY_JOINTS)
     names = skeleton.names
     foot = [names.index(j) for j in FOOT_JOINTS]
@@ -630,7 +629,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
 def _normalised_music(pack, analysis) -> np.ndarray:
     from .feature.normalise import normalise
 
-    return normalise(analysis.music_raw, pack.features["music_range"])
+    return normalise(analysis.music_raw, pack.features.music_range)
 
 
 # -- the protocol ---------------------------------------------------------------

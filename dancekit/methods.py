@@ -2,7 +2,7 @@
 
 Every method gets the same :class:`ChoreographyContext` (a pack, the music
 segments of one song) and returns a *path*: one graph node (an index into
-``pack.graph["nodes"]``) per music segment. The evaluation then sends every
+``pack.graph.nodes``) per music segment. The evaluation then sends every
 path through the same :func:`dancekit.assemble.assemble`, so methods differ
 only in which segments they pick.
 
@@ -32,7 +32,7 @@ Methods
     learned rating in the same solver, with the same transitions and lambda.
 ``random``
     A graph-respecting random walk: a uniform random start node, then a
-    uniform pick among the kept out-edges (``graph["edge_sources"/"edge_targets"]``).
+    uniform pick among the kept out-edges (``graph.edge_sources``, ``graph.edge_targets``).
 ``oracle``
     A reference, not a method: per music segment the library segment nearest
     (``Dist_m``) to the captured motion of the song, ignoring smoothness.
@@ -148,7 +148,7 @@ class ChoreographyContext:
 
     @property
     def nodes(self) -> np.ndarray:
-        return np.asarray(self.pack.graph["nodes"], dtype=np.int64)
+        return np.asarray(self.pack.graph.nodes, dtype=np.int64)
 
     @property
     def w(self) -> int:
@@ -161,10 +161,10 @@ class ChoreographyContext:
     @cached_property
     def costs(self) -> np.ndarray:
         """Dense transition costs ``(w, w)`` float32 between graph nodes."""
-        if "costs" not in self.pack.graph:  # a sparse pack keeps only its kept edges' costs
+        if self.pack.graph.costs is None:  # a sparse pack keeps only its kept edges' costs
             raise ArgumentError(f"the evaluation methods need a dense pack; {self.pack.name} keeps only its "
                                 "nearest transitions (build it with --graph dense)")
-        return np.asarray(self.pack.graph["costs"], dtype=np.float32)
+        return np.asarray(self.pack.graph.costs, dtype=np.float32)
 
     @cached_property
     def balance(self) -> dict:
@@ -186,14 +186,14 @@ class ChoreographyContext:
         if self.balance["successor_cost"] > 0:
             L = self.pack.library
             c = c + np.float32(self.balance["successor_cost"]) * successor_mask(
-                self.nodes, L["segment_take"], L["segment_frames"]).astype(np.float32)
+                self.nodes, L.segment_take, L.segment_frames).astype(np.float32)
         return Transitions.dense(c)
 
     @cached_property
     def out_edges(self) -> tuple[np.ndarray, np.ndarray]:
         """Kept edges as CSR ``(indptr (w+1,), targets (E,))``, targets ascending per source."""
-        src = np.asarray(self.pack.graph["edge_sources"], dtype=np.int64)
-        dst = np.asarray(self.pack.graph["edge_targets"], dtype=np.int64)
+        src = np.asarray(self.pack.graph.edge_sources, dtype=np.int64)
+        dst = np.asarray(self.pack.graph.edge_targets, dtype=np.int64)
         order = np.lexsort((dst, src))
         indptr = np.zeros(self.w + 1, dtype=np.int64)
         np.cumsum(np.bincount(src, minlength=self.w), out=indptr[1:])
@@ -210,16 +210,15 @@ class ChoreographyContext:
     def take_positions(self) -> list[np.ndarray]:
         """Joint positions ``(F_t, J, 3)`` metres of every library take (its own bone lengths)."""
         from .motion import Motion
-        from .skeleton import Skeleton
 
         L = self.pack.library
-        skel = Skeleton.from_dict(self.pack.manifest["rig"]["skeleton"])
-        start = L["take_frame_start"]
+        skel = self.pack.skeleton
+        start = L.take_frame_start
         out = []
         for t in range(len(start) - 1):
             a, b = int(start[t]), int(start[t + 1])
-            m = Motion(skel.with_offsets(L["take_offsets"][t].astype(float)), self.fps,
-                       L["rotations"][a:b].astype(float), L["root_translation"][a:b].astype(float))
+            m = Motion(skel.with_offsets(L.take_offsets[t].astype(float)), self.fps,
+                       L.rotations[a:b].astype(float), L.root_translation[a:b].astype(float))
             out.append(m.positions)
         return out
 
@@ -227,14 +226,13 @@ class ChoreographyContext:
     def library_segments(self) -> list[np.ndarray]:
         """Root-relative key-joint positions ``(F_u, K, 3)`` of each graph node."""
         from .distance import segment_key_positions
-        from .skeleton import Skeleton
 
-        names = Skeleton.from_dict(self.pack.manifest["rig"]["skeleton"]).names
+        names = self.pack.skeleton.names
         L = self.pack.library
         out = []
         for s in self.nodes:
-            pos = self.take_positions[int(L["segment_take"][s])]
-            f0, f1 = L["segment_frames"][s]
+            pos = self.take_positions[int(L.segment_take[s])]
+            f0, f1 = L.segment_frames[s]
             i0, i1 = int(np.floor(f0)), int(np.ceil(f1)) + 1
             out.append(segment_key_positions(pos[i0:min(i1, len(pos))], names))
         return out
@@ -263,8 +261,8 @@ class ChoreographyContext:
         """Beat alignment ``a(u)`` in [0, 1] of each graph node's boundaries, ``(w,)``."""
         L = self.pack.library
         minima = [local_minima(kinetic_speed(p, self.fps)) for p in self.take_positions]
-        f = L["segment_frames"][self.nodes]
-        take = L["segment_take"][self.nodes]
+        f = L.segment_frames[self.nodes]
+        take = L.segment_take[self.nodes]
         out = np.zeros(self.w)
         for t in np.unique(take):
             sel = np.flatnonzero(take == t)

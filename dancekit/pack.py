@@ -1,5 +1,9 @@
 """Genre packs: a folder with ``pack.json`` and .npz arrays, loaded safely.
 
+This module owns the manifest (schema, digest, semantic checks), the files
+table, finding packs and loading them; the arrays' layout and checks live in
+:mod:`dancekit.pack_arrays`.
+
 Loading a pack never executes code from it: arrays are read with
 ``allow_pickle=False``, the learner is rebuilt from JSON parameters and
 arrays by the learner plugin named in the manifest, the manifest is
@@ -21,26 +25,13 @@ import numpy as np
 
 from . import __version__
 from .errors import PackError, PackIntegrityError
+from .pack_arrays import (ARRAY_FILES, FeatureArrays, GraphArrays, LibraryArrays, check_pack_arrays, read_pack_arrays,
+                          write_pack_arrays)
 from .storage import sha256_of
 
 FORMAT = "dancekit-pack"
 FORMAT_VERSION = 1
 MANIFEST = "pack.json"
-ARRAY_FILES = ("library.npz", "features.npz", "graph.npz", "model.npz")
-
-
-def write_npz(path: Path, arrays: dict[str, np.ndarray]):
-    """A compressed .npz with fixed zip timestamps, so equal arrays give equal bytes."""
-    import io
-    import zipfile
-
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for key in sorted(arrays):
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.asanyarray(arrays[key]), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, buf.getvalue())
 
 
 def load_schema(name: str) -> dict:
@@ -65,12 +56,6 @@ def sign_manifest(manifest: dict) -> dict:
     return dict(manifest, digest=manifest_digest(manifest))
 
 
-#: Bounds on what a pack's .npz members may unpack to (checked before any is read).
-MAX_MEMBER_BYTES = 2 << 30
-MAX_PACK_BYTES = 4 << 30
-MAX_BYTES_ENV = "DANCEKIT_MAX_PACK_BYTES"
-
-
 @dataclass
 class GenrePack:
     """A loaded genre pack.
@@ -78,17 +63,17 @@ class GenrePack:
     Attributes
     ----------
     manifest : dict, the validated pack.json
-    library : dict of arrays (take motions, segment table)
-    features : dict of arrays (motion features of segments, normalisers)
-    graph : dict of arrays (transition costs, kept nodes and edges)
+    library : :class:`dancekit.pack_arrays.LibraryArrays`, the takes' motion and the segment table
+    features : :class:`dancekit.pack_arrays.FeatureArrays`, per-segment features and descriptors
+    graph : :class:`dancekit.pack_arrays.GraphArrays`, the motion graph (dense or sparse)
     model : the learner, rebuilt from JSON + arrays
     path : Path or None
     """
 
     manifest: dict
-    library: dict
-    features: dict
-    graph: dict
+    library: LibraryArrays
+    features: FeatureArrays
+    graph: GraphArrays
     model: object = None
     path: Path | None = None
     extra: dict = field(default_factory=dict)
@@ -107,25 +92,38 @@ class GenrePack:
 
     @property
     def n_segments(self) -> int:
-        return int(len(self.graph["nodes"]))
+        """Graph nodes (the segments the DP chooses among)."""
+        return self.graph.n_nodes
+
+    @property
+    def skeleton(self):
+        """The pack's rig, a :class:`dancekit.skeleton.Skeleton`."""
+        from .skeleton import Skeleton
+
+        return Skeleton.from_dict(self.manifest["rig"]["skeleton"])
 
     @property
     def graph_kind(self) -> str:
-        """``dense`` (``graph["costs"]``, every pair) or ``sparse`` (``graph["edge_costs"]``
+        """``dense`` (``graph.costs``, every pair) or ``sparse`` (``graph.edge_costs``
         of the kept edges only: a kNN graph of a large library)."""
         return str(self.manifest["graph"].get("kind", "dense"))
+
+    def successor_nodes(self) -> np.ndarray:
+        """``(W,)`` each graph node's natural successor node in its take, -1 where none."""
+        from .graph import successor_nodes
+
+        return successor_nodes(self.graph.nodes, self.library.segment_take, self.library.segment_frames)
 
     def edge_list(self):
         """The graph as a :class:`dancekit.graph.EdgeList`: kept edges with their costs and
         each node's natural successor (for a dense pack, the kept edges of ``costs``)."""
-        from .graph import EdgeList, successor_nodes
+        from .graph import EdgeList
 
         G = self.graph
-        src = np.asarray(G["edge_sources"], dtype=np.int64)
-        dst = np.asarray(G["edge_targets"], dtype=np.int64)
-        costs = G["edge_costs"] if self.graph_kind == "sparse" else G["costs"][src, dst]
-        nxt = successor_nodes(G["nodes"], self.library["segment_take"], self.library["segment_frames"])
-        return EdgeList(self.n_segments, src, dst, np.asarray(costs, dtype=np.float32), nxt)
+        src = np.asarray(G.edge_sources, dtype=np.int64)
+        dst = np.asarray(G.edge_targets, dtype=np.int64)
+        costs = G.edge_costs if self.graph_kind == "sparse" else G.costs[src, dst]
+        return EdgeList(self.n_segments, src, dst, np.asarray(costs, dtype=np.float32), self.successor_nodes())
 
 
 @lru_cache(maxsize=4)
@@ -148,15 +146,16 @@ def _validate_manifest(manifest: dict, where: str):
                         "with `dancekit build-pack`") from None
 
 
-def write_pack(out_dir, manifest: dict, arrays: dict[str, dict[str, np.ndarray]], model_json: dict) -> Path:
+def write_pack(out_dir, manifest: dict, library: LibraryArrays, features: FeatureArrays, graph: GraphArrays,
+               model_json: dict, model_arrays: dict[str, np.ndarray]) -> Path:
     """Write a pack atomically: into a temporary sibling folder, then rename.
 
     Parameters
     ----------
     out_dir : folder to create (replaced if it holds a pack)
     manifest : pack.json content without the ``files`` table
-    arrays : file name (one of ``ARRAY_FILES``) -> dict of arrays
-    model_json : the learner's JSON parameters (model.json)
+    library, features, graph : the pack's arrays (:mod:`dancekit.pack_arrays`)
+    model_json, model_arrays : the learner's state (``to_state()``: JSON parameters and arrays)
     """
     out = Path(out_dir)
     if out.exists() and not (out / MANIFEST).exists() and any(out.iterdir()):
@@ -165,13 +164,7 @@ def write_pack(out_dir, manifest: dict, arrays: dict[str, dict[str, np.ndarray]]
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
         files = {}
-        for name, arrs in arrays.items():
-            if name not in ARRAY_FILES:
-                raise ValueError(f"unexpected pack file {name}")
-            for k, v in arrs.items():
-                if np.asarray(v).dtype == object:
-                    raise ValueError(f"array {name}:{k} has dtype object; packs hold no pickles")
-            write_npz(tmp / name, arrs)
+        write_pack_arrays(tmp, library, features, graph, model_arrays)
         (tmp / "model.json").write_text(json.dumps(model_json, indent=1, sort_keys=True))
         for f in sorted(p for p in tmp.iterdir()):
             files[f.name] = {"sha256": sha256_of(f), "bytes": f.stat().st_size}
@@ -195,61 +188,6 @@ def write_pack(out_dir, manifest: dict, arrays: dict[str, dict[str, np.ndarray]]
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
-
-
-def _read_npz(path: Path) -> dict:
-    with open(path, "rb") as f:
-        head = f.read(4)
-    if head[:1] == b"\x80":
-        raise PackError(f"{path}: is a Python pickle; packs never hold pickles and this one is "
-                        "refused without loading it. Rebuild the pack with `dancekit build-pack`")
-    if head != b"PK\x03\x04":
-        raise PackIntegrityError(f"{path}: is not an .npz archive; rebuild the pack")
-    check_npz_members(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except ValueError as e:
-        raise PackError(f"{path}: holds object arrays (pickled data), refused ({e}); rebuild the pack") from None
-    except Exception as e:
-        raise PackIntegrityError(f"{path}: unreadable ({type(e).__name__}: {e}); rebuild the pack") from None
-
-
-def _byte_limits() -> tuple[int, int]:
-    v = os.environ.get(MAX_BYTES_ENV)
-    if not v:
-        return MAX_MEMBER_BYTES, MAX_PACK_BYTES
-    try:
-        n = int(float(v))
-    except (ValueError, OverflowError):
-        raise PackError(f"{MAX_BYTES_ENV}={v!r} is not a finite number of bytes") from None
-    return n, n
-
-
-def check_npz_members(path: Path) -> None:
-    """Refuse an .npz whose members are not plain ``.npy`` arrays, repeat a name, or would
-    unpack to more than the limits (:data:`MAX_MEMBER_BYTES` each, :data:`MAX_PACK_BYTES`
-    together; ``DANCEKIT_MAX_PACK_BYTES`` sets both), before reading any of them."""
-    import zipfile
-
-    member_limit, total_limit = _byte_limits()
-    try:
-        with zipfile.ZipFile(path) as zf:
-            infos = zf.infolist()
-    except (zipfile.BadZipFile, OSError, ValueError) as e:
-        raise PackIntegrityError(f"{path}: unreadable archive ({e}); rebuild the pack") from None
-    names = [i.filename for i in infos]
-    if len(set(names)) != len(names) or any(not n.endswith(".npy") or "/" in n for n in names):
-        raise PackIntegrityError(f"{path}: holds members other than one .npy per array ({', '.join(names[:5])}); "
-                                 "rebuild the pack")
-    for i in infos:
-        if i.file_size > member_limit:
-            raise PackError(f"{path}: member {i.filename} would unpack to {i.file_size} bytes, over the limit of "
-                            f"{member_limit}; refused before reading (set {MAX_BYTES_ENV} for a larger real pack)")
-    total = sum(i.file_size for i in infos)
-    if total > total_limit:
-        raise PackError(f"{path}: would unpack to {total} bytes, over the limit of {total_limit}; refused "
-                        f"(set {MAX_BYTES_ENV} for a larger real pack)")
 
 
 def check_manifest(manifest: dict, where: str) -> None:
@@ -345,122 +283,17 @@ def load_pack(name_or_dir, plugins, with_model: bool = True) -> GenrePack:
     d = find_pack(name_or_dir, plugin_pack_dirs(plugins))
     manifest = read_manifest(d)
     verify_files(d, manifest)
-    arrays = {n: _read_npz(d / n) for n in ARRAY_FILES}
-    pack = GenrePack(manifest, arrays["library.npz"], arrays["features.npz"], arrays["graph.npz"], path=d)
+    library, features, graph, model_arrays = read_pack_arrays(d)
+    pack = GenrePack(manifest, library, features, graph, path=d)
     if with_model:
         try:
             model_json = json.loads((d / "model.json").read_text())
         except ValueError as e:
             raise PackIntegrityError(f"{d / 'model.json'}: not valid JSON ({e})") from None
         learner_cls = plugins.get("learner", manifest["learner"]["name"])
-        pack.model = learner_cls.from_state(model_json, arrays["model.npz"])
-    check_arrays(pack, d)
+        pack.model = learner_cls.from_state(model_json, model_arrays)
+    check_pack_arrays(manifest, library, features, graph, pack.model, d)
     return pack
-
-
-_REQUIRED = {
-    "library": ("rotations", "root_translation", "take_frame_start", "segment_take", "segment_frames"),
-    "features": ("motion_features", "music_range", "motion_range"),
-    "graph": ("nodes", "edge_sources", "edge_targets"),
-}
-#: The graph's costs: the (W, W) matrix of a dense pack, the (E,) kept edges' of a sparse one.
-_GRAPH_COSTS = {"dense": "costs", "sparse": "edge_costs"}
-
-
-def check_arrays(pack: GenrePack, where) -> None:
-    """Shapes and index ranges of a pack's arrays, so a re-signed but bad pack fails here."""
-    def bad(msg):
-        raise PackError(f"{where}: {msg}; rebuild the pack with `dancekit build-pack`")
-
-    kind = pack.manifest["graph"].get("kind", "dense")
-    if kind not in _GRAPH_COSTS:
-        bad(f"the manifest's graph kind {kind!r} is not one of {', '.join(_GRAPH_COSTS)}")
-    for part, keys in _REQUIRED.items():
-        arrays = getattr(pack, part)
-        for k in keys + ((_GRAPH_COSTS[kind],) if part == "graph" else ()):
-            if k not in arrays:
-                bad(f"{part} arrays lack {k!r}")
-    L, Fe, G = pack.library, pack.features, pack.graph
-    S = len(L["segment_frames"])
-    T = len(L["take_frame_start"]) - 1
-    N = len(L["rotations"])
-    J = len(pack.manifest["rig"]["skeleton"]["names"])
-    nodes = G["nodes"]
-    W = len(nodes)
-    if L["rotations"].shape != (N, J, 4) or L["root_translation"].shape != (N, 3):
-        bad("library rotations/root translation have the wrong shape")
-    for part, k in (("library", "segment_take"), ("library", "take_frame_start"), ("graph", "nodes"),
-                    ("graph", "edge_sources"), ("graph", "edge_targets")):
-        if getattr(pack, part)[k].dtype.kind not in "iu":
-            bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not integer indices")
-    for part, k in (("library", "rotations"), ("library", "root_translation"), ("library", "segment_frames"),
-                    ("graph", _GRAPH_COSTS[kind])):
-        if getattr(pack, part)[k].dtype.kind not in "fiu":
-            bad(f"{part} array {k!r} holds {getattr(pack, part)[k].dtype} values, not numbers")
-    if not (np.isfinite(L["rotations"]).all() and np.isfinite(L["root_translation"]).all()):
-        bad("library rotations or root translation hold NaN or infinite values")
-    # |q| in [0.99, 1.01], read as |q|^2 in one float32 pass (no float64 copy of the library)
-    sq = np.einsum("...i,...i->...", L["rotations"], L["rotations"]) if N else np.ones(1)
-    if N and (sq.min() < 0.99 ** 2 or sq.max() > 1.01 ** 2):
-        bad("library rotations are not unit quaternions")
-    if len(pack.manifest["takes"]) != T:
-        bad(f"the manifest lists {len(pack.manifest['takes'])} takes but the library holds {T}")
-    if int(pack.manifest["graph"]["nodes"]) != W:
-        bad(f"the manifest's graph has {pack.manifest['graph']['nodes']} nodes but the graph arrays {W}")
-    if "foot_contacts" in L and (L["foot_contacts"].shape != (N, 2) or L["foot_contacts"].max(initial=0) > 1):
-        bad("library foot contacts are not one 0/1 pair per frame")
-    if T < 1 or L["take_frame_start"][0] != 0 or L["take_frame_start"][-1] != N \
-            or np.any(np.diff(L["take_frame_start"]) <= 0):
-        bad("library take frame offsets are inconsistent")
-    if L["segment_take"].shape != (S,) or S == 0 or L["segment_take"].min() < 0 or L["segment_take"].max() >= T:
-        bad("library segments point at takes that do not exist")
-    SF = L["segment_frames"]
-    if SF.shape != (S, 2) or not np.isfinite(SF).all() or np.any(SF[:, 1] <= SF[:, 0]) or SF.min() < 0:
-        bad("library segment frames are not increasing finite (start, end) pairs")
-    take_len = np.diff(L["take_frame_start"])[L["segment_take"]]
-    if np.any(SF[:, 1] > take_len + 1e-3):
-        bad("library segments run past the end of their takes")
-    C = G[_GRAPH_COSTS[kind]]
-    if np.isnan(C).any() or (C < 0).any():
-        bad("graph transition costs hold NaN or negative values")
-    if Fe["motion_features"].shape[0] != S or Fe["music_range"].shape != (2, 38):
-        bad("feature arrays do not match the segments")
-    cost_shape = (W, W) if kind == "dense" else G["edge_sources"].shape
-    if W == 0 or nodes.min() < 0 or nodes.max() >= S or C.shape != cost_shape:
-        bad("graph nodes or costs do not match the segments")
-    if kind == "sparse" and (G["edge_targets"].shape != G["edge_sources"].shape or not np.isfinite(C).all()):
-        bad("sparse graph edges and their costs do not match")
-    for k in ("edge_sources", "edge_targets"):
-        e = G[k]
-        if e.size and (e.min() < 0 or e.max() >= W):
-            bad(f"graph {k} point outside the graph")
-    n_in = getattr(pack.model, "n_features_in_", None) if pack.model is not None else None
-    if rating_kind(pack.manifest) == "descriptors":
-        from .descriptors import DESCRIPTOR_NAMES
-
-        for k in DESCRIPTOR_ARRAYS:
-            if k not in Fe or Fe[k].shape != (S,) or (Fe[k].dtype.kind == "f" and not np.isfinite(Fe[k]).all()):
-                bad(f"feature array {k!r} is missing or not one finite value per segment")
-        R = Fe.get("reference_distances")
-        M = Fe.get("reference_music")
-        if R is None or M is None or R.ndim != 2 or R.shape[0] != S or M.shape != (R.shape[1], 38) \
-                or not np.isfinite(R).all() or not np.isfinite(M).all():
-            bad("reference distances or reference music are missing, of the wrong shape or not finite")
-        Mw = Fe.get("music_metric")
-        if Mw is not None and (Mw.shape != (38,) or not np.isfinite(Mw).all() or (Mw < 0).any()):
-            bad("the music metric is not 38 finite non-negative weights")
-        used = pack.manifest["rating"].get("descriptors_used") or list(DESCRIPTOR_NAMES)
-        if not isinstance(used, list) or not used or any(u not in DESCRIPTOR_NAMES for u in used):
-            bad("the rating's descriptors_used are not known descriptors")
-        if n_in is not None and n_in != len(used):
-            bad(f"the model takes {n_in} descriptors but the rating uses {len(used)}")
-        return
-    sel = np.asarray(pack.manifest["selected_coefficients"])
-    if n_in is not None and n_in != len(sel):
-        bad(f"the model takes {n_in} coefficients but the manifest selects {len(sel)}")
-
-
-DESCRIPTOR_ARRAYS = ("motion_prior_z", "motion_intensity_rank", "segment_duration_s", "segment_bar_phase")
 
 
 def rating_kind(manifest: dict) -> str:

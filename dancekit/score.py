@@ -77,7 +77,7 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
 
     nodes = np.asarray(nodes, dtype=np.int64)
     if rating_kind(pack.manifest) != "descriptors":
-        return score_matrix(pack.model, pack.features["motion_features"][nodes], music_feats, pack.selected,
+        return score_matrix(pack.model, pack.features.motion_features[nodes], music_feats, pack.selected,
                             backend=backend)
     from .descriptors import descriptor_scores
 
@@ -88,14 +88,14 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
         from .descriptors import neighbour_weights
 
         prior = pack.manifest["rating"]["prior"]
-        scale = np.sqrt(F["music_metric"]) if "music_metric" in F else 1.0  # older packs: Euclidean
-        nb = neighbour_weights(music["music_vectors"] * scale, F["reference_music"] * scale)
-        D = F["reference_distances"][nodes].astype(np.float64)  # (W, R)
+        scale = np.sqrt(F.music_metric) if F.music_metric is not None else 1.0  # older packs: Euclidean
+        nb = neighbour_weights(music["music_vectors"] * scale, F.reference_music * scale)
+        D = F.reference_distances[nodes].astype(np.float64)  # (W, R)
         music = dict(music, neighbours_z=((nb @ D.T) - prior["mean_m"]) / prior["std_m"])
-    motion = {"prior_z": F["motion_prior_z"][nodes], "intensity_rank": F["motion_intensity_rank"][nodes],
-              "duration_s": F["segment_duration_s"][nodes], "bar_phase": F["segment_bar_phase"][nodes]}
-    if "segment_beat_alignment" in F:
-        motion["beat_alignment"] = F["segment_beat_alignment"][nodes]
+    motion = {"prior_z": F.motion_prior_z[nodes], "intensity_rank": F.motion_intensity_rank[nodes],
+              "duration_s": F.segment_duration_s[nodes], "bar_phase": F.segment_bar_phase[nodes]}
+    if F.segment_beat_alignment is not None:
+        motion["beat_alignment"] = F.segment_beat_alignment[nodes]
     mw = synthesis_defaults(pack.manifest)["music_weight"] if music_weight is None else float(music_weight)
     from .descriptors import descriptor_columns
 
@@ -118,9 +118,9 @@ def idle_scores(R: np.ndarray, idle: np.ndarray, pack, nodes: np.ndarray) -> np.
     nodes : (W,) library segment of each graph node
     """
     idle = np.asarray(idle, dtype=bool)
-    if not idle.any() or "motion_intensity_rank" not in pack.features:
+    if not idle.any() or pack.features.motion_intensity_rank is None:
         return R
-    calm = np.asarray(pack.features["motion_intensity_rank"], dtype=np.float32)[np.asarray(nodes, dtype=np.int64)]
+    calm = np.asarray(pack.features.motion_intensity_rank, dtype=np.float32)[np.asarray(nodes, dtype=np.int64)]
     out = R.copy()
     out[idle] = np.clip(calm, 0.0, 1.0)[None, :]
     return out

@@ -19,7 +19,6 @@ from .feature.normalise import normalise
 from .motion import Motion
 from .pack import GenrePack
 from .plugins import host
-from .skeleton import Skeleton
 from .storage import one_blas_thread
 
 
@@ -221,7 +220,7 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     pin_items(pins or [])  # syntax, before the beat tracking
     timings = {}
     t = time.perf_counter()
-    skeleton = Skeleton.from_dict(pack.manifest["rig"]["skeleton"])
+    skeleton = pack.skeleton
     if not skeleton.is_canonical:
         raise PackError(f"pack {pack.name!r} is not on the canonical rig; rebuild it with this dancekit")
     tick("music")
@@ -230,12 +229,12 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
                         pack.manifest.get("beats_per_bar"), start_s, end_s)
     beats, bounds = mg.beats, mg.bounds
     timings["beats_s"] = time.perf_counter() - t
-    nodes = pack.graph["nodes"]
+    nodes = pack.graph.nodes
     pin_map = parse_pins(pins or [], bounds, len(nodes))  # before the expensive stages
     t = time.perf_counter()
     tick("features")
     music_raw = music_features(audio.samples, audio.sample_rate, windows(bounds))
-    music_f = normalise(music_raw, pack.features["music_range"])
+    music_f = normalise(music_raw, pack.features.music_range)
     from .score import idle_scores, music_descriptors, pack_scores
 
     music_d = music_descriptors(music_raw, bounds, mg.grid_times, mg.grid_downbeats, beats.beats_per_bar,
@@ -254,9 +253,9 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
-    from .graph import successor_matrix, successor_nodes
+    from .graph import successor_matrix
 
-    nxt = successor_nodes(nodes, pack.library["segment_take"], pack.library["segment_frames"])
+    nxt = pack.successor_nodes()
     graph = ("sparse" if pack.graph_kind == "sparse" else "dense") if graph in (None, "auto") else graph
     if graph not in ("dense", "sparse"):
         raise ArgumentError(f"--graph must be auto, dense or sparse, got {graph!r}")
@@ -267,14 +266,14 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
         edges = pack.edge_list()
         trans = edges.transitions(balance["successor_cost"])
         if pack.graph_kind == "dense":  # a dense pack's kept edges: its good jump over every pair
-            jump = good_jump(pack.manifest, pack.graph["costs"], successor_matrix(nxt))
+            jump = good_jump(pack.manifest, pack.graph.costs, successor_matrix(nxt))
         else:
             jump = good_jump(pack.manifest, edges=edges)
         phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump) \
             if section_starts and phrase_seams > 0 else None
     else:
         succ = successor_matrix(nxt)
-        costs = pack.graph["costs"]
+        costs = pack.graph.costs
         if balance["successor_cost"] > 0:
             costs = costs + np.float32(balance["successor_cost"]) * succ.astype(np.float32)
         dense = costs.copy()
@@ -309,8 +308,8 @@ def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, l
     takes = pack.manifest["takes"]
     segs = []
     for j, (u, s) in enumerate(zip(result.path, seg_ids)):
-        tk = takes[int(pack.library["segment_take"][s])]
-        f0, f1 = pack.library["segment_frames"][s]
+        tk = takes[int(pack.library.segment_take[s])]
+        f0, f1 = pack.library.segment_frames[s]
         segs.append({"music_segment": j, "start_s": float(bounds[j, 0]), "end_s": float(bounds[j, 1]),
                      "segment": int(u), "take": tk["name"], "take_frames": [float(f0), float(f1)],
                      "score": float(R[j, u])})

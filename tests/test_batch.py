@@ -74,6 +74,28 @@ def test_plan_skips_complete_sets_and_refuses_stem_clashes(tmp_path):
         plan_batch([a, c], out, "glb")
 
 
+def test_plan_and_publish_in_the_folder_layout(tmp_path):
+    """A set published by bytes (as a Dask batch does) into OUT/<stem>/ counts as complete
+    there, not in the flat place, and is skipped on the next run."""
+    import hashlib
+
+    from dancekit.clip import ClipLock, publish_files
+
+    song = tmp_path / "song.wav"
+    song.write_bytes(b"x")
+    out = tmp_path / "out"
+    names = [f.name for f in clip_files(out, "song", "glb", "folder")]
+    assert [f.parent for f in clip_files(out, "song", "glb", "folder")] == [out / "song"] * 4
+    files = {n: n.encode() for n in names[:-1]}
+    files[names[-1]] = json.dumps({"files": {n: hashlib.sha256(b).hexdigest() for n, b in files.items()}}).encode()
+    with ClipLock(out, "song") as lock:
+        publish_files(out, "song", files, lock, layout="folder")
+    assert (out / "song").is_symlink() and is_complete(out, "song", "glb", "folder")
+    assert not is_complete(out, "song", "glb")
+    assert plan_batch([song], out, "glb", layout="folder")[0]["skip"]
+    assert not plan_batch([song], out, "glb")[0]["skip"]
+
+
 def _cli(*args, cwd, env=None):
     import os
 

@@ -99,7 +99,9 @@ def synthetic_context(n=30, w=40, seed=0):
     np.fill_diagonal(keep, False)
     keep[np.arange(w), (np.arange(w) + 1) % w] = True  # strongly connected
     src, dst = np.nonzero(keep)
-    pack = types.SimpleNamespace(graph={"nodes": np.arange(w), "costs": T, "edge_sources": src, "edge_targets": dst},
+    from dancekit.pack_arrays import GraphArrays
+
+    pack = types.SimpleNamespace(graph=GraphArrays(nodes=np.arange(w), costs=T, edge_sources=src, edge_targets=dst),
                                  manifest={"fps": FPS})
     bounds = np.stack([np.arange(n) * 0.6, np.arange(1, n + 1) * 0.6], axis=1)
 
@@ -240,7 +242,7 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
            if n != "random"]
     assert own[0] <= min(own) + 1e-3
     # graph-respecting random walk
-    src, dst = pack.graph["edge_sources"], pack.graph["edge_targets"]
+    src, dst = pack.graph.edge_sources, pack.graph.edge_targets
     kept = set(zip(src.tolist(), dst.tolist()))
     p = extras["paths"]["random"]
     assert all((a, b) in kept for a, b in zip(p[:-1].tolist(), p[1:].tolist()))

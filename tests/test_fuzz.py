@@ -200,7 +200,8 @@ def test_pack_manifest_raises_only_dancekit_errors(tmp_path, m, resign):
 @given(data=st.data())
 def test_pack_arrays_raise_only_dancekit_errors(tmp_path, data):
     """Re-signed packs whose arrays were changed in dtype, shape or values."""
-    from dancekit.pack import load_pack, write_npz
+    from dancekit.pack import load_pack
+    from dancekit.pack_arrays import write_npz
     from tests.test_pack import resign
 
     d = _starter_copy(tmp_path)

@@ -59,19 +59,19 @@ def test_loads_agree_and_graph_keeps_successors(small_pack):
     out, _ = small_pack
     pack = load_pack(out, host())
     W = pack.n_segments
-    assert pack.graph["costs"].shape == (W, W)
+    assert pack.graph.costs.shape == (W, W)
     from dancekit.descriptors import DESCRIPTOR_NAMES
 
     X = np.random.default_rng(0).uniform(-1, 1, size=(50, pack.model.n_features_in_))
     again = load_pack(out, host())
     np.testing.assert_array_equal(pack.model.predict(X), again.model.predict(X))
     # The graph keeps natural successors: playing a take on costs nothing.
-    src, dst = pack.graph["edge_sources"], pack.graph["edge_targets"]
-    nodes = pack.graph["nodes"]
-    successor = (pack.library["segment_take"][nodes[src]] == pack.library["segment_take"][nodes[dst]]) & (
+    src, dst = pack.graph.edge_sources, pack.graph.edge_targets
+    nodes = pack.graph.nodes
+    successor = (pack.library.segment_take[nodes[src]] == pack.library.segment_take[nodes[dst]]) & (
         nodes[dst] == nodes[src] + 1)
     assert successor.sum() > 0.5 * W  # most segments keep their natural successor...
-    assert np.all(pack.graph["costs"][src[successor], dst[successor]] < 1e-6)  # ...at zero cost
+    assert np.all(pack.graph.costs[src[successor], dst[successor]] < 1e-6)  # ...at zero cost
 
 
 def test_same_inputs_same_pack(small_pack, tmp_path, monkeypatch):
@@ -185,7 +185,7 @@ def test_cached_analysis_equals_fresh(tmp_path, monkeypatch):
 
 
 def test_resigned_pack_with_bad_arrays_is_refused(small_pack, tmp_path):
-    from dancekit.pack import write_npz
+    from dancekit.pack_arrays import write_npz
 
     d = copy_pack(small_pack[0], tmp_path)
     with np.load(d / "graph.npz") as z:
@@ -208,7 +208,7 @@ def test_resigned_pack_with_bad_arrays_is_refused(small_pack, tmp_path):
     ("features", "music_metric", lambda a: a[:5], "music metric"),
 ])
 def test_resigned_pack_with_bad_array_content_is_refused(small_pack, tmp_path, part, key, change, message):
-    from dancekit.pack import write_npz
+    from dancekit.pack_arrays import write_npz
 
     d = copy_pack(small_pack[0], tmp_path)
     with np.load(d / f"{part}.npz") as z:
@@ -218,6 +218,43 @@ def test_resigned_pack_with_bad_array_content_is_refused(small_pack, tmp_path, p
     resign(d)
     with pytest.raises(PackError, match=message):
         load_pack(d, host())
+
+
+@pytest.mark.parametrize("part, edit, message", [
+    ("library", lambda a: a.pop("segment_take"), "library.npz lacks 'segment_take'"),
+    ("graph", lambda a: a.update(script=np.zeros(3)), "does not know \\(script\\)"),
+    ("features", lambda a: a.update(motion_features_v2=a["motion_features"]), "does not know"),
+])
+def test_resigned_pack_with_missing_or_unknown_arrays_is_refused(small_pack, tmp_path, part, edit, message):
+    """The pack's files hold exactly the arrays the format names (:mod:`dancekit.pack_arrays`)."""
+    from dancekit.pack_arrays import write_npz
+
+    d = copy_pack(small_pack[0], tmp_path)
+    with np.load(d / f"{part}.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    edit(arrays)
+    write_npz(d / f"{part}.npz", arrays)
+    resign(d)
+    with pytest.raises(PackError, match=message):
+        load_pack(d, host())
+
+
+def test_pack_arrays_round_trip_by_name(small_pack):
+    """Loaded arrays are named, in their stored dtypes, and write back to the same members."""
+    from dancekit.pack_arrays import LibraryArrays, GraphArrays, read_npz
+
+    pack = load_pack(small_pack[0], host())
+    assert isinstance(pack.library, LibraryArrays) and isinstance(pack.graph, GraphArrays)
+    assert pack.library.rotations.dtype == np.float32 and pack.library.segment_take.dtype == np.int64
+    assert pack.graph.kind == "dense" and pack.graph.n_nodes == pack.n_segments
+    on_disk = read_npz(small_pack[0] / "library.npz")
+    again = pack.library.to_arrays()
+    assert set(on_disk) == set(again)
+    for k in on_disk:
+        np.testing.assert_array_equal(on_disk[k], again[k])
+        assert on_disk[k].dtype == again[k].dtype
+    nxt = pack.successor_nodes()
+    assert nxt.shape == (pack.n_segments,) and (nxt >= 0).mean() > 0.5
 
 
 def test_edited_manifest_fails_on_its_digest_and_resigned_edits_on_their_meaning(small_pack, tmp_path):
@@ -307,7 +344,7 @@ def test_paper_rating_stays_selectable(tmp_path):
     m = json.loads((out / "pack.json").read_text())
     assert m["rating"]["kind"] == "paper" and len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
     pack = load_pack(out, host())
-    nodes = pack.graph["nodes"][:20]
+    nodes = pack.graph.nodes[:20]
     music = np.full((5, 6, 38), 0.5, dtype=np.float32)  # normalised music features
     R = pack_scores(pack, nodes, music)
     assert R.shape == (5, 20) and np.isfinite(R).all()

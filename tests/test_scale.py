@@ -122,7 +122,7 @@ def test_sparse_pack_builds_loads_and_dances(knn_pack, small_pack, tmp_path):
     out, summary = knn_pack
     pack = load_pack(out, host())
     assert summary["graph"] == "knn" and pack.graph_kind == "sparse"
-    assert "costs" not in pack.graph and pack.graph["edge_costs"].shape == pack.graph["edge_sources"].shape
+    assert pack.graph.costs is None and pack.graph.edge_costs.shape == pack.graph.edge_sources.shape
     from dancekit.graph import KNN_IN, KNN_OUT
 
     assert pack.manifest["graph"]["edges"] <= pack.n_segments * (KNN_OUT + KNN_IN + 1)
@@ -151,7 +151,8 @@ def test_tampered_sparse_graph_is_refused(knn_pack, tmp_path, change, message):
     from tests.test_pack import resign
 
     from dancekit.errors import PackError
-    from dancekit.pack import load_pack, write_npz
+    from dancekit.pack import load_pack
+    from dancekit.pack_arrays import write_npz
     from dancekit.plugins import host
 
     out, _ = knn_pack

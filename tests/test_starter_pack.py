@@ -37,7 +37,7 @@ def test_rebuild_matches_the_committed_pack(rebuilt):
     assert [t["name"] for t in a["takes"]] == [t["name"] for t in b["takes"]]
     committed, fresh = load_pack(STARTER_DIR, host()), load_pack(rebuilt, host())
     for part in ("library", "features", "graph"):
-        A, B = getattr(committed, part), getattr(fresh, part)
+        A, B = getattr(committed, part).to_arrays(), getattr(fresh, part).to_arrays()
         assert set(A) == set(B)
         for k in A:
             np.testing.assert_allclose(A[k], B[k], rtol=1e-5, atol=1e-6, err_msg=f"{part}:{k}")

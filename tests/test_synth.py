@@ -1,5 +1,6 @@
 """synth end to end on real music with a real-data pack; solvers agree; bad input."""
 import json
+from pathlib import Path
 
 import jsonschema
 import numpy as np
@@ -259,6 +260,95 @@ def test_kill_9_during_synth_leaves_a_complete_clip(song, small_pack, tmp_path):
             pass
         assert clip_set_complete(out, "song"), (share, sorted(p.name for p in out.iterdir()))
         assert not list(out.glob(".song.tmp-*"))
+
+
+def test_folder_layout_swaps_the_whole_set_in_one_step(results, tmp_path, monkeypatch):
+    """``layout="folder"``: OUT/song links to a version folder; a new set replaces the link in one
+    rename, a write cut short before it leaves the previous set whole, and the old version goes."""
+    import os
+
+    import dancekit.clip as clip
+    from dancekit.errors import ArgumentError
+
+    glb = host().exporter_for("glb")
+    out = tmp_path / "clips"
+    first = clip.write_clip(results["numpy"], out, "song", "glb", fps=24.0, exporter=glb, layout="folder")
+    link = out / "song"
+    assert link.is_symlink() and first["clip"] == str(link / "song.glb")
+    assert clip.clip_set_complete(out, "song", layout="folder")
+    assert not clip.clip_set_complete(out, "song")  # nothing in the flat place
+    v1 = os.readlink(link)
+    before = json.loads((link / "song.choreography.json").read_text())["files"]
+
+    real = os.replace
+
+    def killed_before_the_swap(src, dst):
+        if Path(dst) == link:
+            raise KeyboardInterrupt
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", killed_before_the_swap)
+    with pytest.raises(KeyboardInterrupt):
+        clip.write_clip(results["cpu"], out, "song", "glb", exporter=glb, layout="folder")
+    monkeypatch.setattr(os, "replace", real)
+    assert os.readlink(link) == v1 and clip.clip_set_complete(out, "song", layout="folder")
+    assert json.loads((link / "song.choreography.json").read_text())["files"] == before
+    clip.write_clip(results["cpu"], out, "song", "glb", exporter=glb, layout="folder")
+    assert os.readlink(link) != v1 and clip.clip_set_complete(out, "song", layout="folder")
+    assert json.loads((link / "song.choreography.json").read_text())["files"] != before
+    (out / ".song.v-stale").mkdir()  # what a kill between the swap and the clean-up leaves
+    with clip.ClipLock(out, "song"):
+        pass
+    assert sorted(p.name for p in out.iterdir()) == [os.readlink(link), "song"]
+    (out / "mine").mkdir()  # a folder that is not dancekit's is never replaced
+    with pytest.raises(ArgumentError, match="not a clip folder dancekit made"):
+        clip.check_clip_out(out, "mine", "folder")
+    with pytest.raises(ArgumentError, match="--layout must be one of"):
+        clip.check_clip_out(out, "song", "tree")
+
+
+def test_synth_layout_folder_from_the_cli(song, small_pack, tmp_path, capsys):
+    out = tmp_path / "o"
+    code = main(["synth", str(song), "--pack", str(small_pack[0]), "--out", str(out), "--name", "song",
+                 "--end", "20", "--layout", "folder", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["clip"] == str(out / "song" / "song.glb")
+    assert sorted(p.name for p in (out / "song").iterdir()) == ["song.beats.json", "song.choreography.json",
+                                                                "song.glb", "song.npz"]
+    code = main(["synth", str(song), "--pack", str(small_pack[0]), "--out", str(tmp_path / "p"), "--layout", "x"])
+    assert code == 2 and "--layout must be one of" in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.slow
+def test_kill_9_during_synth_never_shows_a_mix_with_the_folder_layout(song, small_pack, tmp_path):
+    """The folder layout at every kill moment, before any recovery: the previous complete set
+    or the new one; the next writer then removes the unused versions."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from dancekit.clip import ClipLock, clip_set_complete
+
+    out = tmp_path / "k"
+    cmd = [sys.executable, "-c", "import sys; from dancekit.cli import main; sys.exit(main(sys.argv[1:]))",
+           "synth", str(song), "--pack", str(small_pack[0]), "--out", str(out), "--name", "song", "--end", "40",
+           "--layout", "folder"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    full = time.perf_counter() - t0
+    for share in (0.5, 0.85, 0.95, 0.98, 0.99, 1.0):
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(share * full)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert clip_set_complete(out, "song", layout="folder"), (share, sorted(p.name for p in out.iterdir()))
+        with ClipLock(out, "song"):
+            pass
+        assert sorted(p.name for p in out.iterdir()) == [os.readlink(out / "song"), "song"]
 
 
 def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
