@@ -45,6 +45,7 @@ class SynthSettings:
     mesh: bool = True
     pins: tuple = field(default_factory=tuple)
     layout: str = "flat"
+    exporter_options: dict = field(default_factory=dict)
 
 
 def expand_songs(paths) -> list[Path]:
@@ -149,7 +150,8 @@ def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, ex
                             phrase_seams=settings.phrase_seams)
         t1 = time.perf_counter()
         report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
-                            exporter=exporter, lock=lock, layout=settings.layout)
+                            exporter=exporter, lock=lock, layout=settings.layout,
+                            exporter_options=settings.exporter_options)
     report.update({"objective": result.cost, "solver": settings.solver, "pack": pack.name,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
                    "segments_used": len(result.segments),

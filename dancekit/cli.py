@@ -61,6 +61,8 @@ def plugins_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON."
     h = host()
     infos = [i.to_dict() for i in h.infos]
     formats = {fmt: exp.name for fmt, exp in sorted(h.formats().items())}
+    exporter_options = {exp.name: {o: getattr((exp.option_types or {}).get(o, str), "__name__", "str")
+                                   for o in exp.options} for exp in h.formats().values()}
     lines = []
     for i in infos:
         where = f"{i['distribution']} {i['version']}" if i["distribution"] else "(no distribution)"
@@ -70,11 +72,14 @@ def plugins_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON."
             lines.append(f"{i['name']:<16} {','.join(i['kinds']) or '-':<24} {where}  "
                          f"({i['module']}, {i['origin'] or 'no file'})")
     lines.append("clip formats: npz (dancekit), " + ", ".join(f"{f} ({e})" for f, e in formats.items()))
+    lines += [f"exporter {e} options (--exporter-option NAME=VALUE): " + ", ".join(f"{o} ({t})" for o, t in opts.items())
+              for e, opts in sorted(exporter_options.items()) if opts]
     if PLUGIN_COMMANDS:
         lines.append("plugin commands: " + ", ".join(f"{c} ({p})" for c, p in sorted(PLUGIN_COMMANDS.items())))
     lines += [f"commands of {p} refused: {why}" for p, why in sorted(REFUSED_COMMANDS.items())]
     lines.append(f"({LOAD_PLUGINS_ENV}=name,name restricts the third-party plugins that load)")
-    _emit({"plugins": infos, "formats": formats, "commands": dict(PLUGIN_COMMANDS),
+    _emit({"plugins": infos, "formats": formats, "exporter_options": exporter_options,
+           "commands": dict(PLUGIN_COMMANDS),
            "refused_commands": dict(REFUSED_COMMANDS)}, as_json, "\n".join(lines))
 
 
@@ -329,6 +334,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
               force: bool = typer.Option(False, "--force", help="Batch: dance songs whose clips are already complete in --out again."),
               scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Batch on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers); a batch without it uses DASK_SCHEDULER_ADDRESS when set."),
+              exporter_option: List[str] = typer.Option([], "--exporter-option", help="NAME=VALUE: an option the clip's exporter declares (`dancekit plugins` lists them; e.g. mesh=false for glb)."),
               layout: str = typer.Option("flat", "--layout", help="flat: OUT/NAME.glb beside NAME.npz, NAME.beats.json, NAME.choreography.json (published file by file, the choreography last); folder: the same files in OUT/NAME/, a link swapped in one atomic step, so a reader always finds a whole set."),
               as_json: bool = typer.Option(False, "--json", help="Print the report as JSON (a batch: one JSON line per song, then a summary line).")):
     """Choreograph MUSIC with a genre pack; writes the clip, an .npz and <clip>.beats.json.
@@ -337,6 +343,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
     batch: resumable (complete clip sets are skipped unless --force), --jobs N
     workers, a failing song reported without stopping the rest (exit 1 at the end)."""
     exporter = _exporter_for(fmt)
+    exporter_options = _exporter_options(exporter, list(exporter_option))
     from .batch import LIST_SUFFIXES
 
     if not (1 <= jobs <= 256):
@@ -347,7 +354,8 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
                             constraints=constraints, settings=dict(
                                 solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
                                 blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
-                                phrase_seams=phrase_seams, mesh=not no_mesh, layout=layout))
+                                phrase_seams=phrase_seams, mesh=not no_mesh, layout=layout,
+                                exporter_options=exporter_options))
     music = music[0]
     from .clip import ClipLock, check_clip_out
 
@@ -356,12 +364,12 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
         _synth_one(music, pack, out, fmt, exporter, lock, name=name, pin=pin, constraints=constraints,
                    solver=solver, fps=fps, lam=lam, gap=gap, score_backend=score_backend, graph=graph,
                    blend=blend, start=start, end=end, no_foot_lock=no_foot_lock, no_mesh=no_mesh, seed=seed,
-                   as_json=as_json, phrase_seams=phrase_seams, layout=layout)
+                   as_json=as_json, phrase_seams=phrase_seams, layout=layout, exporter_options=exporter_options)
 
 
 def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, solver, fps, lam, gap,
                score_backend, graph, blend, start, end, no_foot_lock, no_mesh, seed, as_json, phrase_seams=None,
-               layout="flat"):
+               layout="flat", exporter_options=None):
     """``dancekit synth`` of one song, with its clip name locked."""
     import time
 
@@ -382,7 +390,7 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, so
     stem = name or music.stem
     t1 = time.perf_counter()
     report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter, lock=lock,
-                        layout=layout)
+                        layout=layout, exporter_options=exporter_options)
     clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
     report.update({"objective": result.cost, "solver": solver, "pack": p.name, "seed": seed,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
@@ -468,6 +476,40 @@ def _exporter_for(fmt: str):
     return host().exporter_for(fmt)
 
 
+def _exporter_options(exporter, items: list[str]) -> dict:
+    """``--exporter-option NAME=VALUE`` items as the keyword options ``exporter`` declares
+    (``Exporter.options``), each converted by its ``option_types`` (``str`` where not given)."""
+    if not items:
+        return {}
+    name = "npz (dancekit's own)" if exporter is None else f"exporter {exporter.name!r}"
+    declared = tuple(getattr(exporter, "options", ())) if exporter is not None else ()
+    types = dict(getattr(exporter, "option_types", {}) or {})
+    out = {}
+    for item in items:
+        key, eq, raw = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise DancekitError(f"--exporter-option {item!r}: give NAME=VALUE")
+        if key not in declared:
+            raise DancekitError(f"--exporter-option {key}: {name} takes "
+                                f"{', '.join(declared) if declared else 'no options'}")
+        kind = types.get(key, str)
+        try:
+            if kind is bool:
+                low = raw.strip().lower()
+                if low not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
+                    raise ValueError(raw)
+                value = low in ("true", "1", "yes", "on")
+            else:
+                value = kind(raw)
+                if isinstance(value, float) and not np.isfinite(value):
+                    raise ValueError(raw)
+        except (TypeError, ValueError):
+            raise DancekitError(f"--exporter-option {key}={raw!r}: not a {getattr(kind, '__name__', kind)}") from None
+        out[key] = value
+    return out
+
+
 def _motion_npz(path: Path):
     """A Motion from dancekit's own .npz; a truncated, foreign or pickled file is a DancekitError."""
     import zipfile
@@ -490,12 +532,14 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
                fps: Optional[float] = typer.Option(None, help="Resample to this fps."),
                no_mesh: bool = typer.Option(False, "--no-mesh", help="glTF without the proxy body."),
                in_place: bool = typer.Option(False, "--in-place", help="glTF with the root held at the origin."),
+               exporter_option: List[str] = typer.Option([], "--exporter-option", help="NAME=VALUE: an option the exporter declares (`dancekit plugins` lists them)."),
                as_json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """Convert a motion to an engine format."""
     from .errors import require_file
     from .take import read_takes
 
     exporter = _exporter_for(fmt)
+    options = dict({"mesh": not no_mesh, "root_motion": not in_place}, **_exporter_options(exporter, list(exporter_option)))
     if fps is not None and not (1 <= fps <= 240):
         raise DancekitError(f"--fps must be between 1 and 240, got {fps}")
     src = require_file(motion_path, "motion file")
@@ -517,7 +561,7 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
         target = src.parent / f"{src.name}.{fmt}"
     if target.resolve() == src.resolve():
         raise DancekitError(f"{target}: output would overwrite the input; give --out")
-    path = export_motion(motion, target, exporter, mk, mesh=not no_mesh, root_motion=not in_place)
+    path = export_motion(motion, target, exporter, mk, **options)
     _emit({"written": str(path), "frames": motion.n_frames, "fps": motion.fps}, as_json, f"wrote {path}")
 
 

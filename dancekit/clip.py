@@ -390,7 +390,8 @@ def clip_set_complete(out_dir, stem: str, required=(), layout: str = "flat") -> 
 
 
 def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, mesh: bool = True,
-               exporter=None, lock: ClipLock | None = None, layout: str = "flat") -> dict:
+               exporter=None, lock: ClipLock | None = None, layout: str = "flat",
+               exporter_options: dict | None = None) -> dict:
     """Write ``<stem>.<fmt>``, ``<stem>.npz``, ``<stem>.beats.json`` and ``<stem>.choreography.json``.
 
     ``exporter`` writes ``fmt`` (one of its ``extensions``); the caller picks
@@ -404,7 +405,8 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
     (:func:`recover_clips`). With ``layout`` ``folder`` the set goes into
     ``out_dir/stem/``, published in one atomic step (:data:`LAYOUTS`). ``lock`` is
     the caller's :class:`ClipLock` on ``stem``; without one, one is taken for the
-    write. Returns the paths.
+    write. ``exporter_options`` are further keyword options the exporter declares
+    (``Exporter.options``). Returns the paths.
     """
     from .errors import ArgumentError
     from .storage import sha256_of
@@ -420,11 +422,12 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
     if lock is None:
         with ClipLock(out, stem) as held:
             return write_clip(result, out, stem, fmt, fps=fps, mesh=mesh, exporter=exporter, lock=held,
-                              layout=layout)
+                              layout=layout, exporter_options=exporter_options)
     markers = markers_for(result, fps)
     with (_staged(out, stem) if layout == "flat" else _staged_version(out, stem)) as work:
         if fmt != NATIVE_FORMAT:
-            export_motion(result.motion, work / f"{stem}.{fmt}", exporter, markers, mesh=mesh)
+            export_motion(result.motion, work / f"{stem}.{fmt}", exporter, markers,
+                          **dict({"mesh": mesh}, **(exporter_options or {})))
         export_motion(result.motion, work / f"{stem}.{NATIVE_FORMAT}", None, None)
         write_atomic(work / f"{stem}.beats.json", (json.dumps(markers, indent=1) + "\n").encode())
         files = {f.name: sha256_of(f) for f in sorted(work.iterdir())}

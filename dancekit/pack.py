@@ -292,7 +292,7 @@ def load_pack(name_or_dir, plugins, with_model: bool = True) -> GenrePack:
             raise PackIntegrityError(f"{d / 'model.json'}: not valid JSON ({e})") from None
         learner_cls = plugins.get("learner", manifest["learner"]["name"])
         pack.model = learner_cls.from_state(model_json, model_arrays)
-    check_pack_arrays(manifest, library, features, graph, pack.model, d)
+    check_pack_arrays(manifest, library, features, graph, pack.model, rating_kind(manifest), d)
     return pack
 
 

@@ -325,11 +325,10 @@ def read_pack_arrays(folder: Path) -> tuple[LibraryArrays, FeatureArrays, GraphA
 
 
 def check_pack_arrays(manifest: dict, library: LibraryArrays, features: FeatureArrays, graph: GraphArrays,
-                      model, where) -> None:
+                      model, rating: str, where) -> None:
     """Shapes, dtypes, finiteness and index ranges of a pack's arrays against its manifest,
-    so a re-signed but bad pack fails here (a one-line :class:`PackError`)."""
-    from .pack import rating_kind
-
+    so a re-signed but bad pack fails here (a one-line :class:`PackError`). ``rating`` is the
+    pack's rating kind (``descriptors`` or ``paper``: :func:`dancekit.pack.rating_kind`)."""
     def bad(msg):
         raise PackError(f"{where}: {msg}; rebuild the pack with `dancekit build-pack`")
 
@@ -399,7 +398,7 @@ def check_pack_arrays(manifest: dict, library: LibraryArrays, features: FeatureA
         if e.size and (e.min() < 0 or e.max() >= W):
             bad(f"graph {k} point outside the graph")
     n_in = getattr(model, "n_features_in_", None) if model is not None else None
-    if rating_kind(manifest) == "descriptors":
+    if rating == "descriptors":
         from .descriptors import DESCRIPTOR_NAMES
 
         for k in FeatureArrays.DESCRIPTORS + ("segment_beat_alignment",):

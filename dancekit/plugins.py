@@ -57,12 +57,16 @@ class Exporter:
     ``extensions`` (e.g. ``(".glb", ".gltf")``) are the file suffixes it
     writes; ``synth --format`` and ``export --format`` take any of them
     without the dot. ``options`` names the keyword options ``write`` accepts
-    beyond ``markers`` (the CLI passes only those, e.g. ``mesh``).
+    beyond ``markers`` (the CLI passes only those, e.g. ``mesh``); a user sets
+    them with ``--exporter-option NAME=VALUE`` on ``synth`` and ``export``,
+    converted by ``option_types[NAME]`` (``bool``, ``int``, ``float`` or ``str``;
+    ``str`` where not given). ``dancekit plugins`` lists them.
     """
 
     name: str = ""
     extensions: tuple[str, ...] = ()
     options: tuple[str, ...] = ()
+    option_types: dict = {}
     description: str = ""
 
     def write(self, motion, path: Path, markers: dict | None = None, **options) -> Path:  # pragma: no cover
@@ -195,6 +199,13 @@ def contract_problems(kind: str, provider) -> list[str]:
         ext = getattr(provider, "extensions", ())
         if not ext or not all(isinstance(e, str) and e.startswith(".") and len(e) > 1 for e in ext):
             problems.append("no extensions (file suffixes like '.glb')")
+        opts = getattr(provider, "options", ())
+        types = getattr(provider, "option_types", {}) or {}
+        if not isinstance(opts, (tuple, list)) or not all(isinstance(o, str) and o for o in opts):
+            problems.append("options that are not a tuple of names")
+        elif not isinstance(types, dict) or any(k not in opts or v not in (bool, int, float, str)
+                                                for k, v in types.items()):
+            problems.append("option_types that are not bool/int/float/str of its declared options")
     return problems
 
 

@@ -360,6 +360,7 @@ class GltfExporter(Exporter):
     name = "gltf"
     extensions = (".glb", ".gltf")
     options = ("mesh", "root_motion")
+    option_types = {"mesh": bool, "root_motion": bool}
     description = "glTF 2.0 clip (skin, proxy body, beat markers in extras); .glb or .gltf + .bin by suffix"
 
     def write(self, motion: Motion, path, markers: dict | None = None, mesh: bool = True,

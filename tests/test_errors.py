@@ -182,6 +182,36 @@ def test_export_refuses_an_absurd_fps_before_reading(tmp_path, capsys):
     assert "--fps must be between 1 and 240" in capsys.readouterr().err
 
 
+def test_exporter_options_reach_the_exporter_typed_or_fail_before_work(tmp_path, capsys):
+    """``--exporter-option NAME=VALUE``: a declared option converted by its type (glb's mesh=false
+    writes no proxy body); an undeclared name or a bad value is a one-line error, nothing written."""
+    import pygltflib
+
+    from dancekit.cli import main
+    from dancekit.motion import Motion
+    from dancekit.skeleton import canonical_skeleton
+
+    sk = canonical_skeleton()
+    rot = np.zeros((10, len(sk.names), 4))
+    rot[..., 3] = 1.0
+    src = tmp_path / "m.npz"
+    np.savez(src, **Motion(sk, 30.0, rot, np.zeros((10, 3)) + [0, 1, 0]).to_npz_dict())
+    for mesh, out in (("true", tmp_path / "a.glb"), ("false", tmp_path / "b.glb")):
+        assert main(["export", str(src), "--out", str(out), "--exporter-option", f"mesh={mesh}"]) == 0
+    assert len(pygltflib.GLTF2().load(str(tmp_path / "a.glb")).meshes) > 0
+    assert len(pygltflib.GLTF2().load(str(tmp_path / "b.glb")).meshes) == 0
+    capsys.readouterr()
+    for opt, needle in (("colour=red", "takes mesh, root_motion"), ("mesh=maybe", "not a bool"),
+                        ("mesh", "give NAME=VALUE")):
+        assert main(["export", str(src), "--out", str(tmp_path / "c.glb"), "--exporter-option", opt]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1, err
+    assert main(["synth", str(src), "--pack", "starter", "--out", str(tmp_path / "o"), "--format", "bvh",
+                 "--exporter-option", "mesh=false"]) == 2
+    assert "exporter 'bvh' takes no options" in capsys.readouterr().err
+    assert not (tmp_path / "c.glb").exists() and not (tmp_path / "o").exists()
+
+
 def test_interrupt_exits_130_with_a_message_and_writes_nothing(tmp_path, monkeypatch, capsys):
     import dancekit.synth as synth
     from dancekit.cli import main

@@ -65,6 +65,20 @@ def test_example_plugin_is_listed_and_reachable(venv_python, tmp_path):
     assert sum(int(r[2]) for r in body) == len(markers["beat_times"])
     assert sum(int(r[3]) for r in body) == len(markers["downbeat_indices"])
     assert min(float(r[head.index("Hips_y")]) for r in body) > 0.5  # world positions in metres, Y up
+    assert len(body[0][head.index("Hips_y")].split(".")[1]) == 5  # the exporter's default precision
+    assert plugins["exporter_options"]["csv"] == {"precision": "int"}
+
+    # the plugin's own option, from the CLI: export the same motion with 2 decimals
+    rep = json.loads(_run(dk + ["export", tmp_path / "out" / "song.npz", "--format", "csv", "--out",
+                                tmp_path / "two.csv", "--exporter-option", "precision=2", "--json"],
+                          tmp_path, env).stdout)
+    two = list(csv.reader((tmp_path / "two.csv").open()))
+    assert rep["written"].endswith("two.csv") and len(two) == len(rows)
+    assert len(two[1][head.index("Hips_y")].split(".")[1]) == 2
+    bad = subprocess.run([str(a) for a in dk + ["export", tmp_path / "out" / "song.npz", "--format", "csv", "--out",
+                                                 tmp_path / "bad.csv", "--exporter-option", "decimals=2"]],
+                         cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert bad.returncode == 2 and "takes precision" in bad.stderr and not (tmp_path / "bad.csv").exists()
 
     # the learner: a pack built with it, loaded back through its state
     code = (

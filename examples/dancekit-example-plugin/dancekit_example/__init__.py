@@ -31,10 +31,17 @@ class CsvExporter(Exporter):
 
     name = "csv"
     extensions = (".csv",)
+    #: ``--exporter-option precision=N``: decimals of the positions (default 5)
+    options = ("precision",)
+    option_types = {"precision": int}
     description = "one row per frame: time, beat and downbeat flags, joint world positions (m, Y up)"
 
-    def write(self, motion, path, markers: dict | None = None, **options) -> Path:
+    def write(self, motion, path, markers: dict | None = None, precision: int = 5, **options) -> Path:
         path = Path(path)
+        if not 0 <= precision <= 12:
+            from dancekit.errors import ArgumentError
+
+            raise ArgumentError(f"csv exporter: precision must be 0-12 decimals, got {precision}")
         fps = float(motion.fps)
         pos = motion.positions  # (F, J, 3) metres
         F = len(pos)
@@ -50,7 +57,7 @@ class CsvExporter(Exporter):
         names = motion.skeleton.names
         w.writerow(["frame", "time_s", "beat", "downbeat"] + [f"{n}_{a}" for n in names for a in "xyz"])
         for f in range(F):
-            w.writerow([f, f"{f / fps:.6f}", beat[f], down[f]] + [f"{v:.5f}" for v in pos[f].ravel()])
+            w.writerow([f, f"{f / fps:.6f}", beat[f], down[f]] + [f"{v:.{precision}f}" for v in pos[f].ravel()])
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)  # atomic: no half-written file
         try:
             with os.fdopen(fd, "w") as fh:
