@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .errors import ArgumentError, DancekitError
+from .defaults import DEFAULT_GAP, DEFAULT_SOLVER
 
 #: Files taken from a folder of songs (case-insensitive suffixes).
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".mp3", ".m4a", ".aif", ".aiff", ".opus")
@@ -31,10 +32,10 @@ class SynthSettings:
     """What every song of a batch is danced and written with (see :func:`dancekit.synth.synthesise`)."""
 
     fmt: str = "glb"
-    solver: str = "cpu"
+    solver: str = DEFAULT_SOLVER
     fps: float = 30.0
     lam: float | None = None
-    g: float = 0.86
+    g: float = DEFAULT_GAP
     score_backend: str = "numpy"
     graph: str = "auto"
     blend_seconds: float = 0.5

@@ -26,6 +26,7 @@ from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_t
                      pack_skeleton, resync_outliers)
 from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
+from .defaults import DEFAULT_LEARNERS, DEFAULT_SOLVER, SELECTION_LEARNER
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
@@ -213,7 +214,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                motion_only: tuple = (), use_cache: bool = True, progress=None,
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
-               sync_method: str = "beats", solver: str = "cpu", segment_distances=None, plugins=None,
+               sync_method: str = "beats", solver: str = DEFAULT_SOLVER, segment_distances=None, plugins=None,
                balance_rule: str = "w", graph: str = "auto", client=None) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
@@ -261,7 +262,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         raise ArgumentError(f"--graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
     if graph == "knn":
         _need_faiss()
-    learner = learner or ("ridge" if rating == "descriptors" else "boosted")
+    learner = learner or DEFAULT_LEARNERS[rating]
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
     check_build_args(min_motion=min_motion, negative_ratio=negative_ratio)
@@ -491,7 +492,7 @@ def paper_rating(feats: NormalisedFeatures, dist_fn, make, learner: str, learner
         from .rating import cross_validated_accuracy
         from .selection import select_features, selection_order
 
-        quick = plugins.get("learner", "ridge")
+        quick = plugins.get("learner", SELECTION_LEARNER)
 
         def evaluate(idx):
             return cross_validated_accuracy(lambda: quick(), X[:, idx], y, folds=5, seed=seed, groups=music_idx)
@@ -867,7 +868,7 @@ class _FirstColumn:
 def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
     """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance."""
     from .descriptors import DESCRIPTOR_NAMES
-    from .solve import DEFAULT_LAMBDA
+    from .defaults import DEFAULT_LAMBDA
 
     if rating == "paper":
         return {"kind": "paper", "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0}

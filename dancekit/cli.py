@@ -15,6 +15,7 @@ import numpy as np
 import typer
 
 from .errors import DancekitError
+from .defaults import DEFAULT_GAP, DEFAULT_SOLVER
 from .storage import build_time
 from .plugins import host
 
@@ -314,13 +315,13 @@ from .clip import NATIVE_FORMAT, export_motion, write_clip  # noqa: E402
 def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, flac, ogg, mp3); several, folders of them or a list file (one path per line) dance as a batch."),
               pack: str = typer.Option(..., help="Pack name or folder."),
               out: Path = typer.Option(..., help="Output folder."),
-              solver: str = typer.Option("cpu", help="Solver plugin: cpu, opencl or numpy."),
+              solver: str = typer.Option(DEFAULT_SOLVER, help="Solver plugin: cpu, opencl or numpy."),
               fmt: str = typer.Option("glb", "--format", help="Clip format: glb, gltf, bvh, npz, or a format an exporter plugin adds (`dancekit plugins`)."),
               fps: float = typer.Option(30.0, help="Output frames per second."),
               pin: List[str] = typer.Option([], help="TIME=SEGMENT: tie the music moment (s) to a pack segment."),
               constraints: Optional[Path] = typer.Option(None, help="JSON constraints file (dancekit/schemas/constraints.schema.json)."),
               lam: Optional[float] = typer.Option(None, "--lambda", help="Weight of smoothness against music matching (default: the pack's cross-validated value)."),
-              gap: float = typer.Option(0.86, "--division-gap", help="Division-segment threshold g."),
+              gap: float = typer.Option(DEFAULT_GAP, "--division-gap", help="Division-segment threshold g."),
               graph: str = typer.Option("auto", help="Transition graph: auto (the pack's: dense costs, or a large pack's nearest transitions), dense, or sparse (kept edges only)."),
               blend: float = typer.Option(0.5, "--blend", help="Seconds over which each seam's jump decays."),
               score_backend: str = typer.Option("numpy", "--score-backend", help="Correlation stage: numpy or opencl."),
@@ -586,7 +587,7 @@ def validate_cmd(file: Path = typer.Argument(..., help="A .glb or .gltf file."),
 def demo_cmd(out: Path = typer.Option(Path("demo-out"), help="Output folder."),
              seconds: float = typer.Option(30.0, help="Length of the demo song (s)."),
              preview: str = typer.Option("mp4", help="Preview format: mp4, gif or none."),
-             solver: str = typer.Option("cpu", help="Solver plugin."),
+             solver: str = typer.Option(DEFAULT_SOLVER, help="Solver plugin."),
              as_json: bool = typer.Option(False, "--json", help="Print the report as JSON.")):
     """Make a demo song, dance it with the built-in starter pack, write GLB, markers and a preview."""
     from .demo import run_demo

@@ -5,8 +5,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .defaults import DEFAULT_SOLVER
 
-def run_demo(out_dir, seconds: float = 30.0, preview: str | None = "mp4", solver: str = "cpu",
+
+def run_demo(out_dir, seconds: float = 30.0, preview: str | None = "mp4", solver: str = DEFAULT_SOLVER,
              progress=None) -> dict:
     """Write ``demo.wav``, ``demo.glb``, ``demo.beats.json``, ``demo.npz`` and a preview.
 

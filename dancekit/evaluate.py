@@ -83,6 +83,7 @@ from pathlib import Path
 
 import numpy as np
 from .filters import gaussian_filter1d
+from .defaults import DEFAULT_LEARNERS, DEFAULT_SOLVER
 
 from .errors import ArgumentError, DancekitError
 from .methods import ChoreographyContext, kinetic_speed, local_minima
@@ -665,7 +666,7 @@ def resolve_methods(methods, plugins, known_answer: bool = False) -> list:
 
 def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "random"), folds: int | None = None,
              test_paths=None, plots_dir=None, seed: int = 0, progress=None, learner: str | None = None,
-             learner_params: dict | None = None, lam: float | None = None, solver: str = "cpu",
+             learner_params: dict | None = None, lam: float | None = None, solver: str = DEFAULT_SOLVER,
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
              foot_lock: bool = True, plugins=None, balance_rule: str = "w") -> dict:
@@ -733,7 +734,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             raise ArgumentError("these takes are both training and test data: "
                                 + ", ".join(sorted(Path(o).name for o in overlap))
                                 + "; give each take once, either in DATA or after --test")
-    learner = learner or "ridge"
+    learner = learner or DEFAULT_LEARNERS["descriptors"]
     t = time.perf_counter()
     items = data_paths + test_paths
     analysed = []

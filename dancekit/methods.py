@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ArgumentError
+from .defaults import DEFAULT_GAP
 from .plugins import Method
 
 SMS_QUANTILE = 0.01
@@ -134,7 +135,7 @@ class ChoreographyContext:
     audio_path: Path | None = None
     capture_segments: list | None = None
     lam: float | None = None
-    g: float | None = 0.86
+    g: float | None = DEFAULT_GAP
     solver: object = None
     music_descriptors: dict | None = None
     walk: int = 0

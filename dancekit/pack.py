@@ -304,7 +304,7 @@ def rating_kind(manifest: dict) -> str:
 
 def synthesis_defaults(manifest: dict) -> dict:
     """The pack's cross-validated ``lambda``, ``successor_cost`` and ``music_weight``."""
-    from .solve import DEFAULT_LAMBDA
+    from .defaults import DEFAULT_LAMBDA
 
     r = manifest.get("rating") if isinstance(manifest.get("rating"), dict) else {}
     def num(k, d):

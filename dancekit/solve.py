@@ -42,10 +42,8 @@ from typing import Callable
 
 import numpy as np
 
+from .defaults import DEFAULT_GAP, DEFAULT_LAMBDA
 from .errors import ArgumentError, DancekitError, SynthesisError
-
-DEFAULT_LAMBDA = 0.6
-DEFAULT_GAP = 0.86
 
 __all__ = [
     "Transitions", "SolveResult", "divisions", "solve", "objective", "brute_force",

@@ -13,6 +13,7 @@ import numpy as np
 
 from .assemble import Library, assemble, assembled_contacts
 from .audio import load_audio
+from .defaults import DEFAULT_GAP, DEFAULT_SOLVER
 from .errors import ArgumentError, AudioError, PackError, SynthesisError
 from .feature.music import music_features
 from .feature.normalise import normalise
@@ -175,8 +176,8 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
 
 
 @one_blas_thread()
-def synthesise(music, pack: GenrePack, solver: str = "cpu", fps: float = 30.0, lam: float | None = None,
-               pins=None, g: float | None = 0.86, score_backend: str = "numpy", graph: str = "auto",
+def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float = 30.0, lam: float | None = None,
+               pins=None, g: float | None = DEFAULT_GAP, score_backend: str = "numpy", graph: str = "auto",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
                start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True,
                phrase_seams: float | None = None) -> SynthResult:

@@ -243,6 +243,35 @@ def _commands_plugin(name, clash=False):
     return plug
 
 
+def test_defaults_have_one_home():
+    """The solver, lambda, gap and learner defaults are written only in dancekit/defaults.py:
+    every parameter (and CLI option) of that name elsewhere takes its default from there."""
+    import ast
+    from pathlib import Path
+
+    import dancekit
+
+    names = {"solver", "lam", "g", "gap", "learner"}
+    found = []
+    for f in Path(dancekit.__file__).parent.rglob("*.py"):
+        if f.name == "defaults.py":
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            a = node.args
+            pos = a.posonlyargs + a.args
+            pairs = list(zip(pos[len(pos) - len(a.defaults):], a.defaults)) + list(zip(a.kwonlyargs, a.kw_defaults))
+            for arg, d in pairs:
+                if arg.arg not in names or d is None:
+                    continue
+                if isinstance(d, ast.Call) and d.args:  # typer.Option(DEFAULT, ...)
+                    d = d.args[0]
+                if isinstance(d, ast.Constant) and d.value is not None and d.value is not ...:
+                    found.append(f"{f.name}:{node.lineno} {node.name}({arg.arg}={d.value!r})")
+    assert not found, found
+
+
 def test_plugins_add_commands_and_cannot_take_dancekits_own(monkeypatch, capsys):
     from dancekit import cli
 

@@ -1,0 +1,18 @@
+"""The one home of dancekit's defaults: every command, flow and function takes these.
+
+A plugin or a caller overrides them by argument (``--solver``, ``--lambda``,
+``--division-gap``, ``--learner``); nothing else in the package writes them out.
+"""
+from __future__ import annotations
+
+#: Weight of the transition costs against the rating in eq. 3 (a pack's
+#: cross-validated value, :mod:`dancekit.balance`, takes its place where it has one).
+DEFAULT_LAMBDA = 0.6
+#: Division-segment threshold ``g`` of the paper's DP (rating gap that cuts the song into parts).
+DEFAULT_GAP = 0.86
+#: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
+DEFAULT_SOLVER = "cpu"
+#: The rating's learner per rating kind (``build-pack --rating``).
+DEFAULT_LEARNERS = {"descriptors": "ridge", "paper": "boosted"}
+#: The quick learner that scores candidate coefficient subsets during the paper's mRMR selection.
+SELECTION_LEARNER = "ridge"
