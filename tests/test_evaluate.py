@@ -275,8 +275,8 @@ def test_real_leave_one_out_table_and_plots(waltz_takes, tmp_path):
 
 
 def test_successor_share_counts_contiguous_steps_only():
-    lib = {"segment_take": np.array([0, 0, 0, 1, 1]),
-           "segment_frames": np.array([[0, 10], [10, 20], [20, 30], [0, 10], [12, 20.0]])}
+    lib = types.SimpleNamespace(segment_take=np.array([0, 0, 0, 1, 1]),
+                                segment_frames=np.array([[0, 10], [10, 20], [20, 30], [0, 10], [12, 20.0]]))
     # 0->1 and 1->2 play take 0 on; 2->3 changes take; 3->4 has a gap of 2 frames
     assert ev.successor_share(np.array([0, 1, 2, 3, 4]), lib) == pytest.approx(0.5)
     assert ev.successor_share(np.array([2, 1, 0]), lib) == 0.0

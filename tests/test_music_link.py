@@ -1,4 +1,6 @@
 """The music-to-motion link: the beat clock, the descriptor rating's parts, the eval's new figures."""
+import types
+
 import numpy as np
 import pytest
 
@@ -106,8 +108,8 @@ def test_intensity_and_structure_figures():
 
 
 def test_run_length_counts_runs_of_one_take():
-    lib = {"segment_take": np.array([0, 0, 0, 1, 1]),
-           "segment_frames": np.array([[0, 10], [10, 20], [20, 30], [0, 10], [10, 20.0]])}
+    lib = types.SimpleNamespace(segment_take=np.array([0, 0, 0, 1, 1]),
+                                segment_frames=np.array([[0, 10], [10, 20], [20, 30], [0, 10], [10, 20.0]]))
     assert ev.run_length_beats(np.array([0, 1, 2, 3, 4]), lib) == pytest.approx(2.5)  # runs 0-1-2, 3-4
     assert ev.run_length_beats(np.array([2, 0, 4]), lib) == pytest.approx(1.0)
 
