@@ -723,8 +723,9 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     prior's mean/std, and the training rows ``X (N, 4)``, ``y (N,)``,
     ``row_music_take``, ``row_motion_take``.
     """
-    from .descriptors import (motion_prior, music_intensity, music_metric, neighbour_weights, normalised_rank,
-                              pair_descriptors, song_music_vectors)
+    from .descriptors import (MUSIC_CONTEXT, motion_prior, music_context, music_intensity, music_metric,
+                              neighbour_weights, normalised_rank, pair_descriptors, song_music_vectors)
+    from .pack_arrays import N_MUSIC_FEATURES
 
     S = len(seg_take)
     refs = reference_segments(seg_take, has_music, rng, keep_takes=heldout)
@@ -748,8 +749,9 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     beat_align = np.concatenate([segment_beat_alignment(a.motion.positions, PACK_FPS, a.segment_frames)
                                  for a in library])
     # music neighbours: each reference's neighbours among the references of other takes
-    ref_music = np.concatenate([song_music_vectors(a.music_raw) if a.has_music else
-                                np.zeros((len(a.segment_frames), 38)) for a in library])[refs]
+    width = N_MUSIC_FEATURES * (1 + MUSIC_CONTEXT)
+    ref_music = np.concatenate([music_context(song_music_vectors(a.music_raw)) if a.has_music else
+                                np.zeros((len(a.segment_frames), width)) for a in library])[refs]
     metric = music_metric(ref_music, D[refs], ref_take, rng.spawn(1)[0])  # leaves rng's stream as it was
     scaled = ref_music * np.sqrt(metric)
     nb = neighbour_weights(scaled, scaled, exclude=ref_take[:, None] == ref_take[None, :])
@@ -872,9 +874,10 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
 
     if rating == "paper":
         return {"kind": "paper", "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0}
-    from .descriptors import BEAT_WEIGHT, RATING_DESCRIPTORS
+    from .descriptors import BEAT_WEIGHT, MUSIC_CONTEXT, RATING_DESCRIPTORS
 
     entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES), "beat_weight": BEAT_WEIGHT,
+             "music_context": MUSIC_CONTEXT,
              "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
                        "std_m": round(tr["prior_std_m"], 6)},

@@ -137,6 +137,25 @@ def song_music_vectors(music_raw: np.ndarray) -> np.ndarray:
     return (m - m.mean(axis=0)) / np.where(sd > 1e-12, sd, 1.0)
 
 
+#: Segments either side whose music joins a segment's own in the music-neighbours search
+#: (:func:`music_context`): the dance to a bar depends on the phrase around it.
+MUSIC_CONTEXT = 1
+
+
+def music_context(vectors: np.ndarray, context: int = MUSIC_CONTEXT) -> np.ndarray:
+    """``(P, F (1 + context))`` each segment's music vector ``(P, F)`` followed, for each
+    distance ``d`` = 1..context, by the mean of the vectors ``d`` segments before and after
+    it (the song's first and last segments stand in beyond its ends). ``context`` 0 is the
+    vector itself (packs from before the context)."""
+    v = np.asarray(vectors, dtype=float)
+    if context <= 0 or len(v) == 0:
+        return v
+    idx = np.arange(len(v))
+    parts = [v] + [0.5 * (v[np.clip(idx - d, 0, len(v) - 1)] + v[np.clip(idx + d, 0, len(v) - 1)])
+                   for d in range(1, context + 1)]
+    return np.concatenate(parts, axis=1)
+
+
 #: Pairs of reference music segments (from different takes) the music metric is fitted on.
 METRIC_PAIRS = 60000
 

@@ -157,8 +157,9 @@ class FeatureArrays(_Arrays):
     segment_bar_phase : (S,) int64, beat of the bar the segment starts on (0 = downbeat)
     segment_beat_alignment : (S,) float32 in [0, 1], kinetic minima on the segment's beats
     reference_distances : (S, R) float16 metres, ``Dist_m`` of each segment to the R references
-    reference_music : (R, 38) float32, the references' normalised music features
-    music_metric : (38,) float32 >= 0, the learned weights of the music distance
+    reference_music : (R, 38 (1 + c)) float32, the references' music vectors with ``c`` segments of
+        context (the manifest's ``rating.music_context``, :func:`dancekit.descriptors.music_context`)
+    music_metric : (38 (1 + c),) float32 >= 0, the learned weights of the music distance
 
     The descriptor arrays are absent in ``paper`` packs (the paper's correlation rating).
     """
@@ -408,12 +409,13 @@ def check_pack_arrays(manifest: dict, library: LibraryArrays, features: FeatureA
             if a is None or a.shape != (S,) or (a.dtype.kind == "f" and not np.isfinite(a).all()):
                 bad(f"feature array {k!r} is missing or not one finite value per segment")
         R, M = Fe.reference_distances, Fe.reference_music
-        if R is None or M is None or R.ndim != 2 or R.shape[0] != S or M.shape != (R.shape[1], N_MUSIC_FEATURES) \
+        width = N_MUSIC_FEATURES * (1 + int(manifest["rating"].get("music_context", 0)))
+        if R is None or M is None or R.ndim != 2 or R.shape[0] != S or M.shape != (R.shape[1], width) \
                 or not np.isfinite(R).all() or not np.isfinite(M).all():
             bad("reference distances or reference music are missing, of the wrong shape or not finite")
         Mw = Fe.music_metric
-        if Mw is not None and (Mw.shape != (N_MUSIC_FEATURES,) or not np.isfinite(Mw).all() or (Mw < 0).any()):
-            bad("the music metric is not 38 finite non-negative weights")
+        if Mw is not None and (Mw.shape != (width,) or not np.isfinite(Mw).all() or (Mw < 0).any()):
+            bad(f"the music metric is not {width} finite non-negative weights")
         used = manifest["rating"].get("descriptors_used") or list(DESCRIPTOR_NAMES)
         if not isinstance(used, list) or not used or any(u not in DESCRIPTOR_NAMES for u in used):
             bad("the rating's descriptors_used are not known descriptors")

@@ -87,9 +87,12 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
     if "neighbours_z" not in music and "music_vectors" in music:
         from .descriptors import neighbour_weights
 
+        from .descriptors import music_context
+
         prior = pack.manifest["rating"]["prior"]
         scale = np.sqrt(F.music_metric) if F.music_metric is not None else 1.0  # older packs: Euclidean
-        nb = neighbour_weights(music["music_vectors"] * scale, F.reference_music * scale)
+        query = music_context(music["music_vectors"], int(pack.manifest["rating"].get("music_context", 0)))
+        nb = neighbour_weights(query * scale, F.reference_music * scale)
         D = F.reference_distances[nodes].astype(np.float64)  # (W, R)
         music = dict(music, neighbours_z=((nb @ D.T) - prior["mean_m"]) / prior["std_m"])
     motion = {"prior_z": F.motion_prior_z[nodes], "intensity_rank": F.motion_intensity_rank[nodes],

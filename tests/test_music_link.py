@@ -76,6 +76,19 @@ def test_neighbour_weights_average_the_nearest_and_respect_exclusions():
     np.testing.assert_allclose(W, [[0, 0.5, 0.5, 0]])
 
 
+def test_music_context_appends_the_mean_of_the_segments_around():
+    from dancekit.descriptors import music_context
+
+    v = np.arange(12, dtype=float).reshape(4, 3)  # 4 segments, 3 features
+    c = music_context(v, 2)
+    assert c.shape == (4, 9)
+    np.testing.assert_array_equal(c[:, :3], v)
+    np.testing.assert_array_equal(c[1, 3:6], 0.5 * (v[0] + v[2]))  # one either side
+    np.testing.assert_array_equal(c[1, 6:], 0.5 * (v[0] + v[3]))   # two: the first stands in before the start
+    np.testing.assert_array_equal(c[3, 3:6], 0.5 * (v[2] + v[3]))  # the last stands in after the end
+    np.testing.assert_array_equal(music_context(v, 0), v)
+
+
 def test_music_metric_weights_the_features_that_carry_the_dance():
     """Motion distance driven by features 0 and 3 only: the metric puts its weight
     there, and the neighbours it finds are the ones whose dances are alike."""

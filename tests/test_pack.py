@@ -239,6 +239,32 @@ def test_resigned_pack_with_missing_or_unknown_arrays_is_refused(small_pack, tmp
         load_pack(d, host())
 
 
+def test_a_pack_from_before_the_music_context_loads_and_scores(small_pack, tmp_path):
+    """Packs whose manifest has no ``rating.music_context`` (38-wide reference music) score
+    with the segment's own music; a width that disagrees with the manifest is refused."""
+    from dancekit.pack_arrays import write_npz
+    from dancekit.score import music_descriptors, pack_scores
+
+    d = copy_pack(small_pack[0], tmp_path)
+    m = json.loads((d / "pack.json").read_text())
+    assert m["rating"]["music_context"] == 1
+    with np.load(d / "features.npz") as z:
+        f = {k: z[k] for k in z.files}
+    assert f["reference_music"].shape[1] == 76
+    f["reference_music"], f["music_metric"] = f["reference_music"][:, :38], f["music_metric"][:38]
+    write_npz(d / "features.npz", f)
+    resign(d)  # the manifest still says 1
+    with pytest.raises(PackError, match="reference distances or reference music"):
+        load_pack(d, host())
+    resign(d, rating={k: v for k, v in m["rating"].items() if k != "music_context"})
+    pack = load_pack(d, host())
+    rng = np.random.default_rng(0)
+    raw = rng.uniform(0, 1, size=(8, 6, 38))
+    bounds = np.stack([np.arange(8) * 2.0, np.arange(1, 9) * 2.0], axis=1)
+    R = pack_scores(pack, pack.graph.nodes, raw, music_descriptors(raw, bounds, unit=pack.manifest["unit"]))
+    assert R.shape == (8, pack.n_segments) and np.isfinite(R).all() and R.std() > 0
+
+
 def test_pack_arrays_round_trip_by_name(small_pack):
     """Loaded arrays are named, in their stored dtypes, and write back to the same members."""
     from dancekit.pack_arrays import LibraryArrays, GraphArrays, read_npz
