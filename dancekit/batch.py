@@ -321,7 +321,7 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
     """
     from distributed import as_completed
 
-    from .clip import ClipLock, publish_files
+    from .clip import ClipLock, clip_dir, publish_files
 
     tell = on_result or (lambda r: None)
     results, todo = _skipped(plan, out_dir, settings.fmt, tell, settings.layout)
@@ -366,7 +366,7 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
             try:
                 with ClipLock(out_dir, e["stem"]) as lock:
                     publish_files(out_dir, e["stem"], files, lock, layout=settings.layout)
-                res["clip"] = str(Path(out_dir) / Path(res["clip"]).name)
+                res["clip"] = str(clip_dir(out_dir, e["stem"], settings.layout) / Path(res["clip"]).name)
             except DancekitError as err:
                 res = {**res, "status": "failed", "error": " ".join(str(err).split())}
             except OSError as err:  # disk full, folder gone: this song fails, the batch goes on

@@ -453,7 +453,7 @@ def segment_distance_fn(library: list, segment_distances=None):
 
 @dataclass
 class LearnedRating:
-    """The rating function a pack carries (build stage 2).
+    """The rating function a pack carries (build stage 3).
 
     model : the fitted learner; selected, history, order_method : the paper's chosen
     correlation coefficients and how (empty for descriptors); accuracy : eq.-2 accuracy
@@ -545,7 +545,7 @@ def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, r
 
 @dataclass
 class BuiltGraph:
-    """The motion graph (paper 4; build stage 3).
+    """The motion graph (paper 4; build stage 4).
 
     graph : :class:`dancekit.graph.MotionGraph` (dense) or its sparse kin; successors :
     (S,) each segment's natural successor segment or -1; still, speed : (S,) segments
@@ -892,6 +892,6 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
                                   "heldout_spearman": {str(k): round(v, 4) for k, v in balance["heldout_spearman"].items()},
                                   "heldout_spearman_prior": {str(k): round(v, 4) for k, v in
                                                              balance["heldout_spearman_prior"].items()},
-                                  "table": [{k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()
-                                             if k != "W_takes"} for r in balance["table"]]}})
+                                  "table": [{k: (round(v, 5) if isinstance(v, float) else v) for k, v in r.items()}
+                                            for r in balance["table"]]}})
     return entry

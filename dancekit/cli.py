@@ -62,8 +62,8 @@ def plugins_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON."
     h = host()
     infos = [i.to_dict() for i in h.infos]
     formats = {fmt: exp.name for fmt, exp in sorted(h.formats().items())}
-    exporter_options = {exp.name: {o: getattr((exp.option_types or {}).get(o, str), "__name__", "str")
-                                   for o in exp.options} for exp in h.formats().values()}
+    exporter_options = {exp.name: {o: getattr((getattr(exp, "option_types", None) or {}).get(o, str), "__name__", "str")
+                                   for o in getattr(exp, "options", ())} for exp in h.formats().values()}
     lines = []
     for i in infos:
         where = f"{i['distribution']} {i['version']}" if i["distribution"] else "(no distribution)"

@@ -20,7 +20,9 @@ NATIVE_FORMAT = "npz"
 #: - ``folder``: the same files in ``OUT/<stem>/``, a symbolic link to a hidden version
 #:   folder ``OUT/.<stem>.v-*``. A new set is written into a new version folder and
 #:   published by renaming a new link over ``OUT/<stem>``: one atomic step, so at every
-#:   moment, kill -9 included, a reader finds the previous complete set or the new one.
+#:   moment, kill -9 included, a reader that resolves ``OUT/<stem>`` once and reads the set
+#:   there finds the previous complete set or the new one (the replaced version is removed
+#:   after the swap). POSIX only (:func:`_check_links`).
 LAYOUTS = ("flat", "folder")
 
 
@@ -71,6 +73,32 @@ def check_clip_out(out_dir, stem: str, layout: str = "flat") -> None:
             raise ArgumentError(f"{out}: cannot write there ({e.strerror}); give a writable --out folder") from None
     if layout == "folder":
         _version_of(out, stem)
+        _check_links(out)
+
+
+def _check_links(out: Path) -> None:
+    """The folder layout needs symbolic links that a rename can replace: refuse it, before
+    any work, where they cannot be made (Windows, where a rename cannot replace a folder
+    link either; a file system or user without symlinks)."""
+    import os
+    import secrets
+
+    from .errors import ArgumentError
+
+    fix = "use --layout flat"
+    if os.name == "nt":
+        raise ArgumentError(f"--layout folder needs POSIX symbolic links, which Windows cannot swap atomically; {fix}")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    test = probe / f".dancekit-link-probe-{os.getpid()}-{secrets.token_hex(4)}"
+    try:
+        os.symlink(".", test, target_is_directory=True)
+    except OSError as e:
+        raise ArgumentError(f"{probe}: cannot make symbolic links there ({e.strerror}); {fix}") from None
+    finally:
+        if os.path.lexists(test):
+            os.unlink(test)
 
 
 def _version_of(out: Path, stem: str) -> str | None:
@@ -242,10 +270,8 @@ def recover_clips(out_dir, stem: str) -> list[str]:
     import shutil
 
     done = []
-    import glob
-
     out = Path(out_dir)
-    for tmp in sorted(out.glob(f".{glob.escape(stem)}.tmp-*")):
+    for tmp in _own(out, stem, "tmp"):
         if not tmp.is_dir():
             continue
         if (tmp / PUBLISH_MARK).exists():
@@ -255,18 +281,29 @@ def recover_clips(out_dir, stem: str) -> list[str]:
             done.append(f"removed unfinished {tmp.name}")
         shutil.rmtree(tmp, ignore_errors=True)
     # the folder layout: versions the link does not point at (unfinished, or replaced), stray links
-    for link in sorted(out.glob(f".{glob.escape(stem)}.link-*")):
+    for link in _own(out, stem, "link"):
         link.unlink(missing_ok=True)
         done.append(f"removed unused link {link.name}")
     try:
         current = _version_of(out, stem)
     except Exception:  # OUT/<stem> is not ours: leave every version alone
         return done
-    for v in sorted(out.glob(f".{glob.escape(stem)}.v-*")):
+    for v in _own(out, stem, "v"):
         if v.is_dir() and not v.is_symlink() and v.name != current:
             shutil.rmtree(v, ignore_errors=True)
             done.append(f"removed unused version {v.name}")
     return done
+
+
+def _own(out: Path, stem: str, kind: str) -> list[Path]:
+    """The hidden ``.<stem>.<kind>-*`` entries this clip's writers made (``tmp`` folders,
+    ``v`` versions, ``link`` links), not another clip's whose name merely starts the same
+    (``.a.v-*`` must not match clip ``a.v-b``'s ``.a.v-b.v-*``)."""
+    import glob
+    import re
+
+    own = re.compile(re.escape(f".{stem}.{kind}-") + r"[A-Za-z0-9_-]+")
+    return sorted(p for p in out.glob(f".{glob.escape(stem)}.{kind}-*") if own.fullmatch(p.name))
 
 
 def _publish(work: Path, out: Path, stem: str) -> None:

@@ -148,8 +148,10 @@ def music_context(vectors: np.ndarray, context: int = MUSIC_CONTEXT) -> np.ndarr
     it (the song's first and last segments stand in beyond its ends). ``context`` 0 is the
     vector itself (packs from before the context)."""
     v = np.asarray(vectors, dtype=float)
-    if context <= 0 or len(v) == 0:
+    if context <= 0:
         return v
+    if len(v) == 0:
+        return np.zeros((0, v.shape[1] * (1 + context)))
     idx = np.arange(len(v))
     parts = [v] + [0.5 * (v[np.clip(idx - d, 0, len(v) - 1)] + v[np.clip(idx + d, 0, len(v) - 1)])
                    for d in range(1, context + 1)]

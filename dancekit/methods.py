@@ -11,7 +11,7 @@ Methods
 ``dancekit``
     Ours: the pack's learned rating ``R`` (:func:`dancekit.score.score_matrix`)
     and the exact dynamic programme of eq. 3 (:func:`dancekit.solve.solve`,
-    lambda 0.6, division threshold g 0.86), as ``dancekit synth`` does.
+    lambda and division threshold g from :mod:`dancekit.defaults`), as ``dancekit synth`` does.
 ``sms``
     Smoothness only (paper 6.2): a walk from a random node; at each step a
     uniform pick among the 1 % cheapest transitions (at least one) out of

@@ -63,7 +63,7 @@ class _Arrays:
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(arrays) - names)
         if unknown:
-            raise PackIntegrityError(f"{where}: {cls.FILE} holds arrays the pack format does not know "
+            raise PackError(f"{where}: {cls.FILE} holds arrays the pack format does not know "
                                      f"({', '.join(unknown)}); rebuild the pack with `dancekit build-pack`")
         missing = sorted(names - set(arrays) - cls.OPTIONAL)
         if missing:
@@ -149,7 +149,7 @@ class FeatureArrays(_Arrays):
 
     Attributes
     ----------
-    motion_features : (S, M) float32, normalised motion features of each segment (paper 3.2)
+    motion_features : (S, 6, M) float32, normalised motion features of each segment's 6 windows (paper 3.2)
     music_range, motion_range : (2, 38) / (2, M) float32, the min-max normalisers (row 0 min, row 1 max)
     motion_prior_z : (S,) float32, standardised motion prior (mean ``Dist_m`` to the references)
     motion_intensity_rank : (S,) float32 in [0, 1], rank of the segment's mean joint speed
@@ -336,10 +336,12 @@ def check_pack_arrays(manifest: dict, library: LibraryArrays, features: FeatureA
     kind = manifest["graph"].get("kind", "dense")
     if kind not in GraphArrays.KINDS:
         bad(f"the manifest's graph kind {kind!r} is not one of {', '.join(GraphArrays.KINDS)}")
-    cost_name = "costs" if kind == "dense" else "edge_costs"
+    cost_name, other = ("costs", "edge_costs") if kind == "dense" else ("edge_costs", "costs")
     C = getattr(graph, cost_name)
     if C is None:
         bad(f"graph arrays lack {cost_name!r}")
+    if getattr(graph, other) is not None:
+        bad(f"a {kind} graph holds {other!r} as well; one pack has one kind of transition costs")
     L, Fe, G = library, features, graph
     S = len(L.segment_frames)
     T = len(L.take_frame_start) - 1

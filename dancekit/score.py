@@ -85,9 +85,7 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
         raise ArgumentError("a descriptor-rating pack needs the music's descriptors")
     F = pack.features
     if "neighbours_z" not in music and "music_vectors" in music:
-        from .descriptors import neighbour_weights
-
-        from .descriptors import music_context
+        from .descriptors import music_context, neighbour_weights
 
         prior = pack.manifest["rating"]["prior"]
         scale = np.sqrt(F.music_metric) if F.music_metric is not None else 1.0  # older packs: Euclidean

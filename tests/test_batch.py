@@ -180,6 +180,13 @@ def test_dask_local_cluster_gives_the_same_clips(tmp_path):
     r = _cli("synth", songs / "one.wav", songs / "two.wav", "--pack", "starter", "--out", "dask",
              "--scheduler", "local", "--json", cwd=tmp_path)
     assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["summary"]["skipped"] == 2
+    # the folder layout: the same bytes in dask-f/<stem>/, and the report names them there
+    r = _cli("synth", songs / "one.wav", "--pack", "starter", "--out", "dask-f", "--scheduler", "local", "--jobs",
+             "2", "--layout", "folder", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.splitlines()[0])["clip"] == str(tmp_path / "dask-f" / "one" / "one.glb")
+    assert (tmp_path / "dask-f" / "one").is_symlink()
+    assert (tmp_path / "dask-f" / "one" / "one.glb").read_bytes() == (tmp_path / "seq" / "one.glb").read_bytes()
 
 
 def test_recovery_matches_only_its_own_stem(tmp_path):
@@ -197,6 +204,17 @@ def test_recovery_matches_only_its_own_stem(tmp_path):
     assert other.is_dir()
     assert recover_clips(tmp_path, "Title [Remix]") == ["finished publishing .Title [Remix].tmp-1"]
     assert (tmp_path / "Title [Remix].glb").read_bytes() == b"new" and not own.exists()
+    # a clip whose name starts with another's: 'a' leaves 'a.v-b' (folder layout) alone
+    import os
+
+    theirs = tmp_path / ".a.v-b.v-abc123"
+    theirs.mkdir()
+    os.symlink(theirs.name, tmp_path / "a.v-b")
+    (tmp_path / ".a.v-b.link-1-ff").symlink_to(theirs.name)  # a writer of a.v-b mid-swap
+    stale = tmp_path / ".a.v-old1"
+    stale.mkdir()
+    assert recover_clips(tmp_path, "a") == ["removed unfinished .a.tmp-2", "removed unused version .a.v-old1"]
+    assert theirs.is_dir() and (tmp_path / ".a.v-b.link-1-ff").is_symlink() and not stale.exists()
 
 
 def test_build_pack_analysis_on_dask_gives_the_same_pack(tmp_path):

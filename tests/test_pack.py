@@ -224,6 +224,7 @@ def test_resigned_pack_with_bad_array_content_is_refused(small_pack, tmp_path, p
     ("library", lambda a: a.pop("segment_take"), "library.npz lacks 'segment_take'"),
     ("graph", lambda a: a.update(script=np.zeros(3)), "does not know \\(script\\)"),
     ("features", lambda a: a.update(motion_features_v2=a["motion_features"]), "does not know"),
+    ("graph", lambda a: a.update(edge_costs=np.zeros(len(a["edge_sources"]), np.float32)), "as well"),
 ])
 def test_resigned_pack_with_missing_or_unknown_arrays_is_refused(small_pack, tmp_path, part, edit, message):
     """The pack's files hold exactly the arrays the format names (:mod:`dancekit.pack_arrays`)."""
@@ -269,9 +270,15 @@ def test_pack_arrays_round_trip_by_name(small_pack):
     """Loaded arrays are named, in their stored dtypes, and write back to the same members."""
     from dancekit.pack_arrays import LibraryArrays, GraphArrays, read_npz
 
+    from dancekit.feature.music import MUSIC_FEATURE_NAMES
+    from dancekit.pack_arrays import N_MUSIC_FEATURES, FeatureArrays
+
+    assert N_MUSIC_FEATURES == len(MUSIC_FEATURE_NAMES)
     pack = load_pack(small_pack[0], host())
     assert isinstance(pack.library, LibraryArrays) and isinstance(pack.graph, GraphArrays)
-    assert pack.library.rotations.dtype == np.float32 and pack.library.segment_take.dtype == np.int64
+    for part, cls in ((pack.library, LibraryArrays), (pack.features, FeatureArrays), (pack.graph, GraphArrays)):
+        for k, v in part.to_arrays().items():  # what load_pack hands out is in the format's dtypes
+            assert getattr(part, k).dtype == np.dtype(cls.DTYPES[k]), (cls.__name__, k)
     assert pack.graph.kind == "dense" and pack.graph.n_nodes == pack.n_segments
     on_disk = read_npz(small_pack[0] / "library.npz")
     again = pack.library.to_arrays()

@@ -88,6 +88,14 @@ class HalfExporter(Exporter):
     name = "half"
     extensions = (".half",)        # but no write()
 
+class TypoExporter(Exporter):
+    name = "typo"
+    extensions = (".typo",)
+    options = ("scale",)
+    option_types = {"sclae": float}  # a type for an option it does not declare
+    def write(self, motion, path, markers=None, **options):
+        return path
+
 class NoStateLearner(Learner):
     name = "nostate"
     def fit(self, X, y):
@@ -97,7 +105,7 @@ class NoStateLearner(Learner):
 
 @hookimpl
 def dancekit_exporters():
-    return [HalfExporter()]
+    return [HalfExporter(), TypoExporter()]
 
 @hookimpl
 def dancekit_learners():
@@ -115,6 +123,7 @@ def test_a_provider_that_breaks_its_contract_is_refused_by_name(tmp_path, monkey
     host = PluginHost()
     bad = {i.name: i for i in host.infos}["badplug"]
     assert "exporter 'half': no write()" in bad.error
+    assert "exporter 'typo': option_types that are not bool/int/float/str of its declared options" in bad.error
     assert "learner 'nostate': no to_state(), no from_state()" in bad.error and bad.kinds == []
     assert "half" not in host.providers("exporter") and "nostate" not in host.providers("learner")
     assert "half" not in host.formats() and {"glb", "gltf", "bvh"} <= set(host.formats())
@@ -257,6 +266,12 @@ def test_defaults_have_one_home():
         if f.name == "defaults.py":
             continue
         for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ClassDef):  # dataclass fields: solver: str = "cpu"
+                for st in node.body:
+                    if isinstance(st, ast.AnnAssign) and isinstance(st.target, ast.Name) \
+                            and st.target.id in names and isinstance(st.value, ast.Constant) \
+                            and st.value.value is not None:
+                        found.append(f"{f.name}:{st.lineno} {node.name}.{st.target.id} = {st.value.value!r}")
             if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 continue
             a = node.args

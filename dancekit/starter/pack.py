@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..build import build_pack
+from ..defaults import DEFAULT_LEARNERS
 from .choreographer import starter_takes
 
 STARTER_DIR = Path(__file__).resolve().parent.parent / "genres" / "starter"
@@ -22,7 +23,7 @@ def build_starter_pack(out=STARTER_DIR, progress=None) -> dict:
     takes = starter_takes(seed=SEED)
     for take in takes:
         take.report["time_mapping_known"] = True
-    return build_pack(takes, "starter", Path(out), name="starter", learner="ridge", seed=SEED,
+    return build_pack(takes, "starter", Path(out), name="starter", learner=DEFAULT_LEARNERS["descriptors"], seed=SEED,
                       negative_ratio=3.0, use_cache=False, progress=progress, created=CREATED,
                       description="dancekit's own starter pack: keyed moves danced by a scripted "
                                   "choreographer to synthesised music (no captured data).")
