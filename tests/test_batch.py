@@ -184,7 +184,7 @@ def test_dask_local_cluster_gives_the_same_clips(tmp_path):
     r = _cli("synth", songs / "one.wav", "--pack", "starter", "--out", "dask-f", "--scheduler", "local", "--jobs",
              "2", "--layout", "folder", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout.splitlines()[0])["clip"] == str(tmp_path / "dask-f" / "one" / "one.glb")
+    assert tmp_path / json.loads(r.stdout.splitlines()[0])["clip"] == tmp_path / "dask-f" / "one" / "one.glb"
     assert (tmp_path / "dask-f" / "one").is_symlink()
     assert (tmp_path / "dask-f" / "one" / "one.glb").read_bytes() == (tmp_path / "seq" / "one.glb").read_bytes()
 
