@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -351,12 +352,12 @@ class Corpus:
     def library(self) -> list:
         return self.music_takes + self.extra
 
-    @property
+    @cached_property
     def segment_take(self) -> np.ndarray:
         """(S,) int, the library take of each segment."""
         return np.concatenate([np.full(len(a.segment_frames), t) for t, a in enumerate(self.library)])
 
-    @property
+    @cached_property
     def segment_has_music(self) -> np.ndarray:
         """(S,) bool, the segment was danced to music."""
         return np.concatenate([np.full(len(a.segment_frames), a.has_music) for a in self.library])

@@ -212,12 +212,6 @@ def successor_matrix(next_node: np.ndarray) -> np.ndarray:
     return M
 
 
-def successor_mask(nodes: np.ndarray, segment_take: np.ndarray, segment_frames: np.ndarray) -> np.ndarray:
-    """``(W, W)`` bool: node ``b`` plays on from node ``a`` in the same take
-    (:func:`successor_nodes` as a matrix)."""
-    return successor_matrix(successor_nodes(nodes, segment_take, segment_frames))
-
-
 def node_successors(nodes: np.ndarray, successors: np.ndarray) -> np.ndarray:
     """``(W,)`` int: the graph node of each node's natural successor, or -1, from
     ``successors (S,)`` (each segment's next segment or -1) and the kept ``nodes (W,)``."""

@@ -179,15 +179,14 @@ class ChoreographyContext:
 
     @cached_property
     def transitions(self):
-        from .graph import successor_mask
+        from .graph import successor_matrix
         from .solve import Transitions
 
         c = self.costs.copy()
         np.fill_diagonal(c, np.inf)  # a segment does not follow itself (as in synth)
         if self.balance["successor_cost"] > 0:
-            L = self.pack.library
-            c = c + np.float32(self.balance["successor_cost"]) * successor_mask(
-                self.nodes, L.segment_take, L.segment_frames).astype(np.float32)
+            c = c + np.float32(self.balance["successor_cost"]) * successor_matrix(
+                self.pack.successor_nodes()).astype(np.float32)
         return Transitions.dense(c)
 
     @cached_property

@@ -114,16 +114,18 @@ class GenrePack:
 
         return successor_nodes(self.graph.nodes, self.library.segment_take, self.library.segment_frames)
 
-    def edge_list(self):
+    def edge_list(self, next_node: np.ndarray | None = None):
         """The graph as a :class:`dancekit.graph.EdgeList`: kept edges with their costs and
-        each node's natural successor (for a dense pack, the kept edges of ``costs``)."""
+        each node's natural successor (for a dense pack, the kept edges of ``costs``);
+        ``next_node`` is :meth:`successor_nodes` when the caller has it already."""
         from .graph import EdgeList
 
         G = self.graph
         src = np.asarray(G.edge_sources, dtype=np.int64)
         dst = np.asarray(G.edge_targets, dtype=np.int64)
         costs = G.edge_costs if self.graph_kind == "sparse" else G.costs[src, dst]
-        return EdgeList(self.n_segments, src, dst, np.asarray(costs, dtype=np.float32), self.successor_nodes())
+        nxt = self.successor_nodes() if next_node is None else next_node
+        return EdgeList(self.n_segments, src, dst, np.asarray(costs, dtype=np.float32), nxt)
 
 
 @lru_cache(maxsize=4)

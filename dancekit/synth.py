@@ -264,7 +264,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
         raise ArgumentError(f"pack {pack.name} keeps only its nearest transitions (a sparse graph of "
                             f"{len(nodes)} segments); use --graph sparse or auto")
     if graph == "sparse":
-        edges = pack.edge_list()
+        edges = pack.edge_list(nxt)
         trans = edges.transitions(balance["successor_cost"])
         if pack.graph_kind == "dense":  # a dense pack's kept edges: its good jump over every pair
             jump = good_jump(pack.manifest, pack.graph.costs, successor_matrix(nxt))
