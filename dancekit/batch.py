@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -292,6 +293,21 @@ def _dask_song(pack, song_name: str, audio: bytes, stem: str, settings: dict) ->
         if res["status"] == "ok":
             res["files"] = {f.name: f.read_bytes() for f in sorted(out.iterdir()) if not f.name.startswith(".")}
     return res
+
+
+@contextmanager
+def dask_session(scheduler: str, jobs: int | None = None):
+    """A ``distributed.Client`` for one command, closed (with the LocalCluster it started) on
+    leaving: ``local`` starts ``max(jobs, 2)`` one-thread worker processes, anything else is
+    a scheduler address (``tcp://HOST:PORT``)."""
+    client = dask_client(scheduler, workers=max(jobs or 0, 2) if scheduler == "local" else (jobs or 2))
+    cluster = client.cluster if scheduler == "local" else None
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def dask_client(scheduler: str, workers: int = 2):

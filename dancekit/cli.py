@@ -208,24 +208,16 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     takes, skipped = expand_takes(data, genre)
     if not takes:
         raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
-    client = None
-    if scheduler:
-        from .batch import dask_client
+    from contextlib import nullcontext
 
-        client = dask_client(scheduler, workers=jobs or 2)
-    try:
-        with _progress() as progress:
-            summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
-                                 negative_ratio=negatives, motion_only=tuple(motion_only),
-                                 min_motion=min_motion, use_cache=not no_cache, progress=progress,
-                                 rating=rating, sync_method=sync, balance_rule=balance, graph=graph,
-                                 client=client)
-    finally:
-        if client is not None:
-            cluster = getattr(client, "cluster", None)  # a LocalCluster started for this call
-            client.close()
-            if scheduler == "local" and cluster is not None:
-                cluster.close()
+    from .batch import dask_session
+
+    with (dask_session(scheduler, jobs) if scheduler else nullcontext()) as client, _progress() as progress:
+        summary = build_pack(takes, genre, out, name=name, learner=learner, unit=unit, jobs=jobs, seed=seed,
+                             negative_ratio=negatives, motion_only=tuple(motion_only),
+                             min_motion=min_motion, use_cache=not no_cache, progress=progress,
+                             rating=rating, sync_method=sync, balance_rule=balance, graph=graph,
+                             client=client)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
@@ -417,7 +409,7 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
     """``dancekit synth`` of several songs (:mod:`dancekit.batch`), here or on a Dask cluster."""
     import time
 
-    from .batch import SynthSettings, dask_client, expand_songs, plan_batch, run_batch, run_batch_dask, summarise
+    from .batch import SynthSettings, dask_session, expand_songs, plan_batch, run_batch, run_batch_dask, summarise
     from .pack import load_pack
 
     if name or pins or constraints:
@@ -449,14 +441,8 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
 
         progress("songs", 0, len(plan))
         if scheduler:
-            client = dask_client(scheduler, workers=max(jobs, 2) if scheduler == "local" else jobs)
-            try:
+            with dask_session(scheduler, jobs) as client:
                 results = run_batch_dask(plan, p, out, cfg, client, on_result=tell)
-            finally:
-                cluster = client.cluster if scheduler == "local" else None
-                client.close()
-                if cluster is not None:
-                    cluster.close()
         else:
             results = run_batch(plan, p, pack, out, cfg, exporter, jobs=jobs if todo > 1 else 1, on_result=tell)
     summary = summarise(results, time.perf_counter() - t0)
@@ -494,18 +480,14 @@ def _exporter_options(exporter, items: list[str]) -> dict:
         if key not in declared:
             raise DancekitError(f"--exporter-option {key}: {name} takes "
                                 f"{', '.join(declared) if declared else 'no options'}")
+        import click
+
         kind = types.get(key, str)
-        try:
-            if kind is bool:
-                low = raw.strip().lower()
-                if low not in ("true", "false", "1", "0", "yes", "no", "on", "off"):
-                    raise ValueError(raw)
-                value = low in ("true", "1", "yes", "on")
-            else:
-                value = kind(raw)
-                if isinstance(value, float) and not np.isfinite(value):
-                    raise ValueError(raw)
-        except (TypeError, ValueError):
+        try:  # click's own conversion, as for any typed option (true/false/on/off/1/0 for bool)
+            value = click.types.convert_type(kind).convert(raw.strip(), None, None)
+            if isinstance(value, float) and not np.isfinite(value):
+                raise click.BadParameter(raw)
+        except click.BadParameter:
             raise DancekitError(f"--exporter-option {key}={raw!r}: not a {getattr(kind, '__name__', kind)}") from None
         out[key] = value
     return out

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 from contextlib import contextmanager
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -76,12 +77,29 @@ def check_clip_out(out_dir, stem: str, layout: str = "flat") -> None:
         _check_links(out)
 
 
+@lru_cache(maxsize=64)
+def _links_work(probe: str) -> str | None:
+    """None when a symbolic link can be made in folder ``probe``, else the OS's reason
+    (probed once per folder and process: a batch checks its --out once, not per song)."""
+    import os
+    import secrets
+
+    test = Path(probe) / f".dancekit-link-probe-{os.getpid()}-{secrets.token_hex(4)}"
+    try:
+        os.symlink(".", test, target_is_directory=True)
+    except OSError as e:
+        return e.strerror or str(e)
+    finally:
+        if os.path.lexists(test):
+            os.unlink(test)
+    return None
+
+
 def _check_links(out: Path) -> None:
     """The folder layout needs symbolic links that a rename can replace: refuse it, before
     any work, where they cannot be made (Windows, where a rename cannot replace a folder
     link either; a file system or user without symlinks)."""
     import os
-    import secrets
 
     from .errors import ArgumentError
 
@@ -91,14 +109,9 @@ def _check_links(out: Path) -> None:
     probe = out
     while not probe.exists():
         probe = probe.parent
-    test = probe / f".dancekit-link-probe-{os.getpid()}-{secrets.token_hex(4)}"
-    try:
-        os.symlink(".", test, target_is_directory=True)
-    except OSError as e:
-        raise ArgumentError(f"{probe}: cannot make symbolic links there ({e.strerror}); {fix}") from None
-    finally:
-        if os.path.lexists(test):
-            os.unlink(test)
+    why = _links_work(str(probe.resolve()))
+    if why is not None:
+        raise ArgumentError(f"{probe}: cannot make symbolic links there ({why}); {fix}")
 
 
 def _version_of(out: Path, stem: str) -> str | None:
@@ -269,6 +282,8 @@ def recover_clips(out_dir, stem: str) -> list[str]:
     """
     import shutil
 
+    from .errors import ArgumentError
+
     done = []
     out = Path(out_dir)
     for tmp in _own(out, stem, "tmp"):
@@ -286,7 +301,7 @@ def recover_clips(out_dir, stem: str) -> list[str]:
         done.append(f"removed unused link {link.name}")
     try:
         current = _version_of(out, stem)
-    except Exception:  # OUT/<stem> is not ours: leave every version alone
+    except ArgumentError:  # OUT/<stem> is not ours: leave every version alone
         return done
     for v in _own(out, stem, "v"):
         if v.is_dir() and not v.is_symlink() and v.name != current:
@@ -327,10 +342,15 @@ def publish_files(out_dir, stem: str, files: dict, lock: ClipLock, layout: str =
     bad = [n for n in files if Path(n).name != n or not n.startswith(stem + ".") or n == PUBLISH_MARK]
     if bad or f"{stem}.choreography.json" not in files:
         raise ArgumentError(f"not a clip set of {stem}: {', '.join(bad) or 'no choreography'}")
-    _check_layout(layout)
-    with (_staged(out_dir, stem) if layout == "flat" else _staged_version(out_dir, stem)) as work:
+    with _stage(out_dir, stem, layout) as work:
         for name, data in files.items():
             write_atomic(work / name, data)
+
+
+def _stage(out_dir, stem: str, layout: str):
+    """The staging of one clip set in ``layout`` (:data:`LAYOUTS`)."""
+    _check_layout(layout)
+    return _staged(out_dir, stem) if layout == "flat" else _staged_version(out_dir, stem)
 
 
 @contextmanager
@@ -418,6 +438,8 @@ def clip_set_complete(out_dir, stem: str, required=(), layout: str = "flat") -> 
     from .storage import sha256_of
 
     out = clip_dir(out_dir, stem, layout)
+    if layout != "flat":  # follow the link once: the whole check reads one version
+        out = out.resolve()
     try:
         files = json.loads((out / f"{stem}.choreography.json").read_text())["files"]
         return (bool(files) and all(n in files for n in required)
@@ -454,17 +476,16 @@ def write_clip(result, out_dir, stem: str, fmt: str = "glb", fps: float = 30.0, 
             raise ArgumentError(f"writing a .{fmt} clip needs its exporter (dancekit.plugins.PluginHost.exporter_for)")
         if f".{fmt}" not in exporter.extensions:
             raise ArgumentError(f"exporter {exporter.name!r} writes {', '.join(exporter.extensions)}, not .{fmt}")
-    _check_layout(layout)
     out = Path(out_dir)
     if lock is None:
         with ClipLock(out, stem) as held:
             return write_clip(result, out, stem, fmt, fps=fps, mesh=mesh, exporter=exporter, lock=held,
                               layout=layout, exporter_options=exporter_options)
     markers = markers_for(result, fps)
-    with (_staged(out, stem) if layout == "flat" else _staged_version(out, stem)) as work:
+    with _stage(out, stem, layout) as work:
         if fmt != NATIVE_FORMAT:
             export_motion(result.motion, work / f"{stem}.{fmt}", exporter, markers,
-                          **dict({"mesh": mesh}, **(exporter_options or {})))
+                          **{"mesh": mesh, **(exporter_options or {})})
         export_motion(result.motion, work / f"{stem}.{NATIVE_FORMAT}", None, None)
         write_atomic(work / f"{stem}.beats.json", (json.dumps(markers, indent=1) + "\n").encode())
         files = {f.name: sha256_of(f) for f in sorted(work.iterdir())}

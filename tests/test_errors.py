@@ -200,9 +200,13 @@ def test_exporter_options_reach_the_exporter_typed_or_fail_before_work(tmp_path,
         assert main(["export", str(src), "--out", str(out), "--exporter-option", f"mesh={mesh}"]) == 0
     assert len(pygltflib.GLTF2().load(str(tmp_path / "a.glb")).meshes) > 0
     assert len(pygltflib.GLTF2().load(str(tmp_path / "b.glb")).meshes) == 0
+    # an --exporter-option beats the command's own flag for the same option (docs/plugins.md)
+    assert main(["export", str(src), "--out", str(tmp_path / "d.glb"), "--no-mesh", "--exporter-option",
+                 "mesh=true"]) == 0
+    assert len(pygltflib.GLTF2().load(str(tmp_path / "d.glb")).meshes) > 0
     capsys.readouterr()
     for opt, needle in (("colour=red", "takes mesh, root_motion"), ("mesh=maybe", "not a bool"),
-                        ("mesh", "give NAME=VALUE")):
+                        ("mesh", "give NAME=VALUE"), ("root_motion=", "not a bool")):
         assert main(["export", str(src), "--out", str(tmp_path / "c.glb"), "--exporter-option", opt]) == 2
         err = capsys.readouterr().err
         assert needle in err and len(err.strip().splitlines()) == 1, err

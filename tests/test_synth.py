@@ -305,6 +305,17 @@ def test_folder_layout_swaps_the_whole_set_in_one_step(results, tmp_path, monkey
         clip.check_clip_out(out, "mine", "folder")
     with pytest.raises(ArgumentError, match="--layout must be one of"):
         clip.check_clip_out(out, "song", "tree")
+    # where links cannot be made, the folder layout is refused before any work
+    clip._links_work.cache_clear()
+
+    def no_links(*a, **k):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "symlink", no_links)
+    with pytest.raises(ArgumentError, match="cannot make symbolic links there .*use --layout flat"):
+        clip.check_clip_out(tmp_path / "new", "song", "folder")
+    clip.check_clip_out(tmp_path / "new", "song", "flat")  # the flat layout needs none
+    clip._links_work.cache_clear()
 
 
 def test_synth_layout_folder_from_the_cli(song, small_pack, tmp_path, capsys):
