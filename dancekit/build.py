@@ -552,17 +552,24 @@ class BuiltGraph:
     (S,) each segment's natural successor segment or -1; still, speed : (S,) segments
     left out as still, and their mean joint speed m/s; edges, jump : a sparse graph's
     :class:`dancekit.graph.EdgeList` and sampled good-jump cost (None when dense);
-    threshold : a dense graph's good-jump cost; n_segments : segments before pruning.
+    n_segments : segments before pruning.
     """
 
     graph: object
     successors: np.ndarray
     still: np.ndarray
     speed: np.ndarray
-    sparse: bool
-    edges: EdgeList | None
-    jump: float | None
-    threshold: float | None
+    edges: EdgeList | None = None
+    jump: float | None = None
+
+    @property
+    def sparse(self) -> bool:
+        return self.edges is not None
+
+    @property
+    def threshold(self) -> float | None:
+        """A dense graph's keep-quantile edge threshold (the manifest's ``graph.threshold``)."""
+        return None if self.sparse else float(self.graph.threshold)
 
     @property
     def n_segments(self) -> int:
@@ -607,10 +614,10 @@ def motion_graph_of(library: list, graph: str, min_motion: float, velocity_weigh
         edges = _edge_list(g, successors)
         jump = sampled_good_jump_cost(ep, eo, sp, so, g.nodes, edges.next_node, seed=seed,
                                       velocity_weight=velocity_weight)
-        return BuiltGraph(g, successors, still, speed, True, edges, jump, None)
+        return BuiltGraph(g, successors, still, speed, edges, jump)
     T = transition_costs(ep, eo, sp, so, velocity_weight=velocity_weight)
     g = build_graph(T, successors, keep_quantile=keep_quantile, exclude=still)
-    return BuiltGraph(g, successors, still, speed, False, None, None, float(g.threshold))
+    return BuiltGraph(g, successors, still, speed)
 
 
 def feature_arrays(feats: NormalisedFeatures, tr: dict | None) -> FeatureArrays:
@@ -660,7 +667,8 @@ def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, bal
         "accuracy": {k: (None if v is None else round(float(v), 4)) for k, v in learned.accuracy.items()},
         "training": learned.training,
         "graph": {"nodes": int(len(built.graph.nodes)), "edges": int(len(built.graph.edge_sources)),
-                  **({"kind": "sparse", "knn_out": KNN_OUT, "knn_in": KNN_IN} if sparse else {}),
+                  **({"kind": "sparse", "knn_out": KNN_OUT, "knn_in": KNN_IN,
+                      "typical_jump": round(float(built.jump), 6)} if sparse else {}),
                   "segments_before_pruning": built.n_segments,
                   **({} if sparse else {"threshold": built.threshold}),
                   "velocity_weight": graph_velocity_weight,

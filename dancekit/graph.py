@@ -66,8 +66,7 @@ def transition_costs(end_pose, end_omega, start_pose, start_omega, joint_weights
     velocity_weight : float, weight of squared angular-velocity difference (s^2)
     """
     W, J = end_pose.shape[:2]
-    w = np.array([DEFAULT_JOINT_WEIGHTS[n] for n in CANONICAL_JOINTS]) if joint_weights is None \
-        else np.asarray(joint_weights, dtype=float)
+    w = _joint_weights(joint_weights)
     T = np.zeros((W, W), dtype=np.float64)
     # Velocity term: sum_j w_j |e_j - s_j|^2 by the expansion |e|^2 + |s|^2 - 2 e.s.
     ew = end_omega * np.sqrt(w)[None, :, None]
@@ -228,14 +227,20 @@ def node_successors(nodes: np.ndarray, successors: np.ndarray) -> np.ndarray:
 JUMP_QUANTILE = 0.01
 
 
+def jump_quantile(costs: np.ndarray) -> float:
+    """The :data:`JUMP_QUANTILE` quantile of the finite, positive ``costs`` (any shape, the
+    jumps' costs only); 1 when there are none."""
+    c = np.asarray(costs).ravel()
+    c = c[np.isfinite(c) & (c > 0)]
+    return float(np.quantile(c, JUMP_QUANTILE)) if c.size else 1.0
+
+
 def good_jump_cost(costs: np.ndarray, successors: np.ndarray) -> float:
-    """The cost of a good jump (> 0): the :data:`JUMP_QUANTILE` quantile of the finite,
-    positive costs ``(W, W)`` of the transitions that are neither natural successors
-    (``successors (W, W)`` bool) nor a segment to itself; 1 when there are none."""
+    """The cost of a good jump (> 0): :func:`jump_quantile` of the costs ``(W, W)`` of the
+    transitions that are neither natural successors (``successors (W, W)`` bool) nor a
+    segment to itself."""
     c = np.asarray(costs)
-    jump = ~np.asarray(successors, dtype=bool) & ~np.eye(len(c), dtype=bool) & np.isfinite(c) & (c > 0)
-    off = c[jump]
-    return float(np.quantile(off, JUMP_QUANTILE)) if off.size else 1.0
+    return jump_quantile(c[~np.asarray(successors, dtype=bool) & ~np.eye(len(c), dtype=bool)])
 
 
 
@@ -486,7 +491,5 @@ def sampled_good_jump_cost(end_pose, end_omega, start_pose, start_omega, nodes: 
     a = rng.integers(0, W, JUMP_SAMPLE)
     b = rng.integers(0, W, JUMP_SAMPLE)
     keep = (a != b) & (next_node[a] != b)
-    c = pair_transition_costs(end_pose, end_omega, start_pose, start_omega, nodes[a[keep]], nodes[b[keep]],
-                              joint_weights, velocity_weight)
-    c = c[np.isfinite(c) & (c > 0)]
-    return float(np.quantile(c, JUMP_QUANTILE)) if c.size else 1.0
+    return jump_quantile(pair_transition_costs(end_pose, end_omega, start_pose, start_omega, nodes[a[keep]],
+                                               nodes[b[keep]], joint_weights, velocity_weight))

@@ -107,14 +107,6 @@ class LibraryArrays(_Arrays):
     segment_has_music: np.ndarray
     foot_contacts: np.ndarray | None = None
 
-    @property
-    def n_takes(self) -> int:
-        return int(len(self.take_frame_start) - 1)
-
-    @property
-    def n_segments(self) -> int:
-        return int(len(self.segment_frames))
-
     @classmethod
     def from_takes(cls, takes: list, take_genre: list[int], contacts: list[np.ndarray]) -> "LibraryArrays":
         """The library of analysed takes (:class:`dancekit.corpus.TakeAnalysis`, in pack order).

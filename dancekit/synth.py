@@ -263,25 +263,25 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     if graph == "dense" and pack.graph_kind == "sparse":
         raise ArgumentError(f"pack {pack.name} keeps only its nearest transitions (a sparse graph of "
                             f"{len(nodes)} segments); use --graph sparse or auto")
+    seams = bool(section_starts) and phrase_seams > 0
     if graph == "sparse":
         edges = pack.edge_list(nxt)
         trans = edges.transitions(balance["successor_cost"])
-        if pack.graph_kind == "dense":  # a dense pack's kept edges: its good jump over every pair
-            jump = good_jump(pack.manifest, pack.graph.costs, successor_matrix(nxt))
-        else:
-            jump = good_jump(pack.manifest, edges=edges)
-        phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump) \
-            if section_starts and phrase_seams > 0 else None
+        phrase = None
+        if seams:
+            # a dense pack's kept edges: its good jump over every pair
+            jump = good_jump(pack.manifest, pack.graph.costs, successor_matrix(nxt)) \
+                if pack.graph_kind == "dense" else good_jump(pack.manifest, edges=edges)
+            phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump)
     else:
         succ = successor_matrix(nxt)
-        costs = pack.graph.costs
-        if balance["successor_cost"] > 0:
-            costs = costs + np.float32(balance["successor_cost"]) * succ.astype(np.float32)
-        dense = costs.copy()
+        succf = succ.astype(np.float32)
+        dense = pack.graph.costs + np.float32(balance["successor_cost"]) * succf \
+            if balance["successor_cost"] > 0 else pack.graph.costs.copy()
         np.fill_diagonal(dense, np.inf)  # a segment does not follow itself (as in the graph)
         trans = Transitions.dense(dense)
-        phrase = Transitions.dense(dense + np.float32(phrase_seams * good_jump(pack.manifest, costs, succ))
-                                   * succ.astype(np.float32)) if section_starts and phrase_seams > 0 else None
+        phrase = Transitions.dense(dense + np.float32(phrase_seams * good_jump(pack.manifest, pack.graph.costs, succ))
+                                   * succf) if seams else None
     result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
                    phrase_starts=section_starts if phrase is not None else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
@@ -352,20 +352,20 @@ def phrase_starts(sections: list[dict], idle: np.ndarray) -> list[int]:
 
 def good_jump(manifest: dict, costs: np.ndarray | None = None, successors: np.ndarray | None = None,
               edges=None) -> float:
-    """A good jump's cost: the pack's own, from its cross-validated balance, else
+    """A good jump's cost: the pack's own, from its cross-validated balance, or for a sparse
+    pack the one its build sampled over all pairs (``graph.typical_jump``), else
     :func:`dancekit.graph.good_jump_cost` of its dense graph ``costs, successors (W, W)``,
-    else (a sparse graph's :class:`dancekit.graph.EdgeList` ``edges``) the same quantile
-    of its kept edges' costs that are not natural successors (an underestimate: those are
-    each segment's cheapest transitions)."""
-    from .graph import JUMP_QUANTILE, good_jump_cost
+    else (an older sparse pack: its :class:`dancekit.graph.EdgeList` ``edges``) the same
+    quantile of its kept edges' costs that are not natural successors (an underestimate:
+    those are each segment's cheapest transitions)."""
+    from .graph import good_jump_cost, jump_quantile
 
     bal = (manifest.get("rating") or {}).get("balance") or {}
-    if bal.get("typical_jump"):
-        return float(bal["typical_jump"])
+    known = bal.get("typical_jump") or (manifest.get("graph") or {}).get("typical_jump")
+    if known:
+        return float(known)
     if edges is not None:
-        c = edges.costs[~edges.successor_edges]
-        c = c[np.isfinite(c) & (c > 0)]
-        return float(np.quantile(c, JUMP_QUANTILE)) if c.size else 1.0
+        return jump_quantile(edges.costs[~edges.successor_edges])
     return good_jump_cost(costs, successors)
 
 

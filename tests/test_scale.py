@@ -128,6 +128,15 @@ def test_sparse_pack_builds_loads_and_dances(knn_pack, small_pack, tmp_path):
     assert pack.manifest["graph"]["edges"] <= pack.n_segments * (KNN_OUT + KNN_IN + 1)
     rating = pack.manifest["rating"]
     assert rating["balance"]["typical_jump"] > 0 and len(rating["balance"]["table"]) >= 30
+    # the good jump the build sampled over all pairs is kept for synth (packs without a balance)
+    from dancekit.synth import good_jump
+
+    sampled = pack.manifest["graph"]["typical_jump"]
+    assert sampled == pytest.approx(rating["balance"]["typical_jump"], rel=1e-4)
+    no_balance = dict(pack.manifest, rating={k: v for k, v in rating.items() if k != "balance"})
+    assert good_jump(no_balance, edges=pack.edge_list()) == pytest.approx(sampled)
+    older = dict(no_balance, graph={k: v for k, v in pack.manifest["graph"].items() if k != "typical_jump"})
+    assert good_jump(older, edges=pack.edge_list()) < sampled  # the kept edges' quantile underestimates
     assert rating["lambda"] > 0
     song = data_dir("music", "supertuxkart-data", "hacienda.ogg")
     r = synthesise(song, pack, solver="cpu")
