@@ -484,6 +484,8 @@ def _exporter_options(exporter, items: list[str]) -> dict:
 
         kind = types.get(key, str)
         try:  # click's own conversion, as for any typed option (true/false/on/off/1/0 for bool)
+            if kind is not str and not raw.strip():  # click reads an empty bool as False
+                raise click.BadParameter(raw)
             value = click.types.convert_type(kind).convert(raw.strip(), None, None)
             if isinstance(value, float) and not np.isfinite(value):
                 raise click.BadParameter(raw)
