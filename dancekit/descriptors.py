@@ -289,6 +289,10 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
     W = len(motion["prior_z"])
     n = len(music["intensity_rank"])
     use = descriptor_columns() if columns is None else np.asarray(columns, dtype=np.int64)
+    linear = getattr(model, "linear_coefficients", None)
+    linear = linear() if callable(linear) else None
+    if linear is not None:
+        return _linear_descriptor_scores(linear, use, motion, music, music_weight, beat_weight, chunk)
     R = np.empty((n, W), dtype=np.float32)
     cols = np.arange(W)
     for s in range(0, n, chunk):
@@ -302,6 +306,52 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
         if beat_weight and "beat_alignment" in motion:
             r = r + beat_weight * (1.0 - np.asarray(motion["beat_alignment"], dtype=float)[uu])
         R[rows] = r.reshape(len(rows), W)
+    return np.clip(R, 0.0, 1.0)
+
+
+def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict, music_weight: float,
+                              beat_weight: float, chunk: int) -> np.ndarray:
+    """:func:`descriptor_scores` for a learner linear in the descriptors, in closed form.
+
+    ``linear = (coef (K,), intercept)`` over the descriptor columns ``use (K,)``.
+    Each descriptor of :func:`pair_descriptors` is a function of one music
+    segment's and one library segment's values, so the rating is a sum of
+    ``(chunk, W)`` broadcasts, added term by term in float64 as the
+    descriptor table's ``X @ coef`` would be: no ``(n * W, 5)`` table.
+    """
+    coef, intercept = linear
+    coef = np.asarray(coef, dtype=float).ravel()
+    if coef.shape != use.shape:
+        raise ArgumentError(f"the learner has {coef.size} linear coefficients for {use.size} descriptor columns")
+    c = np.zeros(len(DESCRIPTOR_NAMES))
+    c[use] = coef
+    W = len(motion["prior_z"])
+    n = len(music["intensity_rank"])
+    u_prior = np.asarray(motion["prior_z"], dtype=float)
+    u_int = np.asarray(motion["intensity_rank"], dtype=float)
+    u_logd = np.log(np.maximum(np.asarray(motion["duration_s"], dtype=float), 1e-3))
+    u_phase = np.asarray(motion["bar_phase"])
+    j_int = np.asarray(music["intensity_rank"], dtype=float)
+    j_logd = np.log(np.maximum(np.asarray(music["duration_s"], dtype=float), 1e-3))
+    j_phase = np.asarray(music["bar_phase"])
+    nb = music.get("neighbours_z")
+    per_u = float(intercept) + c[0] * u_prior  # (W,) the terms of the library segment alone
+    if beat_weight and "beat_alignment" in motion:
+        per_u = per_u + beat_weight * (1.0 - np.asarray(motion["beat_alignment"], dtype=float))
+    R = np.empty((n, W), dtype=np.float32)
+    for s in range(0, n, chunk):
+        j = slice(s, min(n, s + chunk))
+        r = np.broadcast_to(per_u, (j.stop - s, W)).copy()
+        if c[1] or music_weight:
+            r += (c[1] + music_weight) * np.abs(j_int[j, None] - u_int[None, :])
+        if c[2]:
+            r += c[2] * np.abs(j_logd[j, None] - u_logd[None, :])
+        if c[3]:
+            known = (j_phase[j, None] >= 0) & (u_phase[None, :] >= 0)
+            r += c[3] * np.where(known, (j_phase[j, None] != u_phase[None, :]).astype(float), 0.5)
+        if c[4] and nb is not None:
+            r += c[4] * np.asarray(nb[j], dtype=float)
+        R[j] = r
     return np.clip(R, 0.0, 1.0)
 
 

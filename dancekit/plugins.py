@@ -140,6 +140,16 @@ class Learner:
         """Predicted labels ``(N,)`` for ``X (N, K)``."""
         raise NotImplementedError
 
+    def linear_coefficients(self):
+        """``(coef (K,), intercept)`` when ``predict(X)`` is exactly ``X @ coef + intercept``, else None.
+
+        A learner that gives them lets the host rate every (music, library)
+        segment pair in closed form over the ``(n, W)`` grid instead of
+        building the ``(n * W, K)`` descriptor table and calling :meth:`predict`
+        (the same figures, a fraction of the time and memory at large ``W``).
+        """
+        return None
+
     def to_state(self):  # pragma: no cover - interface
         """``(params: dict, arrays: dict[str, ndarray])``: JSON-able parameters and arrays."""
         raise NotImplementedError

@@ -91,8 +91,8 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
         scale = np.sqrt(F.music_metric) if F.music_metric is not None else 1.0  # older packs: Euclidean
         query = music_context(music["music_vectors"], int(pack.manifest["rating"].get("music_context", 0)))
         nb = neighbour_weights(query * scale, F.reference_music * scale)
-        D = F.reference_distances[nodes].astype(np.float64)  # (W, R)
-        music = dict(music, neighbours_z=((nb @ D.T) - prior["mean_m"]) / prior["std_m"])
+        music = dict(music, neighbours_z=(neighbour_means(nb, F.reference_distances, nodes) - prior["mean_m"])
+                     / prior["std_m"])
     motion = {"prior_z": F.motion_prior_z[nodes], "intensity_rank": F.motion_intensity_rank[nodes],
               "duration_s": F.segment_duration_s[nodes], "bar_phase": F.segment_bar_phase[nodes]}
     if F.segment_beat_alignment is not None:
@@ -104,6 +104,33 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
     bw = synthesis_defaults(pack.manifest)["beat_weight"]
     return descriptor_scores(pack.model, motion, music, music_weight=mw, columns=descriptor_columns(tuple(names)),
                              beat_weight=bw)
+
+
+def neighbour_means(weights: np.ndarray, reference_distances: np.ndarray, nodes: np.ndarray,
+                    block: int = 2048) -> np.ndarray:
+    """``(n, W)`` float64: ``weights @ reference_distances[nodes].T``, from each row's non-zero weights.
+
+    Parameters
+    ----------
+    weights : (n, R) averaging weights of each music segment over the references
+        (:func:`dancekit.descriptors.neighbour_weights`: ``k`` non-zero per row)
+    reference_distances : (S, R) metres, the pack's ``Dist_m`` of each library
+        segment to each reference (float16 or float32 in a pack)
+    nodes : (W,) library segment of each graph node
+
+    Works on blocks of ``block`` nodes, each cast to float64 and laid out
+    reference by reference, and sums only the ``k`` references a row uses:
+    at W = 20,000 and R = 1,200 that is ``n * k * W`` products instead of the
+    dense product's ``n * R * W``, and no float64 copy of the whole table.
+    """
+    weights = np.asarray(weights, dtype=np.float64)
+    out = np.empty((len(weights), len(nodes)))
+    used = [np.flatnonzero(w) for w in weights]
+    for s in range(0, len(nodes), block):
+        by_reference = np.ascontiguousarray(reference_distances[nodes[s:s + block]].T, dtype=np.float64)  # (R, b)
+        for j, cols in enumerate(used):
+            out[j, s:s + block] = weights[j, cols] @ by_reference[cols]
+    return out
 
 
 def idle_scores(R: np.ndarray, idle: np.ndarray, pack, nodes: np.ndarray) -> np.ndarray:

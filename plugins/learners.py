@@ -723,6 +723,9 @@ class RidgeLearner(_Estimator, Learner):
             raise ArgumentError(f"X has {X.shape[1]} features, the model was trained on {self.n_features_in_}")
         return X @ self.coef_ + self.intercept_
 
+    def linear_coefficients(self):
+        return self.coef_, self.intercept_
+
     def to_state(self):
         return ({"name": self.name, "alpha": float(self.alpha), "n_features": int(self.n_features_in_)},
                 {"coef": self.coef_.copy(), "intercept": np.array([self.intercept_])})

@@ -68,6 +68,48 @@ def test_pair_descriptors_and_bar_phase():
     np.testing.assert_allclose(X, [[1.5, 1.0, 0.0, 1.0, 0.2], [-0.5, 0.0, np.log(2.0), 0.5, 0.7]])
 
 
+class _TableOnly:
+    """A learner with the same predict as ``model`` but no linear_coefficients (the table path)."""
+
+    def __init__(self, model):
+        self.predict = model.predict
+
+
+@pytest.mark.parametrize("columns", [None, [0, 1, 2, 3, 4], [4, 1]])
+def test_linear_rating_in_closed_form_equals_the_descriptor_table(columns):
+    from dancekit.descriptors import descriptor_columns, descriptor_scores
+    from dancekit_plugins.learners import RidgeLearner
+
+    rng = np.random.default_rng(3)
+    W, n = 157, 70  # n over one chunk of 64 rows
+    use = descriptor_columns() if columns is None else np.array(columns)
+    model = RidgeLearner(0.5).fit(rng.normal(size=(400, len(use))), rng.random(400))
+    model.coef_ = model.coef_ + np.linspace(-0.3, 0.3, len(use))  # no zero coefficient by chance
+    motion = {"prior_z": rng.normal(size=W), "intensity_rank": rng.random(W), "duration_s": rng.uniform(0.3, 2, W),
+              "bar_phase": rng.integers(-1, 3, W), "beat_alignment": rng.random(W)}
+    music = {"intensity_rank": rng.random(n), "duration_s": rng.uniform(0.3, 2, n), "bar_phase": rng.integers(-1, 3, n),
+             "neighbours_z": rng.normal(size=(n, W))}
+    kw = {"music_weight": 0.2, "beat_weight": 0.05, "columns": columns}
+    closed = descriptor_scores(model, motion, music, **kw)
+    table = descriptor_scores(_TableOnly(model), motion, music, **kw)
+    assert closed.dtype == np.float32 and closed.shape == (n, W)
+    assert 0.05 < (closed > 0).mean() and (closed < 1).mean() > 0.05  # not all clipped
+    np.testing.assert_allclose(closed, table, atol=2e-7)
+    model.coef_ = np.zeros(len(use) + 1)
+    with pytest.raises(Exception, match="linear coefficients"):
+        descriptor_scores(model, motion, music, **kw)
+
+
+def test_neighbour_means_in_blocks_equal_one_product():
+    from dancekit.score import neighbour_means
+
+    rng = np.random.default_rng(4)
+    D = rng.random((50, 9)).astype(np.float32)
+    nodes = rng.permutation(50)[:37]
+    w = neighbour_weights(rng.random((6, 2)), rng.random((9, 2)), k=3)
+    np.testing.assert_allclose(neighbour_means(w, D, nodes, block=8), w @ D[nodes].astype(float).T, rtol=1e-12)
+
+
 def test_neighbour_weights_average_the_nearest_and_respect_exclusions():
     ref = np.array([[0.0], [1.0], [2.0], [10.0]])
     W = neighbour_weights(np.array([[0.1], [9.0]]), ref, k=2)
