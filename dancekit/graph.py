@@ -211,6 +211,19 @@ def successor_matrix(next_node: np.ndarray) -> np.ndarray:
     return M
 
 
+def dense_transitions(costs: np.ndarray, next_node: np.ndarray, successor_cost: float = 0.0) -> np.ndarray:
+    """``(W, W)`` float32 transition costs for the DP, a new array: ``costs``
+    plus ``successor_cost`` on each node's natural successor ``next_node (W,)``
+    (-1: none), and inf on the diagonal (a segment does not follow itself)."""
+    out = np.array(costs, dtype=np.float32, copy=True)
+    nxt = np.asarray(next_node, dtype=np.int64)
+    if successor_cost:
+        a = np.flatnonzero(nxt >= 0)
+        out[a, nxt[a]] += np.float32(successor_cost)
+    np.fill_diagonal(out, np.inf)
+    return out
+
+
 def node_successors(nodes: np.ndarray, successors: np.ndarray) -> np.ndarray:
     """``(W,)`` int: the graph node of each node's natural successor, or -1, from
     ``successors (S,)`` (each segment's next segment or -1) and the kept ``nodes (W,)``."""

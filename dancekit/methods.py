@@ -179,15 +179,11 @@ class ChoreographyContext:
 
     @cached_property
     def transitions(self):
-        from .graph import successor_matrix
+        from .graph import dense_transitions
         from .solve import Transitions
 
-        c = self.costs.copy()
-        np.fill_diagonal(c, np.inf)  # a segment does not follow itself (as in synth)
-        if self.balance["successor_cost"] > 0:
-            c = c + np.float32(self.balance["successor_cost"]) * successor_matrix(
-                self.pack.successor_nodes()).astype(np.float32)
-        return Transitions.dense(c)
+        return Transitions.dense(dense_transitions(self.costs, self.pack.successor_nodes(),
+                                                   self.balance["successor_cost"]))
 
     @cached_property
     def out_edges(self) -> tuple[np.ndarray, np.ndarray]:

@@ -254,7 +254,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
-    from .graph import successor_matrix
+    from .graph import dense_transitions, successor_matrix
 
     nxt = pack.successor_nodes()
     graph = ("sparse" if pack.graph_kind == "sparse" else "dense") if graph in (None, "auto") else graph
@@ -274,14 +274,11 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
                 if pack.graph_kind == "dense" else good_jump(pack.manifest, edges=edges)
             phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump)
     else:
-        succ = successor_matrix(nxt)
-        succf = succ.astype(np.float32)
-        dense = pack.graph.costs + np.float32(balance["successor_cost"]) * succf \
-            if balance["successor_cost"] > 0 else pack.graph.costs.copy()
-        np.fill_diagonal(dense, np.inf)  # a segment does not follow itself (as in the graph)
+        dense = dense_transitions(pack.graph.costs, nxt, balance["successor_cost"])
         trans = Transitions.dense(dense)
-        phrase = Transitions.dense(dense + np.float32(phrase_seams * good_jump(pack.manifest, pack.graph.costs, succ))
-                                   * succf) if seams else None
+        phrase = Transitions.dense(dense_transitions(
+            dense, nxt, phrase_seams * good_jump(pack.manifest, pack.graph.costs, successor_matrix(nxt)))) \
+            if seams else None
     result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
                    phrase_starts=section_starts if phrase is not None else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
