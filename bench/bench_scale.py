@@ -107,6 +107,20 @@ def subset(blocks, size):
     return (*cat, succ)
 
 
+def warm_up(solver, solve, Transitions) -> None:
+    """Compile the solver's kernels (numba) on a tiny dense and a tiny sparse problem, so
+    that no stage below times compilation."""
+    r = np.random.default_rng(0)
+    w = 40
+    R = r.random((8, w), dtype=np.float32)
+    T = r.random((w, w), dtype=np.float32)
+    np.fill_diagonal(T, np.inf)
+    solve(R, Transitions.dense(T), lam=LAM, solver=solver, g=None)
+    src = np.repeat(np.arange(w), 4)
+    dst = (src + np.tile(np.arange(1, 5), w)) % w
+    solve(R, Transitions.sparse(src, dst, r.random(len(src)), w), lam=LAM, solver=solver, g=None)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="2000,5000,10000,20000")
@@ -123,6 +137,7 @@ def main():
     total = sum(len(b[0]) for b in blocks)
     print(f"library: {len(blocks)} variant blocks, {total} segments")
     cpu = plugins.get("solver", "cpu")
+    warm_up(cpu, solve, Transitions)
     rows, extra = [], []
     rng = np.random.default_rng(1)
     for size in [int(s) for s in a.sizes.split(",")]:

@@ -205,9 +205,11 @@ def _two_bone(hip, knee, ankle, target, forward):
     return hip + l1[:, None] * (cos_a[:, None] * u + sin_a[:, None] * pole)
 
 
-def _solve_legs(motion, targets, weights):
+def _solve_legs(motion, targets, weights, foot_turns=None):
     """Both legs of ``motion`` solved by two-bone IK toward ankle ``targets`` (2 x (F, 3)),
-    each frame's solution blended in by ``weights`` (2 x (F,), in [0, 1])."""
+    each frame's solution blended in by ``weights`` (2 x (F,), in [0, 1]). Each foot
+    keeps its world orientation, turned about +Y by ``foot_turns`` (2 x (F,) radians,
+    already weighted) where given."""
     names = motion.skeleton.names
     pos = motion.positions
     glob = motion.global_rotations
@@ -231,13 +233,93 @@ def _solve_legs(motion, targets, weights):
         g_low = rot.multiply(r2, rot.multiply(r1, glob[f, il]))
         g_par = glob[f, parents[iu]]
         wf = weights[side][f]
+        g_foot = glob[f, ia] if foot_turns is None else rot.multiply(rot.about_y(foot_turns[side][f]), glob[f, ia])
         # the solved leg, blended in by the same smooth weight as the target (continuous
         # at the blend's edges whatever the solver does there)
         for j, q_ik in ((iu, rot.multiply(rot.conjugate(g_par), g_up)),
                         (il, rot.multiply(rot.conjugate(g_up), g_low)),
-                        (ia, rot.multiply(rot.conjugate(g_low), glob[f, ia]))):  # the foot keeps its world turn
+                        (ia, rot.multiply(rot.conjugate(g_low), g_foot))):
             q_local[f, j] = rot.slerp(q_local[f, j], q_ik, wf)
     return motion.replace(rotations=rot.make_continuous(q_local, axis=0))
+
+
+def _smooth(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)  # smoothstep: no velocity jump where a pin takes hold
+
+
+def _pins_over_runs(F: int, runs, blend: int, pin_of) -> tuple[np.ndarray, np.ndarray]:
+    """``(pin (F, 2), weight (F,))`` of one foot's contact runs.
+
+    Inside a run its own pin holds alone (weight 1); outside, each run's pin
+    fades in before it and out after it over ``blend`` frames (the weights of
+    :func:`_blend_weights`, summed where they overlap). Where two runs are
+    closer than two blends, the pin moves from the first run's to the next
+    run's along a smoothstep across the gap, so it neither drags a planted
+    foot toward the next contact nor jumps at a run's edge. ``pin_of(k)`` is
+    run k's pin ``(2,)``.
+    """
+    pin = np.zeros((F, 2))
+    weight = np.zeros(F)
+    pins = [np.broadcast_to(np.asarray(pin_of(k), dtype=float), (F, 2)) for k in range(len(runs))]
+    for k, (a, b) in enumerate(runs):
+        pin[a:b] = pins[k][a:b]
+        weight[a:b] = 1.0
+    ends = [0] + [b for _, b in runs]
+    starts = [a for a, _ in runs] + [F]
+    for k, (g0, g1) in enumerate(zip(ends, starts)):  # gap k: after run k-1, before run k
+        if g1 <= g0:
+            continue
+        i = np.arange(g0, g1)
+        before = k - 1 if k > 0 else None
+        after = k if k < len(runs) else None
+        f_before = _smooth(1.0 - (i - g0 + 1) / (blend + 1)) if before is not None else np.zeros(len(i))
+        f_after = _smooth(1.0 - (g1 - i) / (blend + 1)) if after is not None else np.zeros(len(i))
+        weight[g0:g1] = np.minimum(f_before + f_after, 1.0)
+        if before is not None and after is not None and g1 - g0 <= 2 * blend:
+            s = _smooth((i - g0 + 1) / (g1 - g0 + 1))[:, None]
+            pin[g0:g1] = (1 - s) * pins[before][g0:g1] + s * pins[after][g0:g1]
+        else:
+            if before is not None:
+                pin[g0:g1] = np.where((f_before > 0)[:, None], pins[before][g0:g1], pin[g0:g1])
+            if after is not None:
+                pin[g0:g1] = np.where((f_after > 0)[:, None], pins[after][g0:g1], pin[g0:g1])
+    return pin, weight
+
+
+def _foot_pins(ankle: np.ndarray, toes: np.ndarray, runs, blend: int):
+    """Where one foot's ankle goes while it is planted, and how far the foot turns.
+
+    Parameters
+    ----------
+    ankle, toes : (F, 3) metres, the foot's two points
+    runs : the foot's contact runs ``[(start, stop), ...]`` (frames)
+    blend : frames of blend in and out
+
+    Returns
+    -------
+    pin : (F, 2) the ankle's floor (x, z) target where ``weight > 0``
+    weight : (F,) in [0, 1]
+    turn : (F,) radians about +Y for the foot, already weighted
+
+    Each run holds the ankle at its mean floor position over the run and the
+    foot's heading (ankle-to-toe on the floor) at its mean over the run, so
+    the toes do not sweep round a pinned ankle while the body turns.
+    (Pinning the toes instead, where the foot stands on its ball, kept them
+    stiller but put the ankle on the foot's fast pitch at lift-off: cha-cha
+    eval seam acceleration 0.389 -> 0.469.)
+    """
+    F = len(ankle)
+    toe = (toes - ankle)[:, [0, 2]]  # (F, 2) the foot on the floor plane
+    heading = np.arctan2(toe[:, 0], toe[:, 1])
+    # longer (flatter) feet weigh more in a run's mean heading
+    faces = [v / max(float(np.linalg.norm(v)), 1e-9) for v in (toe[a:b].sum(axis=0) for a, b in runs)]
+    face, w = _pins_over_runs(F, runs, blend, lambda k: faces[k])
+    turn = np.where(w > 0, w * np.angle(np.exp(1j * (np.arctan2(face[:, 0], face[:, 1]) - heading))), 0.0)
+    floor = ankle[:, [0, 2]]
+    pins = [floor[a:b].mean(axis=0) for a, b in runs]
+    pin, _ = _pins_over_runs(F, runs, blend, lambda k: pins[k])
+    return pin, w, turn
 
 
 def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
@@ -245,9 +327,12 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
 
     For every contact run of a foot, the ankle is held at its mean floor
     position over the run, at the height that puts the foot's lowest point on
-    y = 0 (so heel and toe roll are kept); the target is blended in and out
-    over ``blend_s``. The thigh and shin keep their lengths and the knee its
-    bending plane; the foot keeps its world orientation. Where a leg cannot
+    y = 0 (so heel and toe roll are kept), and the foot's heading (the
+    ankle-to-toe direction on the floor) at its mean over the run, so the toes
+    do not sweep round a pinned ankle while the body turns; both are blended
+    in and out over ``blend_s`` (:func:`_pins_over_runs`). The thigh and shin
+    keep their lengths and the knee its bending plane; the foot keeps its
+    world tilt (pitch and roll). Where a leg cannot
     reach its target the root is lowered (smoothly) by the shortfall; a foot
     then below the floor is lifted onto it the same way.
 
@@ -272,21 +357,12 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
     pos = motion.positions
     root = motion.root_translation.copy()
     low = lowest_foot_heights(pos, names)
-    targets, weights = [], []
+    targets, weights, turns = [], [], []
     for side in (0, 1):
-        _, _, ia, _ = _indices(names, side)
-        runs = contact_runs(c[:, side])
-        # each run pulls the ankle toward its own pin with its own smooth weight; where two
-        # runs' blends overlap the pins mix by weight, so the target never jumps
-        pull = np.zeros((F, 2))
-        total = np.zeros(F)
-        for a, b in runs:
-            wr = _blend_weights(F, [(a, b)], blend)
-            pull += wr[:, None] * pos[a:b, ia][:, [0, 2]].mean(axis=0)[None, :]
-            total += wr
-        w = np.minimum(total, 1.0)
+        _, _, ia, it = _indices(names, side)
+        pin, w, turn = _foot_pins(pos[:, ia], pos[:, it], contact_runs(c[:, side]), blend)
+        turns.append(turn)
         tgt = pos[:, ia, :].copy()
-        pin = pull / np.maximum(total, 1e-12)[:, None]
         tgt[:, 0] = (1 - w) * tgt[:, 0] + w * pin[:, 0]
         tgt[:, 2] = (1 - w) * tgt[:, 2] + w * pin[:, 1]
         tgt[:, 1] -= low[:, side] * w  # lowest point onto the floor where pinned
@@ -306,7 +382,7 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
         motion = motion.replace(root_translation=root)
         pos = motion.positions
     pinned = [int((w >= 1).sum()) for w in weights]
-    locked = _solve_legs(motion, targets, weights)
+    locked = _solve_legs(motion, targets, weights, turns)
     # feet that the lowered root (or the capture) pushed through the floor are lifted onto it
     low = lowest_foot_heights(locked.positions, names)
     lift_t, lift_w = [], []

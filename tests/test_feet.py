@@ -106,6 +106,49 @@ def test_lock_feet_adds_no_acceleration_spike():
     assert acc(locked.positions) < 6.0
 
 
+def _floor(p):
+    return p[..., [0, 2]]
+
+
+def test_a_planted_foot_keeps_its_heading_while_the_body_turns():
+    fps = 30.0
+    n = 60
+    m = _still_pose_motion(n, fps)
+    q = m.rotations.copy()
+    q[:, 0] = rot.about_y(np.linspace(0.0, 0.7, n))  # the dancer turns 40 degrees on planted feet
+    m = m.replace(rotations=q)
+    names = m.skeleton.names
+    ia, it = names.index("LeftFoot"), names.index("LeftToes")
+    locked, _ = lock_feet(m, np.ones((n, 2), dtype=bool))
+
+    def heading(p):
+        d = _floor(p[:, it] - p[:, ia])
+        return np.unwrap(np.arctan2(d[:, 0], d[:, 1]))
+
+    mid = slice(15, 45)
+    assert np.ptp(heading(m.positions)[mid]) > 0.3  # unlocked, the toes sweep round
+    assert np.ptp(heading(locked.positions)[mid]) < 1e-6
+    assert np.ptp(_floor(locked.positions[mid, it]), axis=0).max() < 0.005  # toes still on the floor
+    # only the heading changed: the foot's pitch (toe height against the ankle) is kept
+    np.testing.assert_allclose(locked.positions[:, it, 1] - locked.positions[:, ia, 1],
+                               m.positions[:, it, 1] - m.positions[:, ia, 1], atol=1e-9)
+
+
+def test_inside_a_contact_its_own_pin_holds_alone():
+    fps = 30.0
+    n = 120
+    root = np.zeros((n, 3))
+    root[:, 0] = 0.1 * np.arange(n) / fps  # a steady glide: each contact's pin lies elsewhere
+    m = _still_pose_motion(n, fps, root)
+    names = m.skeleton.names
+    ia = names.index("LeftFoot")
+    contacts = np.zeros((n, 2), dtype=bool)
+    contacts[20:50, 0] = contacts[55:100, 0] = True  # closer than two blends: the blends overlap
+    locked, _ = lock_feet(m, contacts)
+    for a, b in ((20, 50), (55, 100)):
+        assert np.ptp(locked.positions[a:b, ia, 0]) < 0.002, (a, b)
+
+
 def test_foot_figures_count_both_up_float_and_penetration():
     fps = 30.0
     m = _still_pose_motion(30, fps)
