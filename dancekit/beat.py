@@ -82,7 +82,9 @@ class Beats:
         (dance tempo / music tempo: 0.5, 1 or 2, or None for a 2/3, 3/4, 4/3
         or 3/2 level tracked on its own), ``music_beat_times`` (the music's
         own tracked beats, seconds), ``music_tempo_bpm`` and ``music_beats``
-        (their count).
+        (their count), ``downbeat_level`` (``dance``: the bar read at the
+        dance beats; ``music``: at half level, read as a 4-beat bar of the
+        music's own beats where the dance beats show none).
     """
 
     times: np.ndarray
@@ -324,7 +326,8 @@ def _welch_t(a: np.ndarray, b: np.ndarray) -> float:
     return float((a.mean() - b.mean()) / np.sqrt(va + vb + 1e-12))
 
 
-def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_level: bool = False):
+def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_level: bool = False,
+                       meters: tuple = (2, 3, 4)):
     """Meter and bar phase from accent cues at the beats.
 
     For each meter m in (2, 3, 4) and phase p < m, the beats with
@@ -348,6 +351,7 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
     cues : ndarray, (K, B) accent cues per beat (larger = more accented)
     min_t : float, confidence threshold
     half_level : bool, the beats are at half the music's tempo
+    meters : the bar lengths (beats) tried
 
     Returns
     -------
@@ -358,7 +362,7 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
     cues = np.atleast_2d(np.asarray(cues, dtype=np.float64))
     n = cues.shape[1]
     fits = {}
-    for m in (2, 3, 4):
+    for m in meters:
         if n < 4 * m:
             continue
         ts = [np.mean([_welch_t(c[(np.arange(n) % m) == p], c[(np.arange(n) % m) != p]) for c in cues])
@@ -489,8 +493,14 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         options = [np.asarray(frames[p::2]) for p in (0, 1)]
         fits = [estimate_downbeats(accent_cues(feats, f), min_t=-np.inf, half_level=True) for f in options]
         ts = np.nan_to_num([f[2] for f in fits], nan=-np.inf)  # too few beats for any metre: nan
+        # with no clear bar at the dance level, a clear 4-beat bar of the music's own beats
+        # (twice the beats: a steadier statistic) gives the parity and the 2-dance-beat bar
+        bar4 = estimate_downbeats(accent_cues(feats, frames), meters=(4,)) if ts.max() < MIN_DOWNBEAT_T \
+            else (None, None, float("nan"))
         if ts.max() >= MIN_DOWNBEAT_T:
             pick = int(np.argmax(ts))
+        elif bar4[0] is not None:
+            pick = bar4[1] % 2
         else:
             acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
             pick = int(np.argmax(acc))
@@ -499,8 +509,12 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         frames, times, strength = _double_level(env_b, rate, frames, times, strength)
     m = phase = None
     t_best = float("nan")
+    info["downbeat_level"] = "dance"
     if downbeats and len(frames) >= 2:
         m, phase, t_best = estimate_downbeats(accent_cues(feats, frames), half_level=level == 0.5)
+        if m is None and level == 0.5 and bar4[0] is not None:
+            m, phase, t_best = 2, bar4[1] // 2, bar4[2]
+            info["downbeat_level"] = "music"
     info["downbeat_t"] = t_best
     down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
     if len(times) < 2:

@@ -175,6 +175,32 @@ def test_half_tempo_dance_beats_are_the_accented_music_beats():
     assert np.abs(beats.downbeat_times[:, None] - accented[None, :]).min(axis=1).max() < 0.02
 
 
+def test_estimate_downbeats_on_chosen_meters_only():
+    rng = np.random.default_rng(2)
+    cues = rng.normal(0.0, 0.3, (3, 64))
+    cues[:, 1::4] += 2.0  # a 4-beat bar, downbeat at index 1: at m = 2 it reads just as well
+    assert estimate_downbeats(cues)[:2] == (4, 1)
+    assert estimate_downbeats(cues, meters=(2,))[:2] == (2, 1)
+    assert estimate_downbeats(cues, meters=(3,))[0] is None  # no 3-beat pattern there
+
+
+def test_half_level_reads_the_bar_from_the_music_beats_where_the_dance_beats_show_none():
+    # subsea (152 BPM, 4/4) danced at half tempo: the dance beats (every other music beat)
+    # cannot tell beat 1 from beat 3, the music's own beats can
+    from dancekit.audio import load_audio
+    from tests.datapaths import data_dir
+
+    audio = load_audio(data_dir("music", "supertuxkart-data", "subsea.ogg"))
+    half = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=86.1)
+    full = track_beats(audio.samples, audio.sample_rate)
+    assert half.info["level"] == 0.5 and full.info["level"] == 1.0
+    assert half.info["downbeat_level"] == "music" and full.info["downbeat_level"] == "dance"
+    assert half.beats_per_bar == 2 and half.info["downbeat_t"] >= 2.5
+    # the dance's downbeats lie on the full-tempo analysis' downbeats
+    d = np.abs(half.downbeat_times[:, None] - full.downbeat_times[None, :]).min(axis=1)
+    assert len(half.downbeat_times) > 100 and np.mean(d < 0.03) > 0.95
+
+
 def test_double_tempo_adds_the_off_beats():
     y, clicks = click_track(75.0, 30.0, seed=9)
     off, _ = click_track(75.0, 30.0, start=0.5 + 0.4, seed=10)
