@@ -26,7 +26,8 @@ from .skeleton import Skeleton
 class Library:
     """The motion library of a pack, as arrays.
 
-    rotations : (N, J, 4) all takes' local rotations, concatenated
+    rotations : (N, J, 4) all takes' local rotations, concatenated (as stored: a
+        pack's float32; :meth:`sample` computes in float64)
     root_translation : (N, 3) metres
     take_frame_start : (T + 1,) frame offsets of each take
     segment_take : (S,), segment_frames : (S, 2) frames within the take
@@ -46,8 +47,8 @@ class Library:
     def from_pack(cls, pack) -> "Library":
         L = pack.library
         fc = L.foot_contacts.astype(bool) if L.foot_contacts is not None else None
-        return cls(L.rotations.astype(np.float64), L.root_translation.astype(np.float64),
-                   L.take_frame_start, L.segment_take, L.segment_frames, float(pack.manifest["fps"]), fc)
+        # kept as stored: a float64 copy of a 20,000-segment library is ~0.5 GB and 0.3 s
+        return cls(L.rotations, L.root_translation, L.take_frame_start, L.segment_take, L.segment_frames, float(pack.manifest["fps"]), fc)
 
     def frame_index(self, segment: int, u: np.ndarray) -> np.ndarray:
         """Nearest library frame ``(T,)`` (global row) at fractions ``u`` of a segment."""
@@ -65,8 +66,10 @@ class Library:
         i0 = np.floor(f).astype(int)
         i1 = np.minimum(i0 + 1, b - a - 1)
         w = (f - i0)[:, None]
-        q = rot.slerp(self.rotations[a + i0], self.rotations[a + i1], w)
-        r = self.root_translation[a + i0] * (1 - w) + self.root_translation[a + i1] * w
+        q0, q1 = (np.asarray(self.rotations[a + i], dtype=np.float64) for i in (i0, i1))
+        r0, r1 = (np.asarray(self.root_translation[a + i], dtype=np.float64) for i in (i0, i1))
+        q = rot.slerp(q0, q1, w)
+        r = r0 * (1 - w) + r1 * w
         return q, r
 
 
