@@ -274,11 +274,9 @@ def segment_motion_vectors(positions: np.ndarray, fps: float, frames: np.ndarray
 
 def run_length_beats(segments: np.ndarray, library: dict) -> float:
     """Mean length, in music segments, of the runs that play one captured take on."""
-    s = np.asarray(segments, dtype=np.int64)
-    if len(s) == 0:
+    if len(segments) == 0:
         return 0.0
-    jumps = round((1.0 - successor_share(s, library)) * max(len(s) - 1, 0))
-    return float(len(s) / (jumps + 1))
+    return float(len(segments) / (int((~plays_on(segments, library)).sum()) + 1))
 
 
 def gap_closed(w_method, w_random, w_oracle):
@@ -300,22 +298,27 @@ def coverage(paths, n_nodes: int) -> float:
     return float(len(used) / n_nodes)
 
 
-def successor_share(segments: np.ndarray, library) -> float:
-    """Share of a path's transitions that play a take on (segment ``s`` to ``s + 1``, contiguous).
+def plays_on(segments: np.ndarray, library) -> np.ndarray:
+    """``(n - 1,)`` bool: each transition of a path plays a take on (segment ``s`` to
+    ``s + 1`` of the same take, contiguous in its frames), rather than a seam.
 
     ``segments (n,)`` library segment indices; ``library`` the pack's
     :class:`dancekit.pack_arrays.LibraryArrays` (``segment_take``, ``segment_frames``).
     """
     s = np.asarray(segments, dtype=np.int64)
     if len(s) < 2:
-        return 0.0
+        return np.zeros(0, dtype=bool)
     a, b = s[:-1], s[1:]
     take = np.asarray(library.segment_take)
     fr = np.asarray(library.segment_frames, dtype=float)
-    ok = (b == a + 1) & (b < len(take))
     bb = np.minimum(b, len(take) - 1)
-    ok &= (take[a] == take[bb]) & (np.abs(fr[bb, 0] - fr[a, 1]) < 0.5)
-    return float(ok.mean())
+    return (b == a + 1) & (b < len(take)) & (take[a] == take[bb]) & (np.abs(fr[bb, 0] - fr[a, 1]) < 0.5)
+
+
+def successor_share(segments: np.ndarray, library) -> float:
+    """Share of a path's transitions that play a take on (:func:`plays_on`); 0 under 2 segments."""
+    on = plays_on(segments, library)
+    return float(on.mean()) if len(on) else 0.0
 
 
 def bar_line_seams(segments: np.ndarray, library, music_bar_phase: np.ndarray) -> float:
@@ -325,16 +328,10 @@ def bar_line_seams(segments: np.ndarray, library, music_bar_phase: np.ndarray) -
 
     ``segments (n,)`` library segment indices, ``music_bar_phase (n,)`` int.
     """
-    s = np.asarray(segments, dtype=np.int64)
     ph = np.asarray(music_bar_phase, dtype=np.int64)
-    if len(s) < 2:
+    if len(segments) < 2:
         return float("nan")
-    take = np.asarray(library.segment_take)
-    fr = np.asarray(library.segment_frames, dtype=float)
-    a, b = s[:-1], s[1:]
-    bb = np.minimum(b, len(take) - 1)
-    on = (b == a + 1) & (b < len(take)) & (take[a] == take[bb]) & (np.abs(fr[bb, 0] - fr[a, 1]) < 0.5)
-    seam = ~on & (ph[1:] >= 0)
+    seam = ~plays_on(segments, library) & (ph[1:] >= 0)
     return float((ph[1:][seam] == 0).mean()) if seam.any() else float("nan")
 
 
