@@ -138,13 +138,19 @@ def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False, layout
     return plan
 
 
-def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, exporter, progress=None) -> dict:
-    """Dance one song with a loaded pack and write its clip set; returns the synth report."""
+def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, exporter, progress=None,
+               lock=None) -> dict:
+    """Dance one song with a loaded pack and write its clip set; returns the synth report.
+
+    ``lock``: the clip's :class:`dancekit.clip.ClipLock` when the caller already holds
+    it (else it is taken here, from before the work until the set is published)."""
+    from contextlib import nullcontext
+
     from .clip import ClipLock, write_clip
     from .synth import synthesise
 
     t0 = time.perf_counter()
-    with ClipLock(out_dir, stem) as lock:  # held from before the work until the set is published
+    with (nullcontext(lock) if lock is not None else ClipLock(out_dir, stem)) as lock:
         result = synthesise(song, pack, solver=settings.solver, fps=settings.fps, lam=settings.lam,
                             pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
                             graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,

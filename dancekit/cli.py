@@ -300,7 +300,7 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
     typer.echo(f"  digest: {m['digest']} (sha256 of pack.json without it; covers every file)")
 
 
-from .clip import NATIVE_FORMAT, export_motion, write_clip  # noqa: E402
+from .clip import NATIVE_FORMAT, export_motion  # noqa: E402
 
 
 @app.command("synth")
@@ -341,61 +341,47 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
 
     if not (1 <= jobs <= 256):
         raise DancekitError(f"--jobs must be between 1 and 256, got {jobs}")
+    settings = dict(solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
+                    blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
+                    phrase_seams=phrase_seams, mesh=not no_mesh, layout=layout, exporter_options=exporter_options)
     if scheduler or len(music) != 1 or music[0].is_dir() or music[0].suffix.lower() in LIST_SUFFIXES:
         return _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name=name, pins=list(pin),
-                            scheduler=scheduler,
-                            constraints=constraints, settings=dict(
-                                solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
-                                blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
-                                phrase_seams=phrase_seams, mesh=not no_mesh, layout=layout,
-                                exporter_options=exporter_options))
+                            scheduler=scheduler, constraints=constraints, settings=settings)
     music = music[0]
     from .clip import ClipLock, check_clip_out
 
     check_clip_out(out, name or music.stem, layout)  # before any work
     with ClipLock(out, name or music.stem) as lock:  # a second writer of this clip fails now, not later
-        _synth_one(music, pack, out, fmt, exporter, lock, name=name, pin=pin, constraints=constraints,
-                   solver=solver, fps=fps, lam=lam, gap=gap, score_backend=score_backend, graph=graph,
-                   blend=blend, start=start, end=end, no_foot_lock=no_foot_lock, no_mesh=no_mesh, seed=seed,
-                   as_json=as_json, phrase_seams=phrase_seams, layout=layout, exporter_options=exporter_options)
+        _synth_one(music, pack, out, fmt, exporter, lock, name, list(pin), constraints, settings, seed, as_json)
 
 
-def _synth_one(music, pack, out, fmt, exporter, lock, name, pin, constraints, solver, fps, lam, gap,
-               score_backend, graph, blend, start, end, no_foot_lock, no_mesh, seed, as_json, phrase_seams=None,
-               layout="flat", exporter_options=None):
-    """``dancekit synth`` of one song, with its clip name locked."""
+def _synth_one(music, pack, out, fmt, exporter, lock, name, pins, constraints, settings: dict, seed, as_json):
+    """``dancekit synth`` of one song (:func:`dancekit.batch.dance_song`), with its clip name locked."""
     import time
 
+    from .batch import SynthSettings, dance_song
     from .pack import load_pack
-    from .synth import load_constraints, synthesise
+    from .synth import load_constraints
 
     t0 = time.perf_counter()
     p = load_pack(pack, host())
-    pins = list(pin)
     if constraints is not None:
-        pins += load_constraints(constraints)
+        pins = pins + load_constraints(constraints)
     load_s = time.perf_counter() - t0
+    cfg = SynthSettings(fmt=fmt, pins=tuple(pins), **settings)
     with _progress(not as_json) as progress:
-        result = synthesise(music, p, solver=solver, fps=fps, lam=lam, pins=pins, g=gap,
-                            score_backend=score_backend, graph=graph, blend_seconds=blend,
-                            progress=lambda s: progress(s, 1, 1), start_s=start, end_s=end,
-                            foot_lock=not no_foot_lock, phrase_seams=phrase_seams)
-    stem = name or music.stem
-    t1 = time.perf_counter()
-    report = write_clip(result, out, stem, fmt, fps=fps, mesh=not no_mesh, exporter=exporter, lock=lock,
-                        layout=layout, exporter_options=exporter_options)
+        report = dance_song(music, p, out, name or music.stem, cfg, exporter,
+                            progress=lambda s: progress(s, 1, 1), lock=lock)
     clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
-    report.update({"objective": result.cost, "solver": solver, "pack": p.name, "seed": seed,
-                   "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
-                   "timings_s": dict(result.timings, load_pack_s=round(load_s, 4),
-                                     write_s=round(time.perf_counter() - t1, 4)),
-                   **result.report})
+    report["seed"] = seed
+    report["timings_s"]["load_pack_s"] = round(load_s, 4)
     if as_json:
         _emit(report, True)
         return
-    typer.echo(f"wrote {clip} ({report['duration_s']} s, {len(result.segments)} segments, tempo "
-               f"{result.tempo_bpm:.1f} BPM), {beats_path.name}, {choreo_path.name}")
-    typer.echo(f"objective {result.cost:.4f} (lambda {report['lambda']}), solver {solver}, parts {report['parts']}")
+    typer.echo(f"wrote {clip} ({report['duration_s']} s, {report['segments_used']} segments, tempo "
+               f"{report['tempo_bpm']:.1f} BPM), {beats_path.name}, {choreo_path.name}")
+    typer.echo(f"objective {report['objective']:.4f} (lambda {report['lambda']}), solver {report['solver']}, "
+               f"parts {report['parts']}")
     typer.echo("timings (s): " + ", ".join(f"{k[:-2]} {v:.3f}" for k, v in report["timings_s"].items()))
     sm = report["seams"]
     if "seam_max_speed_mps" in sm:
