@@ -84,7 +84,7 @@ class Beats:
         own tracked beats, seconds), ``music_tempo_bpm`` and ``music_beats``
         (their count), ``downbeat_level`` (``dance``: the bar read at the
         dance beats; ``music``: at half level, read as a 4-beat bar of the
-        music's own beats where the dance beats show none).
+        music's own beats where the dance beats show none; None: no bar).
     """
 
     times: np.ndarray
@@ -330,7 +330,7 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
                        meters: tuple = (2, 3, 4)):
     """Meter and bar phase from accent cues at the beats.
 
-    For each meter m in (2, 3, 4) and phase p < m, the beats with
+    For each meter m in ``meters`` and phase p < m, the beats with
     ``index % m == p`` are compared with the others by a Welch t statistic,
     per cue; the cues' t values are averaged. The (m, p) with the largest mean
     t wins. (A true 4 beat accent pattern scores higher at m = 4 than at m = 2,
@@ -509,12 +509,14 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         frames, times, strength = _double_level(env_b, rate, frames, times, strength)
     m = phase = None
     t_best = float("nan")
-    info["downbeat_level"] = "dance"
+    info["downbeat_level"] = None
     if downbeats and len(frames) >= 2:
-        m, phase, t_best = estimate_downbeats(accent_cues(feats, frames), half_level=level == 0.5)
-        if m is None and level == 0.5 and bar4[0] is not None:
+        if level == 0.5 and bar4[0] is not None:  # the dance beats showed no bar in either parity
             m, phase, t_best = 2, bar4[1] // 2, bar4[2]
             info["downbeat_level"] = "music"
+        else:
+            m, phase, t_best = estimate_downbeats(accent_cues(feats, frames), half_level=level == 0.5)
+            info["downbeat_level"] = "dance" if m is not None else None
     info["downbeat_t"] = t_best
     down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
     if len(times) < 2:

@@ -382,7 +382,8 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pins, constraints, s
                f"{report['tempo_bpm']:.1f} BPM), {beats_path.name}, {choreo_path.name}")
     typer.echo(f"objective {report['objective']:.4f} (lambda {report['lambda']}), solver {report['solver']}, "
                f"parts {report['parts']}")
-    typer.echo("timings (s): " + ", ".join(f"{k[:-2]} {v:.3f}" for k, v in report["timings_s"].items()))
+    typer.echo("timings (s): " + ", ".join(f"{k[:-2]} {v:.3f}" for k, v in report["timings_s"].items()
+                                           if k != "song_s"))  # song_s: the stages' total
     sm = report["seams"]
     if "seam_max_speed_mps" in sm:
         typer.echo(f"seams: {sm['seams']}, max speed {sm['seam_max_speed_mps']} m/s at seams vs "

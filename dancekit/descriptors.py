@@ -316,15 +316,18 @@ def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict
     ``linear = (coef (K,), intercept)`` over the descriptor columns ``use (K,)``.
     Each descriptor of :func:`pair_descriptors` is a function of one music
     segment's and one library segment's values, so the rating is a sum of
-    ``(chunk, W)`` broadcasts, added term by term in float64 as the
-    descriptor table's ``X @ coef`` would be: no ``(n * W, 5)`` table.
+    ``(chunk, W)`` broadcasts in float64: no ``(n * W, 5)`` table. The terms
+    are added in another order than ``X @ coef`` (and ``log a - log b`` for
+    ``log(a / b)``), so the float64 sums differ in the last bits; the float32
+    ratings agree with the table path to within 2e-7, and were identical on
+    the packs measured (``bench/bench_rating.py``).
     """
     coef, intercept = linear
     coef = np.asarray(coef, dtype=float).ravel()
     if coef.shape != use.shape:
         raise ArgumentError(f"the learner has {coef.size} linear coefficients for {use.size} descriptor columns")
     c = np.zeros(len(DESCRIPTOR_NAMES))
-    c[use] = coef
+    np.add.at(c, use, coef)  # a column given twice adds its coefficients, as X[:, use] @ coef does
     W = len(motion["prior_z"])
     n = len(music["intensity_rank"])
     u_prior = np.asarray(motion["prior_z"], dtype=float)
@@ -351,6 +354,9 @@ def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict
             r += c[3] * np.where(known, (j_phase[j, None] != u_phase[None, :]).astype(float), 0.5)
         if c[4] and nb is not None:
             r += c[4] * np.asarray(nb[j], dtype=float)
+        if not np.isfinite(r).all():  # the table path's learner refuses such rows the same way
+            raise ArgumentError("the descriptor rating got non-finite descriptors (NaN or inf in the music or "
+                                "library segments' values); rebuild the pack or check the music")
         R[j] = r
     return np.clip(R, 0.0, 1.0)
 

@@ -166,13 +166,17 @@ def foot_figures(positions: np.ndarray, names, fps: float, contacts: np.ndarray)
             "penetration_m": float(below[below > 0].mean()) if (below > 0).any() else 0.0}
 
 
+def _smooth(x):
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)  # smoothstep: no velocity jump where a pin takes hold
+
+
 def _blend_weights(n_frames: int, runs, blend: int) -> np.ndarray:
     w = np.zeros(n_frames)
     for a, b in runs:
         w[a:b] = 1.0
         for k in range(1, blend + 1):
-            x = 1.0 - k / (blend + 1)
-            f = x * x * (3.0 - 2.0 * x)  # smoothstep: no velocity jump where the pin takes hold
+            f = float(_smooth(1.0 - k / (blend + 1)))
             if a - k >= 0:
                 w[a - k] = max(w[a - k], f)
             if b - 1 + k < n_frames:
@@ -243,21 +247,16 @@ def _solve_legs(motion, targets, weights, foot_turns=None):
     return motion.replace(rotations=rot.make_continuous(q_local, axis=0))
 
 
-def _smooth(x):
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3.0 - 2.0 * x)  # smoothstep: no velocity jump where a pin takes hold
-
-
 def _pins_over_runs(F: int, runs, blend: int, pin_of) -> tuple[np.ndarray, np.ndarray]:
     """``(pin (F, 2), weight (F,))`` of one foot's contact runs.
 
     Inside a run its own pin holds alone (weight 1); outside, each run's pin
     fades in before it and out after it over ``blend`` frames (the weights of
-    :func:`_blend_weights`, summed where they overlap). Where two runs are
-    closer than two blends, the pin moves from the first run's to the next
-    run's along a smoothstep across the gap, so it neither drags a planted
-    foot toward the next contact nor jumps at a run's edge. ``pin_of(k)`` is
-    run k's pin ``(2,)``.
+    :func:`_blend_weights`). Where two neighbouring runs are closer than two
+    blends, the pin moves from the first run's to the next run's along a
+    smoothstep across the gap, weighted by the sum of their two blends, so it
+    neither drags a planted foot toward the next contact nor jumps at a run's
+    edge. ``pin_of(k)`` is run k's pin ``(2,)``.
     """
     pin = np.zeros((F, 2))
     weight = np.zeros(F)
@@ -312,10 +311,22 @@ def _foot_pins(ankle: np.ndarray, toes: np.ndarray, runs, blend: int):
     F = len(ankle)
     toe = (toes - ankle)[:, [0, 2]]  # (F, 2) the foot on the floor plane
     heading = np.arctan2(toe[:, 0], toe[:, 1])
-    # longer (flatter) feet weigh more in a run's mean heading
-    faces = [v / max(float(np.linalg.norm(v)), 1e-9) for v in (toe[a:b].sum(axis=0) for a, b in runs)]
-    face, w = _pins_over_runs(F, runs, blend, lambda k: faces[k])
-    turn = np.where(w > 0, w * np.angle(np.exp(1j * (np.arctan2(face[:, 0], face[:, 1]) - heading))), 0.0)
+
+    def wrap(x):
+        return np.angle(np.exp(1j * np.asarray(x)))
+
+    faces: list[float] = []
+    for a, b in runs:
+        v = toe[a:b].sum(axis=0)  # longer (flatter) feet weigh more in a run's mean heading
+        h = float(np.arctan2(v[0], v[1])) if np.linalg.norm(v) > 1e-9 else float(heading[(a + b - 1) // 2])
+        # on the branch nearest the previous run's, so the heading between them turns the short way
+        faces.append(faces[-1] + float(wrap(h - faces[-1])) if faces else h)
+    face, w = _pins_over_runs(F, runs, blend, lambda k: (faces[k], 0.0))  # the angle, interpolated
+    # the short way round; where the foot's own heading passes opposite the held one inside a
+    # blend the turn changes side (as any shortest-way blend of two angles): the weight is
+    # small there, and continuing the turn instead spun the foot through a whole circle
+    diff = wrap(face[:, 0] - heading)
+    turn = np.where(w > 0, w * diff, 0.0)
     floor = ankle[:, [0, 2]]
     pins = [floor[a:b].mean(axis=0) for a, b in runs]
     pin, _ = _pins_over_runs(F, runs, blend, lambda k: pins[k])

@@ -75,6 +75,7 @@ def test_even_clicks_give_no_downbeats():
     y, _ = click_track(100.0, 20.0)
     beats = track_beats(y, SR)
     assert beats.beats_per_bar is None and beats.downbeats.size == 0
+    assert beats.info["downbeat_level"] is None
 
 
 def test_estimate_downbeats_needs_confidence():
@@ -194,7 +195,7 @@ def test_half_level_reads_the_bar_from_the_music_beats_where_the_dance_beats_sho
     half = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=86.1)
     full = track_beats(audio.samples, audio.sample_rate)
     assert half.info["level"] == 0.5 and full.info["level"] == 1.0
-    assert half.info["downbeat_level"] == "music" and full.info["downbeat_level"] == "dance"
+    assert half.info["downbeat_level"] == "music"
     assert half.beats_per_bar == 2 and half.info["downbeat_t"] >= 2.5
     # the dance's downbeats lie on the full-tempo analysis' downbeats
     d = np.abs(half.downbeat_times[:, None] - full.downbeat_times[None, :]).min(axis=1)

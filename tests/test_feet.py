@@ -147,6 +147,10 @@ def test_inside_a_contact_its_own_pin_holds_alone():
     locked, _ = lock_feet(m, contacts)
     for a, b in ((20, 50), (55, 100)):
         assert np.ptp(locked.positions[a:b, ia, 0]) < 0.002, (a, b)
+    # across the gap the ankle goes from one pin to the next without a step back or a jump
+    x = locked.positions[49:56, ia, 0]
+    step = np.diff(x)
+    assert (step > -1e-6).all() and step.max() < 0.5 * (x[-1] - x[0])
 
 
 def test_foot_figures_count_both_up_float_and_penetration():

@@ -6,6 +6,7 @@ import pytest
 
 from dancekit import evaluate as ev
 from dancekit.cli import main, spread_multi_options
+from dancekit.errors import ArgumentError
 from dancekit.descriptors import motion_prior, music_metric, neighbour_weights, pair_descriptors, segment_bar_phase
 from dancekit.sync import beat_speed_profile, estimate_beat_sync
 
@@ -95,8 +96,19 @@ def test_linear_rating_in_closed_form_equals_the_descriptor_table(columns):
     assert closed.dtype == np.float32 and closed.shape == (n, W)
     assert 0.05 < (closed > 0).mean() and (closed < 1).mean() > 0.05  # not all clipped
     np.testing.assert_allclose(closed, table, atol=2e-7)
+    # no intensity column but a music weight; no neighbours; no beat alignment; a column twice
+    for cols, drop in (([0, 2, 3, 4], ()), ([1, 1, 3], ("neighbours_z",)), ([4, 2], ("beat_alignment",))):
+        m = RidgeLearner(0.5).fit(rng.normal(size=(400, len(cols))), rng.random(400))
+        mo = {k: v for k, v in motion.items() if k not in drop}
+        mu = {k: v for k, v in music.items() if k not in drop}
+        args = {"music_weight": 0.2, "beat_weight": 0.05, "columns": cols}
+        np.testing.assert_allclose(descriptor_scores(m, mo, mu, **args),
+                                   descriptor_scores(_TableOnly(m), mo, mu, **args), atol=2e-7)
+    bad = dict(music, intensity_rank=np.where(np.arange(n) == 5, np.nan, music["intensity_rank"]))
+    with pytest.raises(ArgumentError, match="non-finite"):
+        descriptor_scores(model, motion, bad, **kw)
     model.coef_ = np.zeros(len(use) + 1)
-    with pytest.raises(Exception, match="linear coefficients"):
+    with pytest.raises(ArgumentError, match="linear coefficients"):
         descriptor_scores(model, motion, music, **kw)
 
 
