@@ -182,8 +182,9 @@ class ChoreographyContext:
         from .graph import dense_transitions
         from .solve import Transitions
 
-        return Transitions.dense(dense_transitions(self.costs, self.pack.successor_nodes(),
-                                                   self.balance["successor_cost"]))
+        cost = self.balance["successor_cost"]
+        nxt = self.pack.successor_nodes() if cost else np.full(self.w, -1)  # only asked for where they cost
+        return Transitions.dense(dense_transitions(self.costs, nxt, cost))
 
     @cached_property
     def out_edges(self) -> tuple[np.ndarray, np.ndarray]:
