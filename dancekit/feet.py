@@ -306,7 +306,7 @@ def _foot_pins(ankle: np.ndarray, toes: np.ndarray, runs, blend: int):
     the toes do not sweep round a pinned ankle while the body turns.
     (Pinning the toes instead, where the foot stands on its ball, kept them
     stiller but put the ankle on the foot's fast pitch at lift-off: cha-cha
-    eval seam acceleration 0.389 -> 0.469.)
+    eval seam acceleration 0.389 -> 0.459.)
     """
     F = len(ankle)
     toe = (toes - ankle)[:, [0, 2]]  # (F, 2) the foot on the floor plane
