@@ -32,8 +32,8 @@ from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
 from .feature.normalise import fit_normaliser, normalise
-from .graph import (KNN_IN, KNN_OUT, EdgeList, boundary_states, build_graph, build_sparse_graph, good_jump_cost,
-                    knn_transitions, node_successors, sampled_good_jump_cost, segment_speeds,
+from .graph import (KNN_IN, KNN_OUT, EdgeList, boundary_states, build_graph, build_sparse_graph, dense_transitions,
+                    good_jump_cost, knn_transitions, node_successors, sampled_good_jump_cost, segment_speeds,
                     successor_matrix, transition_costs)
 from .pack import write_pack
 from .pack_arrays import FeatureArrays, GraphArrays, LibraryArrays
@@ -808,8 +808,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     nodes = np.asarray(graph.nodes, dtype=np.int64)
     W = len(nodes)
     if edges is None:
-        costs = np.asarray(graph.costs, dtype=np.float32).copy()
-        np.fill_diagonal(costs, np.inf)
+        costs = dense_transitions(graph.costs)  # no self-loops; the balance adds the successor costs
         succ = successor_matrix(node_successors(nodes, successors))
     else:
         costs, succ = edges, None

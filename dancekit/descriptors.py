@@ -285,14 +285,28 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
     Returns
     -------
     (n, W) float32, clipped to [0, 1]; lower is a better match
+
+    Raises ArgumentError where a rating is not finite (a NaN or inf descriptor).
     """
-    W = len(motion["prior_z"])
-    n = len(music["intensity_rank"])
     use = descriptor_columns() if columns is None else np.asarray(columns, dtype=np.int64)
     linear = getattr(model, "linear_coefficients", None)
     linear = linear() if callable(linear) else None
     if linear is not None:
-        return _linear_descriptor_scores(linear, use, motion, music, music_weight, beat_weight, chunk)
+        R = _linear_descriptor_scores(linear, use, motion, music, music_weight, beat_weight, chunk)
+    else:
+        R = _table_descriptor_scores(model, use, motion, music, music_weight, beat_weight, chunk)
+    if not np.isfinite(R).all():  # either path: a NaN rating would reach the solver
+        raise ArgumentError("the descriptor rating got non-finite descriptors (NaN or inf in the music or "
+                            "library segments' values); rebuild the pack or check the music")
+    return np.clip(R, 0.0, 1.0)
+
+
+def _table_descriptor_scores(model, use: np.ndarray, motion: dict, music: dict, music_weight: float,
+                             beat_weight: float, chunk: int) -> np.ndarray:
+    """:func:`descriptor_scores` for any learner: the ``(chunk * W, 5)`` descriptor table
+    of :func:`pair_descriptors` through ``model.predict``, unclipped ``(n, W)`` float32."""
+    W = len(motion["prior_z"])
+    n = len(music["intensity_rank"])
     R = np.empty((n, W), dtype=np.float32)
     cols = np.arange(W)
     for s in range(0, n, chunk):
@@ -306,12 +320,13 @@ def descriptor_scores(model, motion: dict, music: dict, music_weight: float = 0.
         if beat_weight and "beat_alignment" in motion:
             r = r + beat_weight * (1.0 - np.asarray(motion["beat_alignment"], dtype=float)[uu])
         R[rows] = r.reshape(len(rows), W)
-    return np.clip(R, 0.0, 1.0)
+    return R
 
 
 def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict, music_weight: float,
                               beat_weight: float, chunk: int) -> np.ndarray:
-    """:func:`descriptor_scores` for a learner linear in the descriptors, in closed form.
+    """:func:`descriptor_scores` for a learner linear in the descriptors, in closed form
+    (unclipped ``(n, W)`` float32).
 
     ``linear = (coef (K,), intercept)`` over the descriptor columns ``use (K,)``.
     Each descriptor of :func:`pair_descriptors` is a function of one music
@@ -354,11 +369,8 @@ def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict
             r += c[3] * np.where(known, (j_phase[j, None] != u_phase[None, :]).astype(float), 0.5)
         if c[4] and nb is not None:
             r += c[4] * np.asarray(nb[j], dtype=float)
-        if not np.isfinite(r).all():  # the table path's learner refuses such rows the same way
-            raise ArgumentError("the descriptor rating got non-finite descriptors (NaN or inf in the music or "
-                                "library segments' values); rebuild the pack or check the music")
         R[j] = r
-    return np.clip(R, 0.0, 1.0)
+    return R
 
 
 #: Weight (label units) of ``1 - a(u)``, the library segment's own beat alignment

@@ -211,13 +211,15 @@ def successor_matrix(next_node: np.ndarray) -> np.ndarray:
     return M
 
 
-def dense_transitions(costs: np.ndarray, next_node: np.ndarray, successor_cost: float = 0.0) -> np.ndarray:
+def dense_transitions(costs: np.ndarray, next_node: np.ndarray | None = None,
+                      successor_cost: float = 0.0) -> np.ndarray:
     """``(W, W)`` float32 transition costs for the DP, a new array: ``costs``
     plus ``successor_cost`` on each node's natural successor ``next_node (W,)``
-    (-1: none), and inf on the diagonal (a segment does not follow itself)."""
+    (-1: none; None: no successors, as where the cost is 0), and inf on the
+    diagonal (a segment does not follow itself)."""
     out = np.array(costs, dtype=np.float32, copy=True)
-    nxt = np.asarray(next_node, dtype=np.int64)
-    if successor_cost:
+    if successor_cost and next_node is not None:
+        nxt = np.asarray(next_node, dtype=np.int64)
         a = np.flatnonzero(nxt >= 0)
         out[a, nxt[a]] += np.float32(successor_cost)
     np.fill_diagonal(out, np.inf)

@@ -183,8 +183,7 @@ class ChoreographyContext:
         from .solve import Transitions
 
         cost = self.balance["successor_cost"]
-        nxt = self.pack.successor_nodes() if cost else np.full(self.w, -1)  # only asked for where they cost
-        return Transitions.dense(dense_transitions(self.costs, nxt, cost))
+        return Transitions.dense(dense_transitions(self.costs, self.pack.successor_nodes() if cost else None, cost))
 
     @cached_property
     def out_edges(self) -> tuple[np.ndarray, np.ndarray]:

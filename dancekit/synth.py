@@ -254,7 +254,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     timings["sections_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("solve")
-    from .graph import dense_transitions, successor_matrix
+    from .graph import dense_transitions
 
     nxt = pack.successor_nodes()
     graph = ("sparse" if pack.graph_kind == "sparse" else "dense") if graph in (None, "auto") else graph
@@ -263,24 +263,22 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     if graph == "dense" and pack.graph_kind == "sparse":
         raise ArgumentError(f"pack {pack.name} keeps only its nearest transitions (a sparse graph of "
                             f"{len(nodes)} segments); use --graph sparse or auto")
-    seams = bool(section_starts) and phrase_seams > 0
+    use_phrase = bool(section_starts) and phrase_seams > 0
+    sc = balance["successor_cost"]
     if graph == "sparse":
         edges = pack.edge_list(nxt)
-        trans = edges.transitions(balance["successor_cost"])
-        phrase = None
-        if seams:
-            # a dense pack's kept edges: its good jump over every pair
-            jump = good_jump(pack.manifest, pack.graph.costs, successor_matrix(nxt)) \
-                if pack.graph_kind == "dense" else good_jump(pack.manifest, edges=edges)
-            phrase = edges.transitions(balance["successor_cost"] + phrase_seams * jump)
+        trans = edges.transitions(sc)
     else:
-        dense = dense_transitions(pack.graph.costs, nxt, balance["successor_cost"])
+        edges, dense = None, dense_transitions(pack.graph.costs, nxt, sc)
         trans = Transitions.dense(dense)
-        phrase = Transitions.dense(dense_transitions(
-            dense, nxt, phrase_seams * good_jump(pack.manifest, pack.graph.costs, successor_matrix(nxt)))) \
-            if seams else None
+    phrase = None
+    if use_phrase:  # a dense pack's good jump is over every pair, an older sparse pack's over its kept edges
+        jump = good_jump(pack.manifest, pack.graph.costs, nxt) if pack.graph_kind == "dense" \
+            else good_jump(pack.manifest, edges=edges)
+        phrase = edges.transitions(sc + phrase_seams * jump) if graph == "sparse" else \
+            Transitions.dense(dense_transitions(dense, nxt, phrase_seams * jump))
     result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
-                   phrase_starts=section_starts if phrase is not None else None, phrase_transitions=phrase)
+                   phrase_starts=section_starts if use_phrase else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("assemble")
@@ -347,15 +345,16 @@ def phrase_starts(sections: list[dict], idle: np.ndarray) -> list[int]:
                    if 0 < int(s["first_segment"]) < len(idle) and not idle[int(s["first_segment"])]})
 
 
-def good_jump(manifest: dict, costs: np.ndarray | None = None, successors: np.ndarray | None = None,
+def good_jump(manifest: dict, costs: np.ndarray | None = None, next_node: np.ndarray | None = None,
               edges=None) -> float:
     """A good jump's cost: the pack's own, from its cross-validated balance, or for a sparse
     pack the one its build sampled over all pairs (``graph.typical_jump``), else
-    :func:`dancekit.graph.good_jump_cost` of its dense graph ``costs, successors (W, W)``,
+    :func:`dancekit.graph.good_jump_cost` of its dense graph ``costs (W, W)`` with the
+    natural successors ``next_node (W,)`` (the ``(W, W)`` mask is built only then),
     else (an older sparse pack: its :class:`dancekit.graph.EdgeList` ``edges``) the same
     quantile of its kept edges' costs that are not natural successors (an underestimate:
     those are each segment's cheapest transitions)."""
-    from .graph import good_jump_cost, jump_quantile
+    from .graph import good_jump_cost, jump_quantile, successor_matrix
 
     bal = (manifest.get("rating") or {}).get("balance") or {}
     known = bal.get("typical_jump") or (manifest.get("graph") or {}).get("typical_jump")
@@ -363,7 +362,7 @@ def good_jump(manifest: dict, costs: np.ndarray | None = None, successors: np.nd
         return float(known)
     if edges is not None:
         return jump_quantile(edges.costs[~edges.successor_edges])
-    return good_jump_cost(costs, successors)
+    return good_jump_cost(costs, successor_matrix(next_node))
 
 
 def phrase_seam_report(path: np.ndarray, next_node: np.ndarray, starts: list[int], weight: float) -> dict:

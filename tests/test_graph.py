@@ -40,3 +40,22 @@ def test_all_still_is_a_clear_error():
     T, succ = _ring(10, rng)
     with pytest.raises(DancekitError, match="still"):
         build_graph(T, succ, exclude=np.ones(10, bool))
+
+
+def test_dense_transitions_add_the_successor_cost_only_on_natural_successors():
+    from dancekit.graph import dense_transitions
+
+    costs = np.arange(16, dtype=np.float32).reshape(4, 4)
+    before = costs.copy()
+    nxt = np.array([1, -1, 3, 2])
+    T = dense_transitions(costs, nxt, 0.5)
+    np.testing.assert_array_equal(costs, before)  # a new array
+    assert T.dtype == np.float32 and np.isinf(np.diag(T)).all()
+    expect = before.copy()
+    expect[[0, 2, 3], [1, 3, 2]] += 0.5  # node 1 has no successor
+    np.fill_diagonal(expect, np.inf)
+    np.testing.assert_array_equal(T, expect)
+    plain = before.copy()
+    np.fill_diagonal(plain, np.inf)
+    np.testing.assert_array_equal(dense_transitions(costs), plain)  # no successors: no cost
+    np.testing.assert_array_equal(dense_transitions(costs, nxt, 0.0), plain)

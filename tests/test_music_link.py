@@ -105,8 +105,13 @@ def test_linear_rating_in_closed_form_equals_the_descriptor_table(columns):
         np.testing.assert_allclose(descriptor_scores(m, mo, mu, **args),
                                    descriptor_scores(_TableOnly(m), mo, mu, **args), atol=2e-7)
     bad = dict(music, intensity_rank=np.where(np.arange(n) == 5, np.nan, music["intensity_rank"]))
-    with pytest.raises(ArgumentError, match="non-finite"):
-        descriptor_scores(model, motion, bad, **kw)
+    three = RidgeLearner(0.5).fit(rng.normal(size=(400, 3)), rng.random(400))
+    for m in (model, _TableOnly(model)):  # both paths refuse it (the table's learner in its own words)
+        with pytest.raises(ArgumentError, match="non-finite|NaN"):
+            descriptor_scores(m, motion, bad, **kw)
+    for m in (three, _TableOnly(three)):  # also where the NaN is only in the music-weight term
+        with pytest.raises(ArgumentError, match="non-finite"):
+            descriptor_scores(m, motion, bad, **dict(kw, columns=[0, 2, 3]))
     model.coef_ = np.zeros(len(use) + 1)
     with pytest.raises(ArgumentError, match="linear coefficients"):
         descriptor_scores(model, motion, music, **kw)
