@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -144,13 +144,11 @@ def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, ex
 
     ``lock``: the clip's :class:`dancekit.clip.ClipLock` when the caller already holds
     it (else it is taken here, from before the work until the set is published)."""
-    from contextlib import nullcontext
-
     from .clip import ClipLock, write_clip
     from .synth import synthesise
 
     t0 = time.perf_counter()
-    with (nullcontext(lock) if lock is not None else ClipLock(out_dir, stem)) as lock:
+    with (nullcontext(lock) if lock is not None else ClipLock(out_dir, stem)) as held:
         result = synthesise(song, pack, solver=settings.solver, fps=settings.fps, lam=settings.lam,
                             pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
                             graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
@@ -158,7 +156,7 @@ def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, ex
                             phrase_seams=settings.phrase_seams)
         t1 = time.perf_counter()
         report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
-                            exporter=exporter, lock=lock, layout=settings.layout,
+                            exporter=exporter, lock=held, layout=settings.layout,
                             exporter_options=settings.exporter_options)
     report.update({"objective": result.cost, "solver": settings.solver, "pack": pack.name,
                    "tempo_bpm": result.tempo_bpm, "duration_s": round(result.motion.duration, 3),
@@ -306,7 +304,7 @@ def dask_session(scheduler: str, jobs: int | None = None):
     """A ``distributed.Client`` for one command, closed (with the LocalCluster it started) on
     leaving: ``local`` starts ``max(jobs, 2)`` one-thread worker processes, anything else is
     a scheduler address (``tcp://HOST:PORT``)."""
-    client = dask_client(scheduler, workers=max(jobs or 0, 2) if scheduler == "local" else (jobs or 2))
+    client = dask_client(scheduler, workers=max(jobs or 0, 2))  # the worker count matters for 'local' only
     cluster = client.cluster if scheduler == "local" else None
     try:
         yield client

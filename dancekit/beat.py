@@ -493,17 +493,20 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         options = [np.asarray(frames[p::2]) for p in (0, 1)]
         fits = [estimate_downbeats(accent_cues(feats, f), min_t=-np.inf, half_level=True) for f in options]
         ts = np.nan_to_num([f[2] for f in fits], nan=-np.inf)  # too few beats for any metre: nan
-        # with no clear bar at the dance level, a clear 4-beat bar of the music's own beats
-        # (twice the beats: a steadier statistic) gives the parity and the 2-dance-beat bar
-        bar4 = estimate_downbeats(accent_cues(feats, frames), meters=(4,)) if ts.max() < MIN_DOWNBEAT_T \
-            else (None, None, float("nan"))
+        bar = None  # (metre, phase, t, level) read while choosing the parity
         if ts.max() >= MIN_DOWNBEAT_T:
             pick = int(np.argmax(ts))
-        elif bar4[0] is not None:
-            pick = bar4[1] % 2
+            bar = (*fits[pick], "dance")
         else:
-            acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
-            pick = int(np.argmax(acc))
+            # no clear bar at the dance level: a clear 4-beat bar of the music's own beats (twice
+            # the beats, a steadier statistic) gives the parity and the 2-dance-beat bar
+            bar4 = estimate_downbeats(accent_cues(feats, frames), meters=(4,))
+            if bar4[0] is not None:
+                pick, bar = bar4[1] % 2, (2, bar4[1] // 2, bar4[2], "music")
+            else:
+                acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
+                pick = int(np.argmax(acc))
+                bar = (None, None, fits[pick][2], None)
         frames, times, strength = frames[pick::2], times[pick::2], strength[pick::2]
     elif level == 2.0:
         frames, times, strength = _double_level(env_b, rate, frames, times, strength)
@@ -511,11 +514,10 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     t_best = float("nan")
     info["downbeat_level"] = None
     if downbeats and len(frames) >= 2:
-        if level == 0.5 and bar4[0] is not None:  # the dance beats showed no bar in either parity
-            m, phase, t_best = 2, bar4[1] // 2, bar4[2]
-            info["downbeat_level"] = "music"
+        if level == 0.5:
+            m, phase, t_best, info["downbeat_level"] = bar
         else:
-            m, phase, t_best = estimate_downbeats(accent_cues(feats, frames), half_level=level == 0.5)
+            m, phase, t_best = estimate_downbeats(accent_cues(feats, frames))
             info["downbeat_level"] = "dance" if m is not None else None
     info["downbeat_t"] = t_best
     down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)

@@ -193,7 +193,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    balance: str = typer.Option("w", "--balance", help="Music weight of the descriptor rating: w (the largest whose held-out W is within 2 % of the lowest) or energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
-                   scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers)."),
+                   scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of max(--jobs, 2) workers)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
                    min_motion: float = typer.Option(0.15, "--min-motion", help="Leave segments moving slower than this fraction of the median segment out of the graph (0: keep all)."),
@@ -326,7 +326,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
               force: bool = typer.Option(False, "--force", help="Batch: dance songs whose clips are already complete in --out again."),
-              scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Batch on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of --jobs workers); a batch without it uses DASK_SCHEDULER_ADDRESS when set."),
+              scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Batch on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of max(--jobs, 2) workers); a batch without it uses DASK_SCHEDULER_ADDRESS when set."),
               exporter_option: List[str] = typer.Option([], "--exporter-option", help="NAME=VALUE: an option the clip's exporter declares (`dancekit plugins` lists them; e.g. mesh=false for glb)."),
               layout: str = typer.Option("flat", "--layout", help="flat: OUT/NAME.glb beside NAME.npz, NAME.beats.json, NAME.choreography.json (published file by file, the choreography last); folder: the same files in OUT/NAME/, a link swapped in one atomic step, so a reader always finds a whole set."),
               as_json: bool = typer.Option(False, "--json", help="Print the report as JSON (a batch: one JSON line per song, then a summary line).")):
@@ -458,6 +458,8 @@ def _exporter_options(exporter, items: list[str]) -> dict:
     name = "npz (dancekit's own)" if exporter is None else f"exporter {exporter.name!r}"
     declared = tuple(getattr(exporter, "options", ())) if exporter is not None else ()
     types = dict(getattr(exporter, "option_types", {}) or {})
+    import click
+
     out = {}
     for item in items:
         key, eq, raw = item.partition("=")
@@ -467,13 +469,12 @@ def _exporter_options(exporter, items: list[str]) -> dict:
         if key not in declared:
             raise DancekitError(f"--exporter-option {key}: {name} takes "
                                 f"{', '.join(declared) if declared else 'no options'}")
-        import click
-
         kind = types.get(key, str)
         try:  # click's own conversion, as for any typed option (true/false/on/off/1/0 for bool)
             if kind is not str and not raw.strip():  # click reads an empty bool as False
                 raise click.BadParameter(raw)
-            value = click.types.convert_type(kind).convert(raw.strip(), None, None)
+            # a string keeps its spaces (a separator " " is a value); numbers and bools are trimmed
+            value = click.types.convert_type(kind).convert(raw if kind is str else raw.strip(), None, None)
             if isinstance(value, float) and not np.isfinite(value):
                 raise click.BadParameter(raw)
         except click.BadParameter:

@@ -247,8 +247,9 @@ def _solve_legs(motion, targets, weights, foot_turns=None):
     return motion.replace(rotations=rot.make_continuous(q_local, axis=0))
 
 
-def _pins_over_runs(F: int, runs, blend: int, pin_of) -> tuple[np.ndarray, np.ndarray]:
-    """``(pin (F, 2), weight (F,))`` of one foot's contact runs.
+def _pins_over_runs(F: int, runs, blend: int, run_pins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(pin (F, d), weight (F,))`` of one foot's contact runs, from each run's pin
+    ``run_pins (K, d)`` (any values that interpolate linearly).
 
     Inside a run its own pin holds alone (weight 1); outside, each run's pin
     fades in before it and out after it over ``blend`` frames (the weights of
@@ -256,13 +257,13 @@ def _pins_over_runs(F: int, runs, blend: int, pin_of) -> tuple[np.ndarray, np.nd
     blends, the pin moves from the first run's to the next run's along a
     smoothstep across the gap, weighted by the sum of their two blends, so it
     neither drags a planted foot toward the next contact nor jumps at a run's
-    edge. ``pin_of(k)`` is run k's pin ``(2,)``.
+    edge.
     """
-    pin = np.zeros((F, 2))
+    run_pins = np.asarray(run_pins, dtype=float)  # (K, d), K = 0 too
+    pin = np.zeros((F, run_pins.shape[1]))
     weight = np.zeros(F)
-    pins = [np.broadcast_to(np.asarray(pin_of(k), dtype=float), (F, 2)) for k in range(len(runs))]
-    for k, (a, b) in enumerate(runs):
-        pin[a:b] = pins[k][a:b]
+    for (a, b), p in zip(runs, run_pins):
+        pin[a:b] = p
         weight[a:b] = 1.0
     ends = [0] + [b for _, b in runs]
     starts = [a for a, _ in runs] + [F]
@@ -277,12 +278,12 @@ def _pins_over_runs(F: int, runs, blend: int, pin_of) -> tuple[np.ndarray, np.nd
         weight[g0:g1] = np.minimum(f_before + f_after, 1.0)
         if before is not None and after is not None and g1 - g0 <= 2 * blend:
             s = _smooth((i - g0 + 1) / (g1 - g0 + 1))[:, None]
-            pin[g0:g1] = (1 - s) * pins[before][g0:g1] + s * pins[after][g0:g1]
-        else:
+            pin[g0:g1] = (1 - s) * run_pins[before] + s * run_pins[after]
+        else:  # each blend on its own (only one is non-zero on any frame)
             if before is not None:
-                pin[g0:g1] = np.where((f_before > 0)[:, None], pins[before][g0:g1], pin[g0:g1])
+                pin[g0:g1][f_before > 0] = run_pins[before]
             if after is not None:
-                pin[g0:g1] = np.where((f_after > 0)[:, None], pins[after][g0:g1], pin[g0:g1])
+                pin[g0:g1][f_after > 0] = run_pins[after]
     return pin, weight
 
 
@@ -315,21 +316,20 @@ def _foot_pins(ankle: np.ndarray, toes: np.ndarray, runs, blend: int):
     def wrap(x):
         return np.angle(np.exp(1j * np.asarray(x)))
 
-    faces: list[float] = []
+    runs_xzh = []  # per run: the ankle's mean floor place and the foot's mean heading
     for a, b in runs:
         v = toe[a:b].sum(axis=0)  # longer (flatter) feet weigh more in a run's mean heading
         h = float(np.arctan2(v[0], v[1])) if np.linalg.norm(v) > 1e-9 else float(heading[(a + b - 1) // 2])
-        # on the branch nearest the previous run's, so the heading between them turns the short way
-        faces.append(faces[-1] + float(wrap(h - faces[-1])) if faces else h)
-    face, w = _pins_over_runs(F, runs, blend, lambda k: (faces[k], 0.0))  # the angle, interpolated
+        if runs_xzh:  # on the branch nearest the previous run's, so the heading between them turns the short way
+            h = runs_xzh[-1][2] + float(wrap(h - runs_xzh[-1][2]))
+        x, z = ankle[a:b][:, [0, 2]].mean(axis=0)
+        runs_xzh.append((x, z, h))
+    held, w = _pins_over_runs(F, runs, blend, np.array(runs_xzh, dtype=float).reshape(-1, 3))
     # the short way round; where the foot's own heading passes opposite the held one inside a
     # blend the turn changes side (as any shortest-way blend of two angles): the weight is
     # small there, and continuing the turn instead spun the foot through a whole circle
-    diff = wrap(face[:, 0] - heading)
-    turn = np.where(w > 0, w * diff, 0.0)
-    floor = ankle[:, [0, 2]]
-    pins = [floor[a:b].mean(axis=0) for a, b in runs]
-    pin, _ = _pins_over_runs(F, runs, blend, lambda k: pins[k])
+    turn = w * wrap(held[:, 2] - heading)
+    pin = held[:, :2]
     return pin, w, turn
 
 

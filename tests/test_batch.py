@@ -211,10 +211,13 @@ def test_recovery_matches_only_its_own_stem(tmp_path):
     theirs.mkdir()
     os.symlink(theirs.name, tmp_path / "a.v-b")
     (tmp_path / ".a.v-b.link-1-ff").symlink_to(theirs.name)  # a writer of a.v-b mid-swap
+    # clip 'a.link-x''s link mid-swap: '.a.link-*' matches its name, only the writer's own form does not
+    (tmp_path / ".a.link-x.link-2-ee").symlink_to(theirs.name)
     stale = tmp_path / ".a.v-old1"
     stale.mkdir()
     assert recover_clips(tmp_path, "a") == ["removed unfinished .a.tmp-2", "removed unused version .a.v-old1"]
     assert theirs.is_dir() and (tmp_path / ".a.v-b.link-1-ff").is_symlink() and not stale.exists()
+    assert (tmp_path / ".a.link-x.link-2-ee").is_symlink()
 
 
 def test_build_pack_analysis_on_dask_gives_the_same_pack(tmp_path):
@@ -237,3 +240,20 @@ def test_build_pack_analysis_on_dask_gives_the_same_pack(tmp_path):
     assert a["digest"] == b["digest"]
     for name in a["files"]:
         assert (tmp_path / "seq" / name).read_bytes() == (tmp_path / "dask" / name).read_bytes(), name
+
+
+def test_synth_exporter_option_beats_the_no_mesh_flag(tmp_path):
+    """As for export (test_errors): ``--exporter-option mesh=true`` wins over ``--no-mesh``, one song
+    and a batch alike (both write through ``dance_song``)."""
+    import pygltflib
+
+    from dancekit.cli import main
+
+    song = _song(tmp_path / "s.wav")
+    for args, glb in (([str(song)], tmp_path / "one" / "s.glb"), ([str(tmp_path)], tmp_path / "many" / "s.glb")):
+        out = glb.parent
+        assert main(["synth", *args, "--pack", "starter", "--out", str(out), "--no-mesh"]) == 0
+        assert len(pygltflib.GLTF2().load(str(glb)).meshes) == 0
+        assert main(["synth", *args, "--pack", "starter", "--out", str(out), "--force", "--no-mesh",
+                     "--exporter-option", "mesh=true"]) == 0
+        assert len(pygltflib.GLTF2().load(str(glb)).meshes) > 0

@@ -242,3 +242,14 @@ def test_truncated_or_foreign_motion_npz_is_one_line(capsys, tmp_path):
                         f.name, "not a dancekit motion .npz")
         assert_one_line(*run(capsys, "preview", str(f), "--out", str(tmp_path / "x.mp4")), f.name, "not a dancekit")
     assert not (tmp_path / "x.bvh").exists() and not (tmp_path / "x.mp4").exists()
+
+
+def test_exporter_option_strings_keep_their_spaces_and_numbers_are_trimmed():
+    import types as _types
+
+    from dancekit.cli import _exporter_options
+
+    exporter = _types.SimpleNamespace(name="fake", options=("sep", "n", "mesh"),
+                                      option_types={"n": int, "mesh": bool})
+    got = _exporter_options(exporter, ["sep= ", "n= 3 ", "mesh= off"])
+    assert got == {"sep": " ", "n": 3, "mesh": False}

@@ -180,3 +180,20 @@ def test_captures_stand_on_a_level_floor():
     # no slow drift left: the first and last minute's lower feet at the same height
     k = int(30 * m.fps)
     assert abs(np.percentile(h[:k], 10) - np.percentile(h[-k:], 10)) < 0.02
+
+
+def test_the_held_heading_turns_the_short_way_between_close_contacts():
+    from dancekit.feet import _foot_pins
+
+    F = 40
+    heading = np.where(np.arange(F) < 20, 3.0, -3.0)  # the foot points almost backwards, both sides of pi
+    ankle = np.zeros((F, 3))
+    toes = np.stack([0.15 * np.sin(heading), np.zeros(F), 0.15 * np.cos(heading)], axis=1)
+    pin, w, turn = _foot_pins(ankle, toes, [(5, 18), (22, 35)], blend=8)
+    gap = slice(18, 22)
+    assert (w[gap] == 1).all()
+    held = heading[gap] + turn[gap]
+    # from 3.0 to -3.0 (= 3.28) through pi, not the long way through 0
+    assert np.abs(np.angle(np.exp(1j * (held - np.pi)))).max() < 0.3
+    np.testing.assert_allclose(turn[5:18], 0.0, atol=1e-12)  # each run holds its own heading
+    np.testing.assert_allclose(pin[5:35], 0.0, atol=1e-12)
