@@ -36,6 +36,10 @@ not replays (share of natural-successor transitions at most
 
 A music weight whose dance is not smooth or is a replay is not chosen.
 The music weights are tried at that ``lambda`` and successor cost only.
+
+Every grid point is solved as synth solves it, with synth's limit on the uses
+of one segment (``max_uses``, :func:`dancekit.solve.solve_varied`), so the
+balance is chosen for the dance that synth will make.
 """
 from __future__ import annotations
 
@@ -103,7 +107,7 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
 
 def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor: np.ndarray,
                    threshold: float, solver, lambdas=LAMBDA_GRID, successor_costs=SUCCESSOR_COST_GRID,
-                   music_weights=MUSIC_WEIGHT_GRID, intensity=None) -> dict:
+                   music_weights=MUSIC_WEIGHT_GRID, intensity=None, max_uses: int = 0) -> dict:
     """Choose ``lambda``, the successor cost and the music weight on held-out takes.
 
     Parameters
@@ -120,15 +124,17 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     intensity : ``(node_rank (W,), capture_rank (K,))``, optional: each node's
         motion-intensity rank and each held-out capture's mean rank (the music
         weight is then chosen for an equally energetic dance, see the module)
+    max_uses : every grid point is solved as synth solves, with no segment
+        used more than this many times (:func:`dancekit.solve.solve_varied`; 0: no limit)
 
     Returns
     -------
     dict: ``lambda``, ``successor_cost`` (absolute), ``successor_cost_rel``,
-    ``music_weight``, ``table`` (a row per grid point: mean W, transition,
+    ``music_weight``, ``max_uses``, ``table`` (a row per grid point: mean W, transition,
     replay and, with ``intensity``, ``intensity_gap`` (captures' mean rank
     minus the dance's; > 0 is calmer) over the held-out takes).
     """
-    from .solve import Transitions, solve
+    from .solve import Transitions, solve_varied
 
     if not truths:
         raise ArgumentError("balance needs at least one held-out take")
@@ -151,7 +157,7 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         for k, D in enumerate(truths):
             if (k, mw) not in ratings:
                 ratings[(k, mw)] = np.ascontiguousarray(rate(k, mw), dtype=np.float32)
-            res = solve(ratings[(k, mw)], graphs[c], lam=lam, pins={}, solver=solver, g=None)
+            res = solve_varied(ratings[(k, mw)], graphs[c], lam=lam, max_uses=max_uses, pins={}, solver=solver, g=None)
             figs.append(path_figures(np.asarray(res.path), D, costs, successor, node_rank))
         row = {"lambda": lam, "successor_cost_rel": c, "music_weight": mw,
                **{f: float(np.mean([x[f] for x in figs])) for f in ("W", "transition", "replay")}}
@@ -182,4 +188,4 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         pick = max(within, key=lambda r: r["music_weight"])  # base is among them
     return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
             "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
-            "W": pick["W"], "table": rows}
+            "max_uses": int(max_uses), "W": pick["W"], "table": rows}

@@ -44,6 +44,7 @@ class SynthSettings:
     end_s: float | None = None
     foot_lock: bool = True
     phrase_seams: float | None = None
+    max_uses: int | None = None
     mesh: bool = True
     pins: tuple = field(default_factory=tuple)
     layout: str = "flat"
@@ -153,7 +154,7 @@ def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, ex
                             pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
                             graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
                             start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock,
-                            phrase_seams=settings.phrase_seams)
+                            phrase_seams=settings.phrase_seams, max_uses=settings.max_uses)
         t1 = time.perf_counter()
         report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
                             exporter=exporter, lock=held, layout=settings.layout,

@@ -27,7 +27,7 @@ from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_t
                      pack_skeleton, resync_outliers)
 from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
-from .defaults import DEFAULT_LEARNERS, DEFAULT_SOLVER, SELECTION_LEARNER
+from .defaults import DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER, SELECTION_LEARNER
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
@@ -216,7 +216,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
                sync_method: str = "beats", solver: str = DEFAULT_SOLVER, segment_distances=None, plugins=None,
-               balance_rule: str = "w", graph: str = "auto", client=None) -> dict:
+               balance_rule: str = "w", graph: str = "auto", client=None,
+               max_uses: int = DEFAULT_MAX_USES) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -248,6 +249,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         ``knn`` above :data:`KNN_ABOVE` segments
     client : a ``distributed.Client``: the takes' analysis runs on its workers
         (:func:`analyse_on_cluster`); the rest of the build runs here
+    max_uses : the synthesis's limit on the uses of one segment in a song, with
+        which the balance is cross-validated (:func:`dancekit.solve.solve_varied`;
+        recorded in the pack, synth's default)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -257,6 +261,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
 
     if balance_rule not in BALANCE_RULES:
         raise ArgumentError(f"--balance must be one of {', '.join(BALANCE_RULES)}, got {balance_rule!r}")
+    if isinstance(max_uses, bool) or not isinstance(max_uses, (int, np.integer)) or not (0 <= max_uses <= 10000):
+        raise ArgumentError(f"--max-uses must be a whole number from 0 (no limit) to 10000, got {max_uses!r}")
     if rating not in RATINGS:
         raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
     if graph not in GRAPHS:
@@ -299,7 +305,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         with st.stage("balance"):
             balance = descriptor_balance(learned.training_rows, make, built.graph, built.successors,
                                          corpus.segment_take, learned.heldout, plugins.get("solver", solver),
-                                         rule=balance_rule, edges=built.edges, jump=built.jump)
+                                         rule=balance_rule, edges=built.edges, jump=built.jump,
+                                         max_uses=max_uses)
     with st.stage("write"):
         genres = sorted({a.genre or genre for a in corpus.library})
         library = LibraryArrays.from_takes(
@@ -311,7 +318,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                                  name=name or Path(out).resolve().name, created=created, description=description,
                                  learner=learner, rating=rating, graph_velocity_weight=graph_velocity_weight,
                                  keep_quantile=keep_quantile, min_motion=min_motion, negative_ratio=negative_ratio,
-                                 seed=seed)
+                                 seed=seed, max_uses=max_uses)
         write_pack(out, manifest, library, features, GraphArrays.from_graph(built.graph, built.sparse), params,
                    model_arrays)
     music_takes = corpus.music_takes
@@ -635,7 +642,7 @@ def feature_arrays(feats: NormalisedFeatures, tr: dict | None) -> FeatureArrays:
 def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, balance: dict | None,
                   genres: list[str], genre: str, name: str, created: str, description: str | None, learner: str,
                   rating: str, graph_velocity_weight: float, keep_quantile: float, min_motion: float,
-                  negative_ratio: float, seed: int) -> dict:
+                  negative_ratio: float, seed: int, max_uses: int = DEFAULT_MAX_USES) -> dict:
     """pack.json without its files table and digest (:func:`dancekit.pack.write_pack` adds them)."""
     names = correlation_names()
     meter = corpus.meter
@@ -675,7 +682,7 @@ def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, bal
                   **({} if sparse else {"keep_quantile": keep_quantile}),
                   "min_motion": min_motion, "still_segments": int(built.still.sum()),
                   "median_segment_speed_mps": round(float(np.median(built.speed)), 4)},
-        "rating": rating_entry(rating, learned.training_rows, balance),
+        "rating": rating_entry(rating, learned.training_rows, balance, max_uses),
         "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in corpus.music_takes])),
         "takes": take_entries,
     }
@@ -791,7 +798,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
 
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
                        heldout: np.ndarray, solver, rule: str = "w", edges: EdgeList | None = None,
-                       jump: float | None = None) -> dict:
+                       jump: float | None = None, max_uses: int = 0) -> dict:
     """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
 
     Each held-out take gets a model fitted without it and a motion prior that
@@ -852,7 +859,8 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     intensity = None
     if rule == "energy":  # how energetic each held-out dancer is: the mean intensity rank of its own segments
         intensity = (tr["intensity_rank"][nodes], [float(tr["intensity_rank"][seg_take == t].mean()) for t in kept])
-    out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity)
+    out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity,
+                         max_uses=max_uses)
     out["rule"] = rule
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]
@@ -875,13 +883,15 @@ class _FirstColumn:
         return self.model_.predict(np.asarray(X)[:, :1])
 
 
-def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
-    """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance."""
+def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: int = DEFAULT_MAX_USES) -> dict:
+    """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance and
+    the use limit (``max_uses``) synth applies, with which the balance was chosen."""
     from .descriptors import DESCRIPTOR_NAMES
     from .defaults import DEFAULT_LAMBDA
 
     if rating == "paper":
-        return {"kind": "paper", "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0}
+        return {"kind": "paper", "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0,
+                "max_uses": int(max_uses)}
     from .descriptors import BEAT_WEIGHT, MUSIC_CONTEXT, RATING_DESCRIPTORS
 
     entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES), "beat_weight": BEAT_WEIGHT,
@@ -889,7 +899,8 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None) -> dict:
              "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
                        "std_m": round(tr["prior_std_m"], 6)},
-             "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0, "balance": None}
+             "lambda": DEFAULT_LAMBDA, "successor_cost": 0.0, "music_weight": 0.0, "max_uses": int(max_uses),
+             "balance": None}
     if balance is not None:
         entry.update({"lambda": balance["lambda"], "successor_cost": round(balance["successor_cost"], 6),
                       "music_weight": balance["music_weight"],

@@ -15,7 +15,7 @@ import numpy as np
 import typer
 
 from .errors import DancekitError
-from .defaults import DEFAULT_GAP, DEFAULT_SOLVER
+from .defaults import DEFAULT_GAP, DEFAULT_MAX_USES, DEFAULT_SOLVER
 from .storage import build_time
 from .plugins import host
 
@@ -193,6 +193,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    balance: str = typer.Option("w", "--balance", help="Music weight of the descriptor rating: w (the largest whose held-out W is within 2 % of the lowest) or energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
+                   max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times synth dances one captured segment in a song (0: no limit, the paper's plain optimum); the balance is cross-validated with it and the pack keeps it as synth's default."),
                    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of max(--jobs, 2) workers)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
@@ -217,7 +218,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                              negative_ratio=negatives, motion_only=tuple(motion_only),
                              min_motion=min_motion, use_cache=not no_cache, progress=progress,
                              rating=rating, sync_method=sync, balance_rule=balance, graph=graph,
-                             client=client)
+                             client=client, max_uses=max_uses)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
@@ -245,7 +246,8 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
         typer.echo(f"rating on held-out takes: Spearman with Dist_m {np.mean(sp):.3f} (prior alone "
                    f"{np.mean(list(b['heldout_spearman_prior'].values())):.3f}); chosen lambda {r['lambda']}, "
                    f"successor cost {r['successor_cost']:.4f}, music weight {r['music_weight']} "
-                   f"(held-out W {b['heldout_W_m']:.4f} m)")
+                   f"(held-out W {b['heldout_W_m']:.4f} m, each segment danced at most "
+                   f"{r.get('max_uses', 0) or 'any number of'} times a song)")
     typer.echo("stage timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in summary["timings_s"].items()))
 
 
@@ -322,6 +324,7 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
               no_mesh: bool = typer.Option(False, "--no-mesh", help="glTF without the proxy body."),
               no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Leave the feet as assembled (no IK pinning of planted feet)."),
               phrase_seams: Optional[float] = typer.Option(None, "--phrase-seams", help="What playing a captured take on across the start of a music section costs, in good jumps (default 1; 0: no preference for changing move there)."),
+              max_uses: Optional[int] = typer.Option(None, "--max-uses", help="Most times one captured segment is danced in the song (default: the pack's, 4 in packs built with the default; more where a small library dances a long song; 0: no limit, the paper's plain optimum, which loops a few calm segments)."),
               start: Optional[float] = typer.Option(None, "--start", help="Dance from this second of the music (default: its start)."),
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
@@ -343,7 +346,8 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
         raise DancekitError(f"--jobs must be between 1 and 256, got {jobs}")
     settings = dict(solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
                     blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
-                    phrase_seams=phrase_seams, mesh=not no_mesh, layout=layout, exporter_options=exporter_options)
+                    phrase_seams=phrase_seams, max_uses=max_uses, mesh=not no_mesh, layout=layout,
+                    exporter_options=exporter_options)
     if scheduler or len(music) != 1 or music[0].is_dir() or music[0].suffix.lower() in LIST_SUFFIXES:
         return _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name=name, pins=list(pin),
                             scheduler=scheduler, constraints=constraints, settings=settings)
@@ -642,6 +646,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              unit: str = typer.Option("auto", help="Segment unit of the evaluation packs: auto, beat or bar."),
              no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Assemble every method's dance without pinning planted feet."),
              lam: Optional[float] = typer.Option(None, "--lambda", help="Smoothness weight (default: each pack's cross-validated value)."),
+             max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times ours dances one segment in a song (0: the paper's plain optimum); the evaluation packs' balance is chosen with it."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
     from .evaluate import evaluate, format_table
@@ -670,7 +675,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                           test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
                           learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
-                          balance_rule=balance,
+                          balance_rule=balance, max_uses=max_uses,
                           unit=unit, foot_lock=not no_foot_lock)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)

@@ -10,6 +10,10 @@ from __future__ import annotations
 DEFAULT_LAMBDA = 0.6
 #: Division-segment threshold ``g`` of the paper's DP (rating gap that cuts the song into parts).
 DEFAULT_GAP = 0.86
+#: Most times one library segment is danced in a song (``--max-uses``; scaled up where a
+#: small library dances a long song, :func:`dancekit.solve.use_limit`; 0: no limit, the
+#: paper's plain DP). Chosen on tang2018, see :func:`dancekit.solve.solve_varied`.
+DEFAULT_MAX_USES = 4
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
 #: The rating's learner per rating kind (``build-pack --rating``).

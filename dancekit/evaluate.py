@@ -83,7 +83,7 @@ from pathlib import Path
 
 import numpy as np
 from .filters import gaussian_filter1d
-from .defaults import DEFAULT_LEARNERS, DEFAULT_SOLVER
+from .defaults import DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER
 
 from .errors import ArgumentError, DancekitError
 from .methods import ChoreographyContext, kinetic_speed, local_minima
@@ -473,7 +473,7 @@ def heldout_music_descriptors(analysis, bounds: np.ndarray) -> dict:
 
 def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = None, solver=None,
                   keep_beats: bool = False, walks: int = N_WALKS, known: dict | None = None,
-                  foot_lock: bool = True) -> tuple[dict, dict]:
+                  foot_lock: bool = True, max_uses: int = DEFAULT_MAX_USES) -> tuple[dict, dict]:
     """Every method on one held-out take.
 
     Stochastic methods (``random``, ``sms``) are run ``walks`` times with
@@ -494,7 +494,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     audio = src / "audio.mp3" if (src / "audio.mp3").exists() else None
     ctx = ChoreographyContext(pack, bounds, _normalised_music(pack, analysis), analysis.music_raw,
                               seed=seed, audio_path=audio, capture_segments=cap_segs, lam=lam,
-                              solver=solver,
+                              solver=solver, max_uses=max_uses,
                               music_descriptors=heldout_music_descriptors(analysis, bounds))
     if known is not None:
         ctx.answer = scripted_answer(known, analysis.name, bounds, pack, ctx.nodes)
@@ -666,7 +666,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              learner_params: dict | None = None, lam: float | None = None, solver: str = DEFAULT_SOLVER,
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
-             foot_lock: bool = True, plugins=None, balance_rule: str = "w") -> dict:
+             foot_lock: bool = True, plugins=None, balance_rule: str = "w",
+             max_uses: int = DEFAULT_MAX_USES) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -689,6 +690,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     sync_method : the motion-to-music clock of every take
     lam, solver : the synthesis objective's settings (``lam`` None: each
         pack's cross-validated lambda and successor cost)
+    max_uses : ours' (and the packs' balance's) limit on the uses of one
+        segment in a song (:func:`dancekit.solve.solve_varied`; 0: the plain optimum)
     walks : independent walks averaged for the stochastic baselines
     known : the scripted answer of generated takes, name ->
         :func:`dancekit.starter.choreographer.beat_families` (``data_paths``
@@ -804,7 +807,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                 summary = build_pack([analysed[j] for j in train], genre, out, learner=learner, seed=seed,
                                      unit=unit, negative_ratio=negative_ratio, learner_params=learner_params,
                                      rating=rating, sync_method=sync_method, solver=solver,
-                                     segment_distances=table, plugins=plugins, balance_rule=balance_rule)
+                                     segment_distances=table, plugins=plugins, balance_rule=balance_rule,
+                                     max_uses=max_uses)
                 pack = load_pack(out, plugins)
                 accuracies.append(summary["accuracy"])
                 if test_paths:
@@ -815,7 +819,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             build_s.append(b)
             t = time.perf_counter()
             figures, extras = evaluate_song(pack, heldout[test], methods, seed=seed + k, lam=lam, solver=solver_obj,
-                                            keep_beats=(k == 0), walks=walks, known=known, foot_lock=foot_lock)
+                                            keep_beats=(k == 0), walks=walks, known=known, foot_lock=foot_lock,
+                                            max_uses=max_uses)
             figures["train_takes"] = [analysed[j].name for j in train]
             figures["build_s"] = round(b, 2)
             figures["eval_s"] = round(time.perf_counter() - t, 2)
@@ -829,6 +834,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                   test_takes=[analysed[tp].name for tp, _ in plans])
     result["settings"] = {
         "rating": rating, "balance": balance_rule, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
+        "max_uses": max_uses,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
         "unit": unit, "meter": meter, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,

@@ -11,7 +11,9 @@ Methods
 ``dancekit``
     Ours: the pack's learned rating ``R`` (:func:`dancekit.score.score_matrix`)
     and the exact dynamic programme of eq. 3 (:func:`dancekit.solve.solve`,
-    lambda and division threshold g from :mod:`dancekit.defaults`), as ``dancekit synth`` does.
+    lambda and division threshold g from :mod:`dancekit.defaults`) with no
+    segment used more than the context's ``max_uses`` times
+    (:func:`dancekit.solve.solve_varied`), as ``dancekit synth`` does.
 ``sms``
     Smoothness only (paper 6.2): a walk from a random node; at each step a
     uniform pick among the 1 % cheapest transitions (at least one) out of
@@ -60,7 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ArgumentError
-from .defaults import DEFAULT_GAP
+from .defaults import DEFAULT_GAP, DEFAULT_MAX_USES
 from .plugins import Method
 
 SMS_QUANTILE = 0.01
@@ -116,6 +118,7 @@ class ChoreographyContext:
         only the ``oracle`` reads it
     lam, g : the synthesis objective's settings (``lam`` None: the pack's
         cross-validated lambda, and its natural-successor cost)
+    max_uses : ours' limit on the uses of one segment (:func:`dancekit.solve.solve_varied`; 0: none)
     solver : the Solver object (:class:`dancekit.plugins.Solver`) the DP runs on
     music_descriptors : the song's per-segment music descriptors
         (:func:`dancekit.score.music_descriptors`), for descriptor-rating packs
@@ -140,6 +143,7 @@ class ChoreographyContext:
     music_descriptors: dict | None = None
     walk: int = 0
     answer: dict | None = None
+    max_uses: int = DEFAULT_MAX_USES
     cache: dict = field(default_factory=dict)
 
     # -- shared, lazily computed -----------------------------------------
@@ -301,12 +305,13 @@ class ChoreographyContext:
         """A generator seeded by the context's seed and a method name."""
         return np.random.default_rng([int(self.seed), int(self.walk), *map(ord, salt)])
 
-    def solve(self, R: np.ndarray) -> np.ndarray:
-        """Path ``(n,)`` minimising eq. 3 with rating ``R (n, w)``."""
-        from .solve import solve
+    def solve(self, R: np.ndarray, max_uses: int = 0) -> np.ndarray:
+        """Path ``(n,)`` minimising eq. 3 with rating ``R (n, w)``, no segment used more than
+        ``max_uses`` times (:func:`dancekit.solve.solve_varied`; 0: no limit)."""
+        from .solve import solve_varied
 
-        res = solve(np.ascontiguousarray(R, dtype=np.float32), self.transitions, lam=self.balance["lambda"], pins={},
-                    solver=self.solver, g=self.g)
+        res = solve_varied(np.ascontiguousarray(R, dtype=np.float32), self.transitions, lam=self.balance["lambda"],
+                           max_uses=max_uses, pins={}, solver=self.solver, g=self.g)
         return np.asarray(res.path, dtype=np.int64)
 
 
@@ -320,7 +325,7 @@ class DancekitMethod(Method):
     needs_capture = False
 
     def choose(self, ctx: ChoreographyContext) -> np.ndarray:
-        return ctx.solve(ctx.scores)
+        return ctx.solve(ctx.scores, max_uses=ctx.max_uses)
 
 
 class SmoothestMethod(Method):

@@ -305,15 +305,20 @@ def rating_kind(manifest: dict) -> str:
 
 
 def synthesis_defaults(manifest: dict) -> dict:
-    """The pack's cross-validated ``lambda``, ``successor_cost`` and ``music_weight``."""
-    from .defaults import DEFAULT_LAMBDA
+    """The pack's cross-validated ``lambda``, ``successor_cost`` and ``music_weight``, its
+    ``beat_weight`` and the ``max_uses`` its balance was chosen with (packs before it:
+    :data:`dancekit.defaults.DEFAULT_MAX_USES`)."""
+    from .defaults import DEFAULT_LAMBDA, DEFAULT_MAX_USES
 
     r = manifest.get("rating") if isinstance(manifest.get("rating"), dict) else {}
     def num(k, d):
         v = r.get(k, d)
         return float(v) if isinstance(v, (int, float)) and np.isfinite(v) and v >= 0 else d
+    uses = r.get("max_uses", DEFAULT_MAX_USES)
+    uses = int(uses) if isinstance(uses, int) and not isinstance(uses, bool) and 0 <= uses <= 10000 \
+        else DEFAULT_MAX_USES
     return {"lambda": num("lambda", DEFAULT_LAMBDA), "successor_cost": num("successor_cost", 0.0),
-            "music_weight": num("music_weight", 0.0), "beat_weight": num("beat_weight", 0.0)}
+            "music_weight": num("music_weight", 0.0), "beat_weight": num("beat_weight", 0.0), "max_uses": uses}
 
 
 # -- discovery -------------------------------------------------------------

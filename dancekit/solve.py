@@ -516,6 +516,8 @@ class SolveResult:
     parts: list = field(default_factory=list)
     fixed: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    #: :func:`solve_varied`'s figures (``use_limit``, ``most_uses``, ``over``, ``rounds``), else empty
+    variety: dict = field(default_factory=dict)
 
 
 def _get_solver(solver):
@@ -737,3 +739,117 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
     t3 = time.perf_counter()
     return SolveResult(path=path, cost=cost, parts=out_parts, fixed=dict(sorted(fixed.items())),
                        timings={"divisions": t1 - t0, "dp": t2 - t1, "total": t3 - t0})
+
+
+#: Largest number of solves of :func:`solve_varied`.
+VARIETY_ROUNDS = 24
+#: :func:`solve_varied` stops once the uses over the limit are at most this share of the
+#: counted music segments (the rounds settle slowly near the limit: a 20,000-segment pack,
+#: whose mirrored and stretched copies of a segment take its place, still had 2-10 over
+#: from the 9th to the 40th round).
+VARIETY_SLACK = 0.03
+#: Added to a segment's price rise above the rating gap (:func:`_price_rise`), rating
+#: units (the descriptor and paper ratings lie in [0, 1]).
+VARIETY_STEP = 0.002
+
+
+def use_limit(max_uses: int, n: int, w: int) -> int:
+    """Most times one motion segment may be danced in ``n`` music segments from ``w`` nodes:
+    ``max_uses``, or ``max_uses`` times the even share ``n / w`` when that is more (a small
+    library dancing a long song)."""
+    return int(max(max_uses, np.ceil(max_uses * n / max(w, 1))))
+
+
+def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: int, step: float) -> np.ndarray:
+    """``(w,)`` float32: how much each overused segment's price rises after a round.
+
+    ``priced (n, w)`` is the rating with this round's prices, ``path (n,)`` the
+    round's path (-1 at the music segments that do not count), ``uses (w,)``
+    the counted uses. A segment used ``c > limit`` times rises by the
+    ``(c - limit)``-th smallest rating gap, over its music segments, between
+    it and the next-best segment of that music segment, plus ``step``: about
+    what makes ``c - limit`` of them prefer another segment, were the
+    transitions free (they are not, hence the rounds).
+    """
+    rise = np.zeros(len(uses), dtype=np.float32)
+    for u in np.flatnonzero(uses > limit):
+        j = np.flatnonzero(path == u)
+        others = priced[j].copy()
+        others[:, u] = np.inf
+        gaps = np.sort(others.min(axis=1) - priced[j, u])
+        rise[u] = max(float(gaps[int(uses[u] - limit) - 1]), 0.0) + step
+    return rise
+
+
+def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0, counted=None,
+                 rounds: int = VARIETY_ROUNDS, step: float = VARIETY_STEP, **kwargs) -> SolveResult:
+    """:func:`solve`, with no motion segment danced more than :func:`use_limit` times.
+
+    Eq. 3 alone lets a few "hub" segments, calm ones that lie near every dance
+    and so are rated well for every beat, loop for a whole song: on tang2018
+    (leave one song out) the plain optimum dances 9-24 distinct segments to a
+    120-171-beat song, at a third of the dancers' kinetic energy, with a foot
+    planted in 80 % of frames on cha-cha (captures 48 %).
+
+    The limit is a constraint on the path; it is relaxed with a price per
+    segment, ``mu_u``, added to its rating. After each exact solve the price
+    of every segment used over the limit rises by about what moves its
+    uses over the limit to other segments (:func:`_price_rise`), and no price
+    falls (with falling prices, the subgradient step of the Lagrangian, the
+    overuse moved from segment to segment without settling), until the uses
+    over the limit are at most :data:`VARIETY_SLACK` of the counted music
+    segments, for at most ``rounds`` solves. Each round is the exact optimum
+    of eq. 3 with the priced rating; the result is the round's path with the
+    fewest uses over the limit (then the lowest eq.-3 cost of the unpriced
+    ``R``), so it may keep a few uses over the limit. ``max_uses = 0`` is the
+    plain optimum (the paper's DP).
+
+    Measured on tang2018 cha-cha (leave one song out, 4 songs): a fixed price
+    step (0.002 a round per use over) gave G 0.107, a step growing 1.5x a
+    round G 0.050, this rise G 0.126.
+
+    ``counted (n,)`` bool, optional: the music segments whose uses count (and
+    whose ratings are priced); synth leaves out the idle ones, which dance
+    the pack's calmest motion on purpose. The limit is that of the counted
+    segments' number.
+
+    ``kwargs`` go to :func:`solve` (``pins``, ``solver``, ``g``, ``jobs``,
+    phrase starts). Returns a :class:`SolveResult` whose ``cost`` is eq. 3 of
+    ``R`` and whose ``variety`` holds ``use_limit``, ``most_uses``, ``over``
+    (uses over the limit, summed) and ``rounds`` (solves run).
+    """
+    if isinstance(max_uses, bool) or not isinstance(max_uses, (int, np.integer)) or max_uses < 0:
+        raise ArgumentError(f"max_uses must be a whole number >= 0 (0: no limit), got {max_uses!r}")
+    res = solve(R, transitions, lam=lam, **kwargs)
+    if not max_uses:
+        return res
+    R = np.asarray(R, dtype=np.float32)
+    n, w = R.shape
+    rows = np.ones(n, dtype=bool) if counted is None else np.asarray(counted, dtype=bool)
+    if rows.shape != (n,):
+        raise ArgumentError(f"counted must be one bool per music segment ({n}), got shape {rows.shape}")
+    limit = use_limit(int(max_uses), int(rows.sum()), w)
+    phrase = {k: kwargs[k] for k in ("phrase_starts", "phrase_transitions") if kwargs.get(k) is not None}
+
+    def excess(path):
+        uses = np.bincount(path[rows], minlength=w)
+        return uses, int(np.maximum(uses - limit, 0).sum())
+
+    uses, over = excess(res.path)
+    best, best_over, k, path = res, over, 1, res.path
+    price = np.zeros(w, dtype=np.float32)
+    t0 = time.perf_counter()
+    slack = int(VARIETY_SLACK * rows.sum())
+    while over > slack and k < rounds:
+        price += _price_rise(R + price[None, :], np.where(rows, path, -1), uses, limit, step)
+        r = solve(np.where(rows[:, None], R + price[None, :], R), transitions, lam=lam, **kwargs)
+        k += 1
+        path = r.path
+        uses, over = excess(path)
+        r.cost = objective(R, transitions, lam, path, **phrase)
+        if over < best_over or (over == best_over and r.cost < best.cost):
+            best, best_over = r, over
+    best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),
+                    "over": best_over, "rounds": k}
+    best.timings = dict(best.timings, variety=time.perf_counter() - t0)
+    return best

@@ -180,8 +180,14 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
                pins=None, g: float | None = DEFAULT_GAP, score_backend: str = "numpy", graph: str = "auto",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
                start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True,
-               phrase_seams: float | None = None) -> SynthResult:
+               phrase_seams: float | None = None, max_uses: int | None = None) -> SynthResult:
     """Choreograph ``music`` (a path) with ``pack``; see the module docstring.
+
+    ``max_uses``: most times one library segment is danced (default: the
+    pack's, with which its balance was chosen; scaled up for a
+    small library and a long song, :func:`dancekit.solve.use_limit`; the idle
+    start and end do not count); 0 is the paper's plain optimum
+    (:func:`dancekit.solve.solve_varied`).
 
     ``phrase_seams`` (good jumps, default :data:`PHRASE_SEAM`; 0 turns it
     off): what playing a take on across a section boundary of the music costs
@@ -195,7 +201,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     by default the whole song is danced (:func:`music_segments`). ``foot_lock``
     pins planted feet on the floor (:func:`dancekit.feet.lock_feet`)."""
     from .pairs import windows
-    from .solve import Transitions, solve
+    from .solve import Transitions, solve_varied
 
     from .pack import synthesis_defaults
 
@@ -210,6 +216,9 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     phrase_seams = PHRASE_SEAM if phrase_seams is None else phrase_seams
     if not (0 <= phrase_seams <= 100) or not np.isfinite(phrase_seams):
         raise ArgumentError(f"--phrase-seams must be between 0 and 100 good jumps, got {phrase_seams}")
+    max_uses = balance["max_uses"] if max_uses is None else max_uses
+    if isinstance(max_uses, bool) or not isinstance(max_uses, (int, np.integer)) or not (0 <= max_uses <= 10000):
+        raise ArgumentError(f"--max-uses must be a whole number from 0 (no limit) to 10000, got {max_uses!r}")
     if g is not None and not (0 < g <= 1):
         raise ArgumentError(f"division threshold g must be in (0, 1], got {g}")
     for name, v in (("--start", start_s), ("--end", end_s)):
@@ -277,8 +286,9 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
             else good_jump(pack.manifest, edges=edges)
         phrase = edges.transitions(sc + phrase_seams * jump) if graph == "sparse" else \
             Transitions.dense(dense_transitions(dense, nxt, phrase_seams * jump))
-    result = solve(R, trans, lam=lam, pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
-                   phrase_starts=section_starts if use_phrase else None, phrase_transitions=phrase)
+    result = solve_varied(R, trans, lam=lam, max_uses=int(max_uses), counted=~np.asarray(mg.idle, dtype=bool),
+                          pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
+                          phrase_starts=section_starts if use_phrase else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
     t = time.perf_counter()
     tick("assemble")
@@ -317,6 +327,8 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
                         "parts": len(result.parts), "music_segments": int(len(bounds)),
                         "library_segments": int(len(nodes)), "solver": solver, "lambda": lam,
                         "successor_cost": balance["successor_cost"], "music_weight": balance["music_weight"],
+                        "variety": {"max_uses": int(max_uses), **result.variety,
+                                    "distinct_segments": int(len(np.unique(result.path)))},
                         "tempo": {"librosa_bpm": round(float(beats.info.get("librosa_tempo_bpm", float("nan"))), 3),
                                   "candidates_bpm": [round(float(c), 3) for c in beats.info.get("tempo_candidates", [])],
                                   "allowed": [bool(np.isfinite(x)) for x in beats.info.get("tempo_scores", [])],

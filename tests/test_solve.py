@@ -465,3 +465,51 @@ assert np.array_equal(H1, H2) and np.array_equal(back1, back2)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "True", "True", "False"]
+
+
+def _hub_problem(n=30, w=12, seed=5):
+    """Node 0 is rated best for every music segment (a 'hub'); the rest vary."""
+    rng = np.random.default_rng(seed)
+    R = (0.3 + 0.2 * rng.random((n, w))).astype(np.float32)
+    R[:, 0] = 0.1
+    T = np.full((w, w), 0.05, dtype=np.float32)
+    np.fill_diagonal(T, 0.0)  # staying on the hub is free
+    return R, T
+
+
+def test_use_limit_keeps_a_hub_from_dancing_the_whole_song():
+    from dancekit.solve import solve_varied, use_limit
+
+    R, T = _hub_problem()
+    n, w = R.shape
+    cpu = host().get("solver", "cpu")
+    plain = solve(R, T, lam=0.5, solver=cpu, g=None)
+    assert (plain.path == 0).all()  # the plain optimum loops the hub
+    assert solve_varied(R, T, lam=0.5, max_uses=0, solver=cpu, g=None).path.tolist() == plain.path.tolist()
+    limit = use_limit(2, n, w)
+    assert limit == int(np.ceil(2 * n / w)) == 5
+    varied = solve_varied(R, T, lam=0.5, max_uses=2, solver=cpu, g=None)
+    uses = np.bincount(varied.path, minlength=w)
+    assert uses.max() <= limit and varied.variety["over"] == 0 and varied.variety["most_uses"] == uses.max()
+    assert len(np.unique(varied.path)) >= n / limit
+    assert varied.cost == pytest.approx(objective(R, T, 0.5, varied.path))  # eq. 3 of the unpriced rating
+    assert varied.cost >= plain.cost - 1e-9
+    assert (R[:, 0] == np.float32(0.1)).all()  # the caller's rating is not priced in place
+
+
+def test_use_limit_counts_only_the_counted_music_segments():
+    from dancekit.solve import solve_varied
+
+    R, T = _hub_problem()
+    n, w = R.shape
+    counted = np.ones(n, dtype=bool)
+    counted[:20] = False  # say, an idle intro that may hold the hub
+    cpu = host().get("solver", "cpu")
+    res = solve_varied(R, T, lam=0.5, max_uses=2, counted=counted, solver=cpu, g=None)
+    assert res.variety["use_limit"] == 2  # the limit of the 10 counted segments: max(2, ceil(2 * 10 / 12))
+    assert np.bincount(res.path[counted], minlength=w).max() <= 2
+    assert (res.path[:20] == 0).sum() > 2  # the uncounted segments keep their best node
+    with pytest.raises(ArgumentError, match="max_uses"):
+        solve_varied(R, T, max_uses=-1, solver=cpu)
+    with pytest.raises(ArgumentError, match="counted"):
+        solve_varied(R, T, max_uses=2, counted=np.ones(3, bool), solver=cpu)

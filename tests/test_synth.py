@@ -124,17 +124,19 @@ def test_pins_are_honoured(song, pack, results):
     j = len(free.bounds) // 2
     t = float(free.bounds[j].mean())
     target = int((free.path[j] + 7) % pack.n_segments)
-    pinned = synthesise(song, pack, solver="cpu", pins=[f"{t}={target}"], g=None)
-    unpinned = synthesise(song, pack, solver="cpu", g=None)
+    pinned = synthesise(song, pack, solver="cpu", pins=[f"{t}={target}"], g=None, max_uses=0)
+    unpinned = synthesise(song, pack, solver="cpu", g=None, max_uses=0)
     assert pinned.path[j] == target
     assert pinned.cost >= unpinned.cost - 1e-6  # without divisions, a pin cannot lower the optimum
+    varied = synthesise(song, pack, solver="cpu", pins=[f"{t}={target}"], g=None)
+    assert varied.path[j] == target  # the use limit's prices keep the pins
 
 
 def test_phrase_seams_move_the_changes_of_move_to_section_starts(song, pack, results):
     """A dear natural successor at the section starts makes the dance change move
     there; at 0 the report still counts them, and the optimum is the plain one."""
-    plain = synthesise(song, pack, solver="cpu", phrase_seams=0)
-    strong = synthesise(song, pack, solver="cpu", phrase_seams=20)
+    plain = synthesise(song, pack, solver="cpu", phrase_seams=0, max_uses=0)
+    strong = synthesise(song, pack, solver="cpu", phrase_seams=20, max_uses=0)
     rp, rs = plain.report["phrase_seams"], strong.report["phrase_seams"]
     assert rp["section_starts"] == rs["section_starts"] >= 2
     assert rs["seams_at_section_starts"] == 1.0 > rp["seams_at_section_starts"]
@@ -388,20 +390,49 @@ def test_failed_clip_write_leaves_nothing(results, tmp_path, monkeypatch):
     assert written["clip"] == str(out / "song.glb")
 
 
-def test_fresh_synth_imports_no_heavy_library(tmp_path):
+@pytest.mark.parametrize("max_uses", [None, 0])
+def test_fresh_synth_imports_no_heavy_library(tmp_path, max_uses):
     """What the README's start-up section claims: a fresh `dancekit synth` with the starter
-    pack imports neither librosa, scikit-learn, scipy, numba nor pyopencl."""
+    pack imports neither librosa, scikit-learn, pyopencl nor trimesh; with the plain solve
+    (--max-uses 0) not numba (nor scipy, which numba imports) either: its work stays under
+    the numpy forward pass's budget, which the default's use-limit rounds pass."""
     import subprocess
     import sys
 
     song = data_dir("music", "supertuxkart-data", "hacienda.ogg")
+    more = [] if max_uses is None else ["--max-uses", str(max_uses)]
     code = ("import sys, atexit\n"
             "atexit.register(lambda: print('TOP', ' '.join(sorted({m.split('.')[0] for m in sys.modules}))))\n"
-            f"sys.argv = ['dancekit', 'synth', {str(song)!r}, '--pack', 'starter', '--out', {str(tmp_path)!r}, '--json']\n"
+            f"sys.argv = ['dancekit', 'synth', {str(song)!r}, '--pack', 'starter', '--out', {str(tmp_path)!r}, "
+            f"'--json', *{more!r}]\n"
             "from dancekit.cli import run\nrun()\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "hacienda.glb").exists()
     loaded = set(next(line for line in out.stdout.splitlines() if line.startswith("TOP ")).split()[1:])
     assert {"numpy", "dancekit", "pygltflib"} <= loaded
-    assert not loaded & {"librosa", "sklearn", "scipy", "numba", "pyopencl", "trimesh"}, loaded
+    assert not loaded & {"librosa", "sklearn", "pyopencl", "trimesh"}, loaded
+    if max_uses == 0:
+        assert not loaded & {"scipy", "numba"}, loaded
+
+
+def test_synth_dances_no_segment_more_than_the_use_limit(song, pack, results):
+    """The default limits the uses of one library segment (the pack's max_uses, with which
+    its balance was chosen); 0 is the plain optimum, which loops fewer segments at a
+    lower eq.-3 cost. Every solver gives the same varied path."""
+    from dancekit.pack import synthesis_defaults
+    from dancekit.solve import VARIETY_SLACK
+
+    varied = results["cpu"]
+    v = varied.report["variety"]
+    assert pack.manifest["rating"]["max_uses"] == synthesis_defaults(pack.manifest)["max_uses"] == v["max_uses"] == 4
+    plain = synthesise(song, pack, solver="cpu", max_uses=0)
+    assert plain.report["variety"] == {"max_uses": 0, "distinct_segments": len(np.unique(plain.path))}
+    counts = np.bincount(plain.path)
+    assert counts.max() > v["use_limit"]  # the plain optimum loops a segment (else this test shows nothing)
+    uses = np.bincount(varied.path)  # hacienda's start and end are danced (no idle segments)
+    assert v["most_uses"] == uses.max() and np.maximum(uses - v["use_limit"], 0).sum() == v["over"]
+    assert v["over"] <= VARIETY_SLACK * len(varied.path)
+    assert v["distinct_segments"] > plain.report["variety"]["distinct_segments"]
+    assert plain.cost <= varied.cost
+    assert all(r.path.tolist() == varied.path.tolist() for r in results.values())
