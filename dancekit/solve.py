@@ -781,6 +781,23 @@ def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: i
     return rise
 
 
+def _row_prices(R: np.ndarray, rows: np.ndarray, limit: int, step: float, rounds: int = 200) -> np.ndarray:
+    """``(w,)`` float32 starting prices: those under which each counted music segment's own
+    best segment (its row's minimum, the transitions left out) is used at most ``limit``
+    times, by the same price rise (:func:`_price_rise`) on the rows alone, at most
+    ``rounds`` times (each ``n * w``, no DP)."""
+    sub = np.ascontiguousarray(R[rows], dtype=np.float32)
+    price = np.zeros(R.shape[1], dtype=np.float32)
+    for _ in range(rounds):
+        priced = sub + price[None, :]
+        pick = np.argmin(priced, axis=1)
+        uses = np.bincount(pick, minlength=R.shape[1])
+        if uses.max(initial=0) <= limit:
+            break
+        price += _price_rise(priced, pick, uses, limit, step)
+    return price
+
+
 def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0, counted=None,
                  rounds: int = VARIETY_ROUNDS, step: float = VARIETY_STEP, **kwargs) -> SolveResult:
     """:func:`solve`, with no motion segment danced more than :func:`use_limit` times.
@@ -792,7 +809,10 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     planted in 80 % of frames on cha-cha (captures 48 %).
 
     The limit is a constraint on the path; it is relaxed with a price per
-    segment, ``mu_u``, added to its rating. After each exact solve the price
+    segment, ``mu_u``, added to its rating. The prices start where each music
+    segment's own best segment, the transitions left out, is used at most
+    ``limit`` times (:func:`_row_prices`: no DP, and it halves the solves:
+    starter pack 24 -> 10, cha-cha 20 -> 9). After each exact solve the price
     of every segment used over the limit rises by about what moves its
     uses over the limit to other segments (:func:`_price_rise`), and no price
     falls (with falling prices, the subgradient step of the Lagrangian, the
@@ -804,9 +824,10 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     ``R``), so it may keep a few uses over the limit. ``max_uses = 0`` is the
     plain optimum (the paper's DP).
 
-    Measured on tang2018 cha-cha (leave one song out, 4 songs): a fixed price
-    step (0.002 a round per use over) gave G 0.107, a step growing 1.5x a
-    round G 0.050, this rise G 0.126.
+    Measured on tang2018 cha-cha (leave one song out, 4 songs, 2 walks): a
+    fixed price step (0.002 a round per use over) gave G 0.107, a step growing
+    1.5x a round G 0.050, this rise G 0.126 from zero prices and 0.129 from
+    :func:`_row_prices`.
 
     ``counted (n,)`` bool, optional: the music segments whose uses count (and
     whose ratings are priced); synth leaves out the idle ones, which dance
@@ -837,8 +858,8 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
 
     uses, over = excess(res.path)
     best, best_over, k, path = res, over, 1, res.path
-    price = np.zeros(w, dtype=np.float32)
     t0 = time.perf_counter()
+    price = _row_prices(R, rows, limit, step)
     slack = int(VARIETY_SLACK * rows.sum())
     while over > slack and k < rounds:
         price += _price_rise(R + price[None, :], np.where(rows, path, -1), uses, limit, step)
