@@ -513,3 +513,18 @@ def test_use_limit_counts_only_the_counted_music_segments():
         solve_varied(R, T, max_uses=-1, solver=cpu)
     with pytest.raises(ArgumentError, match="counted"):
         solve_varied(R, T, max_uses=2, counted=np.ones(3, bool), solver=cpu)
+
+
+def test_row_prices_spread_each_rows_best_segment_to_the_limit():
+    """The starting prices of the use limit: under them no segment is the row minimum of more
+    than the limit's counted rows (no DP), and no price is negative; uncounted rows are free."""
+    from dancekit.solve import _row_prices
+
+    R, _ = _hub_problem()
+    rows = np.ones(len(R), dtype=bool)
+    rows[:6] = False
+    price = _row_prices(R, rows, limit=3, step=0.002)
+    assert price.min() >= 0 and price[0] > 0.1  # the hub is priced above its lead of 0.2-0.4
+    picks = np.argmin(R[rows] + price[None, :], axis=1)
+    assert np.bincount(picks).max() <= 3
+    assert (_row_prices(R, rows, limit=len(R), step=0.002) == 0).all()  # nothing over: no price
