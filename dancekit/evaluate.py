@@ -932,7 +932,8 @@ def format_table(result: dict) -> str:
     settings = result.get("settings", {})
     lines = [f"**{result.get('genre', '')}**: {result.get('protocol', '')}, {result.get('folds', len(result['per_song']))} "
              f"held-out songs; rating {settings.get('rating', '?')}, learner {settings.get('learner', '?')}, "
-             f"clock {settings.get('sync', '?')}; random and sms: mean of {settings.get('walks', 1)} walks per song; "
+             f"clock {settings.get('sync', '?')}; ours dances a segment at most {settings.get('max_uses', '?')} times "
+             f"a song (0: no limit); random and sms: mean of {settings.get('walks', 1)} walks per song; "
              f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 19]
     for name in result["methods"]:
         m = s[name]
