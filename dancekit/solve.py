@@ -769,7 +769,8 @@ def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: i
     ``(c - limit)``-th smallest rating gap, over its music segments, between
     it and the next-best segment of that music segment, plus ``step``: about
     what makes ``c - limit`` of them prefer another segment, were the
-    transitions free (they are not, hence the rounds).
+    transitions free (they are not, hence the rounds). Gaps to no allowed
+    segment (``inf``) are left out, so a price stays finite.
     """
     rise = np.zeros(len(uses), dtype=np.float32)
     for u in np.flatnonzero(uses > limit):
@@ -777,7 +778,9 @@ def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: i
         others = priced[j].copy()
         others[:, u] = np.inf
         gaps = np.sort(others.min(axis=1) - priced[j, u])
-        rise[u] = max(float(gaps[int(uses[u] - limit) - 1]), 0.0) + step
+        gaps = gaps[np.isfinite(gaps)]  # a music segment with no other allowed segment moves nowhere
+        need = min(int(uses[u] - limit), len(gaps))
+        rise[u] = (max(float(gaps[need - 1]), 0.0) if need else 0.0) + step
     return rise
 
 
@@ -859,8 +862,8 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     uses, over = excess(res.path)
     best, best_over, k, path = res, over, 1, res.path
     t0 = time.perf_counter()
-    price = _row_prices(R, rows, limit, step)
     slack = int(VARIETY_SLACK * rows.sum())
+    price = _row_prices(R, rows, limit, step) if over > slack else None
     while over > slack and k < rounds:
         price += _price_rise(R + price[None, :], np.where(rows, path, -1), uses, limit, step)
         r = solve(np.where(rows[:, None], R + price[None, :], R), transitions, lam=lam, **kwargs)

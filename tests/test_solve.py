@@ -528,3 +528,14 @@ def test_row_prices_spread_each_rows_best_segment_to_the_limit():
     picks = np.argmin(R[rows] + price[None, :], axis=1)
     assert np.bincount(picks).max() <= 3
     assert (_row_prices(R, rows, limit=len(R), step=0.002) == 0).all()  # nothing over: no price
+
+
+def test_use_limit_keeps_prices_finite_where_a_music_segment_has_one_allowed_segment():
+    """Music segments that may dance only the hub (every other rating inf, as a held-out
+    take's own nodes are in the balance) keep it; the prices stay finite, the solve feasible."""
+    from dancekit.solve import solve_varied
+
+    R, T = _hub_problem()
+    R[:10, 1:] = np.inf
+    res = solve_varied(R, T, lam=0.5, max_uses=2, solver=host().get("solver", "cpu"), g=None)
+    assert (res.path[:10] == 0).all() and np.isfinite(res.cost)
