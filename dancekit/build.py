@@ -261,8 +261,9 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
 
     if balance_rule not in BALANCE_RULES:
         raise ArgumentError(f"--balance must be one of {', '.join(BALANCE_RULES)}, got {balance_rule!r}")
-    if isinstance(max_uses, bool) or not isinstance(max_uses, (int, np.integer)) or not (0 <= max_uses <= 10000):
-        raise ArgumentError(f"--max-uses must be a whole number from 0 (no limit) to 10000, got {max_uses!r}")
+    from .solve import check_max_uses
+
+    max_uses = check_max_uses(max_uses)
     if rating not in RATINGS:
         raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
     if graph not in GRAPHS:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .errors import PackError, PackIntegrityError
+from .errors import ArgumentError, PackError, PackIntegrityError
 from .pack_arrays import (ARRAY_FILES, FeatureArrays, GraphArrays, LibraryArrays, check_pack_arrays, read_pack_arrays,
                           write_pack_arrays)
 from .storage import sha256_of
@@ -314,9 +314,12 @@ def synthesis_defaults(manifest: dict) -> dict:
     def num(k, d):
         v = r.get(k, d)
         return float(v) if isinstance(v, (int, float)) and np.isfinite(v) and v >= 0 else d
-    uses = r.get("max_uses", DEFAULT_MAX_USES)
-    uses = int(uses) if isinstance(uses, int) and not isinstance(uses, bool) and 0 <= uses <= 10000 \
-        else DEFAULT_MAX_USES
+    from .solve import check_max_uses
+
+    try:
+        uses = check_max_uses(r.get("max_uses", DEFAULT_MAX_USES))
+    except ArgumentError:  # the schema refuses it on load; a manifest given by hand reads as the default
+        uses = DEFAULT_MAX_USES
     return {"lambda": num("lambda", DEFAULT_LAMBDA), "successor_cost": num("successor_cost", 0.0),
             "music_weight": num("music_weight", 0.0), "beat_weight": num("beat_weight", 0.0), "max_uses": uses}
 

@@ -753,6 +753,13 @@ VARIETY_SLACK = 0.03
 VARIETY_STEP = 0.002
 
 
+def check_max_uses(max_uses) -> int:
+    """``max_uses`` as an int, or ArgumentError: a whole number from 0 (no limit) to 10000."""
+    if isinstance(max_uses, bool) or not isinstance(max_uses, (int, np.integer)) or not (0 <= max_uses <= 10000):
+        raise ArgumentError(f"--max-uses must be a whole number from 0 (no limit) to 10000, got {max_uses!r}")
+    return int(max_uses)
+
+
 def use_limit(max_uses: int, n: int, w: int) -> int:
     """Most times one motion segment may be danced in ``n`` music segments from ``w`` nodes:
     ``max_uses``, or ``max_uses`` times the even share ``n / w`` when that is more (a small
@@ -842,8 +849,7 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     ``R`` and whose ``variety`` holds ``use_limit``, ``most_uses``, ``over``
     (uses over the limit, summed) and ``rounds`` (solves run).
     """
-    if isinstance(max_uses, bool) or not isinstance(max_uses, (int, np.integer)) or max_uses < 0:
-        raise ArgumentError(f"max_uses must be a whole number >= 0 (0: no limit), got {max_uses!r}")
+    max_uses = check_max_uses(max_uses)
     res = solve(R, transitions, lam=lam, **kwargs)
     if not max_uses:
         return res
@@ -852,7 +858,7 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     rows = np.ones(n, dtype=bool) if counted is None else np.asarray(counted, dtype=bool)
     if rows.shape != (n,):
         raise ArgumentError(f"counted must be one bool per music segment ({n}), got shape {rows.shape}")
-    limit = use_limit(int(max_uses), int(rows.sum()), w)
+    limit = use_limit(max_uses, int(rows.sum()), w)
     phrase = {k: kwargs[k] for k in ("phrase_starts", "phrase_transitions") if kwargs.get(k) is not None}
 
     def excess(path):

@@ -201,7 +201,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     by default the whole song is danced (:func:`music_segments`). ``foot_lock``
     pins planted feet on the floor (:func:`dancekit.feet.lock_feet`)."""
     from .pairs import windows
-    from .solve import Transitions, solve_varied
+    from .solve import Transitions, check_max_uses, solve_varied
 
     from .pack import synthesis_defaults
 
@@ -217,8 +217,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     if not (0 <= phrase_seams <= 100) or not np.isfinite(phrase_seams):
         raise ArgumentError(f"--phrase-seams must be between 0 and 100 good jumps, got {phrase_seams}")
     max_uses = balance["max_uses"] if max_uses is None else max_uses
-    if isinstance(max_uses, bool) or not isinstance(max_uses, (int, np.integer)) or not (0 <= max_uses <= 10000):
-        raise ArgumentError(f"--max-uses must be a whole number from 0 (no limit) to 10000, got {max_uses!r}")
+    max_uses = check_max_uses(max_uses)
     if g is not None and not (0 < g <= 1):
         raise ArgumentError(f"division threshold g must be in (0, 1], got {g}")
     for name, v in (("--start", start_s), ("--end", end_s)):
@@ -286,7 +285,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
             else good_jump(pack.manifest, edges=edges)
         phrase = edges.transitions(sc + phrase_seams * jump) if graph == "sparse" else \
             Transitions.dense(dense_transitions(dense, nxt, phrase_seams * jump))
-    result = solve_varied(R, trans, lam=lam, max_uses=int(max_uses), counted=~np.asarray(mg.idle, dtype=bool),
+    result = solve_varied(R, trans, lam=lam, max_uses=max_uses, counted=~np.asarray(mg.idle, dtype=bool),
                           pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
                           phrase_starts=section_starts if use_phrase else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t

@@ -509,7 +509,7 @@ def test_use_limit_counts_only_the_counted_music_segments():
     assert res.variety["use_limit"] == 2  # the limit of the 10 counted segments: max(2, ceil(2 * 10 / 12))
     assert np.bincount(res.path[counted], minlength=w).max() <= 2
     assert (res.path[:20] == 0).sum() > 2  # the uncounted segments keep their best node
-    with pytest.raises(ArgumentError, match="max_uses"):
+    with pytest.raises(ArgumentError, match="max-uses"):
         solve_varied(R, T, max_uses=-1, solver=cpu)
     with pytest.raises(ArgumentError, match="counted"):
         solve_varied(R, T, max_uses=2, counted=np.ones(3, bool), solver=cpu)

@@ -174,6 +174,8 @@ def tone(path, seconds, sr=22050, silent=False):
     (["--name", "../../escape"], "plain file name"),
     (["--pin", "soon=3"], "TIME=SEGMENT"),
     (["--phrase-seams", "-1"], "--phrase-seams"),
+    (["--max-uses", "-1"], "--max-uses"),
+    (["--max-uses", "100000"], "--max-uses"),
 ])
 def test_bad_arguments(song, small_pack, tmp_path, capsys, args, needle):
     out = tmp_path / "bad"
