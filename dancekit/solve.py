@@ -767,7 +767,7 @@ def use_limit(max_uses: int, n: int, w: int) -> int:
     return int(max(max_uses, np.ceil(max_uses * n / max(w, 1))))
 
 
-def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: int, step: float) -> np.ndarray:
+def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: int, step) -> np.ndarray:
     """``(w,)`` float32: how much each overused segment's price rises after a round.
 
     ``priced (n, w)`` is the rating with this round's prices, ``path (n,)`` the
@@ -787,7 +787,7 @@ def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: i
         gaps = np.sort(others.min(axis=1) - priced[j, u])
         gaps = gaps[np.isfinite(gaps)]  # a music segment with no other allowed segment moves nowhere
         need = min(int(uses[u] - limit), len(gaps))
-        rise[u] = (max(float(gaps[need - 1]), 0.0) if need else 0.0) + step
+        rise[u] = (max(float(gaps[need - 1]), 0.0) if need else 0.0) + float(np.broadcast_to(step, uses.shape)[u])
     return rise
 
 
@@ -870,8 +870,10 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     t0 = time.perf_counter()
     slack = int(VARIETY_SLACK * rows.sum())
     price = _row_prices(R, rows, limit, step) if over > slack else None
+    stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
     while over > slack and k < rounds:
-        price += _price_rise(R + price[None, :], np.where(rows, path, -1), uses, limit, step)
+        price += _price_rise(R + price[None, :], np.where(rows, path, -1), uses, limit, step * 2.0 ** stuck)
+        stuck += uses > limit
         r = solve(np.where(rows[:, None], R + price[None, :], R), transitions, lam=lam, **kwargs)
         k += 1
         path = r.path
