@@ -824,8 +824,9 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     ``limit`` times (:func:`_row_prices`: no DP, and it halves the solves:
     starter pack 24 -> 10, cha-cha 20 -> 9). After each exact solve the price
     of every segment used over the limit rises by about what moves its
-    uses over the limit to other segments (:func:`_price_rise`), and no price
-    falls (with falling prices, the subgradient step of the Lagrangian, the
+    uses over the limit to other segments (:func:`_price_rise`; the rating
+    gaps leave the transitions out, so a segment's extra ``step`` doubles
+    with each round it ends over the limit), and no price falls (with falling prices, the subgradient step of the Lagrangian, the
     overuse moved from segment to segment without settling), until the uses
     over the limit are at most :data:`VARIETY_SLACK` of the counted music
     segments, for at most ``rounds`` solves. Each round is the exact optimum
@@ -837,7 +838,9 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     Measured on tang2018 cha-cha (leave one song out, 4 songs, 2 walks): a
     fixed price step (0.002 a round per use over) gave G 0.107, a step growing
     1.5x a round G 0.050, this rise G 0.126 from zero prices and 0.129 from
-    :func:`_row_prices`.
+    :func:`_row_prices`, 0.117 with the doubling step (which keeps the limit:
+    a rumba pack at lambda 0.1 danced segments 7-16 times with a limit of 4
+    without it).
 
     ``counted (n,)`` bool, optional: the music segments whose uses count (and
     whose ratings are priced); synth leaves out the idle ones, which dance
