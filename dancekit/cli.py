@@ -206,6 +206,9 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     from .build import build_pack, check_build_args
 
     check_build_args(min_motion=min_motion, negative_ratio=negatives)  # before reading any take
+    from .solve import check_max_uses
+
+    check_max_uses(max_uses)
     takes, skipped = expand_takes(data, genre)
     if not takes:
         raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
@@ -650,7 +653,9 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
     from .evaluate import evaluate, format_table
+    from .solve import check_max_uses
 
+    check_max_uses(max_uses)  # before reading any take
     known = None
     if starter:
         if data or test:

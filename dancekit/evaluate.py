@@ -724,6 +724,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         raise ArgumentError("eval needs take folders of one genre (DATA...)")
     if walks < 1:
         raise ArgumentError(f"walks must be at least 1, got {walks}")
+    from .solve import check_max_uses
+
+    max_uses = check_max_uses(max_uses)  # before the takes' analysis
     if unit not in ("auto", "beat", "bar"):
         raise ArgumentError(f"--unit must be auto, beat or bar, got {unit!r}")
     rng = np.random.default_rng(seed)

@@ -292,3 +292,17 @@ def test_random_walks_do_not_depend_on_the_other_methods_or_their_order():
     for a, b in zip(alone, after_sms):
         np.testing.assert_array_equal(a, b)
     assert not np.array_equal(alone[0], alone[1])  # the walks are independent draws
+
+
+def test_eval_refuses_a_bad_use_limit_before_any_work(tmp_path, capsys):
+    """`eval --max-uses -2` exits 2 naming the option, writes nothing, and analyses no take
+    (the folders given do not even exist)."""
+    from dancekit.cli import main
+
+    out = tmp_path / "o"
+    missing = tmp_path / "no-such-take"
+    missing.mkdir()
+    code = main(["eval", str(missing), "--genre", "waltz", "--max-uses", "-2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "--max-uses" in err, err
+    assert not out.exists()
