@@ -130,7 +130,7 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     Returns
     -------
     dict: ``lambda``, ``successor_cost`` (absolute), ``successor_cost_rel``,
-    ``music_weight``, ``max_uses``, ``table`` (a row per grid point: mean W, transition,
+    ``music_weight``, ``table`` (a row per grid point: mean W, transition,
     replay and, with ``intensity``, ``intensity_gap`` (captures' mean rank
     minus the dance's; > 0 is calmer) over the held-out takes).
     """
@@ -188,4 +188,4 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         pick = max(within, key=lambda r: r["music_weight"])  # base is among them
     return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
             "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
-            "max_uses": int(max_uses), "W": pick["W"], "table": rows}
+            "W": pick["W"], "table": rows}

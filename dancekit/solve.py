@@ -772,7 +772,8 @@ def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: i
 
     ``priced (n, w)`` is the rating with this round's prices, ``path (n,)`` the
     round's path (-1 at the music segments that do not count), ``uses (w,)``
-    the counted uses. A segment used ``c > limit`` times rises by the
+    the counted uses, ``step`` one number or one per segment. A segment used
+    ``c > limit`` times rises by the
     ``(c - limit)``-th smallest rating gap, over its music segments, between
     it and the next-best segment of that music segment, plus ``step``: about
     what makes ``c - limit`` of them prefer another segment, were the
@@ -780,6 +781,7 @@ def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: i
     segment (``inf``) are left out, so a price stays finite.
     """
     rise = np.zeros(len(uses), dtype=np.float32)
+    steps = np.broadcast_to(np.asarray(step, dtype=np.float64), uses.shape)
     for u in np.flatnonzero(uses > limit):
         j = np.flatnonzero(path == u)
         others = priced[j].copy()
@@ -787,7 +789,7 @@ def _price_rise(priced: np.ndarray, path: np.ndarray, uses: np.ndarray, limit: i
         gaps = np.sort(others.min(axis=1) - priced[j, u])
         gaps = gaps[np.isfinite(gaps)]  # a music segment with no other allowed segment moves nowhere
         need = min(int(uses[u] - limit), len(gaps))
-        rise[u] = (max(float(gaps[need - 1]), 0.0) if need else 0.0) + float(np.broadcast_to(step, uses.shape)[u])
+        rise[u] = (max(float(gaps[need - 1]), 0.0) if need else 0.0) + steps[u]
     return rise
 
 
@@ -872,12 +874,15 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     best, best_over, k, path = res, over, 1, res.path
     t0 = time.perf_counter()
     slack = int(VARIETY_SLACK * rows.sum())
-    price = _row_prices(R, rows, limit, step) if over > slack else None
+    if over > slack:
+        price = _row_prices(R, rows, limit, step)
+        priced = R + price[None, :]  # only the counted rows are read by the price rise
     stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
     while over > slack and k < rounds:
-        price += _price_rise(R + price[None, :], np.where(rows, path, -1), uses, limit, step * 2.0 ** stuck)
+        price += _price_rise(priced, np.where(rows, path, -1), uses, limit, step * 2.0 ** stuck)
         stuck += uses > limit
-        r = solve(np.where(rows[:, None], R + price[None, :], R), transitions, lam=lam, **kwargs)
+        priced = np.where(rows[:, None], R + price[None, :], R)
+        r = solve(priced, transitions, lam=lam, **kwargs)
         k += 1
         path = r.path
         uses, over = excess(path)

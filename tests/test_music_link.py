@@ -267,3 +267,26 @@ def test_build_pack_refuses_an_unknown_balance_rule(tmp_path):
     with pytest.raises(ArgumentError, match="--balance"):
         build_pack(["nowhere"], "waltz", tmp_path / "p", balance_rule="fastest")
     assert not (tmp_path / "p").exists()
+
+
+def test_balance_solves_every_grid_point_under_the_use_limit():
+    """With a use limit the balance's held-out dances cannot loop the hub that the plain
+    optimum loops, so their W (the hub is nearest every captured segment) is higher at
+    every grid point; without it the table is the plain one."""
+    from dancekit.balance import choose_balance
+    from dancekit.plugins import host
+
+    rng = np.random.default_rng(4)
+    n, w = 30, 12
+    truth = 0.5 + 0.1 * rng.random((n, w))
+    truth[:, 0] = 0.2  # the hub
+    R = (truth + 0.05 * rng.random((n, w))).astype(np.float32)
+    costs = np.full((w, w), 0.05, dtype=np.float32)
+    np.fill_diagonal(costs, 0.0)  # staying on the hub is free
+    succ = np.zeros((w, w), dtype=bool)
+    kw = dict(lambdas=(0.01, 0.1), successor_costs=(0.0,), music_weights=(0.0,))
+    solver = host().get("solver", "cpu")
+    plain = choose_balance(lambda k, mw: R.copy(), [truth], costs, succ, 1.0, solver, **kw)
+    varied = choose_balance(lambda k, mw: R.copy(), [truth], costs, succ, 1.0, solver, max_uses=2, **kw)
+    assert all(r["W"] == pytest.approx(0.2) for r in plain["table"])
+    assert all(r["W"] > 0.3 for r in varied["table"])
