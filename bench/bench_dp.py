@@ -60,7 +60,7 @@ from dancekit.solve import Transitions, solve  # noqa: E402
 from dancekit_plugins.solver_cpu import CHUNK, CpuSolver, dense_tiles, forward_pass_cpu  # noqa: E402
 import dancekit_plugins.solver_cpu as _solver_cpu  # noqa: E402
 
-_solver_cpu.NUMPY_FIRST_WORK = 0.0  # time the numba kernels, never the first-solve numpy path
+_solver_cpu.NUMPY_FIRST_SECONDS = 0.0  # time the numba kernels, never the first-solve numpy path
 from timing import best_time, median_time  # bench/timing.py (this folder is on sys.path)
 
 LAM = 0.6

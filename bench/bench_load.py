@@ -36,7 +36,7 @@ from dancekit.solve import Transitions
 from dancekit_plugins.solver_cpu import forward_pass_cpu
 import dancekit_plugins.solver_cpu as _solver_cpu  # noqa: E402
 
-_solver_cpu.NUMPY_FIRST_WORK = 0.0  # time the numba kernels, never the first-solve numpy path
+_solver_cpu.NUMPY_FIRST_SECONDS = 0.0  # time the numba kernels, never the first-solve numpy path
 n, w, runs, prune = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
 rng = np.random.default_rng(0)
 R = rng.random((n, w), dtype=np.float32)

@@ -131,7 +131,7 @@ def main():
     from dancekit.solve import Transitions, solve
     from dancekit_plugins import solver_cpu
 
-    solver_cpu.NUMPY_FIRST_WORK = 0.0  # time the numba kernels
+    solver_cpu.NUMPY_FIRST_SECONDS = 0.0  # time the numba kernels
     plugins = host()
     blocks = library(plugins)
     total = sum(len(b[0]) for b in blocks)

@@ -46,7 +46,7 @@ def main():
     from dancekit.plugins import host
     from dancekit_plugins import solver_cpu
 
-    solver_cpu.NUMPY_FIRST_WORK = 0.0  # warm means the numba kernels (a fresh process starts on numpy)
+    solver_cpu.NUMPY_FIRST_SECONDS = 0.0  # warm means the numba kernels (a fresh process starts on numpy)
 
     t = time.perf_counter()
     pack = load_pack(a.pack, host())

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 import numpy as np
 
@@ -89,13 +90,21 @@ def dense_tiles(weighted):
 
 _layer_lock = threading.Lock()
 
-#: A process's first small solves run numpy's forward pass (the same paths and costs, bit
-#: for bit: tests/test_solve.py) instead of loading numba: its import and first kernel
-#: load cost ~0.9 s once per process, more than numpy takes for this many relaxations
-#: (steps x w^2, or steps x edges; numpy does ~3e8 a second here). Work beyond it, in
-#: one part or summed over a process's solves, loads the kernels.
-NUMPY_FIRST_WORK = 1e8
-_numpy_work = 0.0
+#: A process's first solves run numpy's forward pass (the same paths and costs, bit for
+#: bit: tests/test_solve.py) instead of loading numba, whose import and first kernel load
+#: cost ~0.7 s once per process. The rule is the ski-rental one: numpy runs while the
+#: seconds it has spent, plus this solve's predicted seconds, stay within what loading
+#: numba costs; then the kernels load. A process that needs the kernels anyway loses at
+#: most that much, and one that does not never pays for them (a use-limited dance,
+#: ``solve_varied``, solves 4-24 rounds of one chain: a 3-min song with the starter pack
+#: takes 12 rounds of 0.045 s on numpy). The prediction is this solve's relaxations
+#: (steps x w^2, or steps x edges) at the rate numpy last reached here, or at
+#: :data:`NUMPY_RATE_PRIOR` before the first; measured on a 2-core machine, numpy relaxes
+#: 7-10e8 a second at w <= 1000 and 3.4e8 at w = 2000. ``0.0`` always loads the kernels.
+NUMPY_FIRST_SECONDS = 0.7
+NUMPY_RATE_PRIOR = 5e8
+_numpy_seconds = 0.0
+_numpy_rate = None
 _kernels = None
 
 
@@ -115,17 +124,30 @@ def kernels():
     return _kernels
 
 
-def _numpy_instead(weighted, m: int, w: int) -> bool:
-    """True while this process has not loaded the kernels and its small solves stay
-    within :data:`NUMPY_FIRST_WORK` relaxations (counting this one)."""
-    global _numpy_work
+def _numpy_work(weighted, m: int, w: int) -> float | None:
+    """The relaxations of this solve when it should run on numpy (see
+    :data:`NUMPY_FIRST_SECONDS`), else None."""
     if _kernels is not None:
-        return False
+        return None
     work = float(m) * (weighted.n_edges if weighted.is_sparse else float(w) * w)
-    if _numpy_work + work > NUMPY_FIRST_WORK:
-        return False
-    _numpy_work += work
-    return True
+    rate = NUMPY_RATE_PRIOR if _numpy_rate is None else _numpy_rate
+    if _numpy_seconds + work / rate > NUMPY_FIRST_SECONDS:
+        return None
+    return work
+
+
+def _forward_numpy_timed(H0, weighted, R_steps, work: float):
+    """numpy's forward pass, its seconds and rate kept for the next :func:`_numpy_work`."""
+    global _numpy_seconds, _numpy_rate
+    from dancekit.solve import forward_pass_numpy
+
+    t = time.perf_counter()
+    out = forward_pass_numpy(H0, weighted, R_steps)
+    spent = time.perf_counter() - t
+    _numpy_seconds += spent
+    if spent > 0:
+        _numpy_rate = work / spent
+    return out
 
 #: ``DANCEKIT_SOLVER_THREADS``: ``auto`` (default: the cores other processes leave free,
 #: read when a solve starts) or a number of threads.
@@ -203,10 +225,9 @@ def forward_pass_cpu(H0, weighted, R_steps, stats=None, prune: bool = True):
     back = np.zeros((m, w), dtype=np.int32)
     if m == 0:
         return H0.copy(), back
-    if stats is None and prune and _numpy_instead(weighted, m, w):
-        from dancekit.solve import forward_pass_numpy
-
-        return forward_pass_numpy(H0, weighted, R_steps)
+    work = _numpy_work(weighted, m, w) if stats is None and prune else None
+    if work is not None:
+        return _forward_numpy_timed(H0, weighted, R_steps, work)
     k = kernels()
 
     if weighted.is_sparse:

@@ -23,12 +23,12 @@ def analysis_cache(tmp_path_factory):
 @pytest.fixture(autouse=True)
 def cpu_solver_runs_its_kernels(monkeypatch):
     """In-process tests of the cpu solver test its numba kernels: a fresh process's first
-    small solves would otherwise run numpy's forward pass (``NUMPY_FIRST_WORK``), and a
+    small solves would otherwise run numpy's forward pass (``NUMPY_FIRST_SECONDS``), and a
     comparison of the cpu and numpy solvers would compare numpy with itself.
     tests/test_solve.py checks that path on its own."""
     from dancekit_plugins import solver_cpu
 
-    monkeypatch.setattr(solver_cpu, "NUMPY_FIRST_WORK", 0.0)
+    monkeypatch.setattr(solver_cpu, "NUMPY_FIRST_SECONDS", 0.0)
 
 
 @pytest.fixture(scope="session")

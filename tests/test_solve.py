@@ -439,7 +439,8 @@ def test_threads_follow_the_load(monkeypatch):
 
 def test_first_small_solve_of_a_process_skips_numba():
     """A fresh process's first small cpu solves run numpy's forward pass (same result) without
-    importing numba; a larger one, or more small work than NUMPY_FIRST_WORK, loads the kernels."""
+    importing numba; one predicted to take numpy past NUMPY_FIRST_SECONDS, counting the seconds
+    numpy already spent, loads the kernels."""
     import subprocess
     import sys
 
@@ -451,10 +452,13 @@ rng = np.random.default_rng(1)
 def problem(n, w):
     R = rng.random((n, w), dtype=np.float32); T = rng.random((w, w), dtype=np.float32)
     return R, Transitions.dense(T).weighted(0.6)
-R1, W1 = problem(50, 300)
+sc.NUMPY_FIRST_SECONDS = 0.05
+R1, W1 = problem(50, 300)          # 4.4e6 relaxations: ~0.005 s on numpy
 H1, back1 = sc.forward_pass_cpu(R1[0], W1, R1[1:])   # the numpy path
 print("numba" in sys.modules, sc._kernels is None)
-R, W = problem(200, 800)          # 1.3e8 relaxations: over the budget
+assert 0 < sc._numpy_seconds < sc.NUMPY_FIRST_SECONDS and sc._numpy_rate > 0
+R, W = problem(200, 800)           # 1.3e8: predicted past the budget at numpy's measured rate
+assert 199 * 800 ** 2 / sc._numpy_rate > sc.NUMPY_FIRST_SECONDS
 H, back = sc.forward_pass_cpu(R[0], W, R[1:])
 Hr, br = forward_pass_numpy(R[0], W, R[1:])
 assert np.array_equal(H, Hr) and np.array_equal(back, br)
@@ -465,6 +469,24 @@ assert np.array_equal(H1, H2) and np.array_equal(back1, back2)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "True", "True", "False"]
+    # many small solves: numpy until the seconds it spent reach the budget, then the kernels
+    code = r"""
+import numpy as np
+from dancekit.solve import Transitions
+from dancekit_plugins import solver_cpu as sc
+sc.NUMPY_FIRST_SECONDS = 0.1
+rng = np.random.default_rng(2)
+R = rng.random((50, 300), dtype=np.float32)
+W = Transitions.dense(rng.random((300, 300), dtype=np.float32)).weighted(0.6)
+solves = 0
+while sc._kernels is None and solves < 10000:
+    sc.forward_pass_cpu(R[0], W, R[1:]); solves += 1
+print(solves, sc._numpy_seconds)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    solves, spent = out.stdout.split()
+    assert 2 < int(solves) < 10000 and 0.02 < float(spent) <= 0.1
 
 
 def _hub_problem(n=30, w=12, seed=5):
