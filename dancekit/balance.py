@@ -32,7 +32,13 @@ not replays (share of natural-successor transitions at most
   of frames (captures 48 %); rule ``energy`` 35 segments and 43 %, but G
   0.14 against 0.22 and foot skating 15.6 % against 10.4 % (captures 10.1 %);
   on waltz (25 songs) it costs G 0.012 and changes the contact share by
-  nothing, hence not the default.
+  nothing, hence not the default;
+- rule ``follow`` (``follow`` given): the lowest-``W`` music weight whose
+  dance follows the music as closely as the held-out dancers do: the Pearson
+  correlation, over a held-out take's music segments, of the music's loudness
+  rank and the chosen segments' motion-intensity rank reaches the dancers'
+  own (mean over the held-out takes, and at least :data:`MIN_FOLLOW`); else
+  the weight whose dance follows it most.
 
 A music weight whose dance is not smooth or is a replay is not chosen.
 The music weights are tried at that ``lambda`` and successor cost only.
@@ -46,6 +52,14 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import ArgumentError
+
+
+def intensity_correlation(a, b) -> float:
+    """Pearson correlation of two ``(n,)`` series (0 where either is constant or n < 3)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if len(a) < 3 or a.std() < 1e-12 or b.std() < 1e-12:
+        return 0.0
+    return float(np.corrcoef(a, b)[0, 1])
 
 LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 #: Successor costs, in units of a good jump (the 1 % quantile of the costs of
@@ -73,7 +87,10 @@ HELDOUT_TAKES = 12
 #: How the music weight is chosen: ``w`` (the default: the largest within
 #: :data:`MUSIC_TOLERANCE` of the lowest W) or ``energy`` (as energetic as the
 #: held-out dancers).
-BALANCE_RULES = ("w", "energy")
+BALANCE_RULES = ("w", "energy", "follow")
+#: Rule ``follow``: the dance's per-segment correlation of music loudness and motion
+#: intensity must reach the held-out dancers' own, and at least this.
+MIN_FOLLOW = 0.0
 
 
 def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.ndarray,
@@ -107,7 +124,7 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
 
 def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor: np.ndarray,
                    threshold: float, solver, lambdas=LAMBDA_GRID, successor_costs=SUCCESSOR_COST_GRID,
-                   music_weights=MUSIC_WEIGHT_GRID, intensity=None, max_uses: int = 0) -> dict:
+                   music_weights=MUSIC_WEIGHT_GRID, intensity=None, max_uses: int = 0, follow=None) -> dict:
     """Choose ``lambda``, the successor cost and the music weight on held-out takes.
 
     Parameters
@@ -126,6 +143,9 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         weight is then chosen for an equally energetic dance, see the module)
     max_uses : every grid point is solved as synth solves, with no segment
         used more than this many times (:func:`dancekit.solve.solve_varied`; 0: no limit)
+    follow : ``(node_rank (W,), music_ranks [(n_k,)], capture_corrs (K,))``, optional (rule
+        ``follow``): each node's motion-intensity rank, each held-out take's music-loudness
+        rank per music segment, and each held-out dancer's own correlation of the two
 
     Returns
     -------
@@ -153,16 +173,20 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
                 C = costs.astype(np.float32, copy=True)
                 C[successor] += np.float32(c * scale)
                 graphs[c] = Transitions.dense(C)
-        figs = []
+        figs, paths = [], []
         for k, D in enumerate(truths):
             if (k, mw) not in ratings:
                 ratings[(k, mw)] = np.ascontiguousarray(rate(k, mw), dtype=np.float32)
             res = solve_varied(ratings[(k, mw)], graphs[c], lam=lam, max_uses=max_uses, pins={}, solver=solver, g=None)
             figs.append(path_figures(np.asarray(res.path), D, costs, successor, node_rank))
+            paths.append(np.asarray(res.path))
         row = {"lambda": lam, "successor_cost_rel": c, "music_weight": mw,
                **{f: float(np.mean([x[f] for x in figs])) for f in ("W", "transition", "replay")}}
         if node_rank is not None:
             row["intensity_gap"] = float(np.mean([cap - x["intensity"] for cap, x in zip(capture_rank, figs)]))
+        if follow is not None:
+            row["intensity_corr"] = float(np.mean([intensity_correlation(music, follow[0][p])
+                                                   for music, p in zip(follow[1], paths)]))
         return row
 
     mw0 = min(music_weights)
@@ -174,11 +198,16 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     smooth = [r for r in rows if ok(r)] or [r for r in rows if r["transition"] <= MAX_TRANSITION * scale] or \
         [max(rows, key=lambda r: (r["lambda"], -r["W"]))]
     base = min(smooth, key=lambda r: r["W"])
-    weights = sorted(set(music_weights) | (set(ENERGY_MUSIC_WEIGHTS) if node_rank is not None else set()))
+    larger = node_rank is not None or follow is not None
+    weights = sorted(set(music_weights) | (set(ENERGY_MUSIC_WEIGHTS) if larger else set()))
     tried = [point(base["successor_cost_rel"], base["lambda"], mw) for mw in weights if mw != mw0]
     rows += tried
     same = [base] + [r for r in tried if ok(r)]  # a weight that makes the dance a replay is not chosen
-    if node_rank is not None:
+    if follow is not None:
+        need = max(float(np.mean(follow[2])), MIN_FOLLOW)
+        following = [r for r in same if r["intensity_corr"] >= need]
+        pick = min(following, key=lambda r: r["W"]) if following else max(same, key=lambda r: r["intensity_corr"])
+    elif node_rank is not None:
         tolerance = max(INTENSITY_TOLERANCE, float(np.std(capture_rank)))
         faithful = [r for r in same if abs(r["intensity_gap"]) <= tolerance]
         pick = min(faithful, key=lambda r: r["W"]) if faithful else \
@@ -187,5 +216,6 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         within = [r for r in same if r["W"] <= base["W"] * (1 + MUSIC_TOLERANCE)]
         pick = max(within, key=lambda r: r["music_weight"])  # base is among them
     return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
+            **({"intensity_corr": pick["intensity_corr"], "intensity_corr_needed": need} if follow is not None else {}),
             "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
             "W": pick["W"], "table": rows}

@@ -860,8 +860,15 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     intensity = None
     if rule == "energy":  # how energetic each held-out dancer is: the mean intensity rank of its own segments
         intensity = (tr["intensity_rank"][nodes], [float(tr["intensity_rank"][seg_take == t].mean()) for t in kept])
+    follow = None
+    if rule == "follow":  # each held-out take's music loudness per segment, and its dancer's own link to it
+        from .balance import intensity_correlation
+
+        music = [tr["music_intensity"][refs][tr["ref_take"] == t] for t in kept]
+        own = [intensity_correlation(m, tr["intensity_rank"][refs][tr["ref_take"] == t]) for m, t in zip(music, kept)]
+        follow = (tr["intensity_rank"][nodes], music, own)
     out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity,
-                         max_uses=max_uses)
+                         max_uses=max_uses, follow=follow)
     out["rule"] = rule
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]

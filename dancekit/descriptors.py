@@ -44,14 +44,16 @@ DESCRIPTOR_NAMES = ("motion_prior", "intensity_mismatch", "tempo_mismatch", "bar
                     "music_neighbours")
 #: Music neighbours per music segment for the ``music_neighbours`` descriptor.
 NEIGHBOURS = 24
-#: The descriptors the rating's learner sees. The motion prior is left out:
-#: alone it is the best single predictor of ``Dist_m`` (held-out Spearman
-#: 0.59 on waltz), but a rating built on it dances the same few "average"
-#: segments to any music (9 distinct segments in a 211-beat song, beat
-#: alignment 0.035 against the capture's 0.133); the music neighbours carry
-#: nearly as much (leave-one-song-out greedy G 0.29 against 0.32) and follow
-#: the music (25 times more distinct segments).
-RATING_DESCRIPTORS = ("music_neighbours", "intensity_mismatch", "tempo_mismatch", "bar_phase_mismatch")
+#: The descriptors the rating's learner sees: all five. The motion prior is alone
+#: the best single predictor of ``Dist_m`` (held-out Spearman 0.59 on waltz), and
+#: on its own a rating built on it dances the same few "average" segments to any
+#: music (9 distinct segments in a 211-beat song); it was left out while nothing
+#: else stopped that. The use limit (:func:`dancekit.solve.solve_varied`) now does,
+#: and with the prior beside the music neighbours, leave-one-song-out with the
+#: limit (4 uses), W / G went 0.6476 / 0.216 -> 0.6140 / 0.264 on waltz,
+#: 0.3360 / 0.116 -> 0.3314 / 0.136 on cha-cha and stayed 0.333 / 0.17 on rumba;
+#: held-out Spearman 0.416 -> 0.455, 0.459 -> 0.467, 0.495 -> 0.558.
+RATING_DESCRIPTORS = DESCRIPTOR_NAMES
 
 
 def descriptor_columns(names=RATING_DESCRIPTORS) -> np.ndarray:

@@ -86,6 +86,7 @@ from .filters import gaussian_filter1d
 from .defaults import DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER
 
 from .errors import ArgumentError, DancekitError
+from .balance import intensity_correlation
 from .methods import ChoreographyContext, kinetic_speed, local_minima
 from .rating import row_spearman
 
@@ -230,14 +231,6 @@ def segment_kinetic_energy(positions: np.ndarray, fps: float, frames: np.ndarray
     a = np.clip(np.asarray(frames)[:, 0], 0, len(e))
     b = np.clip(np.asarray(frames)[:, 1], a + 1, len(e))
     return (c[b] - c[a]) / np.maximum(b - a, 1)
-
-
-def intensity_correlation(music_intensity, motion_intensity) -> float:
-    """Pearson correlation over a song's beats of music and motion intensity (0 if either is constant)."""
-    a, b = np.asarray(music_intensity, float), np.asarray(motion_intensity, float)
-    if len(a) < 3 or a.std() < 1e-12 or b.std() < 1e-12:
-        return 0.0
-    return float(np.corrcoef(a, b)[0, 1])
 
 
 def structure_agreement(music_vectors: np.ndarray, motion_vectors: np.ndarray) -> float:

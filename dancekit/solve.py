@@ -751,6 +751,8 @@ VARIETY_SLACK = 0.03
 #: Added to a segment's price rise above the rating gap (:func:`_price_rise`), rating
 #: units (the descriptor and paper ratings lie in [0, 1]).
 VARIETY_STEP = 0.002
+#: Each round a segment ends over the limit multiplies its step by this.
+VARIETY_GROWTH = 2.0
 
 
 def check_max_uses(max_uses) -> int:
@@ -879,7 +881,7 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
         priced = R + price[None, :]  # only the counted rows are read by the price rise
     stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
     while over > slack and k < rounds:
-        price += _price_rise(priced, np.where(rows, path, -1), uses, limit, step * 2.0 ** stuck)
+        price += _price_rise(priced, np.where(rows, path, -1), uses, limit, step * VARIETY_GROWTH ** stuck)
         stuck += uses > limit
         priced = np.where(rows[:, None], R + price[None, :], R)
         r = solve(priced, transitions, lam=lam, **kwargs)

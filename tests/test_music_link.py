@@ -260,6 +260,43 @@ def test_balance_picks_the_music_weight_that_dances_as_energetically_as_the_danc
     assert faithful["W"] == min(rows[m]["W"] for m in lower)
 
 
+def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_the_dancers_do():
+    """The dancers' intensity follows the music's loudness (correlation ~0.6); calm nodes lie
+    nearer every captured segment. The W-only rule keeps a dance that ignores the music; the
+    follow rule takes the lowest-W music weight whose dance follows it at least as closely."""
+    from dancekit.balance import MIN_FOLLOW, choose_balance, intensity_correlation
+    from dancekit.plugins import host
+
+    rng = np.random.default_rng(4)
+    n, w = 60, 24
+    node_rank = np.linspace(0.0, 1.0, w)
+    music_rank = rng.random(n)
+    dancer = np.clip(music_rank + 0.3 * rng.normal(size=n), 0, 1)
+    own = intensity_correlation(music_rank, dancer)
+    truth = 0.5 + 0.1 * node_rank[None, :] + 0.05 * rng.random((n, w))
+    mismatch = np.abs(music_rank[:, None] - node_rank[None, :])
+    costs = np.full((w, w), 0.1, dtype=np.float32)
+    np.fill_diagonal(costs, np.inf)
+    succ = np.zeros((w, w), dtype=bool)
+
+    def rate(k, mw):
+        return (truth + mw * mismatch).astype(np.float32)
+
+    kw = dict(lambdas=(0.01,), successor_costs=(0.0,), music_weights=(0.0, 0.02, 0.05, 0.2, 1.0))
+    solver = host().get("solver", "numpy")
+    w_only = choose_balance(rate, [truth], costs, succ, 1.0, solver, **kw)
+    out = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [own]), **kw)
+    rows = {r["music_weight"]: r for r in out["table"]}
+    assert 0.3 < own and rows[0.0]["intensity_corr"] < own  # the W-best dance does not follow the music
+    assert out["music_weight"] > w_only["music_weight"] and out["intensity_corr_needed"] == pytest.approx(own)
+    following = [m for m in rows if rows[m]["intensity_corr"] >= own]
+    assert out["music_weight"] in following and out["W"] == min(rows[m]["W"] for m in following)
+    # a dancer who does not follow the music asks only for a dance that does not go against it
+    free = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [-0.5]), **kw)
+    assert free["intensity_corr_needed"] == MIN_FOLLOW
+    assert free["W"] == min(r["W"] for r in free["table"] if r["intensity_corr"] >= MIN_FOLLOW)
+
+
 def test_build_pack_refuses_an_unknown_balance_rule(tmp_path):
     from dancekit.build import build_pack
     from dancekit.errors import ArgumentError
