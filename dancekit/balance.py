@@ -20,7 +20,7 @@ not replays (share of natural-successor transitions at most
 :data:`MAX_REPLAY`), the lowest ``W`` with no music weight; then, at that
 ``lambda`` and successor cost, the music weight:
 
-- rule ``w`` (the default): the largest music weight whose ``W`` is within
+- rule ``w``: the largest music weight whose ``W`` is within
   :data:`MUSIC_TOLERANCE` of the best;
 - rule ``energy`` (``intensity`` given): the lowest-``W`` music weight whose
   dance is as energetic as the held-out dancers, i.e. whose chosen segments'
@@ -33,12 +33,15 @@ not replays (share of natural-successor transitions at most
   0.14 against 0.22 and foot skating 15.6 % against 10.4 % (captures 10.1 %);
   on waltz (25 songs) it costs G 0.012 and changes the contact share by
   nothing, hence not the default;
-- rule ``follow`` (``follow`` given): the lowest-``W`` music weight whose
+- rule ``follow`` (the default, :data:`dancekit.defaults.DEFAULT_BALANCE`;
+  ``follow`` given): the lowest-``W`` music weight whose
   dance follows the music as closely as the held-out dancers do: the Pearson
   correlation, over a held-out take's music segments, of the music's loudness
   rank and the chosen segments' motion-intensity rank reaches the dancers'
   own (mean over the held-out takes, and at least :data:`MIN_FOLLOW`); else
-  the weight whose dance follows it most.
+  the weight whose dance follows it most. The weights are tried at the chosen
+  ``lambda`` and the next larger ones (:data:`FOLLOW_LAMBDA_STEPS`), since the
+  music term costs smoothness.
 
 A music weight whose dance is not smooth or is a replay is not chosen.
 The music weights are tried at that ``lambda`` and successor cost only.
@@ -84,13 +87,17 @@ MAX_REPLAY = 0.6
 #: Smooth enough: the mean transition cost along the path at most this many good jumps.
 MAX_TRANSITION = 1.0
 HELDOUT_TAKES = 12
-#: How the music weight is chosen: ``w`` (the default: the largest within
+#: How the music weight is chosen: ``follow`` (the default), ``w`` (the largest within
 #: :data:`MUSIC_TOLERANCE` of the lowest W) or ``energy`` (as energetic as the
 #: held-out dancers).
 BALANCE_RULES = ("w", "energy", "follow")
 #: Rule ``follow``: the dance's per-segment correlation of music loudness and motion
 #: intensity must reach the held-out dancers' own, and at least this.
 MIN_FOLLOW = 0.0
+#: Rule ``follow`` tries the music weights at the chosen lambda and at this many grid
+#: lambdas in all, from it upward: the music term raises the transition cost (waltz,
+#: tang2018: a music weight of 0.02 at lambda 0.01 went over the smoothness limit).
+FOLLOW_LAMBDA_STEPS = 3
 
 
 def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.ndarray,
@@ -200,8 +207,14 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     base = min(smooth, key=lambda r: r["W"])
     larger = node_rank is not None or follow is not None
     weights = sorted(set(music_weights) | (set(ENERGY_MUSIC_WEIGHTS) if larger else set()))
-    tried = [point(base["successor_cost_rel"], base["lambda"], mw) for mw in weights if mw != mw0]
-    rows += tried
+    c0 = base["successor_cost_rel"]
+    tried = [point(c0, base["lambda"], mw) for mw in weights if mw != mw0]
+    if follow is not None:  # the music term costs smoothness: a larger lambda may win it back
+        done = {(r["lambda"], r["music_weight"]) for r in rows + tried if r["successor_cost_rel"] == c0}
+        lams = [lam for lam in sorted(lambdas) if lam > base["lambda"]][:FOLLOW_LAMBDA_STEPS - 1]
+        tried += [point(c0, lam, mw) for lam in lams for mw in weights if (lam, mw) not in done]
+        tried += [r for r in rows if r["successor_cost_rel"] == c0 and r["lambda"] in lams]
+    rows += [r for r in tried if r not in rows]
     same = [base] + [r for r in tried if ok(r)]  # a weight that makes the dance a replay is not chosen
     if follow is not None:
         need = max(float(np.mean(follow[2])), MIN_FOLLOW)

@@ -27,7 +27,7 @@ from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_t
                      pack_skeleton, resync_outliers)
 from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
-from .defaults import DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER, SELECTION_LEARNER
+from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER, SELECTION_LEARNER
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
@@ -216,7 +216,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                learner_params: dict | None = None, created: str | None = None,
                description: str | None = None, rating: str = "descriptors",
                sync_method: str = "beats", solver: str = DEFAULT_SOLVER, segment_distances=None, plugins=None,
-               balance_rule: str = "w", graph: str = "auto", client=None,
+               balance_rule: str = DEFAULT_BALANCE, graph: str = "auto", client=None,
                max_uses: int = DEFAULT_MAX_USES) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
@@ -798,7 +798,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
 
 
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
-                       heldout: np.ndarray, solver, rule: str = "w", edges: EdgeList | None = None,
+                       heldout: np.ndarray, solver, rule: str = DEFAULT_BALANCE, edges: EdgeList | None = None,
                        jump: float | None = None, max_uses: int = 0) -> dict:
     """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
 

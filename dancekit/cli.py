@@ -15,7 +15,7 @@ import numpy as np
 import typer
 
 from .errors import DancekitError
-from .defaults import DEFAULT_GAP, DEFAULT_MAX_USES, DEFAULT_SOLVER
+from .defaults import DEFAULT_BALANCE, DEFAULT_GAP, DEFAULT_MAX_USES, DEFAULT_SOLVER
 from .storage import build_time
 from .plugins import host
 
@@ -188,9 +188,9 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    out: Path = typer.Option(..., help="Pack folder to write."),
                    name: Optional[str] = typer.Option(None, help="Pack name (default: the folder name)."),
                    learner: Optional[str] = typer.Option(None, help="Learner plugin (default: ridge for the descriptor rating, boosted for the paper's)."),
-                   rating: str = typer.Option("descriptors", help="Rating: descriptors (motion prior, intensity, tempo, bar phase) or paper (correlation coefficients, mRMR)."),
+                   rating: str = typer.Option("descriptors", help="Rating: descriptors (music neighbours, motion prior, intensity, tempo, bar phase) or paper (correlation coefficients, mRMR)."),
                    sync: str = typer.Option("beats", help="Motion-to-music clock: beats (music beats on the dancer's kinetic minima) or envelope (onset cross-correlation)."),
-                   balance: str = typer.Option("w", "--balance", help="Music weight of the descriptor rating: w (the largest whose held-out W is within 2 % of the lowest), energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G) or follow (the lowest held-out W whose dance follows the music's loudness at least as closely as the held-out dancers do)."),
+                   balance: str = typer.Option(DEFAULT_BALANCE, "--balance", help="Music weight of the descriptor rating: follow (the default: the lowest held-out W whose dance follows the music's loudness at least as closely as the held-out dancers do), w (the largest whose held-out W is within 2 % of the lowest), energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
                    max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times synth dances one captured segment in a song (0: no limit, the paper's plain optimum); the balance is cross-validated with it and the pack keeps it as synth's default."),
@@ -642,7 +642,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              plots: Optional[Path] = typer.Option(None, help="Folder for PNG plots."),
              seed: int = typer.Option(0, help="Random seed."),
              rating: str = typer.Option("descriptors", help="Rating of the evaluation packs: descriptors or paper."),
-             balance: str = typer.Option("w", "--balance", help="Music weight of the evaluation packs: w, energy or follow (see build-pack)."),
+             balance: str = typer.Option(DEFAULT_BALANCE, "--balance", help="Music weight of the evaluation packs: follow, w or energy (see build-pack)."),
              learner: Optional[str] = typer.Option(None, help="Learner for the evaluation packs (default ridge)."),
              sync: str = typer.Option("beats", help="Motion-to-music clock: beats or envelope."),
              walks: int = typer.Option(10, help="Independent walks averaged for random and sms."),

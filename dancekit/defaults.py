@@ -14,6 +14,11 @@ DEFAULT_GAP = 0.86
 #: small library dances a long song, :func:`dancekit.solve.use_limit`; 0: no limit, the
 #: paper's plain DP). Chosen on tang2018, see :func:`dancekit.solve.solve_varied`.
 DEFAULT_MAX_USES = 4
+#: How build-pack's balance chooses the descriptor rating's music weight (``--balance``,
+#: :mod:`dancekit.balance`): the lowest held-out W whose dance follows the music's
+#: loudness at least as closely as the held-out dancers do. Chosen on tang2018
+#: leave-one-song-out: waltz intensity correlation 0.009 (rule w) -> 0.211 at G 0.264 -> 0.258.
+DEFAULT_BALANCE = "follow"
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
 #: The rating's learner per rating kind (``build-pack --rating``).

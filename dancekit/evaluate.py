@@ -83,7 +83,7 @@ from pathlib import Path
 
 import numpy as np
 from .filters import gaussian_filter1d
-from .defaults import DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER
+from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER
 
 from .errors import ArgumentError, DancekitError
 from .balance import intensity_correlation
@@ -659,7 +659,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              learner_params: dict | None = None, lam: float | None = None, solver: str = DEFAULT_SOLVER,
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
-             foot_lock: bool = True, plugins=None, balance_rule: str = "w",
+             foot_lock: bool = True, plugins=None, balance_rule: str = DEFAULT_BALANCE,
              max_uses: int = DEFAULT_MAX_USES) -> dict:
     """Evaluate choreography methods on held-out real dances.
 

@@ -264,7 +264,7 @@ def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_t
     """The dancers' intensity follows the music's loudness (correlation ~0.6); calm nodes lie
     nearer every captured segment. The W-only rule keeps a dance that ignores the music; the
     follow rule takes the lowest-W music weight whose dance follows it at least as closely."""
-    from dancekit.balance import MIN_FOLLOW, choose_balance, intensity_correlation
+    from dancekit.balance import FOLLOW_LAMBDA_STEPS, MIN_FOLLOW, choose_balance, intensity_correlation
     from dancekit.plugins import host
 
     rng = np.random.default_rng(4)
@@ -291,6 +291,20 @@ def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_t
     assert out["music_weight"] > w_only["music_weight"] and out["intensity_corr_needed"] == pytest.approx(own)
     following = [m for m in rows if rows[m]["intensity_corr"] >= own]
     assert out["music_weight"] in following and out["W"] == min(rows[m]["W"] for m in following)
+    # with more lambdas, the weights are tried at the chosen lambda and the next larger ones
+    # too, and the pick is the lowest W over all of them that is smooth, no replay and follows
+    lams = (0.001, 0.01, 0.1, 1.0, 10.0)
+    wide = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [own]),
+                          **dict(kw, lambdas=lams))
+    base_lam = min((r for r in wide["table"] if r["music_weight"] == 0.0 and r["transition"] <= 1.0
+                    and r["replay"] <= 0.6), key=lambda r: r["W"])["lambda"]
+    up = [lam for lam in lams if lam >= base_lam][:FOLLOW_LAMBDA_STEPS]
+    weighted = {(r["lambda"], r["music_weight"]) for r in wide["table"] if r["music_weight"] > 0}
+    assert {(lam, mw) for lam in up for mw in (0.02, 0.05)} <= weighted
+    assert not any(lam not in up for lam, _ in weighted)
+    fits = [r for r in wide["table"] if r["lambda"] in up and r["intensity_corr"] >= own
+            and r["transition"] <= 1.0 and r["replay"] <= 0.6]
+    assert wide["W"] == min(r["W"] for r in fits)
     # a dancer who does not follow the music asks only for a dance that does not go against it
     free = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [-0.5]), **kw)
     assert free["intensity_corr_needed"] == MIN_FOLLOW
