@@ -44,7 +44,8 @@ not replays (share of natural-successor transitions at most
   music term costs smoothness.
 
 A music weight whose dance is not smooth or is a replay is not chosen.
-The music weights are tried at that ``lambda`` and successor cost only.
+The music weights are tried at that ``lambda`` and successor cost only (rule
+``follow``: also at the next larger lambdas).
 
 Every grid point is solved as synth solves it, with synth's limit on the uses
 of one segment (``max_uses``, :func:`dancekit.solve.solve_varied`), so the
@@ -55,14 +56,6 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import ArgumentError
-
-
-def intensity_correlation(a, b) -> float:
-    """Pearson correlation of two ``(n,)`` series (0 where either is constant or n < 3)."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if len(a) < 3 or a.std() < 1e-12 or b.std() < 1e-12:
-        return 0.0
-    return float(np.corrcoef(a, b)[0, 1])
 
 LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 #: Successor costs, in units of a good jump (the 1 % quantile of the costs of
@@ -98,6 +91,14 @@ MIN_FOLLOW = 0.0
 #: lambdas in all, from it upward: the music term raises the transition cost (waltz,
 #: tang2018: a music weight of 0.02 at lambda 0.01 went over the smoothness limit).
 FOLLOW_LAMBDA_STEPS = 3
+
+
+def intensity_correlation(a, b) -> float:
+    """Pearson correlation of two ``(n,)`` series (0 where either is constant or n < 3)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if len(a) < 3 or a.std() < 1e-12 or b.std() < 1e-12:
+        return 0.0
+    return float(np.corrcoef(a, b)[0, 1])
 
 
 def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.ndarray,

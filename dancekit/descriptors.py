@@ -52,7 +52,8 @@ NEIGHBOURS = 24
 #: and with the prior beside the music neighbours, leave-one-song-out with the
 #: limit (4 uses), W / G went 0.6476 / 0.216 -> 0.6140 / 0.264 on waltz,
 #: 0.3360 / 0.116 -> 0.3314 / 0.136 on cha-cha and stayed 0.333 / 0.17 on rumba;
-#: held-out Spearman 0.416 -> 0.455, 0.459 -> 0.467, 0.495 -> 0.558.
+#: held-out Spearman 0.416 -> 0.455, 0.459 -> 0.467, 0.495 -> 0.558 (balance rule
+#: ``w``; with rule ``follow``, the default, G is 0.258, 0.146 and 0.171).
 RATING_DESCRIPTORS = DESCRIPTOR_NAMES
 
 
