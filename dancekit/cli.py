@@ -136,13 +136,14 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
 
 @contextmanager
 def _progress(enabled: bool = True):
-    """A rich progress bar on stderr; yields a callback (stage, done, total)."""
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
+    """A rich progress bar on stderr; yields a callback (stage, done, total). rich is imported
+    only for a terminal (30 ms of a pipeline's cold start otherwise)."""
     if not (enabled and sys.stderr.isatty()):
         yield lambda *a, **k: None
         return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     tasks = {}
     with Progress(TextColumn("{task.description:<16}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), console=Console(stderr=True), transient=False) as bar:
