@@ -864,8 +864,10 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     if rule == "follow":  # each held-out take's music loudness per segment, and its dancer's own link to it
         from .balance import intensity_correlation
 
-        music = [tr["music_intensity"][refs][tr["ref_take"] == t] for t in kept]
-        own = [intensity_correlation(m, tr["intensity_rank"][refs][tr["ref_take"] == t]) for m, t in zip(music, kept)]
+        ref_music, ref_motion = tr["music_intensity"][refs], tr["intensity_rank"][refs]
+        of_take = [tr["ref_take"] == t for t in kept]
+        music = [ref_music[sel] for sel in of_take]
+        own = [intensity_correlation(ref_music[sel], ref_motion[sel]) for sel in of_take]
         follow = (tr["intensity_rank"][nodes], music, own)
     out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity,
                          max_uses=max_uses, follow=follow)

@@ -751,7 +751,8 @@ VARIETY_SLACK = 0.03
 #: Added to a segment's price rise above the rating gap (:func:`_price_rise`), rating
 #: units (the descriptor and paper ratings lie in [0, 1]).
 VARIETY_STEP = 0.002
-#: Each round a segment ends over the limit multiplies its step by this.
+#: Each round a segment ends over the limit multiplies its step by this (1.5 measured
+#: worse: cha-cha leave-one-song-out G 0.136 -> 0.129 with the motion prior in the rating).
 VARIETY_GROWTH = 2.0
 
 

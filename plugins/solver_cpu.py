@@ -149,6 +149,7 @@ def _forward_numpy_timed(H0, weighted, R_steps, work: float):
         _numpy_rate = work / spent
     return out
 
+
 #: ``DANCEKIT_SOLVER_THREADS``: ``auto`` (default: the cores other processes leave free,
 #: read when a solve starts) or a number of threads.
 THREADS_ENV = "DANCEKIT_SOLVER_THREADS"

@@ -228,6 +228,24 @@ def test_balance_prefers_low_w_among_smooth_non_replay_paths():
     assert out["lambda"] == 0.01 and out["W"] == pytest.approx(0.2)
 
 
+def _calm_nodes_balance(rng, n, w):
+    """A held-out take of ``n`` music segments over ``w`` nodes whose calm nodes lie nearer
+    every captured segment (lower W), rated by that truth plus ``mw`` times the music-loudness
+    vs node-intensity mismatch; free-ish transitions, no successors. Returns node ranks,
+    music ranks, truth, costs, successors and ``rate(k, mw)``."""
+    node_rank = np.linspace(0.0, 1.0, w)
+    music_rank = rng.random(n)
+    truth = 0.5 + 0.1 * node_rank[None, :] + 0.05 * rng.random((n, w))
+    mismatch = np.abs(music_rank[:, None] - node_rank[None, :])
+    costs = np.full((w, w), 0.1, dtype=np.float32)
+    np.fill_diagonal(costs, np.inf)
+
+    def rate(k, mw):
+        return (truth + mw * mismatch).astype(np.float32)
+
+    return node_rank, music_rank, truth, costs, np.zeros((w, w), dtype=bool), rate
+
+
 def test_balance_picks_the_music_weight_that_dances_as_energetically_as_the_dancers():
     """Calm 'hub' nodes lie a little nearer every captured segment (lower W) but the dancers
     moved at every intensity: the W-only rule keeps the calm dance, the intensity rule
@@ -235,19 +253,7 @@ def test_balance_picks_the_music_weight_that_dances_as_energetically_as_the_danc
     from dancekit.balance import INTENSITY_TOLERANCE, choose_balance
     from dancekit.plugins import host
 
-    rng = np.random.default_rng(2)
-    n, w = 40, 20
-    node_rank = np.linspace(0.0, 1.0, w)
-    music_rank = rng.random(n)
-    truth = 0.5 + 0.1 * node_rank[None, :] + 0.05 * rng.random((n, w))  # calm nodes: lower W
-    mismatch = np.abs(music_rank[:, None] - node_rank[None, :])
-    costs = np.full((w, w), 0.1, dtype=np.float32)
-    np.fill_diagonal(costs, np.inf)
-    succ = np.zeros((w, w), dtype=bool)
-
-    def rate(k, mw):
-        return (truth + mw * mismatch).astype(np.float32)
-
+    node_rank, music_rank, truth, costs, succ, rate = _calm_nodes_balance(np.random.default_rng(2), 40, 20)
     kw = dict(lambdas=(0.01,), successor_costs=(0.0,), music_weights=(0.0, 0.05, 0.2, 1.0))
     solver = host().get("solver", "numpy")
     w_only = choose_balance(rate, [truth], costs, succ, 1.0, solver, **kw)
@@ -268,20 +274,9 @@ def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_t
     from dancekit.plugins import host
 
     rng = np.random.default_rng(4)
-    n, w = 60, 24
-    node_rank = np.linspace(0.0, 1.0, w)
-    music_rank = rng.random(n)
-    dancer = np.clip(music_rank + 0.3 * rng.normal(size=n), 0, 1)
+    node_rank, music_rank, truth, costs, succ, rate = _calm_nodes_balance(rng, 60, 24)
+    dancer = np.clip(music_rank + 0.3 * rng.normal(size=len(music_rank)), 0, 1)
     own = intensity_correlation(music_rank, dancer)
-    truth = 0.5 + 0.1 * node_rank[None, :] + 0.05 * rng.random((n, w))
-    mismatch = np.abs(music_rank[:, None] - node_rank[None, :])
-    costs = np.full((w, w), 0.1, dtype=np.float32)
-    np.fill_diagonal(costs, np.inf)
-    succ = np.zeros((w, w), dtype=bool)
-
-    def rate(k, mw):
-        return (truth + mw * mismatch).astype(np.float32)
-
     kw = dict(lambdas=(0.01,), successor_costs=(0.0,), music_weights=(0.0, 0.02, 0.05, 0.2, 1.0))
     solver = host().get("solver", "numpy")
     w_only = choose_balance(rate, [truth], costs, succ, 1.0, solver, **kw)

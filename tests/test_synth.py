@@ -397,7 +397,9 @@ def test_fresh_synth_imports_no_heavy_library(tmp_path, max_uses):
     """What the README's start-up section claims: a fresh `dancekit synth` with the starter
     pack imports neither librosa, scikit-learn, pyopencl nor trimesh; with the plain solve
     (--max-uses 0) not numba (nor scipy, which numba imports) either: its work stays under
-    the numpy forward pass's budget, which the default's use-limit rounds pass."""
+    the numpy forward pass's budget. The default's use-limit rounds usually stay under it
+    too, but that budget is in seconds (solver_cpu.NUMPY_FIRST_SECONDS), so on a slow or
+    busy machine they may load numba: not asserted."""
     import subprocess
     import sys
 
