@@ -150,7 +150,10 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         motion-intensity rank and each held-out capture's mean rank (the music
         weight is then chosen for an equally energetic dance, see the module)
     max_uses : every grid point is solved as synth solves, with no segment
-        used more than this many times (:func:`dancekit.solve.solve_varied`; 0: no limit)
+        used more than this many times (:func:`dancekit.solve.solve_varied`; 0: no limit),
+        but without synth's standing limit (:func:`dancekit.feet.standing_limit`): with
+        it here too, tang2018 cha-cha (leave one song out) went from G 0.142 and take
+        replay 0.160 to G 0.139 and replay 0.346
     follow : ``(node_rank (W,), music_ranks [(n_k,)], capture_corrs (K,))``, optional (rule
         ``follow``): each node's motion-intensity rank, each held-out take's music-loudness
         rank per music segment, and each held-out dancer's own correlation of the two

@@ -42,6 +42,11 @@ SKATE_MPS = 0.25
 SOFT_REACH = 0.04
 #: Foot-lock blend in and out, seconds.
 LOCK_BLEND_S = 0.25
+#: The dance may have a foot planted in this much more of its frames than the library's
+#: segments have on average (:func:`standing_limit`). On tang2018 cha-cha (leave one song
+#: out; without the limit G 0.146, contact share 0.537, captures 0.479): 0.05 gave G 0.126
+#: and 0.433, 0.08 G 0.142 and 0.473, 0.10 G 0.140 and 0.490.
+STANDING_SLACK = 0.08
 
 
 def _rolling_percentile(x: np.ndarray, width: int, q: float) -> np.ndarray:
@@ -407,3 +412,35 @@ def lock_feet(motion, contacts: np.ndarray, blend_s: float = LOCK_BLEND_S):
     if any(w.any() for w in lift_w):
         locked = _solve_legs(locked, lift_t, lift_w)
     return locked, {"pinned_frames": pinned, "root_drop_max_m": float(drop.max()) if F else 0.0}
+
+
+def standing_shares(library, segments) -> np.ndarray | None:
+    """``(k,)`` share of frames with a foot planted in each of ``segments`` (library segment
+    indices), over the frames assembly samples (the take's frames ``rint(f0)`` to
+    ``rint(f1)``); None when the library has no contact labels.
+
+    ``library``: a pack's library arrays (``foot_contacts (N, 2)``, ``take_frame_start``,
+    ``segment_take``, ``segment_frames``)."""
+    fc = getattr(library, "foot_contacts", None)
+    if fc is None:
+        return None
+    planted = np.concatenate([[0], np.cumsum(np.asarray(fc, dtype=bool).any(axis=1))])
+    segments = np.asarray(segments, dtype=np.int64)
+    take = np.asarray(library.segment_take)[segments]
+    start = np.asarray(library.take_frame_start)
+    a0, a1 = start[take], start[take + 1]
+    f = np.rint(np.asarray(library.segment_frames, dtype=float)[segments]).astype(np.int64)
+    lo = np.clip(a0 + f[:, 0], a0, a1 - 1)
+    hi = np.clip(a0 + f[:, 1] + 1, lo + 1, a1)
+    return (planted[hi] - planted[lo]) / (hi - lo)
+
+
+def standing_limit(library, nodes) -> tuple[np.ndarray, float] | None:
+    """``(share (W,), limit)`` for :func:`dancekit.solve.solve_varied`'s ``standing``: each
+    graph node's planted share (:func:`standing_shares`) and the most the dance may
+    have, the nodes' mean plus :data:`STANDING_SLACK`; None without contact labels."""
+    share = standing_shares(library, nodes)
+    if share is None or not len(share):
+        return None
+    return share, float(share.mean() + STANDING_SLACK)
+

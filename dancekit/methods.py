@@ -305,14 +305,23 @@ class ChoreographyContext:
         """A generator seeded by the context's seed and a method name."""
         return np.random.default_rng([int(self.seed), int(self.walk), *map(ord, salt)])
 
-    def solve(self, R: np.ndarray, max_uses: int = 0) -> np.ndarray:
+    def solve(self, R: np.ndarray, max_uses: int = 0, standing=None) -> np.ndarray:
         """Path ``(n,)`` minimising eq. 3 with rating ``R (n, w)``, no segment used more than
-        ``max_uses`` times (:func:`dancekit.solve.solve_varied`; 0: no limit)."""
+        ``max_uses`` times and, with ``standing`` (:attr:`standing`), a foot planted no more
+        than that limit (:func:`dancekit.solve.solve_varied`; 0: no limit)."""
         from .solve import solve_varied
 
         res = solve_varied(np.ascontiguousarray(R, dtype=np.float32), self.transitions, lam=self.balance["lambda"],
-                           max_uses=max_uses, pins={}, solver=self.solver, g=self.g)
+                           max_uses=max_uses, standing=standing, pins={}, solver=self.solver, g=self.g)
         return np.asarray(res.path, dtype=np.int64)
+
+    @cached_property
+    def standing(self):
+        """``(share (w,), limit)``: each node's planted-foot share and the most a dance may
+        have (:func:`dancekit.feet.standing_limit`), as synth solves; None without contacts."""
+        from .feet import standing_limit
+
+        return standing_limit(self.pack.library, self.nodes)
 
 
 # -- methods -----------------------------------------------------------------
@@ -325,7 +334,7 @@ class DancekitMethod(Method):
     needs_capture = False
 
     def choose(self, ctx: ChoreographyContext) -> np.ndarray:
-        return ctx.solve(ctx.scores, max_uses=ctx.max_uses)
+        return ctx.solve(ctx.scores, max_uses=ctx.max_uses, standing=ctx.standing)
 
 
 class SmoothestMethod(Method):

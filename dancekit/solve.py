@@ -754,6 +754,12 @@ VARIETY_STEP = 0.002
 #: Each round a segment ends over the limit multiplies its step by this (1.5 measured
 #: worse: cha-cha leave-one-song-out G 0.136 -> 0.129 with the motion prior in the rating).
 VARIETY_GROWTH = 2.0
+#: :func:`solve_varied`'s standing limit: the first price on planted feet, rating units per
+#: unit of planted share, and its growth in each round the dance ends over the limit ...
+STAND_PRICE = 1e-4
+STAND_GROWTH = 1.5
+#: ... in at most this many rounds more than the use limit's.
+STAND_ROUNDS = 12
 
 
 def check_max_uses(max_uses) -> int:
@@ -814,7 +820,8 @@ def _row_prices(R: np.ndarray, rows: np.ndarray, limit: int, step: float, rounds
 
 
 def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0, counted=None,
-                 rounds: int = VARIETY_ROUNDS, step: float = VARIETY_STEP, **kwargs) -> SolveResult:
+                 rounds: int = VARIETY_ROUNDS, step: float = VARIETY_STEP, standing=None,
+                 **kwargs) -> SolveResult:
     """:func:`solve`, with no motion segment danced more than :func:`use_limit` times.
 
     Eq. 3 alone lets a few "hub" segments, calm ones that lie near every dance
@@ -852,6 +859,21 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     the pack's calmest motion on purpose. The limit is that of the counted
     segments' number.
 
+    ``standing``: ``(share (w,), limit)``, optional: each segment's share of
+    frames with a foot planted, and the most the dance may have, mean over the
+    counted music segments (synth: the library's own mean plus
+    :data:`dancekit.feet.STANDING_SLACK`). The hub segments the use limit
+    spreads are the calm ones, so with the limit alone the dance still stands
+    more than its dancers (cha-cha pack on the shared songs: a foot planted in
+    up to 62 % of frames, its captures 48 %). While a round's dance stands
+    more, a price ``nu * share`` on every counted row, on top of the use prices,
+    grows (from :data:`STAND_PRICE`, :data:`STAND_GROWTH` a round, for at most
+    :data:`STAND_ROUNDS` rounds past ``rounds``; a Lagrange multiplier, as the
+    use prices are), and the result is the best round that keeps the limit
+    (then fewest uses over, then lowest cost). The limit applies only with a
+    use limit. ``variety`` then also holds ``standing`` (the path's mean
+    share), ``standing_limit`` and ``standing_price``.
+
     ``kwargs`` go to :func:`solve` (``pins``, ``solver``, ``g``, ``jobs``,
     phrase starts). Returns a :class:`SolveResult` whose ``cost`` is eq. 3 of
     ``R`` and whose ``variety`` holds ``use_limit``, ``most_uses``, ``over``
@@ -873,26 +895,55 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
         uses = np.bincount(path[rows], minlength=w)
         return uses, int(np.maximum(uses - limit, 0).sum())
 
-    uses, over = excess(res.path)
-    best, best_over, k, path = res, over, 1, res.path
     t0 = time.perf_counter()
     slack = int(VARIETY_SLACK * rows.sum())
-    if over > slack:
-        price = _row_prices(R, rows, limit, step)
-        priced = R + price[None, :]  # only the counted rows are read by the price rise
-    stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
-    while over > slack and k < rounds:
-        price += _price_rise(priced, np.where(rows, path, -1), uses, limit, step * VARIETY_GROWTH ** stuck)
-        stuck += uses > limit
+
+    share, stand_limit = None, np.inf
+    if standing is not None:
+        share, stand_limit = np.asarray(standing[0], dtype=np.float32), float(standing[1])
+        if share.shape != (w,) or not np.isfinite(share).all() or not np.isfinite(stand_limit):
+            raise ArgumentError(f"standing needs one finite share per motion segment ({w}) and a finite limit")
+
+    def stands(path):
+        return float(share[path[rows]].mean()) if share is not None and rows.any() else 0.0
+
+    def settle(price, nu, r, k):
+        """Rounds of use prices (up to solve ``rounds``) and, while the dance stands over its
+        limit, of the price ``nu`` on planted feet (up to :data:`STAND_ROUNDS` more), from
+        path ``r``: the round that keeps
+        the standing limit (when any does) with the fewest uses over the limit, then the
+        lowest eq. 3 of R."""
+        uses, over = excess(r.path)
+
+        def rank(r, over):
+            return (stands(r.path) > stand_limit, over, r.cost)
+
+        best, best_over = r, over
+        stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
         priced = np.where(rows[:, None], R + price[None, :], R)
-        r = solve(priced, transitions, lam=lam, **kwargs)
-        k += 1
-        path = r.path
-        uses, over = excess(path)
-        r.cost = objective(R, transitions, lam, path, **phrase)
-        if over < best_over or (over == best_over and r.cost < best.cost):
-            best, best_over = r, over
+        while (over > slack and k < rounds) or (stands(r.path) > stand_limit and k < rounds + STAND_ROUNDS):
+            if over > slack:
+                price = price + _price_rise(priced, np.where(rows, r.path, -1), uses, limit,
+                                            step * VARIETY_GROWTH ** stuck)
+                stuck += uses > limit
+            if stands(r.path) > stand_limit:
+                nu = nu * STAND_GROWTH if nu else STAND_PRICE
+            priced = np.where(rows[:, None], R + price[None, :] + (np.float32(nu) * share[None, :] if nu else 0), R)
+            r = solve(priced, transitions, lam=lam, **kwargs)
+            k += 1
+            uses, over = excess(r.path)
+            r.cost = objective(R, transitions, lam, r.path, **phrase)
+            if rank(r, over) < rank(best, best_over):
+                best, best_over = r, over
+        return best, best_over, k, nu
+
+    price = np.zeros(w, dtype=np.float32)
+    if excess(res.path)[1] > slack:
+        price = _row_prices(R, rows, limit, step)
+    best, best_over, k, nu = settle(price, 0.0, res, 1)
+    stand_report = {} if share is None else {
+        "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": nu}
     best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),
-                    "over": best_over, "rounds": k}
+                    "over": best_over, "rounds": k, **stand_report}
     best.timings = dict(best.timings, variety=time.perf_counter() - t0)
     return best

@@ -187,7 +187,10 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     pack's, with which its balance was chosen; scaled up for a
     small library and a long song, :func:`dancekit.solve.use_limit`; the idle
     start and end do not count); 0 is the paper's plain optimum
-    (:func:`dancekit.solve.solve_varied`).
+    (:func:`dancekit.solve.solve_varied`). With the limit, the dance also has a
+    foot planted in no more of its frames than the library's segments on
+    average plus :data:`dancekit.feet.STANDING_SLACK`
+    (:func:`dancekit.feet.standing_limit`; ``variety.standing`` in the report).
 
     ``phrase_seams`` (good jumps, default :data:`PHRASE_SEAM`; 0 turns it
     off): what playing a take on across a section boundary of the music costs
@@ -285,8 +288,10 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
             else good_jump(pack.manifest, edges=edges)
         phrase = edges.transitions(sc + phrase_seams * jump) if graph == "sparse" else \
             Transitions.dense(dense_transitions(dense, nxt, phrase_seams * jump))
+    from .feet import standing_limit
+
     result = solve_varied(R, trans, lam=lam, max_uses=max_uses, counted=~np.asarray(mg.idle, dtype=bool),
-                          pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
+                          standing=standing_limit(pack.library, nodes), pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
                           phrase_starts=section_starts if use_phrase else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
     t = time.perf_counter()

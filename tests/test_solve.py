@@ -561,3 +561,57 @@ def test_use_limit_keeps_prices_finite_where_a_music_segment_has_one_allowed_seg
     R[:10, 1:] = np.inf
     res = solve_varied(R, T, lam=0.5, max_uses=2, solver=host().get("solver", "cpu"), g=None)
     assert (res.path[:10] == 0).all() and np.isfinite(res.cost)
+
+
+def _standing_problem(n=40, w=16, seed=9):
+    """Half the nodes plant a foot all the time (share 1) and are rated a little better
+    (the calm bias of a rating that predicts distance); the other half never do."""
+    rng = np.random.default_rng(seed)
+    R = (0.3 + 0.05 * rng.random((n, w))).astype(np.float32)
+    share = np.zeros(w, dtype=np.float32)
+    share[: w // 2] = 1.0
+    R[:, : w // 2] -= 0.02
+    T = (0.02 * rng.random((w, w))).astype(np.float32)
+    np.fill_diagonal(T, np.inf)
+    return R, T, share
+
+
+def test_standing_limit_keeps_the_dance_off_its_planted_feet():
+    from dancekit.solve import solve_varied
+
+    R, T, share = _standing_problem()
+    cpu = host().get("solver", "cpu")
+    free = solve_varied(R, T, lam=0.5, max_uses=4, solver=cpu, g=None)
+    assert share[free.path].mean() > 0.9  # with the use limit alone it stands nearly all the time
+    assert "standing" not in free.variety
+    held = solve_varied(R, T, lam=0.5, max_uses=4, standing=(share, 0.6), solver=cpu, g=None)
+    assert share[held.path].mean() <= 0.6
+    assert held.variety["standing"] == pytest.approx(share[held.path].mean(), abs=1e-4)
+    assert held.variety["standing_limit"] == 0.6 and held.variety["standing_price"] > 0
+    assert held.variety["over"] == 0
+    assert np.bincount(held.path, minlength=len(share)).max() <= held.variety["use_limit"]
+    assert held.cost == pytest.approx(objective(R, T, 0.5, held.path)) and held.cost >= free.cost - 1e-9
+    # a limit the dance already keeps changes nothing
+    loose = solve_varied(R, T, lam=0.5, max_uses=4, standing=(share, 1.0), solver=cpu, g=None)
+    assert loose.path.tolist() == free.path.tolist() and loose.variety["standing_price"] == 0.0
+    with pytest.raises(ArgumentError, match="standing"):
+        solve_varied(R, T, lam=0.5, max_uses=4, standing=(share[:3], 0.6), solver=cpu, g=None)
+
+
+def test_standing_shares_count_the_frames_assembly_samples():
+    from types import SimpleNamespace
+
+    from dancekit.feet import STANDING_SLACK, standing_limit, standing_shares
+
+    fc = np.zeros((20, 2), dtype=bool)
+    fc[0:5, 0] = True  # take 0: frames 0-9
+    fc[12:14, 1] = True  # take 1: frames 10-19
+    lib = SimpleNamespace(foot_contacts=fc, take_frame_start=np.array([0, 10, 20]),
+                          segment_take=np.array([0, 0, 1]),
+                          segment_frames=np.array([[0.2, 4.4], [4.6, 9.0], [1.0, 4.0]]))
+    share = standing_shares(lib, [0, 1, 2])
+    # frames 0..4 of take 0 (all planted), 5..9 (none: frame 5 is rint(4.6)), 11..14 of the library
+    assert share.tolist() == [1.0, 0.0, 0.5]
+    s, limit = standing_limit(lib, np.array([2, 0]))
+    assert s.tolist() == [0.5, 1.0] and limit == pytest.approx(0.75 + STANDING_SLACK)
+    assert standing_shares(SimpleNamespace(foot_contacts=None), [0]) is None

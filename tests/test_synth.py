@@ -438,5 +438,11 @@ def test_synth_dances_no_segment_more_than_the_use_limit(song, pack, results):
     assert v["most_uses"] == uses.max() and np.maximum(uses - v["use_limit"], 0).sum() == v["over"]
     assert v["over"] <= VARIETY_SLACK * len(varied.path)
     assert v["distinct_segments"] > plain.report["variety"]["distinct_segments"]
+    from dancekit.feet import standing_limit
+
+    share, most = standing_limit(pack.library, pack.graph.nodes)  # the dance stands no more than that
+    assert v["standing_limit"] == round(most, 4) and v["standing"] <= most
+    danced = varied.path[~varied.idle]  # the idle start and end do not count
+    assert v["standing"] == pytest.approx(share[danced].mean(), abs=1e-4)
     assert plain.cost <= varied.cost
     assert all(r.path.tolist() == varied.path.tolist() for r in results.values())
