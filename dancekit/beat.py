@@ -61,6 +61,14 @@ MIN_DOWNBEAT_T = 2.5
 #: A 2-beat bar is reported only when its t exceeds the best 4-beat bar's t
 #: by more than 1 / TWO_OVER_FOUR.
 TWO_OVER_FOUR = 0.75
+#: Signs of the accent cues (onset, low band, chroma change; :func:`accent_cues`) when
+#: they place the downbeat of a 4-beat bar (:func:`backbeat_phase`): the broadband onset
+#: is loudest on the backbeat (the snare on 2 and 4), the low band and the harmony change
+#: mark the bar line. Against madmom's downbeats on the 9 files in 4/4 where its beats and
+#: ours agree (6 rumba and cha-cha songs, tango, kart_grand_prix, subsea): the downbeat
+#: parity right on 9 (all three cues with their sign as accents: 7; the half-level rule
+#: before it: 6), the downbeat on 8 (6).
+BACKBEAT_SIGNS = (-1.0, 1.0, 1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -380,6 +388,17 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
     return int(m), int(p), float(t)
 
 
+def backbeat_phase(cues: np.ndarray) -> tuple[int, float]:
+    """The downbeat of a 4-beat bar: ``(phase, t)``, the beat index ``< 4`` whose sum of
+    the cues' Welch t statistics, signed by :data:`BACKBEAT_SIGNS`, is largest, and that
+    mean. ``cues``: ``(3, B)`` from :func:`accent_cues` at the music's own beats."""
+    cues = np.atleast_2d(np.asarray(cues, dtype=np.float64))
+    i = np.arange(cues.shape[1]) % 4
+    ts = [float(np.mean([s * _welch_t(c[i == p], c[i != p]) for s, c in zip(BACKBEAT_SIGNS, cues)]))
+          for p in range(4)]
+    return int(np.argmax(ts)), float(np.max(ts))
+
+
 def accent_features(samples, sample_rate, hop_length, env, spectrum=None):
     """Frame-level features the accent cues are read from: the onset
     envelope ``env`` (T,), a low-band (< ~150 Hz) onset envelope (T,) and
@@ -488,25 +507,30 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
             "music_beats": int(len(frames))}
     feats = accent_features(y, sample_rate, hop_length, env, spec) if (downbeats or level == 0.5) else None
     if level == 0.5:
-        # the dance beats are every other music beat: the parity whose bar pattern is
-        # clearer (or, with none, whose beats are more accented)
+        # the dance beats are every other music beat: those on the 4-beat bar's downbeat and
+        # third beat (:func:`backbeat_phase`, read at the music's own beats), not the backbeat
         options = [np.asarray(frames[p::2]) for p in (0, 1)]
         fits = [estimate_downbeats(accent_cues(feats, f), min_t=-np.inf, half_level=True) for f in options]
         ts = np.nan_to_num([f[2] for f in fits], nan=-np.inf)  # too few beats for any metre: nan
-        bar = None  # (metre, phase, t, level) read while choosing the parity
-        if ts.max() >= MIN_DOWNBEAT_T:
-            pick = int(np.argmax(ts))
-            bar = (*fits[pick], "dance")
+        music_cues = accent_cues(feats, frames)
+        bar = (None, None, float(ts.max()) if np.isfinite(ts.max()) else float("nan"), None)
+        best = int(np.argmax(ts))
+        if ts[best] >= MIN_DOWNBEAT_T and fits[best][0] == 3:
+            # a 3-beat bar of the dance beats: a waltz the tracker followed in eighths
+            pick, bar = best, (*fits[best], "dance")
+        elif len(frames) >= 16:
+            down, _ = backbeat_phase(music_cues)
+            pick = down % 2
+            # a bar is reported where the dance beats show one or the music's own beats show
+            # a 4-beat bar (twice the beats, a steadier statistic): 2 dance beats, from the downbeat
+            bar4 = estimate_downbeats(music_cues, meters=(4,))
+            if ts[best] >= MIN_DOWNBEAT_T:
+                bar = (2, down // 2, float(ts[best]), "dance")
+            elif bar4[0] is not None:
+                bar = (2, down // 2, bar4[2], "music")
         else:
-            # no clear bar at the dance level: a clear 4-beat bar of the music's own beats (twice
-            # the beats, a steadier statistic) gives the parity and the 2-dance-beat bar
-            bar4 = estimate_downbeats(accent_cues(feats, frames), meters=(4,))
-            if bar4[0] is not None:
-                pick, bar = bar4[1] % 2, (2, bar4[1] // 2, bar4[2], "music")
-            else:
-                acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
-                pick = int(np.argmax(acc))
-                bar = (None, None, fits[pick][2], None)
+            acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
+            pick = int(np.argmin(acc))  # too few beats for a bar: the less accented (not the backbeat)
         frames, times, strength = frames[pick::2], times[pick::2], strength[pick::2]
     elif level == 2.0:
         frames, times, strength = _double_level(env_b, rate, frames, times, strength)

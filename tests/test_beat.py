@@ -281,3 +281,40 @@ def test_ellis_beats_edge_cases():
     assert ellis_beats(short, 43.07, 120.0).tolist() == _librosa_frames(short, 120.0, 100.0).tolist()
     with pytest.raises(AudioError, match="too fast"):
         ellis_beats(np.ones(100), 43.07, 1e6)
+
+
+def test_backbeat_phase_puts_the_downbeat_on_the_kick_and_the_harmony_change_not_the_snare():
+    from dancekit.beat import backbeat_phase
+
+    rng = np.random.default_rng(11)
+    cues = rng.normal(0.0, 0.3, (3, 96))  # onset, low band, chroma change at 96 music beats
+    cues[0, 3::4] += 3.0  # a loud snare on one backbeat (beat 3 of a bar starting at index 1)
+    cues[1, 1::4] += 0.8  # the kick and the harmony change on the downbeat
+    cues[2, 1::4] += 0.8
+    phase, t = backbeat_phase(cues)
+    assert phase == 1 and t > 2
+    # read as plain accents, the loud snare takes the bar
+    assert estimate_downbeats(cues, meters=(4,))[1] == 3
+
+
+def test_half_level_dances_on_the_downbeat_and_third_beat_not_the_backbeat():
+    # kart_grand_prix (136 BPM, 4/4) danced at half tempo. The reference: madmom 0.16.1's
+    # DBN downbeat tracker (run outside this project; it needs numpy < 1.24), whose beats
+    # and ours agree within 70 ms on the whole song; its beats 1 to 4 of six bars:
+    first = np.array([1.34, 19.11, 36.89, 54.67, 72.45, 90.23])
+    second = np.array([1.78, 19.56, 37.34, 55.11, 72.89, 90.67])
+    third = np.array([0.45, 18.22, 36.0, 53.78, 71.56, 89.34])
+    fourth = np.array([0.89, 18.67, 36.45, 54.23, 72.0, 89.78])
+    from dancekit.audio import load_audio
+    from tests.datapaths import data_dir
+
+    audio = load_audio(data_dir("music", "supertuxkart-data", "kart_grand_prix.ogg"))
+    half = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=68.0)
+    assert half.info["level"] == 0.5 and half.beats_per_bar == 2
+
+    def hit(times, ref):  # each reference beat has one of ``times`` within 70 ms
+        return np.abs(np.asarray(times)[None, :] - ref[:, None]).min(axis=1) < 0.07
+
+    assert hit(half.times, first).all() and hit(half.times, third).all()
+    assert not hit(half.times, second).any() and not hit(half.times, fourth).any()
+    assert hit(half.downbeat_times, first).all() and not hit(half.downbeat_times, third).any()
