@@ -65,9 +65,13 @@ TWO_OVER_FOUR = 0.75
 #: they place the downbeat of a 4-beat bar (:func:`backbeat_phase`): the broadband onset
 #: is loudest on the backbeat (the snare on 2 and 4), the low band and the harmony change
 #: mark the bar line. Against madmom's downbeats on the 9 files in 4/4 where its beats and
-#: ours agree (6 rumba and cha-cha songs, tango, kart_grand_prix, subsea): the downbeat
-#: parity right on 9 (all three cues with their sign as accents: 7; the half-level rule
-#: before it: 6), the downbeat on 8 (6).
+#: ours agree (6 rumba and cha-cha songs, tango, kart_grand_prix, subsea), read at half
+#: tempo: the dance beats on beats 1 and 3 on 9 and the downbeats on madmom's on 8 (the
+#: half-level rule before it: 6 and 5). Used for the parity and bar of half-tempo dance
+#: beats only. Tried for every 4-beat bar read at the music's own beats too (the metre
+#: still chosen by the plain cues): tang2018 leave-one-song-out cha-cha G 0.142 -> 0.122
+#: and its takes' bar agreement with the dancers 3/4 -> 2/4, rumba G 0.157 -> 0.169 but
+#: agreement 3/6 -> 2/6; not kept.
 BACKBEAT_SIGNS = (-1.0, 1.0, 1.0)
 
 
@@ -521,13 +525,15 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         elif len(frames) >= 16:
             down, _ = backbeat_phase(music_cues)
             pick = down % 2
-            # a bar is reported where the dance beats show one or the music's own beats show
-            # a 4-beat bar (twice the beats, a steadier statistic): 2 dance beats, from the downbeat
+            m_d, p_d, t_d = fits[pick]
             bar4 = estimate_downbeats(music_cues, meters=(4,))
-            if ts[best] >= MIN_DOWNBEAT_T:
-                bar = (2, down // 2, float(ts[best]), "dance")
-            elif bar4[0] is not None:
-                bar = (2, down // 2, bar4[2], "music")
+            if t_d >= MIN_DOWNBEAT_T and m_d == 4:
+                # the dance beats show a 4-beat bar of their own: the music was tracked in
+                # eighths (rumba takes at 161 and 129 BPM, 80 and 65 by madmom), that bar stands
+                bar = (m_d, p_d, t_d, "dance")
+            elif t_d >= MIN_DOWNBEAT_T or bar4[0] is not None:
+                # a 4/4 bar is 2 dance beats, from the music's downbeat; the t is the clearer one's
+                bar = (2, down // 2, t_d if t_d >= MIN_DOWNBEAT_T else bar4[2], "dance" if t_d >= MIN_DOWNBEAT_T else "music")
         else:
             acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
             pick = int(np.argmin(acc))  # too few beats for a bar: the less accented (not the backbeat)
