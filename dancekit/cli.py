@@ -397,6 +397,14 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pins, constraints, s
         typer.echo(f"seams: {sm['seams']}, max speed {sm['seam_max_speed_mps']} m/s at seams vs "
                    f"{sm['inside_max_speed_mps']} inside; max accel {sm['seam_max_accel_mps2']} vs "
                    f"{sm['inside_max_accel_mps2']} m/s^2")
+    v, ft = report.get("variety") or {}, report.get("feet") or {}
+    if v.get("max_uses"):
+        typer.echo(f"variety: {v['distinct_segments']} distinct segments, most used {v['most_uses']} times "
+                   f"(limit {v['use_limit']}; over it by {v['over']}; {v['rounds']} solves)")
+    if "contact_share" in ft:
+        stand = f" (limit {v['standing_limit']:.0%})" if "standing_limit" in v else ""
+        typer.echo(f"feet: a foot planted in {ft['contact_share']:.0%} of frames{stand}, skating "
+                   f"{ft['skating']:.1%} of those, lock {'on' if ft.get('foot_lock') else 'off'}")
 
 
 def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pins, constraints, settings,

@@ -151,6 +151,12 @@ def test_bvh_output_reads_back(song, small_pack, tmp_path, capsys):
     assert main(["synth", str(song), "--pack", str(small_pack[0]), "--out", str(out), "--format", "bvh"]) == 0
     take = BvhImporter().read(out / "hacienda.bvh")[0]
     assert take.motion.skeleton.is_canonical and take.motion.n_frames > 100
+    # the summary says how varied the dance is and how it stands, with the report's figures
+    text = capsys.readouterr().out
+    report = json.loads((out / "hacienda.choreography.json").read_text())["report"]
+    v, ft = report["variety"], report["feet"]
+    assert f"variety: {v['distinct_segments']} distinct segments, most used {v['most_uses']} times" in text
+    assert f"feet: a foot planted in {ft['contact_share']:.0%} of frames (limit {v['standing_limit']:.0%})" in text
 
 
 def tone(path, seconds, sr=22050, silent=False):
