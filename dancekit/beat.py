@@ -393,9 +393,10 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
 
 
 def backbeat_phase(cues: np.ndarray) -> tuple[int, float]:
-    """The downbeat of a 4-beat bar: ``(phase, t)``, the beat index ``< 4`` whose sum of
-    the cues' Welch t statistics, signed by :data:`BACKBEAT_SIGNS`, is largest, and that
-    mean. ``cues``: ``(3, B)`` from :func:`accent_cues` at the music's own beats."""
+    """The downbeat of a 4-beat bar: ``(phase, t)``, the beat index ``< 4`` whose mean of
+    the cues' Welch t statistics (that beat of the bar against the others), signed by
+    :data:`BACKBEAT_SIGNS`, is largest, and that mean. ``cues``: ``(3, B)`` from
+    :func:`accent_cues` at the music's own beats."""
     cues = np.atleast_2d(np.asarray(cues, dtype=np.float64))
     i = np.arange(cues.shape[1]) % 4
     ts = [float(np.mean([s * _welch_t(c[i == p], c[i != p]) for s, c in zip(BACKBEAT_SIGNS, cues)]))
@@ -531,9 +532,10 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
                 # the dance beats show a 4-beat bar of their own: the music was tracked in
                 # eighths (rumba takes at 161 and 129 BPM, 80 and 65 by madmom), that bar stands
                 bar = (m_d, p_d, t_d, "dance")
-            elif t_d >= MIN_DOWNBEAT_T or bar4[0] is not None:
-                # a 4/4 bar is 2 dance beats, from the music's downbeat; the t is the clearer one's
-                bar = (2, down // 2, t_d if t_d >= MIN_DOWNBEAT_T else bar4[2], "dance" if t_d >= MIN_DOWNBEAT_T else "music")
+            elif t_d >= MIN_DOWNBEAT_T:  # a 4/4 bar is 2 dance beats, from the music's downbeat
+                bar = (2, down // 2, t_d, "dance")
+            elif bar4[0] is not None:  # none at the dance level: the music's own 4-beat bar
+                bar = (2, down // 2, bar4[2], "music")
         else:
             acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
             pick = int(np.argmin(acc))  # too few beats for a bar: the less accented (not the backbeat)

@@ -907,42 +907,32 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     def stands(path):
         return float(share[path[rows]].mean()) if share is not None and rows.any() else 0.0
 
-    def settle(price, nu, r, k):
-        """Rounds of use prices (up to solve ``rounds``) and, while the dance stands over its
-        limit, of the price ``nu`` on planted feet (up to :data:`STAND_ROUNDS` more), from
-        path ``r``: the round that keeps
-        the standing limit (when any does) with the fewest uses over the limit, then the
-        lowest eq. 3 of R."""
-        uses, over = excess(r.path)
-
-        def rank(r, over):
-            return (stands(r.path) > stand_limit, over, r.cost)
-
-        best, best_over = r, over
-        stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
-        priced = np.where(rows[:, None], R + price[None, :], R)
-        while (over > slack and k < rounds) or (stands(r.path) > stand_limit and k < rounds + STAND_ROUNDS):
-            if over > slack:
-                price = price + _price_rise(priced, np.where(rows, r.path, -1), uses, limit,
-                                            step * VARIETY_GROWTH ** stuck)
-                stuck += uses > limit
-            if stands(r.path) > stand_limit:
-                nu = nu * STAND_GROWTH if nu else STAND_PRICE
-            priced = np.where(rows[:, None], R + price[None, :] + (np.float32(nu) * share[None, :] if nu else 0), R)
-            r = solve(priced, transitions, lam=lam, **kwargs)
-            k += 1
-            uses, over = excess(r.path)
-            r.cost = objective(R, transitions, lam, r.path, **phrase)
-            if rank(r, over) < rank(best, best_over):
-                best, best_over = r, over
-        return best, best_over, k, nu
+    def rank(r, over):  # keeping the standing limit first, then the fewest uses over, then eq. 3
+        return (stands(r.path) > stand_limit, over, r.cost)
 
     price = np.zeros(w, dtype=np.float32)
-    if excess(res.path)[1] > slack:
+    uses, over = excess(res.path)
+    if over > slack:
         price = _row_prices(R, rows, limit, step)
-    best, best_over, k, nu = settle(price, 0.0, res, 1)
+    r, best, best_over, best_nu, nu, k = res, res, over, 0.0, 0.0, 1
+    stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
+    priced = np.where(rows[:, None], R + price[None, :], R)
+    while (over > slack and k < rounds) or (stands(r.path) > stand_limit and k < rounds + STAND_ROUNDS):
+        if over > slack:
+            price = price + _price_rise(priced, np.where(rows, r.path, -1), uses, limit,
+                                        step * VARIETY_GROWTH ** stuck)
+            stuck += uses > limit
+        if stands(r.path) > stand_limit:  # the price on planted feet grows while the dance stands too much
+            nu = nu * STAND_GROWTH if nu else STAND_PRICE
+        priced = np.where(rows[:, None], R + price[None, :] + (np.float32(nu) * share[None, :] if nu else 0), R)
+        r = solve(priced, transitions, lam=lam, **kwargs)
+        k += 1
+        uses, over = excess(r.path)
+        r.cost = objective(R, transitions, lam, r.path, **phrase)
+        if rank(r, over) < rank(best, best_over):
+            best, best_over, best_nu = r, over, nu
     stand_report = {} if share is None else {
-        "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": nu}
+        "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": best_nu}
     best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),
                     "over": best_over, "rounds": k, **stand_report}
     best.timings = dict(best.timings, variety=time.perf_counter() - t0)
