@@ -96,7 +96,9 @@ class Beats:
         own tracked beats, seconds), ``music_tempo_bpm`` and ``music_beats``
         (their count), ``downbeat_level`` (``dance``: the bar read at the
         dance beats; ``music``: at half level, read as a 4-beat bar of the
-        music's own beats where the dance beats show none; None: no bar).
+        music's own beats where the dance beats show none; ``pairs``: at the
+        music's own level, a 4-beat bar read as a 2-beat bar of every other
+        beat where the beats show none; None: no bar).
     """
 
     times: np.ndarray
@@ -549,8 +551,18 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         if level == 0.5:
             m, phase, t_best, info["downbeat_level"] = bar
         else:
-            m, phase, t_best = estimate_downbeats(accent_cues(feats, frames))
+            cues = accent_cues(feats, frames)
+            m, phase, t_best = estimate_downbeats(cues)
             info["downbeat_level"] = "dance" if m is not None else None
+            if m is None and level == 1.0 and len(frames) >= 32:
+                # no bar on the beats themselves: read every other beat as half tempo does; a
+                # clear 2-beat bar there, at the parity of the backbeat reading's downbeat, is
+                # the music's 4/4 bar
+                down, _ = backbeat_phase(cues)
+                m_d, _, t_d = estimate_downbeats(accent_cues(feats, frames[down % 2::2]), min_t=-np.inf,
+                                                 half_level=True)
+                if m_d == 2 and t_d >= MIN_DOWNBEAT_T:
+                    m, phase, t_best, info["downbeat_level"] = 4, down, t_d, "pairs"
     info["downbeat_t"] = t_best
     down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
     if len(times) < 2:

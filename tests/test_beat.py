@@ -297,24 +297,42 @@ def test_backbeat_phase_puts_the_downbeat_on_the_kick_and_the_harmony_change_not
     assert estimate_downbeats(cues, meters=(4,))[1] == 3
 
 
-def test_half_level_dances_on_the_downbeat_and_third_beat_not_the_backbeat():
-    # kart_grand_prix (136 BPM, 4/4) danced at half tempo. The reference: madmom 0.16.1's
-    # DBN downbeat tracker (run outside this project; it needs numpy < 1.24), whose beats
-    # and ours agree within 70 ms on the whole song; its beats 1 to 4 of six bars:
-    first = np.array([1.34, 19.11, 36.89, 54.67, 72.45, 90.23])
-    second = np.array([1.78, 19.56, 37.34, 55.11, 72.89, 90.67])
-    third = np.array([0.45, 18.22, 36.0, 53.78, 71.56, 89.34])
-    fourth = np.array([0.89, 18.67, 36.45, 54.23, 72.0, 89.78])
+#: kart_grand_prix (136 BPM, 4/4): madmom 0.16.1's DBN downbeat tracker (run outside this
+#: project; it needs numpy < 1.24), whose beats and ours agree within 70 ms on the whole
+#: song; its beats 1 to 4 of six bars, seconds.
+KART_BEATS = {1: np.array([1.34, 19.11, 36.89, 54.67, 72.45, 90.23]),
+              2: np.array([1.78, 19.56, 37.34, 55.11, 72.89, 90.67]),
+              3: np.array([0.45, 18.22, 36.0, 53.78, 71.56, 89.34]),
+              4: np.array([0.89, 18.67, 36.45, 54.23, 72.0, 89.78])}
+
+
+def _hit(times, ref):
+    """Each reference beat has one of ``times`` within 70 ms."""
+    return np.abs(np.asarray(times)[None, :] - ref[:, None]).min(axis=1) < 0.07
+
+
+def _kart():
     from dancekit.audio import load_audio
     from tests.datapaths import data_dir
 
-    audio = load_audio(data_dir("music", "supertuxkart-data", "kart_grand_prix.ogg"))
+    return load_audio(data_dir("music", "supertuxkart-data", "kart_grand_prix.ogg"))
+
+
+def test_half_level_dances_on_the_downbeat_and_third_beat_not_the_backbeat():
+    audio = _kart()
     half = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=68.0)
     assert half.info["level"] == 0.5 and half.beats_per_bar == 2
+    assert _hit(half.times, KART_BEATS[1]).all() and _hit(half.times, KART_BEATS[3]).all()
+    assert not _hit(half.times, KART_BEATS[2]).any() and not _hit(half.times, KART_BEATS[4]).any()
+    assert _hit(half.downbeat_times, KART_BEATS[1]).all() and not _hit(half.downbeat_times, KART_BEATS[3]).any()
 
-    def hit(times, ref):  # each reference beat has one of ``times`` within 70 ms
-        return np.abs(np.asarray(times)[None, :] - ref[:, None]).min(axis=1) < 0.07
 
-    assert hit(half.times, first).all() and hit(half.times, third).all()
-    assert not hit(half.times, second).any() and not hit(half.times, fourth).any()
-    assert hit(half.downbeat_times, first).all() and not hit(half.downbeat_times, third).any()
+def test_a_bar_the_beats_do_not_show_is_read_from_every_other_beat():
+    # at its own tempo no metre stands out on kart_grand_prix's beats (t 1.0); every other
+    # beat, at the downbeat's parity, shows a clear 2-beat bar: the 4/4 bar
+    audio = _kart()
+    full = track_beats(audio.samples, audio.sample_rate)
+    assert full.info["level"] == 1.0 and full.beats_per_bar == 4 and full.info["downbeat_level"] == "pairs"
+    assert _hit(full.downbeat_times, KART_BEATS[1]).all()
+    for k in (2, 3, 4):
+        assert not _hit(full.downbeat_times, KART_BEATS[k]).any()
