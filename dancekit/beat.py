@@ -406,6 +406,12 @@ def backbeat_phase(cues: np.ndarray) -> tuple[int, float]:
     return int(np.argmax(ts)), float(np.max(ts))
 
 
+def _every_other_beat_bar(feats: dict, frames: np.ndarray, parity: int):
+    """:func:`estimate_downbeats` (no confidence floor, ``half_level``) of the music beats
+    ``frames[parity::2]``: the bar as half tempo reads it."""
+    return estimate_downbeats(accent_cues(feats, np.asarray(frames)[parity::2]), min_t=-np.inf, half_level=True)
+
+
 def accent_features(samples, sample_rate, hop_length, env, spectrum=None):
     """Frame-level features the accent cues are read from: the onset
     envelope ``env`` (T,), a low-band (< ~150 Hz) onset envelope (T,) and
@@ -517,7 +523,7 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         # the dance beats are every other music beat: those on the 4-beat bar's downbeat and
         # third beat (:func:`backbeat_phase`, read at the music's own beats), not the backbeat
         options = [np.asarray(frames[p::2]) for p in (0, 1)]
-        fits = [estimate_downbeats(accent_cues(feats, f), min_t=-np.inf, half_level=True) for f in options]
+        fits = [_every_other_beat_bar(feats, frames, p) for p in (0, 1)]
         ts = np.nan_to_num([f[2] for f in fits], nan=-np.inf)  # too few beats for any metre: nan
         music_cues = accent_cues(feats, frames)
         bar = (None, None, float(ts.max()) if np.isfinite(ts.max()) else float("nan"), None)
@@ -559,8 +565,7 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
                 # clear 2-beat bar there, at the parity of the backbeat reading's downbeat, is
                 # the music's 4/4 bar
                 down, _ = backbeat_phase(cues)
-                m_d, _, t_d = estimate_downbeats(accent_cues(feats, frames[down % 2::2]), min_t=-np.inf,
-                                                 half_level=True)
+                m_d, _, t_d = _every_other_beat_bar(feats, frames, down % 2)
                 if m_d == 2 and t_d >= MIN_DOWNBEAT_T:
                     m, phase, t_best, info["downbeat_level"] = 4, down, t_d, "pairs"
     info["downbeat_t"] = t_best

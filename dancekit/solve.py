@@ -907,30 +907,31 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     def stands(path):
         return float(share[path[rows]].mean()) if share is not None and rows.any() else 0.0
 
-    def rank(r, over):  # keeping the standing limit first, then the fewest uses over, then eq. 3
-        return (stands(r.path) > stand_limit, over, r.cost)
-
     price = np.zeros(w, dtype=np.float32)
     uses, over = excess(res.path)
     if over > slack:
         price = _row_prices(R, rows, limit, step)
-    r, best, best_over, best_nu, nu, k = res, res, over, 0.0, 0.0, 1
+    r, stood, nu, k = res, stands(res.path), 0.0, 1
+    # the best round: keeping the standing limit first, then the fewest uses over, then eq. 3 of R
+    best, best_key, best_nu = res, (stood > stand_limit, over, res.cost), 0.0
     stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
     priced = np.where(rows[:, None], R + price[None, :], R)
-    while (over > slack and k < rounds) or (stands(r.path) > stand_limit and k < rounds + STAND_ROUNDS):
+    while (over > slack and k < rounds) or (stood > stand_limit and k < rounds + STAND_ROUNDS):
         if over > slack:
             price = price + _price_rise(priced, np.where(rows, r.path, -1), uses, limit,
                                         step * VARIETY_GROWTH ** stuck)
             stuck += uses > limit
-        if stands(r.path) > stand_limit:  # the price on planted feet grows while the dance stands too much
+        if stood > stand_limit:  # the price on planted feet grows while the dance stands too much
             nu = nu * STAND_GROWTH if nu else STAND_PRICE
         priced = np.where(rows[:, None], R + price[None, :] + (np.float32(nu) * share[None, :] if nu else 0), R)
         r = solve(priced, transitions, lam=lam, **kwargs)
         k += 1
         uses, over = excess(r.path)
+        stood = stands(r.path)
         r.cost = objective(R, transitions, lam, r.path, **phrase)
-        if rank(r, over) < rank(best, best_over):
-            best, best_over, best_nu = r, over, nu
+        if (stood > stand_limit, over, r.cost) < best_key:
+            best, best_key, best_nu = r, (stood > stand_limit, over, r.cost), nu
+    best_over = best_key[1]
     stand_report = {} if share is None else {
         "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": best_nu}
     best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),

@@ -291,7 +291,8 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     from .feet import standing_limit
 
     result = solve_varied(R, trans, lam=lam, max_uses=max_uses, counted=~np.asarray(mg.idle, dtype=bool),
-                          standing=standing_limit(pack.library, nodes), pins=pin_map, solver=host().get("solver", solver), g=g, jobs=jobs,
+                          standing=standing_limit(pack.library, nodes), pins=pin_map,
+                          solver=host().get("solver", solver), g=g, jobs=jobs,
                           phrase_starts=section_starts if use_phrase else None, phrase_transitions=phrase)
     timings["solve_s"] = time.perf_counter() - t
     t = time.perf_counter()

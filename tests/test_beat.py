@@ -336,3 +336,16 @@ def test_a_bar_the_beats_do_not_show_is_read_from_every_other_beat():
     assert _hit(full.downbeat_times, KART_BEATS[1]).all()
     for k in (2, 3, 4):
         assert not _hit(full.downbeat_times, KART_BEATS[k]).any()
+
+
+def test_half_level_keeps_the_dance_beats_own_four_beat_bar_where_the_music_was_tracked_in_eighths():
+    # DANCE_R_5: the tracker follows its music at 161.5 BPM, madmom (see KART_BEATS) at 80 BPM
+    # in 4/4. At the dance's 80.7 BPM the dance beats are the real beats and show a 4-beat bar
+    # of their own, which must stand (read as 2 dance beats, the rumba takes' bars broke)
+    from dancekit.audio import load_audio
+    from tests.datapaths import data_dir
+
+    audio = load_audio(data_dir("tang2018", "DANCE_R_5", "audio.mp3"))
+    half = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=80.7)
+    assert half.info["level"] == 0.5 and half.info["music_tempo_bpm"] > 150
+    assert half.beats_per_bar == 4 and half.info["downbeat_level"] == "dance"
