@@ -210,6 +210,10 @@ def _next_fast_len(n: int) -> int:
     return best
 
 
+#: Onset frames per block of :func:`tempogram`'s autocorrelations.
+TEMPOGRAM_CHUNK = 256
+
+
 def tempogram(env: np.ndarray, sample_rate: int, hop: int = HOP, ac_seconds: float = 8.0):
     """Mean autocorrelation tempogram of an onset envelope: 8 s Hann-windowed
     autocorrelations at every frame, each divided by its largest value, averaged
@@ -224,12 +228,18 @@ def tempogram(env: np.ndarray, sample_rate: int, hop: int = HOP, ac_seconds: flo
     win = int(int(ac_seconds * sample_rate) // hop)
     n = len(x)
     padded = np.pad(x, win // 2, mode="linear_ramp", end_values=(0, 0))
-    frames = np.lib.stride_tricks.sliding_window_view(padded, win)[:n] * hann(win)
+    frames = np.lib.stride_tricks.sliding_window_view(padded, win)[:n]
+    window = hann(win)
     size = _next_fast_len(2 * win - 1)
-    spec = np.fft.rfft(frames, n=size, axis=1)
-    ac = np.fft.irfft(spec.real ** 2 + spec.imag ** 2, n=size, axis=1)[:, :win]
-    peak = np.max(np.abs(ac), axis=1, keepdims=True)
-    ac = ac / np.where(peak < np.finfo(np.float64).tiny, 1.0, peak)
+    ac = np.empty((n, win))
+    # TEMPOGRAM_CHUNK frames at a time: the spectra of a whole song at once are ~80 MB of
+    # fresh pages (0.22 s on a fresh process's first call against 0.09 s chunked; the same
+    # once warm), and the normalised rows land in ``ac`` so the mean is the same sum.
+    for s in range(0, n, TEMPOGRAM_CHUNK):
+        spec = np.fft.rfft(frames[s:s + TEMPOGRAM_CHUNK] * window, n=size, axis=1)
+        block = np.fft.irfft(spec.real ** 2 + spec.imag ** 2, n=size, axis=1)[:, :win]
+        peak = np.max(np.abs(block), axis=1, keepdims=True)
+        ac[s:s + TEMPOGRAM_CHUNK] = block / np.where(peak < np.finfo(np.float64).tiny, 1.0, peak)
     bpms = np.empty(win)
     bpms[0] = np.inf
     bpms[1:] = 60.0 * sample_rate / (hop * np.arange(1.0, win))

@@ -97,12 +97,13 @@ _layer_lock = threading.Lock()
 #: numba costs; then the kernels load. A process that needs the kernels anyway loses at
 #: most that much, and one that does not never pays for them (a use-limited dance,
 #: ``solve_varied``, solves 4-24 rounds of one chain: a 3-min song with the starter pack
-#: takes 15 rounds, 0.63-0.65 s in all on numpy). The prediction is this solve's relaxations
+#: takes 15 rounds, 0.31-0.34 s in all on numpy). The prediction is this solve's relaxations
 #: (steps x w^2, or steps x edges) at the rate numpy last reached here, or at
-#: :data:`NUMPY_RATE_PRIOR` before the first; measured on a 2-core machine, numpy relaxes
-#: 7-10e8 a second at w <= 1000 and 3.4e8 at w = 2000. ``0.0`` always loads the kernels.
+#: :data:`NUMPY_RATE_PRIOR` before the first; measured on a 2-core machine, numpy's dense
+#: pass relaxes 2.2-2.7e9 a second at w <= 1000, 1.9e9 at w = 2000 and 1.4e9 at 4000.
+#: ``0.0`` always loads the kernels.
 NUMPY_FIRST_SECONDS = 0.7
-NUMPY_RATE_PRIOR = 5e8
+NUMPY_RATE_PRIOR = 1.5e9
 _numpy_seconds = 0.0
 _numpy_rate = None
 _kernels = None
