@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import AudioError
+from .errors import ArgumentError, AudioError
 from .spectral import segment_means
 
 #: Tempo range (BPM) preferred when nothing else decides the tempo octave.
@@ -454,7 +454,8 @@ def accent_cues(features: dict, frames: np.ndarray) -> np.ndarray:
 
 def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | None = None,
                 prefer_periods_seconds=None, hop_length: int = 512, tightness: float = 100.0,
-                downbeats: bool = True, name: str | None = None, spectrum=None) -> Beats:
+                downbeats: bool = True, name: str | None = None, spectrum=None,
+                meter_prior: int | None = None) -> Beats:
     """Beat-track music with Ellis' DP tracker and a tempo-octave rule.
 
     Parameters
@@ -474,6 +475,12 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     name : str, optional, the file name for error messages
     spectrum : :class:`dancekit.spectral.Spectrum`, optional, the song's
         analysis when the caller has it (else it is computed here)
+    meter_prior : int, optional, beats per bar (2, 3 or 4) the caller knows the
+        music is in (a pack's or a genre's metre). Where the music's own cues
+        show no clear bar at the dance beats, its bar phase is still read at
+        this metre (:func:`estimate_downbeats` with no confidence threshold;
+        ``info["downbeat_level"]`` is then ``"prior"``, ``info["downbeat_t"]``
+        its t). Not used at half tempo, whose bar comes from the music's beats.
 
     Returns
     -------
@@ -491,6 +498,8 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
 
     where = name if name is not None else "the audio"
     no_beats = f"no beats found in {where}; give music with a steady pulse"
+    if meter_prior is not None and meter_prior not in (2, 3, 4):
+        raise ArgumentError(f"meter_prior must be 2, 3 or 4 beats per bar, got {meter_prior!r}")
     y = np.asarray(samples, dtype=np.float32)
     if y.ndim != 1 or len(y) < 2 * hop_length:
         raise AudioError(no_beats)
@@ -568,6 +577,10 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
                 m_d, _, t_d = _every_other_beat_bar(feats, frames, down % 2)
                 if m_d == 2 and t_d >= MIN_DOWNBEAT_T:
                     m, phase, t_best, info["downbeat_level"] = 4, down, t_d, "pairs"
+            if m is None and meter_prior and len(frames) >= 4 * int(meter_prior):
+                # the metre is known but the cues show no clear bar: the best phase at that metre
+                m, phase, t_best = estimate_downbeats(cues, min_t=-np.inf, meters=(int(meter_prior),))
+                info["downbeat_level"] = "prior"
     info["downbeat_t"] = t_best
     down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
     if len(times) < 2:

@@ -131,8 +131,10 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
                    start_s: float | None = None, end_s: float | None = None) -> MusicGrid:
     """Beats, the grid over the whole song and the music segments (pairs) a pack's unit asks for.
 
+    The pack's metre (``pack_beats_per_bar``) is the tracker's ``meter_prior``: music
+    whose cues show no clear bar has its bar phase read at that metre.
     ``unit`` ``bar`` cuts at the music's downbeats when its metre is the
-    pack's (``pack_beats_per_bar``); otherwise (or with no metre found) in
+    pack's; otherwise (or with no metre found) in
     groups of the pack's beats per bar from the first downbeat (or beat), so
     the steps stay on beats. ``start_s`` / ``end_s`` keep only the segments
     inside that span of the music (seconds).
@@ -142,8 +144,9 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
     from .spectral import analyse
 
     spectrum = analyse(audio.samples, audio.sample_rate)
+    prior = int(pack_beats_per_bar) if pack_beats_per_bar in (2, 3, 4) else None
     beats = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=tempo_hint_bpm, name=str(audio.path),
-                        spectrum=spectrum)
+                        spectrum=spectrum, meter_prior=prior)
     if len(beats.times) < 3:
         raise AudioError(f"{audio.path}: only {len(beats.times)} beats found; give music at least "
                          "two beats long with a steady pulse")
@@ -343,6 +346,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
                                   "music_bpm": beats.info.get("music_tempo_bpm")},
                         "meter": {"beats_per_bar": beats.beats_per_bar,
                                   "downbeat_t": _round(beats.info.get("downbeat_t")),
+                                  "downbeat_source": beats.info.get("downbeat_level"),
                                   "downbeats": int(len(beats.downbeats))},
                         "coverage": coverage_report(bounds, mg.idle, audio.duration),
                         "sections": len(sections), "phrase_seams": phrase_seam_report(

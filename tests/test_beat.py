@@ -8,7 +8,7 @@ import pytest
 
 from dancekit.beat import (Beats, choose_tempo, estimate_downbeats, onset_envelope,
                            pulse_clarity, track_beats)
-from dancekit.errors import AudioError
+from dancekit.errors import ArgumentError, AudioError
 
 SR = 22050
 
@@ -76,6 +76,41 @@ def test_even_clicks_give_no_downbeats():
     beats = track_beats(y, SR)
     assert beats.beats_per_bar is None and beats.downbeats.size == 0
     assert beats.info["downbeat_level"] is None
+
+
+def _faint_bar_track(seconds, meter, phase, seed, thump=0.04):
+    """Clicks of jittered loudness whose every ``meter``-th (from ``phase``) carries a faint
+    80 Hz thump: a bar too faint for the tracker's own confidence threshold."""
+    rng = np.random.default_rng(seed)
+    y = np.zeros(int(seconds * SR))
+    t = np.arange(0.5, seconds - 0.1, 60.0 / 110.0)
+    n = int(0.03 * SR)
+    s = np.arange(n) / SR
+    click = np.sin(2 * np.pi * 1000 * s) * np.exp(-s / 0.005)
+    low = np.sin(2 * np.pi * 80 * s) * np.exp(-s / 0.01)
+    for i, tt in enumerate(t):
+        a = int(round(tt * SR))
+        y[a:a + n] += (0.3 + rng.uniform(-0.08, 0.08)) * click + (thump * low if i % meter == phase else 0.0)
+    y += 1e-3 * rng.standard_normal(len(y))
+    return y.astype(np.float32), t
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_known_metre_reads_the_bar_phase_of_a_faint_bar(seed):
+    y, clicks = _faint_bar_track(30.0, 3, 1, seed)
+    assert track_beats(y, SR).beats_per_bar is None  # too faint to claim a metre
+    beats = track_beats(y, SR, meter_prior=3)
+    assert beats.beats_per_bar == 3 and beats.info["downbeat_level"] == "prior"
+    nearest = np.abs(beats.downbeat_times[:, None] - clicks[None, :]).argmin(axis=1)
+    assert np.all(nearest % 3 == 1)  # every downbeat on a thumped click
+
+
+def test_a_known_metre_does_not_override_the_musics_own_bar():
+    y, clicks = click_track(110.0, 24.0, accent_every=4, accent_phase=2, seed=4)
+    beats = track_beats(y, SR, meter_prior=3)
+    assert beats.beats_per_bar == 4 and beats.info["downbeat_level"] == "dance"
+    with pytest.raises(ArgumentError, match="meter_prior"):
+        track_beats(y, SR, meter_prior=5)
 
 
 def test_estimate_downbeats_needs_confidence():
