@@ -340,6 +340,13 @@ def _welch_t(a: np.ndarray, b: np.ndarray) -> float:
     return float((a.mean() - b.mean()) / np.sqrt(va + vb + 1e-12))
 
 
+def phase_t(cues: np.ndarray, m: int) -> np.ndarray:
+    """``(m,)`` the mean over the cues ``(K, B)`` of the Welch t of the beats at each bar
+    phase ``p < m`` (``index % m == p``) against the other beats."""
+    i = np.arange(cues.shape[1]) % m
+    return np.array([np.mean([_welch_t(c[i == p], c[i != p]) for c in cues]) for p in range(m)])
+
+
 def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_level: bool = False,
                        meters: tuple = (2, 3, 4)):
     """Meter and bar phase from accent cues at the beats.
@@ -379,8 +386,7 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
     for m in meters:
         if n < 4 * m:
             continue
-        ts = [np.mean([_welch_t(c[(np.arange(n) % m) == p], c[(np.arange(n) % m) != p]) for c in cues])
-              for p in range(m)]
+        ts = phase_t(cues, m)
         fits[m] = (int(np.argmax(ts)), float(np.max(ts)))
     if not fits:
         return None, None, float("nan")
@@ -476,11 +482,13 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     spectrum : :class:`dancekit.spectral.Spectrum`, optional, the song's
         analysis when the caller has it (else it is computed here)
     meter_prior : int, optional, beats per bar (2, 3 or 4) the caller knows the
-        music is in (a pack's or a genre's metre). Where the music's own cues
-        show no clear bar at the dance beats, its bar phase is still read at
-        this metre (:func:`estimate_downbeats` with no confidence threshold;
-        ``info["downbeat_level"]`` is then ``"prior"``, ``info["downbeat_t"]``
-        its t). Not used at half tempo, whose bar comes from the music's beats.
+        music is in (a pack's metre). Where the music's cues read a 2-beat bar
+        and the prior is 4, the bar is the 4-beat one starting on whichever of
+        the 2-beat downbeats the cues accent more (``info["downbeat_level"]``
+        ``"prior"``). A bar the cues do not show is not made up from it: on the
+        six tang2018 takes whose music shows none, the best phase at the genre's
+        metre fell on madmom's downbeats no more often than chance. Not used at
+        half tempo, whose bar comes from the music's beats.
 
     Returns
     -------
@@ -577,10 +585,13 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
                 m_d, _, t_d = _every_other_beat_bar(feats, frames, down % 2)
                 if m_d == 2 and t_d >= MIN_DOWNBEAT_T:
                     m, phase, t_best, info["downbeat_level"] = 4, down, t_d, "pairs"
-            if m is None and meter_prior and len(frames) >= 4 * int(meter_prior):
-                # the metre is known but the cues show no clear bar: the best phase at that metre
-                m, phase, t_best = estimate_downbeats(cues, min_t=-np.inf, meters=(int(meter_prior),))
-                info["downbeat_level"] = "prior"
+            if m == 2 and meter_prior == 4 and len(frames) >= 16:
+                # a 2-beat bar where the metre is known to be 4: the 4-beat bar starting on
+                # one of its downbeats, whichever of the two the cues accent more (subsea: every
+                # other 2-beat downbeat is madmom's beat 3)
+                ts = phase_t(cues, 4)
+                phase = int(phase % 2 + 2 * np.argmax(ts[phase % 2::2]))
+                m, t_best, info["downbeat_level"] = 4, float(ts[phase]), "prior"
     info["downbeat_t"] = t_best
     down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
     if len(times) < 2:

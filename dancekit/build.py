@@ -23,8 +23,8 @@ import numpy as np
 from sklearn.dummy import DummyRegressor
 
 from .correlations import correlation_names, correlations
-from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_take, assume_meter, choose_unit,
-                     cut_bars, pack_skeleton, resync_outliers)
+from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_take, choose_unit, cut_bars,
+                     pack_skeleton, resync_outliers)
 from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
 from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER, SELECTION_LEARNER
@@ -400,8 +400,6 @@ def analyse_corpus(paths, motion_only, genre: str, unit: str, plugins, st: Stage
     if len(analyses) == len(paths):
         analyses, resynced = resync_outliers(analyses, list(paths), "beat", genre, use_cache, plugins=plugins,
                                              sync_method=sync_method)
-        analyses, _ = assume_meter(analyses, list(paths), genre, use_cache, sync_method=sync_method,
-                                   plugins=plugins)
         analyses, bar_clock = align_bars(analyses, list(paths), genre, use_cache, sync_method=sync_method,
                                          plugins=plugins)
     else:

@@ -151,7 +151,7 @@ SYNC_METHODS = ("beats", "envelope")
 @one_blas_thread()
 def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
                  scale_prior: float | None = None, sync_method: str = "beats",
-                 beat_shift: int = 0, meter_prior: int | None = None) -> TakeAnalysis:
+                 beat_shift: int = 0) -> TakeAnalysis:
     """Beats, sync, pairs, windows and raw features of one take.
 
     ``sync_method``: ``beats`` (default) puts the music's beats on the
@@ -164,9 +164,6 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     ``beat_shift``: move the estimated clock by this many beats (the beat
     clock cannot tell whole-beat shifts apart; :func:`align_bars` picks the
     one that puts the dancer's bar on the music's).
-    ``meter_prior``: the genre's beats per bar, for a take whose music shows no
-    clear bar of its own (:func:`assume_meter`; see
-    :func:`dancekit.beat.track_beats`).
     """
     from .beat import onset_envelope, track_beats
     from .pairs import motion_frames_for, pairs_from_beats, windows
@@ -191,9 +188,7 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     audio = take.audio
     periods = motion_periods(pos, fps)
     beats = track_beats(audio.samples, audio.sample_rate, prefer_periods_seconds=periods,
-                        name=str(audio.path), meter_prior=meter_prior)
-    if meter_prior:
-        info["meter_prior"] = int(meter_prior)
+                        name=str(audio.path))
     # absolute: the cache is keyed by the take's content, so a later run from another folder reads it
     info["audio_file"] = None if audio.path is None else str(Path(audio.path).resolve())
     info["motion_period_beats"] = (float(periods[0] * beats.tempo_bpm / 60.0) if len(periods) else None)
@@ -419,8 +414,7 @@ def _load(path: Path) -> TakeAnalysis:
 
 def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
                  use_cache: bool = True, scale_prior: float | None = None,
-                 sync_method: str = "beats", beat_shift: int = 0,
-                 meter_prior: int | None = None) -> list[TakeAnalysis]:
+                 sync_method: str = "beats", beat_shift: int = 0) -> list[TakeAnalysis]:
     """Import ``path`` with its importer from ``plugins`` (a
     :class:`dancekit.plugins.PluginHost`) and analyse each of its takes, through the cache."""
     from .take import find_importer
@@ -428,8 +422,7 @@ def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre
     path = Path(path)
     importer = find_importer(path, plugins)
     key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior, "sync": sync_method,
-                             **({"beat_shift": int(beat_shift)} if beat_shift else {}),
-                             **({"meter_prior": int(meter_prior)} if meter_prior else {})}, importer)
+                             **({"beat_shift": int(beat_shift)} if beat_shift else {})}, importer)
     cached = cache_dir() / f"{path.name}-{key}.npz"
     if use_cache and cached.exists():
         try:
@@ -444,7 +437,7 @@ def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre
         if genre:
             take.genre = genre
         a = analyse_take(take, unit=unit, fps=fps, scale_prior=scale_prior, sync_method=sync_method,
-                         beat_shift=beat_shift, meter_prior=meter_prior)
+                         beat_shift=beat_shift)
         out.append(a)
     if use_cache and len(out) == 1:
         _save(cached, out[0])
@@ -499,31 +492,6 @@ def resync_outliers(analyses: list[TakeAnalysis], paths: list, unit: str, genre:
         if s and s.get("estimated") and not trusted_sync(s) and isinstance(p, (str, Path)):
             a = analyse_path(p, plugins, unit=unit, genre=genre, use_cache=use_cache, scale_prior=median,
                              sync_method=sync_method)[0]
-            redone.append(a.name)
-        out.append(a)
-    return out, redone
-
-
-def assume_meter(analyses: list[TakeAnalysis], paths: list, genre: str | None, use_cache: bool = True,
-                 sync_method: str = "beats", *, plugins) -> tuple[list[TakeAnalysis], list[str]]:
-    """Re-analyse takes whose music shows no bar of its own at the genre's metre.
-
-    The genre's metre is the most common one of its takes (:func:`bar_agreement`);
-    a take with music and no metre of its own is re-analysed with it as the
-    tracker's ``meter_prior``, so its bar phase is read from its music at that
-    metre rather than left unknown (tang2018: 2 of 25 waltz takes and 1 of 4
-    cha-cha takes show no clear bar). Returns the analyses and the names of the
-    takes re-analysed.
-    """
-    meter = bar_agreement(analyses)["meter"]
-    if meter is None:
-        return analyses, []
-    out, redone = [], []
-    for a, p in zip(analyses, paths):
-        if a.has_music and not a.info.get("beats_per_bar") and isinstance(p, (str, Path)):
-            a = analyse_path(p, plugins, unit="beat", genre=genre, use_cache=use_cache,
-                             scale_prior=(a.info.get("sync") or {}).get("scale_prior"),
-                             sync_method=sync_method, meter_prior=meter)[0]
             redone.append(a.name)
         out.append(a)
     return out, redone
@@ -584,8 +552,7 @@ def align_bars(analyses: list[TakeAnalysis], paths: list, genre: str | None, use
             if abs(k) == 1 and bar_shift_cost(a, k) <= BAR_SHIFT_TOLERANCE_SD:
                 a = analyse_path(p, plugins, unit="beat", genre=genre, use_cache=use_cache,
                                  scale_prior=(a.info.get("sync") or {}).get("scale_prior"),
-                                 sync_method=sync_method, beat_shift=k,
-                                 meter_prior=a.info.get("meter_prior"))[0]
+                                 sync_method=sync_method, beat_shift=k)[0]
                 shifted[a.name] = int(k)
         out.append(a)
     return out, {"before": before, "shifted": shifted}

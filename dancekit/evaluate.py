@@ -750,9 +750,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     from .corpus import resync_outliers
 
     analysed, _ = resync_outliers(analysed, items, "beat", genre, sync_method=sync_method, plugins=plugins)
-    from .corpus import align_bars, assume_meter
+    from .corpus import align_bars
 
-    analysed, _ = assume_meter(analysed, items, genre, sync_method=sync_method, plugins=plugins)
     analysed, bar_clock = align_bars(analysed, items, genre, sync_method=sync_method, plugins=plugins)
     n_data = len(data_paths)
     # bars: the training takes cut at their dancers' bar (as build-pack does, the genre's bar

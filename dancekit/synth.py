@@ -131,8 +131,8 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
                    start_s: float | None = None, end_s: float | None = None) -> MusicGrid:
     """Beats, the grid over the whole song and the music segments (pairs) a pack's unit asks for.
 
-    The pack's metre (``pack_beats_per_bar``) is the tracker's ``meter_prior``: music
-    whose cues show no clear bar has its bar phase read at that metre.
+    The pack's metre (``pack_beats_per_bar``) is the tracker's ``meter_prior``: a 2-beat
+    reading of music danced in 4 becomes its 4-beat bar.
     ``unit`` ``bar`` cuts at the music's downbeats when its metre is the
     pack's; otherwise (or with no metre found) in
     groups of the pack's beats per bar from the first downbeat (or beat), so

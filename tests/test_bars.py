@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dancekit.corpus import align_bars, analyse_path, assume_meter, bar_agreement, cut_bars, genre_meter
+from dancekit.corpus import align_bars, analyse_path, bar_agreement, cut_bars, genre_meter
 from dancekit.plugins import host
 from tests.datapaths import data_dir
 
@@ -43,27 +43,6 @@ def test_bar_clock_puts_every_dancers_bar_on_the_musics(waltz):
         old = next(x for x in analyses if x.name == name)
         period = float(np.median(np.diff(old.beat_times)))
         assert a.info["sync"]["offset_s"] - old.info["sync"]["offset_s"] == pytest.approx(k * period, abs=2e-3)
-
-
-def test_a_take_whose_music_shows_no_bar_is_read_at_the_genres_metre_and_meets_its_dancer(waltz):
-    # DANCE_W_6's music shows no clear bar of its own (mean t under the tracker's threshold);
-    # read at the genre's 3 beats, the bar clock moves its clock by one beat and its dancer's
-    # accented step falls on the music's downbeat, as on the other takes
-    paths, analyses = waltz
-    extra = data_dir("tang2018") / "DANCE_W_6"
-    plain = analyse_path(extra, host(), genre="waltz")[0]
-    assert plain.info["beats_per_bar"] is None and plain.info["bar"] is None
-    paths, analyses = list(paths) + [extra], list(analyses) + [plain]
-    assumed, redone = assume_meter(analyses, paths, "waltz", plugins=host())
-    assert redone == ["DANCE_W_6"]
-    w6 = assumed[-1]
-    assert w6.info["meter_prior"] == 3 and w6.info["beats_per_bar"] == 3
-    assert w6.info["bar"]["motion_t"] >= 2.0  # the dancer's bar is clear
-    aligned, report = align_bars(assumed, paths, "waltz", plugins=host())
-    after = bar_agreement(aligned)
-    assert report["shifted"].get("DANCE_W_6") in (-1, 1)
-    assert aligned[-1].info["bar"]["offset"] == after["offset"]
-    assert after["agree"] == after["takes"]
 
 
 def test_cut_bars_makes_three_beat_segments_on_the_downbeats(waltz):

@@ -78,33 +78,6 @@ def test_even_clicks_give_no_downbeats():
     assert beats.info["downbeat_level"] is None
 
 
-def _faint_bar_track(seconds, meter, phase, seed, thump=0.04):
-    """Clicks of jittered loudness whose every ``meter``-th (from ``phase``) carries a faint
-    80 Hz thump: a bar too faint for the tracker's own confidence threshold."""
-    rng = np.random.default_rng(seed)
-    y = np.zeros(int(seconds * SR))
-    t = np.arange(0.5, seconds - 0.1, 60.0 / 110.0)
-    n = int(0.03 * SR)
-    s = np.arange(n) / SR
-    click = np.sin(2 * np.pi * 1000 * s) * np.exp(-s / 0.005)
-    low = np.sin(2 * np.pi * 80 * s) * np.exp(-s / 0.01)
-    for i, tt in enumerate(t):
-        a = int(round(tt * SR))
-        y[a:a + n] += (0.3 + rng.uniform(-0.08, 0.08)) * click + (thump * low if i % meter == phase else 0.0)
-    y += 1e-3 * rng.standard_normal(len(y))
-    return y.astype(np.float32), t
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_a_known_metre_reads_the_bar_phase_of_a_faint_bar(seed):
-    y, clicks = _faint_bar_track(30.0, 3, 1, seed)
-    assert track_beats(y, SR).beats_per_bar is None  # too faint to claim a metre
-    beats = track_beats(y, SR, meter_prior=3)
-    assert beats.beats_per_bar == 3 and beats.info["downbeat_level"] == "prior"
-    nearest = np.abs(beats.downbeat_times[:, None] - clicks[None, :]).argmin(axis=1)
-    assert np.all(nearest % 3 == 1)  # every downbeat on a thumped click
-
-
 def test_a_known_metre_does_not_override_the_musics_own_bar():
     y, clicks = click_track(110.0, 24.0, accent_every=4, accent_phase=2, seed=4)
     beats = track_beats(y, SR, meter_prior=3)
@@ -371,6 +344,34 @@ def test_a_bar_the_beats_do_not_show_is_read_from_every_other_beat():
     assert _hit(full.downbeat_times, KART_BEATS[1]).all()
     for k in (2, 3, 4):
         assert not _hit(full.downbeat_times, KART_BEATS[k]).any()
+
+
+#: madmom's downbeats of subsea.ogg between 30 and 50 s (DBNDownBeatTracker, 4/4, the same trial
+#: as KART_BEATS); its beat 3 lies halfway between them.
+SUBSEA_DOWNBEATS = np.array([30.4, 32.0, 33.6, 35.2, 36.8, 38.4, 40.0, 41.6, 43.2, 44.8, 46.4, 48.0, 49.6])
+
+
+def test_a_known_four_beat_metre_turns_a_two_beat_reading_into_the_musics_bar():
+    # subsea's beats show a clear 2-beat bar (t 4.4), so every other "downbeat" is madmom's
+    # beat 3; with the pack's 4 beats per bar, the 4-beat bar on the more accented of the
+    # two lands on madmom's downbeats
+    from dancekit.audio import load_audio
+    from tests.datapaths import data_dir
+
+    audio = load_audio(data_dir("music", "supertuxkart-data", "subsea.ogg"))
+    plain = track_beats(audio.samples, audio.sample_rate)
+    assert plain.beats_per_bar == 2
+    four = track_beats(audio.samples, audio.sample_rate, meter_prior=4)
+    assert four.beats_per_bar == 4 and four.info["downbeat_level"] == "prior"
+    assert np.array_equal(four.times, plain.times)
+    inside = (four.downbeat_times > 30.0) & (four.downbeat_times < 50.0)
+    assert inside.sum() == len(SUBSEA_DOWNBEATS)
+    assert _hit(four.downbeat_times[inside], SUBSEA_DOWNBEATS).all()
+    halves = SUBSEA_DOWNBEATS[:-1] + np.diff(SUBSEA_DOWNBEATS) / 2
+    assert not _hit(four.downbeat_times, halves).any()
+    assert set(four.downbeats) <= set(plain.downbeats)
+    # a 3-beat metre is not a refinement of 2: the music's own bar stands
+    assert track_beats(audio.samples, audio.sample_rate, meter_prior=3).beats_per_bar == 2
 
 
 def test_half_level_keeps_the_dance_beats_own_four_beat_bar_where_the_music_was_tracked_in_eighths():
