@@ -71,3 +71,52 @@ def load_audio(path, sample_rate: int = DEFAULT_SAMPLE_RATE, allow_silent: bool 
         raise AudioError(f"{p}: audio is silent (RMS {rms:.2e}); give a file with music")
     return Audio(mono, int(sample_rate), p, {"source_sample_rate": int(sr), "channels": int(data.shape[1]),
                                             "rms": rms})
+
+
+class PrefetchedAudio:
+    """Audio being decoded on a thread (:func:`prefetch_audio`); :meth:`result` waits
+    for it and gives the :class:`Audio`, or raises the error :func:`load_audio` raised."""
+
+    def __init__(self, path, sample_rate: int = DEFAULT_SAMPLE_RATE):
+        import threading
+
+        self.path = Path(path)
+        self._box: dict = {}
+        # Not a daemon thread: the interpreter joins it before it finalises, so a caller
+        # that fails meanwhile (an unknown pack) exits after the decoding, not in the middle
+        # of it (which crashed the process).
+        self._thread = threading.Thread(target=self._work, args=(path, sample_rate), name="dancekit-audio",
+                                        daemon=False)
+        self._thread.start()
+
+    def _work(self, path, sample_rate):
+        try:
+            self._box["audio"] = load_audio(path, sample_rate)
+        except BaseException as e:  # handed to the caller, in its own thread
+            self._box["error"] = e
+
+    def result(self) -> Audio:
+        self._thread.join()
+        if "error" in self._box:
+            raise self._box["error"]
+        return self._box["audio"]
+
+
+def prefetch_audio(path, sample_rate: int = DEFAULT_SAMPLE_RATE) -> PrefetchedAudio:
+    """Start :func:`load_audio` of ``path`` on a thread (:class:`PrefetchedAudio`).
+
+    libsndfile decodes with the GIL released, so the caller's own work meanwhile
+    (``dancekit synth`` loads its plugins and pack) runs beside it: a fresh synth of a
+    3-min ogg waits about 0.1 s for its music instead of 0.53-0.61 s (2-core machine).
+    """
+    return PrefetchedAudio(path, sample_rate)
+
+
+def as_audio(music) -> Audio:
+    """The :class:`Audio` of ``music``: a path (read now), an :class:`Audio`, or a
+    :class:`PrefetchedAudio` (waited for)."""
+    if isinstance(music, Audio):
+        return music
+    if isinstance(music, PrefetchedAudio):
+        return music.result()
+    return load_audio(music)

@@ -140,18 +140,20 @@ def plan_batch(songs: list[Path], out_dir, fmt: str, force: bool = False, layout
 
 
 def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, exporter, progress=None,
-               lock=None) -> dict:
+               lock=None, audio=None) -> dict:
     """Dance one song with a loaded pack and write its clip set; returns the synth report.
 
     ``lock``: the clip's :class:`dancekit.clip.ClipLock` when the caller already holds
-    it (else it is taken here, from before the work until the set is published)."""
+    it (else it is taken here, from before the work until the set is published).
+    ``audio``: the song's audio when the caller decoded it or is decoding it already
+    (:func:`dancekit.audio.as_audio`)."""
     from .clip import ClipLock, write_clip
     from .synth import synthesise
 
     t0 = time.perf_counter()
     with (nullcontext(lock) if lock is not None else ClipLock(out_dir, stem)) as held:
-        result = synthesise(song, pack, solver=settings.solver, fps=settings.fps, lam=settings.lam,
-                            pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
+        result = synthesise(song if audio is None else audio, pack, solver=settings.solver, fps=settings.fps,
+                            lam=settings.lam, pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
                             graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
                             start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock,
                             phrase_seams=settings.phrase_seams, max_uses=settings.max_uses)

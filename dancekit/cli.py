@@ -310,7 +310,8 @@ from .clip import NATIVE_FORMAT, export_motion  # noqa: E402
 
 
 @app.command("synth")
-def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, flac, ogg, mp3); several, folders of them or a list file (one path per line) dance as a batch."),
+def synth_cmd(ctx: typer.Context,
+              music: List[Path] = typer.Argument(..., help="Music file (wav, flac, ogg, mp3); several, folders of them or a list file (one path per line) dance as a batch."),
               pack: str = typer.Option(..., help="Pack name or folder."),
               out: Path = typer.Option(..., help="Output folder."),
               solver: str = typer.Option(DEFAULT_SOLVER, help="Solver plugin: cpu, opencl or numpy."),
@@ -342,9 +343,17 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
     Several songs (files, folders, list files) are danced in one process as a
     batch: resumable (complete clip sets are skipped unless --force), --jobs N
     workers, a failing song reported without stopping the rest (exit 1 at the end)."""
+    from .audio import prefetch_audio
+    from .batch import LIST_SUFFIXES
+
+    one = not scheduler and len(music) == 1 and music[0].is_file() and music[0].suffix.lower() not in LIST_SUFFIXES
+    early = (ctx.obj or {}).get("music_audio")  # started by main(), before the plugins loaded
+    if one and early is not None and early[0] == music[0].resolve():
+        music_audio = early[1]
+    else:  # decoded beside the pack's loading
+        music_audio = prefetch_audio(music[0]) if one else None
     exporter = _exporter_for(fmt)
     exporter_options = _exporter_options(exporter, list(exporter_option))
-    from .batch import LIST_SUFFIXES
 
     if not (1 <= jobs <= 256):
         raise DancekitError(f"--jobs must be between 1 and 256, got {jobs}")
@@ -360,11 +369,14 @@ def synth_cmd(music: List[Path] = typer.Argument(..., help="Music file (wav, fla
 
     check_clip_out(out, name or music.stem, layout)  # before any work
     with ClipLock(out, name or music.stem) as lock:  # a second writer of this clip fails now, not later
-        _synth_one(music, pack, out, fmt, exporter, lock, name, list(pin), constraints, settings, seed, as_json)
+        _synth_one(music, pack, out, fmt, exporter, lock, name, list(pin), constraints, settings, seed, as_json,
+                   music_audio)
 
 
-def _synth_one(music, pack, out, fmt, exporter, lock, name, pins, constraints, settings: dict, seed, as_json):
-    """``dancekit synth`` of one song (:func:`dancekit.batch.dance_song`), with its clip name locked."""
+def _synth_one(music, pack, out, fmt, exporter, lock, name, pins, constraints, settings: dict, seed, as_json,
+               music_audio=None):
+    """``dancekit synth`` of one song (:func:`dancekit.batch.dance_song`), with its clip name locked;
+    ``music_audio``: its :func:`dancekit.audio.prefetch_audio`, when started."""
     import time
 
     from .batch import SynthSettings, dance_song
@@ -379,7 +391,7 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pins, constraints, s
     cfg = SynthSettings(fmt=fmt, pins=tuple(pins), **settings)
     with _progress(not as_json) as progress:
         report = dance_song(music, p, out, name or music.stem, cfg, exporter,
-                            progress=lambda s: progress(s, 1, 1), lock=lock)
+                            progress=lambda s: progress(s, 1, 1), lock=lock, audio=music_audio)
     clip, beats_path, choreo_path = Path(report["clip"]), Path(report["beats"]), Path(report["choreography"])
     report["seed"] = seed
     report["timings_s"]["load_pack_s"] = round(load_s, 4)
@@ -765,6 +777,20 @@ def add_plugin_commands(plugins) -> None:
         PLUGIN_COMMANDS.update({n: impl.plugin_name for n in new})
 
 
+def _prefetch_synth_music(argv: list[str]):
+    """``(resolved path, fetch)`` for the one existing audio file among ``dancekit synth``'s
+    arguments, decoding from now on (:func:`dancekit.audio.prefetch_audio`) while the
+    plugins load and typer parses (~0.35 s of a fresh process, which the decoding, ~0.55 s
+    for a 3-min ogg, would otherwise follow); None unless exactly one. ``synth`` uses it
+    only when it is the song it was given."""
+    from .audio import prefetch_audio
+    from .batch import AUDIO_SUFFIXES
+
+    found = [Path(a) for a in argv[1:] if not a.startswith("-") and Path(a).suffix.lower() in AUDIO_SUFFIXES]
+    found = [p for p in found if p.is_file()]
+    return (found[0].resolve(), prefetch_audio(found[0])) if len(found) == 1 else None
+
+
 def main(argv: list[str] | None = None, plugins=None) -> int:
     """Console entry point: run the app, turn DancekitError into one line + exit 2.
 
@@ -773,13 +799,14 @@ def main(argv: list[str] | None = None, plugins=None) -> int:
     try:
         build_time()  # numpy's f2py crashes on a malformed SOURCE_DATE_EPOCH: say so first
         argv = list(sys.argv[1:] if argv is None else argv)
+        early = _prefetch_synth_music(argv) if argv[:1] == ["synth"] else None
         if argv[:1] != ["--version"]:
             add_plugin_commands(plugins or host())
         if argv[:1] == ["eval"]:
             argv = spread_multi_options(argv)
         # click hands back a command's exit status (typer.Exit) instead of raising it
         # when not standalone: keep it
-        rv = app(args=argv, standalone_mode=False)
+        rv = app(args=argv, standalone_mode=False, obj={"music_audio": early})
         if rv == 130:  # typer turns KeyboardInterrupt (SIGINT) into Exit(130)
             typer.echo("dancekit: interrupted; nothing was written", err=True)
         if isinstance(rv, int) and rv != 0:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .assemble import Library, assemble, assembled_contacts
-from .audio import load_audio
+from .audio import as_audio
 from .defaults import DEFAULT_GAP, DEFAULT_SOLVER
 from .errors import ArgumentError, AudioError, PackError, SynthesisError
 from .feature.music import music_features
@@ -184,7 +184,8 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
                start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True,
                phrase_seams: float | None = None, max_uses: int | None = None) -> SynthResult:
-    """Choreograph ``music`` (a path) with ``pack``; see the module docstring.
+    """Choreograph ``music`` (a path, or its audio decoded or being decoded already:
+    :func:`dancekit.audio.as_audio`) with ``pack``; see the module docstring.
 
     ``max_uses``: most times one library segment is danced (default: the
     pack's, with which its balance was chosen; scaled up for a
@@ -239,7 +240,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     if not skeleton.is_canonical:
         raise PackError(f"pack {pack.name!r} is not on the canonical rig; rebuild it with this dancekit")
     tick("music")
-    audio = load_audio(music)
+    audio = as_audio(music)
     mg = music_segments(audio, pack.manifest["unit"], pack.manifest.get("tempo_bpm_median"),
                         pack.manifest.get("beats_per_bar"), start_s, end_s)
     beats, bounds = mg.beats, mg.bounds

@@ -253,3 +253,50 @@ def test_exporter_option_strings_keep_their_spaces_and_numbers_are_trimmed():
                                       option_types={"n": int, "mesh": bool})
     got = _exporter_options(exporter, ["sep= ", "n= 3 ", "mesh= off"])
     assert got == {"sep": " ", "n": 3, "mesh": False}
+
+
+def test_prefetched_audio_is_load_audio_and_keeps_its_errors(tmp_path):
+    from dancekit.audio import load_audio, prefetch_audio
+    from dancekit.errors import AudioError, DancekitError
+
+    song = tmp_path / "s.wav"
+    t = np.arange(22050 * 3) / 44100
+    sf.write(song, (0.3 * np.sin(2 * np.pi * 220 * t)).astype(np.float32), 44100)  # resampled to 22050
+    got, direct = prefetch_audio(song).result(), load_audio(song)
+    assert got.sample_rate == direct.sample_rate == 22050
+    assert np.array_equal(got.samples, direct.samples) and got.path == direct.path
+    bad = tmp_path / "bad.wav"
+    bad.write_text("not audio")
+    fetch = prefetch_audio(bad)
+    try:
+        fetch.result()
+    except AudioError as e:
+        assert "not readable as audio" in str(e)
+    else:
+        raise AssertionError("a bad file must raise its AudioError from the prefetch")
+    try:
+        prefetch_audio(tmp_path / "none.ogg").result()
+    except DancekitError as e:
+        assert "no such" in str(e)
+    else:
+        raise AssertionError("a missing file must raise")
+
+
+def test_a_fresh_synth_that_fails_while_its_music_decodes_exits_cleanly(tmp_path):
+    # the music is decoded on a thread beside the pack load; a pack error meanwhile must end
+    # the process with its one-line error and exit 2, not crash it mid-decode (a daemon
+    # thread in libsndfile at interpreter exit gave a segmentation fault)
+    import subprocess
+    import sys
+
+    from tests.datapaths import data_dir
+
+    song = data_dir("music", "supertuxkart-data", "subsea.ogg")
+    cmd = [sys.executable, "-c", "import sys; from dancekit.cli import main; sys.exit(main(sys.argv[1:]))",
+           "synth", str(song), "--pack", "no-such-pack", "--out", str(tmp_path / "o")]
+    for _ in range(2):
+        proc = subprocess.run(cmd, capture_output=True, text=True, env={**__import__("os").environ,
+                                                                       "DANCEKIT_PACKS": str(tmp_path)})
+        assert proc.returncode == 2, (proc.returncode, proc.stderr[-500:])
+        assert_one_line(proc.returncode, proc.stderr.strip(), "no-such-pack", "unknown pack")
+    assert not (tmp_path / "o").exists()
