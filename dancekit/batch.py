@@ -219,6 +219,24 @@ def _skipped(plan: list[dict], out_dir, fmt: str, tell, layout: str = "flat") ->
     return results, todo
 
 
+def song_seconds(song) -> float:
+    """A song's length (seconds) from its file header, 0.0 when it cannot be read (the song
+    then fails in its own turn, with its own error)."""
+    import soundfile as sf
+
+    try:
+        return float(sf.info(str(song)).duration)
+    except Exception:  # unreadable or not audio: reported when the song is danced
+        return 0.0
+
+
+def longest_first(plan: list[dict], todo: list[int]) -> list[int]:
+    """``todo`` (indices into ``plan``) with the longest songs first, for several workers:
+    one long song started last would run alone at the end (the shared songs: subcities is
+    462 of their 838 s)."""
+    return sorted(todo, key=lambda i: -song_seconds(plan[i]["song"]))
+
+
 def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSettings, exporter,
               jobs: int = 1, on_result=None) -> list[dict]:
     """Dance every song of ``plan`` (:func:`plan_batch`) not marked ``skip``.
@@ -228,7 +246,8 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
     pack : the loaded pack (used when ``jobs == 1``)
     pack_ref : its name or folder (each worker loads it once when ``jobs > 1``)
     exporter : the exporter of ``settings.fmt`` (None for npz), for ``jobs == 1``
-    jobs : local worker processes (1: this process)
+    jobs : local worker processes (1: this process, the next song decoding on a thread
+        while one dances; more: the longest songs first, :func:`longest_first`)
     on_result : callable ``(result: dict)`` called as each song ends, in finishing order
 
     Returns
@@ -241,10 +260,15 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
     tell = on_result or (lambda r: None)
     results, todo = _skipped(plan, out_dir, settings.fmt, tell, settings.layout)
     if jobs == 1 or len(todo) <= 1:
-        for i in todo:
-            e = plan[i]
-            results[i] = _outcome(e, lambda e=e: dance_song(Path(e["song"]), pack, out_dir, e["stem"], settings,
-                                                            exporter))
+        from .audio import prefetch_audio
+
+        # the next song decodes on a thread while this one dances (libsndfile releases the GIL)
+        ahead = prefetch_audio(plan[todo[0]]["song"]) if todo else None
+        for k, i in enumerate(todo):
+            e, audio = plan[i], ahead
+            ahead = prefetch_audio(plan[todo[k + 1]]["song"]) if k + 1 < len(todo) else None
+            results[i] = _outcome(e, lambda e=e, audio=audio: dance_song(Path(e["song"]), pack, out_dir, e["stem"],
+                                                                         settings, exporter, audio=audio))
             tell(results[i])
     else:
         import multiprocessing as mp
@@ -256,7 +280,7 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
                                    initargs=(str(pack_ref), settings.fmt, asdict(settings)))
         try:
             futures = {pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
-                                   str(out_dir)): i for i in todo}
+                                   str(out_dir)): i for i in longest_first(plan, todo)}
             for fut in as_completed(futures):
                 i = futures[fut]
                 try:
@@ -354,7 +378,7 @@ def run_batch_dask(plan: list[dict], pack, out_dir, settings: SynthSettings, cli
     limit = in_flight or 2 * threads
     pack_f = client.scatter(pack, broadcast=True)
     cfg = asdict(settings)
-    queue = list(todo)
+    queue = longest_first(plan, todo)
     futures = {}
 
     def submit():
