@@ -80,7 +80,7 @@ class PrefetchedAudio:
     def __init__(self, path, sample_rate: int = DEFAULT_SAMPLE_RATE):
         import threading
 
-        self.path = Path(path)
+        self.path = Path(path).resolve()
         self._box: dict = {}
         # Not a daemon thread: the interpreter joins it before it finalises, so a caller
         # that fails meanwhile (an unknown pack) exits after the decoding, not in the middle

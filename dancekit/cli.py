@@ -348,8 +348,8 @@ def synth_cmd(ctx: typer.Context,
 
     one = not scheduler and len(music) == 1 and music[0].is_file() and music[0].suffix.lower() not in LIST_SUFFIXES
     early = (ctx.obj or {}).get("music_audio")  # started by main(), before the plugins loaded
-    if one and early is not None and early[0] == music[0].resolve():
-        music_audio = early[1]
+    if one and early is not None and early.path == music[0].resolve():
+        music_audio = early
     else:  # decoded beside the pack's loading
         music_audio = prefetch_audio(music[0]) if one else None
     exporter = _exporter_for(fmt)
@@ -778,8 +778,8 @@ def add_plugin_commands(plugins) -> None:
 
 
 def _prefetch_synth_music(argv: list[str]):
-    """``(resolved path, fetch)`` for the one existing audio file among ``dancekit synth``'s
-    arguments, decoding from now on (:func:`dancekit.audio.prefetch_audio`) while the
+    """The :func:`dancekit.audio.prefetch_audio` of the one existing audio file among
+    ``dancekit synth``'s arguments, decoding from now on while the
     plugins load and typer parses (~0.35 s of a fresh process, which the decoding, ~0.55 s
     for a 3-min ogg, would otherwise follow); None unless exactly one. ``synth`` uses it
     only when it is the song it was given."""
@@ -788,7 +788,7 @@ def _prefetch_synth_music(argv: list[str]):
 
     found = [Path(a) for a in argv[1:] if not a.startswith("-") and Path(a).suffix.lower() in AUDIO_SUFFIXES]
     found = [p for p in found if p.is_file()]
-    return (found[0].resolve(), prefetch_audio(found[0])) if len(found) == 1 else None
+    return prefetch_audio(found[0]) if len(found) == 1 else None
 
 
 def main(argv: list[str] | None = None, plugins=None) -> int:
