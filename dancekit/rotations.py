@@ -13,16 +13,24 @@ import numpy as np
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 
 
+def norm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """Euclidean length over the last axis: ``np.linalg.norm(v, axis=-1)``'s arithmetic
+    (the sum of squares, then its root), without its per-call overhead."""
+    v = np.asarray(v)
+    return np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=keepdims))
+
+
 def normalize(q: np.ndarray) -> np.ndarray:
     """Scale quaternions ``(..., 4)`` to unit length."""
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    n = norm(q, keepdims=True)
     return q / np.where(n == 0, 1.0, n)
 
 
 def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``)."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    a, b = np.asarray(a), np.asarray(b)
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack(
         [
             aw * bx + ax * bw + ay * bz - az * by,
@@ -39,27 +47,36 @@ def conjugate(q: np.ndarray) -> np.ndarray:
     return q * np.array([-1.0, -1.0, -1.0, 1.0])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of 3-vectors ``(..., 3)`` (broadcast), the same arithmetic without its
+    axis bookkeeping, which dominates on the small arrays assembly passes per seam."""
+    a, b = np.asarray(a), np.asarray(b)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors ``v (..., 3)`` by unit quaternions ``q (..., 4)``."""
     u = q[..., :3]
     w = q[..., 3:4]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def from_two_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Shortest-arc rotation taking direction ``a (..., 3)`` to ``b (..., 3)``."""
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    a = a / norm(a, keepdims=True)
+    b = b / norm(b, keepdims=True)
     d = np.sum(a * b, axis=-1, keepdims=True)
-    c = np.cross(a, b)
+    c = cross(a, b)
     q = np.concatenate([c, 1.0 + d], axis=-1)
     # Opposite vectors: rotate by pi about any axis orthogonal to a.
     opposite = (1.0 + d[..., 0]) < 1e-9
     if np.any(opposite):
-        ortho = np.cross(a[opposite], np.array([1.0, 0.0, 0.0]))
-        weak = np.linalg.norm(ortho, axis=-1) < 1e-6
-        ortho[weak] = np.cross(a[opposite][weak], np.array([0.0, 1.0, 0.0]))
+        ortho = cross(a[opposite], np.array([1.0, 0.0, 0.0]))
+        weak = norm(ortho) < 1e-6
+        ortho[weak] = cross(a[opposite][weak], np.array([0.0, 1.0, 0.0]))
         q[opposite] = np.concatenate([ortho, np.zeros(ortho.shape[:-1] + (1,))], axis=-1)
     return normalize(q)
 
@@ -155,7 +172,7 @@ def to_rotvec(q: np.ndarray) -> np.ndarray:
     q = normalize(np.asarray(q, dtype=float))
     q = np.where(q[..., 3:] < 0, -q, q)  # the short way round: angle <= pi
     v, w = q[..., :3], q[..., 3]
-    sin_half = np.linalg.norm(v, axis=-1)
+    sin_half = norm(v)
     a = 2.0 * np.arctan2(sin_half, w)
     small = a <= 1e-3
     # a / sin(a/2), by its series where the angle is tiny
@@ -167,7 +184,7 @@ def to_rotvec(q: np.ndarray) -> np.ndarray:
 def from_rotvec(v: np.ndarray) -> np.ndarray:
     """Quaternions ``(..., 4)`` of rotation vectors ``(..., 3)`` (radians)."""
     v = np.asarray(v, dtype=float)
-    a = np.linalg.norm(v, axis=-1)
+    a = norm(v)
     small = a <= 1e-3
     # sin(a/2) / a, by its series where the angle is tiny
     scale = np.where(small, 0.5 - a ** 2 / 48.0 + a ** 4 / 3840.0, np.sin(a / 2.0) / np.where(small, 1.0, a))

@@ -109,3 +109,23 @@ def test_numpy_rotation_conversions_match_scipy():
     np.testing.assert_allclose(rot.to_matrix(back), Rotation.from_rotvec(v).as_matrix(), atol=1e-12)
     assert rot.to_matrix(q.reshape(20, 20, 4)).shape == (20, 20, 3, 3)
     assert rot.to_rotvec(q.reshape(20, 20, 4)).shape == (20, 20, 3)
+
+
+@pytest.mark.parametrize("shapes", [((5, 3), (3,)), ((4, 7, 3), (4, 7, 3)), ((6, 1, 3), (1, 5, 3)), ((3,), (2, 3))])
+def test_rotation_helpers_match_numpys_own_to_the_bit(shapes):
+    # assembly calls them per seam on small arrays; they must give numpy's values exactly
+    # (the clips are byte-identical to those from np.cross and np.linalg.norm)
+    from dancekit.rotations import cross, multiply, norm
+
+    rng = np.random.default_rng(len(shapes[0]))
+    a, b = rng.standard_normal(shapes[0]), rng.standard_normal(shapes[1])
+    assert np.array_equal(cross(a, b), np.cross(a, b))
+    assert np.array_equal(norm(a), np.linalg.norm(a, axis=-1))
+    assert np.array_equal(norm(a, keepdims=True), np.linalg.norm(a, axis=-1, keepdims=True))
+    q, r = rng.standard_normal(shapes[0][:-1] + (4,)), rng.standard_normal(shapes[1][:-1] + (4,))
+    x, y, z, w = (q[..., i] for i in range(4))
+    X, Y, Z, W = (r[..., i] for i in range(4))
+    hamilton = np.stack([w * X + x * W + y * Z - z * Y, w * Y - x * Z + y * W + z * X,
+                         w * Z + x * Y - y * X + z * W, w * W - x * X - y * Y - z * Z], axis=-1)
+    assert np.array_equal(multiply(q, r), hamilton)
+    assert not np.array_equal(multiply(q, r), multiply(r, q))  # the order matters
