@@ -208,13 +208,27 @@ def _window_frames(bounds_s: np.ndarray, sample_rate: int, hop: int, n_frames: i
     return t0, t1 - t0
 
 
-def _window_means(frames: np.ndarray, t0: np.ndarray, count: np.ndarray) -> np.ndarray:
+def _window_means(frames: np.ndarray, t0: np.ndarray, count: np.ndarray, block: int = _BLOCK) -> np.ndarray:
     """``(M, ...)`` float64 mean of ``frames (T, ...)`` over each window's frames
-    ``t0 .. t0 + count - 1``, from running sums in float64 (one pass over the song)."""
-    c = np.zeros((len(frames) + 1,) + frames.shape[1:])
-    np.cumsum(frames, axis=0, dtype=np.float64, out=c[1:])
+    ``t0 .. t0 + count - 1``, from running sums in float64 (one pass over the song).
+
+    The running sum ``c[k] = frames[:k].sum()`` is accumulated ``block`` frames at a time,
+    each block's accumulation starting from the sum so far, so its additions are the
+    whole song's in the same order; only the rows the windows need are kept (a 462 s
+    song's full running sum of the spectrum is 160 MB)."""
+    need = np.unique(np.concatenate([t0, t0 + count]))  # rows of c, ascending
+    rows = np.empty((len(need),) + frames.shape[1:])
+    carry = np.zeros((1,) + frames.shape[1:])
+    rows[need == 0] = 0.0
+    for s in range(0, len(frames), block):
+        e = min(len(frames), s + block)
+        lo, hi = np.searchsorted(need, [s + 1, e + 1])  # needed rows c[s+1 .. e]
+        part = np.cumsum(np.concatenate([carry, frames[s:e]], dtype=np.float64), axis=0)
+        rows[lo:hi] = part[need[lo:hi] - s]
+        carry = part[-1:]
     shape = (-1,) + (1,) * (frames.ndim - 1)
-    return (c[t0 + count] - c[t0]) / count.reshape(shape)
+    at = np.searchsorted(need, np.stack([t0 + count, t0]))
+    return (rows[at[0]] - rows[at[1]]) / count.reshape(shape)
 
 
 def music_features(samples: np.ndarray, sample_rate: int, window_bounds: np.ndarray) -> np.ndarray:
