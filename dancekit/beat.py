@@ -98,7 +98,8 @@ class Beats:
         dance beats; ``music``: at half level, read as a 4-beat bar of the
         music's own beats where the dance beats show none; ``pairs``: at the
         music's own level, a 4-beat bar read as a 2-beat bar of every other
-        beat where the beats show none; None: no bar).
+        beat where the beats show none; ``prior``: a 2-beat reading made the
+        4-beat bar of a known metre, ``track_beats(meter_prior=4)``; None: no bar).
     """
 
     times: np.ndarray
@@ -482,13 +483,16 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     spectrum : :class:`dancekit.spectral.Spectrum`, optional, the song's
         analysis when the caller has it (else it is computed here)
     meter_prior : int, optional, beats per bar (2, 3 or 4) the caller knows the
-        music is in (a pack's metre). Where the music's cues read a 2-beat bar
-        and the prior is 4, the bar is the 4-beat one starting on whichever of
-        the 2-beat downbeats the cues accent more (``info["downbeat_level"]``
-        ``"prior"``). A bar the cues do not show is not made up from it: on the
-        six tang2018 takes whose music shows none, the best phase at the genre's
-        metre fell on madmom's downbeats no more often than chance. Not used at
-        half tempo, whose bar comes from the music's beats.
+        music is in (a pack's metre). Where the music's own beats read a 2-beat
+        bar and the prior is 4, the bar is the 4-beat one starting on whichever
+        of the two 2-beat downbeats the harmony changes on more, when their
+        chroma-change cues differ by a Welch t of at least
+        :data:`MIN_DOWNBEAT_T` (``info["downbeat_level"]`` ``"prior"``,
+        ``info["downbeat_t"]`` that t); else the 2-beat bar stands. A bar the
+        cues do not show is not made up from it: on the six tang2018 takes whose
+        music shows none, the best phase at the genre's metre fell on madmom's
+        downbeats no more often than chance. Only at the music's own level
+        (``level`` 1).
 
     Returns
     -------
@@ -585,13 +589,17 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
                 m_d, _, t_d = _every_other_beat_bar(feats, frames, down % 2)
                 if m_d == 2 and t_d >= MIN_DOWNBEAT_T:
                     m, phase, t_best, info["downbeat_level"] = 4, down, t_d, "pairs"
-            if m == 2 and meter_prior == 4 and len(frames) >= 16:
-                # a 2-beat bar where the metre is known to be 4: the 4-beat bar starting on
-                # one of its downbeats, whichever of the two the cues accent more (subsea: every
-                # other 2-beat downbeat is madmom's beat 3)
-                ts = phase_t(cues, 4)
-                phase = int(phase % 2 + 2 * np.argmax(ts[phase % 2::2]))
-                m, t_best, info["downbeat_level"] = 4, float(ts[phase]), "prior"
+            if m == 2 and meter_prior == 4 and level == 1.0 and len(frames) >= 16:
+                # a 2-beat bar where the metre is known to be 4: the 4-beat bar starting on the
+                # one of its two downbeats where the harmony changes more (the chroma cue, beats
+                # at that phase against those at the other), where that is clear; an even pair
+                # (a drum loop) keeps its 2-beat bar
+                i = np.arange(cues.shape[1]) % 4
+                a, b = phase % 2, phase % 2 + 2
+                t_ab = _welch_t(cues[2][i == a], cues[2][i == b])
+                if abs(t_ab) >= MIN_DOWNBEAT_T:
+                    phase = a if t_ab > 0 else b
+                    m, t_best, info["downbeat_level"] = 4, float(abs(t_ab)), "prior"
     info["downbeat_t"] = t_best
     down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
     if len(times) < 2:

@@ -781,11 +781,14 @@ def _prefetch_synth_music(argv: list[str]):
     """The :func:`dancekit.audio.prefetch_audio` of the one existing audio file among
     ``dancekit synth``'s arguments, decoding from now on while the
     plugins load and typer parses (~0.35 s of a fresh process, which the decoding, ~0.55 s
-    for a 3-min ogg, would otherwise follow); None unless exactly one. ``synth`` uses it
-    only when it is the song it was given."""
+    for a 3-min ogg, would otherwise follow); None unless exactly one, and with ``--help``
+    or ``--scheduler``. ``synth`` uses it only when it is the song it was given. A command
+    that fails meanwhile exits once the decoding ends (the thread is not a daemon)."""
     from .audio import prefetch_audio
     from .batch import AUDIO_SUFFIXES
 
+    if {"--help", "--scheduler"} & set(argv):  # nothing danced here, or not in this process
+        return None
     found = [Path(a) for a in argv[1:] if not a.startswith("-") and Path(a).suffix.lower() in AUDIO_SUFFIXES]
     found = [p for p in found if p.is_file()]
     return prefetch_audio(found[0]) if len(found) == 1 else None

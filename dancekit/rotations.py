@@ -17,6 +17,8 @@ def norm(v: np.ndarray, keepdims: bool = False) -> np.ndarray:
     """Euclidean length over the last axis: ``np.linalg.norm(v, axis=-1)``'s arithmetic
     (the sum of squares, then its root), without its per-call overhead."""
     v = np.asarray(v)
+    if not np.issubdtype(v.dtype, np.inexact):  # as numpy does: integers would overflow squared
+        v = v.astype(float)
     return np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=keepdims))
 
 

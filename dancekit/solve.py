@@ -78,6 +78,10 @@ class Transitions:
         self.in_costs = in_costs
         self._weighted: dict = {}
         self._reversed: Transitions | None = None
+        #: ``(base, lam)`` when this is ``base.weighted(lam)``: where ``base`` has its reversed
+        #: graph already (the backward pass made it), this one's reversed graph is
+        #: ``base.reversed().weighted(lam)``, shared, not a second transposed copy
+        self._weighted_from: tuple | None = None
         #: solver-owned caches (e.g. device buffers), keyed by the solver
         self.solver_cache: dict = {}
 
@@ -197,11 +201,17 @@ class Transitions:
                     L = np.multiply(self.matrix, lam32, dtype=np.float32)
                 L[np.isinf(self.matrix)] = np.inf  # 0 * inf must stay forbidden
                 got = Transitions(self.w, matrix=L)
+            got._weighted_from = (self, lam)
             self._weighted[key] = got
         return got
 
     def reversed(self) -> "Transitions":
         """The graph with every edge turned round (``T.T``), cached."""
+        shared = self._weighted_from is not None and self._weighted_from[0]._reversed is not None
+        if self._reversed is None and shared:
+            base, lam = self._weighted_from  # the same products, in the transposed order
+            self._reversed = base.reversed().weighted(lam)
+            self._reversed._reversed = self
         if self._reversed is None:
             if self.is_sparse:
                 tgt = np.repeat(np.arange(self.w, dtype=np.int64), np.diff(self.in_indptr))

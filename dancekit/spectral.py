@@ -233,8 +233,8 @@ def tempogram(env: np.ndarray, sample_rate: int, hop: int = HOP, ac_seconds: flo
     size = _next_fast_len(2 * win - 1)
     ac = np.empty((n, win))
     # TEMPOGRAM_CHUNK frames at a time: the spectra of a whole song at once are ~80 MB of
-    # fresh pages (0.22 s on a fresh process's first call against 0.09 s chunked; the same
-    # once warm), and the normalised rows land in ``ac`` so the mean is the same sum.
+    # fresh pages (a 3-min song: first call 0.22 -> 0.11 s, warm 0.085 -> 0.047 s), and the
+    # normalised rows land in ``ac`` so the mean is the same sum.
     for s in range(0, n, TEMPOGRAM_CHUNK):
         spec = np.fft.rfft(frames[s:s + TEMPOGRAM_CHUNK] * window, n=size, axis=1)
         block = np.fft.irfft(spec.real ** 2 + spec.imag ** 2, n=size, axis=1)[:, :win]

@@ -99,13 +99,14 @@ _layer_lock = threading.Lock()
 #: ``solve_varied``, solves 4-24 rounds of one chain: a 3-min song with the starter pack
 #: takes 15 rounds, 0.31-0.34 s in all on numpy). The prediction is this solve's relaxations
 #: (steps x w^2, or steps x edges) at the rate numpy last reached here, or at
-#: :data:`NUMPY_RATE_PRIOR` before the first; measured on a 2-core machine, numpy's dense
-#: pass relaxes 2.2-2.7e9 a second at w <= 1000, 1.9e9 at w = 2000 and 1.4e9 at 4000.
-#: ``0.0`` always loads the kernels.
+#: :data:`NUMPY_RATE_PRIOR` before the first, kept apart for dense and sparse graphs;
+#: measured on a 2-core machine, numpy's dense pass relaxes 2.2-2.7e9 a second at
+#: w <= 1000, 1.9e9 at w = 2000 and 1.4e9 at 4000, its sparse pass 1.7-2.0e8 edges a
+#: second. ``0.0`` always loads the kernels.
 NUMPY_FIRST_SECONDS = 0.7
-NUMPY_RATE_PRIOR = 1.5e9
+NUMPY_RATE_PRIOR = {"dense": 1.5e9, "sparse": 1.5e8}
 _numpy_seconds = 0.0
-_numpy_rate = None
+_numpy_rate: dict = {}
 _kernels = None
 
 
@@ -131,7 +132,8 @@ def _numpy_work(weighted, m: int, w: int) -> float | None:
     if _kernels is not None:
         return None
     work = float(m) * (weighted.n_edges if weighted.is_sparse else float(w) * w)
-    rate = NUMPY_RATE_PRIOR if _numpy_rate is None else _numpy_rate
+    kind = "sparse" if weighted.is_sparse else "dense"
+    rate = _numpy_rate.get(kind, NUMPY_RATE_PRIOR[kind])
     if _numpy_seconds + work / rate > NUMPY_FIRST_SECONDS:
         return None
     return work
@@ -147,7 +149,7 @@ def _forward_numpy_timed(H0, weighted, R_steps, work: float):
     spent = time.perf_counter() - t
     _numpy_seconds += spent
     if spent > 0:
-        _numpy_rate = work / spent
+        _numpy_rate["sparse" if weighted.is_sparse else "dense"] = work / spent
     return out
 
 

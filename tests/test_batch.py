@@ -42,14 +42,14 @@ def test_expand_songs_from_files_folders_and_lists(tmp_path):
 
 
 def test_workers_take_the_longest_songs_first(tmp_path):
-    lengths = {"a": 10.0, "b": 16.0, "c": 8.0, "d": 12.0}
+    lengths = {"a": 12.0, "b": 20.0, "c": 10.0, "d": 16.0}  # demo songs round to whole bars
     plan = [{"song": _song(tmp_path / f"{k}.wav", seconds=v), "stem": k} for k, v in lengths.items()]
     broken = tmp_path / "e.wav"
     broken.write_text("not audio")
     plan.append({"song": broken, "stem": "e"})
     order = longest_first(plan, list(range(len(plan))))
     assert [plan[i]["stem"] for i in order] == ["b", "d", "a", "c", "e"]  # unreadable: last, not refused
-    assert longest_first(plan, [0, 2]) == [0, 2]
+    assert longest_first(plan, [2, 0]) == [0, 2]  # a subset, reordered
 
 
 def test_plan_skips_complete_sets_and_refuses_stem_clashes(tmp_path):

@@ -78,10 +78,14 @@ def test_even_clicks_give_no_downbeats():
     assert beats.info["downbeat_level"] is None
 
 
-def test_a_known_metre_does_not_override_the_musics_own_bar():
-    y, clicks = click_track(110.0, 24.0, accent_every=4, accent_phase=2, seed=4)
-    beats = track_beats(y, SR, meter_prior=3)
-    assert beats.beats_per_bar == 4 and beats.info["downbeat_level"] == "dance"
+@pytest.mark.parametrize("meter,phase", [(3, 1), (2, 0)])
+def test_a_known_four_beat_metre_keeps_a_bar_it_cannot_tell_apart(meter, phase):
+    # a 3-beat bar is no 2-beat reading to refine; an even 2-beat click pattern gives no
+    # harmony change to tell beat 1 from beat 3, so its 2-beat bar stands
+    y, _ = click_track(110.0, 24.0, accent_every=meter, accent_phase=phase, seed=meter)
+    plain, four = track_beats(y, SR), track_beats(y, SR, meter_prior=4)
+    assert plain.beats_per_bar == four.beats_per_bar == meter
+    assert np.array_equal(plain.downbeats, four.downbeats) and four.info["downbeat_level"] == "dance"
     with pytest.raises(ArgumentError, match="meter_prior"):
         track_beats(y, SR, meter_prior=5)
 
@@ -370,8 +374,7 @@ def test_a_known_four_beat_metre_turns_a_two_beat_reading_into_the_musics_bar():
     halves = SUBSEA_DOWNBEATS[:-1] + np.diff(SUBSEA_DOWNBEATS) / 2
     assert not _hit(four.downbeat_times, halves).any()
     assert set(four.downbeats) <= set(plain.downbeats)
-    # a 3-beat metre is not a refinement of 2: the music's own bar stands
-    assert track_beats(audio.samples, audio.sample_rate, meter_prior=3).beats_per_bar == 2
+    assert four.info["downbeat_t"] >= 2.5  # the harmony changes on madmom's beat 1, not beat 3
 
 
 def test_half_level_keeps_the_dance_beats_own_four_beat_bar_where_the_music_was_tracked_in_eighths():

@@ -2,6 +2,7 @@
 import json
 
 import numpy as np
+import pytest
 import soundfile as sf
 
 from dancekit.cli import main
@@ -267,19 +268,10 @@ def test_prefetched_audio_is_load_audio_and_keeps_its_errors(tmp_path):
     assert np.array_equal(got.samples, direct.samples) and got.path == direct.path
     bad = tmp_path / "bad.wav"
     bad.write_text("not audio")
-    fetch = prefetch_audio(bad)
-    try:
-        fetch.result()
-    except AudioError as e:
-        assert "not readable as audio" in str(e)
-    else:
-        raise AssertionError("a bad file must raise its AudioError from the prefetch")
-    try:
+    with pytest.raises(AudioError, match="not readable as audio"):
+        prefetch_audio(bad).result()
+    with pytest.raises(DancekitError, match="no such"):
         prefetch_audio(tmp_path / "none.ogg").result()
-    except DancekitError as e:
-        assert "no such" in str(e)
-    else:
-        raise AssertionError("a missing file must raise")
 
 
 def test_a_fresh_synth_that_fails_while_its_music_decodes_exits_cleanly(tmp_path):

@@ -355,3 +355,21 @@ def test_numpy_filters_and_distances_match_scipy():
     assert filters.gaussian_filter1d(np.zeros(0), 2.0).shape == (0,)
     a, b = rng.standard_normal((40, 38)), rng.standard_normal((300, 38))
     np.testing.assert_allclose(euclidean_distances(a, b, block_bytes=10_000), cdist(a, b), rtol=1e-13)
+
+
+@pytest.mark.parametrize("block", [1, 3, 7, 4096])
+def test_window_means_in_blocks_are_the_whole_songs_running_sums(block):
+    # the running sum kept only where the windows need it, block by block, is the whole
+    # song's float64 cumsum to the bit, ends of the song included
+    from dancekit.feature.music import _window_means
+
+    rng = np.random.default_rng(block)
+    frames = rng.random((23, 5)).astype(np.float32)
+    t0 = np.array([0, 0, 4, 10, 22, 5, 21])
+    count = np.array([1, 23, 6, 13, 1, 3, 2])
+    c = np.zeros((24, 5))
+    np.cumsum(frames, axis=0, dtype=np.float64, out=c[1:])
+    expected = (c[t0 + count] - c[t0]) / count[:, None]
+    assert np.array_equal(_window_means(frames, t0, count, block=block), expected)
+    with pytest.raises(ArgumentError, match="windows reach frame 24 of 23"):
+        _window_means(frames, np.array([20]), np.array([4]), block=block)

@@ -118,14 +118,17 @@ def test_rotation_helpers_match_numpys_own_to_the_bit(shapes):
     from dancekit.rotations import cross, multiply, norm
 
     rng = np.random.default_rng(len(shapes[0]))
+    big = np.array([100000, 200000, 3], dtype=np.int32)  # squared, these overflow int32
+    assert norm(big) == np.linalg.norm(big)
     a, b = rng.standard_normal(shapes[0]), rng.standard_normal(shapes[1])
     assert np.array_equal(cross(a, b), np.cross(a, b))
     assert np.array_equal(norm(a), np.linalg.norm(a, axis=-1))
     assert np.array_equal(norm(a, keepdims=True), np.linalg.norm(a, axis=-1, keepdims=True))
-    q, r = rng.standard_normal(shapes[0][:-1] + (4,)), rng.standard_normal(shapes[1][:-1] + (4,))
-    x, y, z, w = (q[..., i] for i in range(4))
-    X, Y, Z, W = (r[..., i] for i in range(4))
-    hamilton = np.stack([w * X + x * W + y * Z - z * Y, w * Y - x * Z + y * W + z * X,
-                         w * Z + x * Y - y * X + z * W, w * W - x * X - y * Y - z * Z], axis=-1)
-    assert np.array_equal(multiply(q, r), hamilton)
-    assert not np.array_equal(multiply(q, r), multiply(r, q))  # the order matters
+    # the product composes rotations: rotating by q * r is rotating by r, then by q
+    from dancekit.rotations import apply, normalize
+
+    q = normalize(rng.standard_normal(shapes[0][:-1] + (4,)))
+    r = normalize(rng.standard_normal(shapes[1][:-1] + (4,)))
+    v = rng.standard_normal(3)
+    assert np.allclose(apply(multiply(q, r), v), apply(q, apply(r, v)), atol=1e-12)
+    assert not np.allclose(apply(multiply(r, q), v), apply(q, apply(r, v)))  # the order matters

@@ -456,9 +456,10 @@ sc.NUMPY_FIRST_SECONDS = 0.05
 R1, W1 = problem(50, 300)          # 4.4e6 relaxations: ~0.005 s on numpy
 H1, back1 = sc.forward_pass_cpu(R1[0], W1, R1[1:])   # the numpy path
 print("numba" in sys.modules, sc._kernels is None)
-assert 0 < sc._numpy_seconds < sc.NUMPY_FIRST_SECONDS and sc._numpy_rate > 0
-R, W = problem(200, 800)           # 1.3e8: predicted past the budget at numpy's measured rate
-assert 199 * 800 ** 2 / sc._numpy_rate > sc.NUMPY_FIRST_SECONDS
+assert 0 < sc._numpy_seconds < sc.NUMPY_FIRST_SECONDS and sc._numpy_rate["dense"] > 0
+assert "sparse" not in sc._numpy_rate  # a dense pass's rate does not stand for a sparse one
+R, W = problem(600, 800)           # 3.8e8: predicted past the budget at numpy's measured rate
+assert 599 * 800 ** 2 / sc._numpy_rate["dense"] > sc.NUMPY_FIRST_SECONDS
 H, back = sc.forward_pass_cpu(R[0], W, R[1:])
 Hr, br = forward_pass_numpy(R[0], W, R[1:])
 assert np.array_equal(H, Hr) and np.array_equal(back, br)

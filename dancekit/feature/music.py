@@ -107,7 +107,7 @@ _FP_MAX_HZ = 10.0
 _LOG_FLOOR = 1e-5
 _SILENT = 1e-10
 _FLAT_FLOOR = 1e-3  # flatness: |y| floored at 1e-3 of the curve's max (60 dB range)
-_BLOCK = 4096  # frames per FFT block (bounds memory)
+_BLOCK = 4096  # frames per FFT block and per running-sum block (bounds memory)
 
 
 def frame_parameters(sample_rate: int) -> tuple[int, int]:
@@ -217,6 +217,8 @@ def _window_means(frames: np.ndarray, t0: np.ndarray, count: np.ndarray, block: 
     whole song's in the same order; only the rows the windows need are kept (a 462 s
     song's full running sum of the spectrum is 160 MB)."""
     need = np.unique(np.concatenate([t0, t0 + count]))  # rows of c, ascending
+    if need.size and (need[0] < 0 or need[-1] > len(frames)):
+        raise ArgumentError(f"windows reach frame {int(need[-1])} of {len(frames)}; cut them inside the song")
     rows = np.empty((len(need),) + frames.shape[1:])
     carry = np.zeros((1,) + frames.shape[1:])
     rows[need == 0] = 0.0
