@@ -101,7 +101,7 @@ _layer_lock = threading.Lock()
 #: (steps x w^2, or steps x edges) at the rate numpy last reached here, or at
 #: :data:`NUMPY_RATE_PRIOR` before the first, kept apart for dense and sparse graphs;
 #: measured on a 2-core machine, numpy's dense pass relaxes 2.2-2.7e9 a second at
-#: w <= 1000, 1.9e9 at w = 2000 and 1.4e9 at 4000, its sparse pass 1.7-2.0e8 edges a
+#: w <= 1000, 1.9e9 at w = 2000 and 1.4e9 at 4000, its sparse pass 1.5-2.0e8 edges a
 #: second. ``0.0`` always loads the kernels.
 NUMPY_FIRST_SECONDS = 0.7
 NUMPY_RATE_PRIOR = {"dense": 1.5e9, "sparse": 1.5e8}
