@@ -341,11 +341,14 @@ def _welch_t(a: np.ndarray, b: np.ndarray) -> float:
     return float((a.mean() - b.mean()) / np.sqrt(va + vb + 1e-12))
 
 
-def phase_t(cues: np.ndarray, m: int) -> np.ndarray:
+def phase_t(cues: np.ndarray, m: int, signs=None) -> np.ndarray:
     """``(m,)`` the mean over the cues ``(K, B)`` of the Welch t of the beats at each bar
-    phase ``p < m`` (``index % m == p``) against the other beats."""
+    phase ``p < m`` (``index % m == p``) against the other beats, each cue's t times its
+    entry of ``signs (K,)`` when given."""
     i = np.arange(cues.shape[1]) % m
-    return np.array([np.mean([_welch_t(c[i == p], c[i != p]) for c in cues]) for p in range(m)])
+    signs = (1.0,) * len(cues) if signs is None else signs
+    return np.array([np.mean([s * _welch_t(c[i == p], c[i != p]) for s, c in zip(signs, cues)])
+                     for p in range(m)])
 
 
 def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_level: bool = False,
@@ -406,10 +409,7 @@ def backbeat_phase(cues: np.ndarray) -> tuple[int, float]:
     the cues' Welch t statistics (that beat of the bar against the others), signed by
     :data:`BACKBEAT_SIGNS`, is largest, and that mean. ``cues``: ``(3, B)`` from
     :func:`accent_cues` at the music's own beats."""
-    cues = np.atleast_2d(np.asarray(cues, dtype=np.float64))
-    i = np.arange(cues.shape[1]) % 4
-    ts = [float(np.mean([s * _welch_t(c[i == p], c[i != p]) for s, c in zip(BACKBEAT_SIGNS, cues)]))
-          for p in range(4)]
+    ts = phase_t(np.atleast_2d(np.asarray(cues, dtype=np.float64)), 4, BACKBEAT_SIGNS)
     return int(np.argmax(ts)), float(np.max(ts))
 
 
@@ -556,15 +556,14 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
             down, _ = backbeat_phase(music_cues)
             pick = down % 2
             m_d, p_d, t_d = fits[pick]
-            bar4 = estimate_downbeats(music_cues, meters=(4,))
             if t_d >= MIN_DOWNBEAT_T and m_d == 4:
                 # the dance beats show a 4-beat bar of their own: the music was tracked in
                 # eighths (rumba takes at 161 and 129 BPM, 80 and 65 by madmom), that bar stands
                 bar = (m_d, p_d, t_d, "dance")
             elif t_d >= MIN_DOWNBEAT_T:  # a 4/4 bar is 2 dance beats, from the music's downbeat
                 bar = (2, down // 2, t_d, "dance")
-            elif bar4[0] is not None:  # none at the dance level: the music's own 4-beat bar
-                bar = (2, down // 2, bar4[2], "music")
+            elif (bar4 := estimate_downbeats(music_cues, meters=(4,)))[0] is not None:
+                bar = (2, down // 2, bar4[2], "music")  # none at the dance level: the music's own 4-beat bar
         else:
             acc = [float(np.mean(_beat_values(feats["onset"], f))) for f in options]
             pick = int(np.argmin(acc))  # too few beats for a bar: the less accented (not the backbeat)
@@ -594,9 +593,9 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
                 # one of its two downbeats where the harmony changes more (the chroma cue, beats
                 # at that phase against those at the other), where that is clear; an even pair
                 # (a drum loop) keeps its 2-beat bar
-                i = np.arange(cues.shape[1]) % 4
+                i, chroma_change = np.arange(cues.shape[1]) % 4, cues[2]  # accent_cues' third row
                 a, b = phase % 2, phase % 2 + 2
-                t_ab = _welch_t(cues[2][i == a], cues[2][i == b])
+                t_ab = _welch_t(chroma_change[i == a], chroma_change[i == b])
                 if abs(t_ab) >= MIN_DOWNBEAT_T:
                     phase = a if t_ab > 0 else b
                     m, t_best, info["downbeat_level"] = 4, float(abs(t_ab)), "prior"

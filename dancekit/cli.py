@@ -343,15 +343,11 @@ def synth_cmd(ctx: typer.Context,
     Several songs (files, folders, list files) are danced in one process as a
     batch: resumable (complete clip sets are skipped unless --force), --jobs N
     workers, a failing song reported without stopping the rest (exit 1 at the end)."""
-    from .audio import prefetch_audio
     from .batch import LIST_SUFFIXES
 
-    one = not scheduler and len(music) == 1 and music[0].is_file() and music[0].suffix.lower() not in LIST_SUFFIXES
-    early = (ctx.obj or {}).get("music_audio")  # started by main(), before the plugins loaded
-    if one and early is not None and early.path == music[0].resolve():
-        music_audio = early
-    else:  # decoded beside the pack's loading
-        music_audio = prefetch_audio(music[0]) if one else None
+    early = (ctx.obj or {}).get("music_audio")  # decoding since main() began (_prefetch_synth_music)
+    one = not scheduler and len(music) == 1
+    music_audio = early if one and early is not None and early.path == music[0].resolve() else None
     exporter = _exporter_for(fmt)
     exporter_options = _exporter_options(exporter, list(exporter_option))
 

@@ -61,9 +61,8 @@ class Transitions:
     ``[source, target]``. The forward relaxation of every solver runs its
     inner loop over *targets* for a fixed source (``H[a] + matrix[a, b0:b1]``,
     one work-item per target on OpenCL, whose neighbours read neighbouring
-    addresses), so rows are read contiguously. The backward pass, and numpy's
-    forward pass (an argmin over each target's sources), use :meth:`reversed`,
-    which holds the transposed copy, C-contiguous too.
+    addresses), so rows are read contiguously. The backward pass uses
+    :meth:`reversed`, which holds the transposed copy, C-contiguous too.
 
     Sparse storage: the in-edges of each target, CSR: ``in_indptr (w+1,)``
     int64, ``in_sources (E,)`` int32 ascending within each target, and
@@ -78,10 +77,6 @@ class Transitions:
         self.in_costs = in_costs
         self._weighted: dict = {}
         self._reversed: Transitions | None = None
-        #: ``(base, lam)`` when this is ``base.weighted(lam)``: where ``base`` has its reversed
-        #: graph already (the backward pass made it), this one's reversed graph is
-        #: ``base.reversed().weighted(lam)``, shared, not a second transposed copy
-        self._weighted_from: tuple | None = None
         #: solver-owned caches (e.g. device buffers), keyed by the solver
         self.solver_cache: dict = {}
 
@@ -201,17 +196,11 @@ class Transitions:
                     L = np.multiply(self.matrix, lam32, dtype=np.float32)
                 L[np.isinf(self.matrix)] = np.inf  # 0 * inf must stay forbidden
                 got = Transitions(self.w, matrix=L)
-            got._weighted_from = (self, lam)
             self._weighted[key] = got
         return got
 
     def reversed(self) -> "Transitions":
         """The graph with every edge turned round (``T.T``), cached."""
-        shared = self._weighted_from is not None and self._weighted_from[0]._reversed is not None
-        if self._reversed is None and shared:
-            base, lam = self._weighted_from  # the same products, in the transposed order
-            self._reversed = base.reversed().weighted(lam)
-            self._reversed._reversed = self
         if self._reversed is None:
             if self.is_sparse:
                 tgt = np.repeat(np.arange(self.w, dtype=np.int64), np.diff(self.in_indptr))
@@ -343,11 +332,12 @@ def forward_pass_numpy(H0: np.ndarray, weighted: Transitions, R_steps: np.ndarra
     back = np.zeros((m, w), dtype=np.int32)
     if not weighted.is_sparse:
         # One row per target over its sources, so the argmin runs along contiguous memory:
-        # the transposed copy of :meth:`Transitions.reversed` (cached with the weights), one
-        # reused buffer. Over ``H[:, None] + L`` and an argmin down the columns (which numpy
-        # copies into a transposed array each step) this halves a 3-min song's solve with the
-        # starter pack (w = 473: 0.041 -> 0.019 s a round on a 2-core machine).
-        LT = weighted.reversed().matrix  # (target b, source a)
+        # one transposed copy per pass (not kept: the graph's weighted copies are cached per
+        # lambda, and a kept transpose would double them) and one reused buffer. Over
+        # ``H[:, None] + L`` and an argmin down the columns (which numpy copies into a
+        # transposed array each step) this halves a 3-min song's solve with the starter pack
+        # (w = 473: 0.041 -> 0.019 s a round on a 2-core machine).
+        LT = np.ascontiguousarray(weighted.matrix.T)  # (target b, source a)
         M = np.empty((w, w), dtype=np.float32)
         targets = np.arange(w)
         for k in range(m):
