@@ -10,6 +10,9 @@ from .errors import AudioError, require_file
 
 DEFAULT_SAMPLE_RATE = 22050
 SILENCE_RMS = 1e-4  # below this RMS (full scale 1.0) a file counts as silent
+#: Suffixes of the audio files :func:`load_audio` reads (libsndfile: wav, flac, ogg vorbis
+#: and opus, mp3, aiff), case-insensitive; folders of songs and takes are searched for these.
+AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".opus", ".mp3", ".aif", ".aiff")
 
 
 @dataclass(frozen=True, eq=False)

@@ -19,11 +19,10 @@ from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from .audio import AUDIO_SUFFIXES
 from .errors import ArgumentError, DancekitError
 from .defaults import DEFAULT_GAP, DEFAULT_SOLVER
 
-#: Files taken from a folder of songs (case-insensitive suffixes).
-AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".mp3", ".m4a", ".aif", ".aiff", ".opus")
 #: A song list: one path per line (relative to the list's folder), ``#`` comments.
 LIST_SUFFIXES = (".txt", ".list", ".m3u")
 

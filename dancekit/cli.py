@@ -780,8 +780,7 @@ def _prefetch_synth_music(argv: list[str]):
     for a 3-min ogg, would otherwise follow); None unless exactly one, and with ``--help``
     or ``--scheduler``. ``synth`` uses it only when it is the song it was given. A command
     that fails meanwhile exits once the decoding ends (the thread is not a daemon)."""
-    from .audio import prefetch_audio
-    from .batch import AUDIO_SUFFIXES
+    from .audio import AUDIO_SUFFIXES, prefetch_audio
 
     if {"--help", "--scheduler"} & set(argv):  # nothing danced here, or not in this process
         return None

@@ -4,7 +4,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from .errors import require_file
-from .take import AUDIO_SUFFIXES, read_takes
+from .audio import AUDIO_SUFFIXES
+from .take import read_takes
 
 
 def describe_audio(path) -> dict:

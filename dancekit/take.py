@@ -43,9 +43,6 @@ class Take:
         return (np.asarray(music_seconds) - self.time_offset) / self.time_scale
 
 
-AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".mp3", ".aif", ".aiff")
-
-
 def find_importer(path, plugins, importer: str | None = None):
     """The importer plugin that reads ``path`` (or the one named), from ``plugins``
     (a :class:`dancekit.plugins.PluginHost`)."""

@@ -41,6 +41,24 @@ def test_expand_songs_from_files_folders_and_lists(tmp_path):
         expand_songs([tmp_path / "empty"])
 
 
+
+def test_a_folder_of_songs_yields_only_files_the_audio_loader_reads(tmp_path):
+    import soundfile as sf
+
+    from dancekit.audio import AUDIO_SUFFIXES, load_audio
+
+    tone = (0.3 * np.sin(2 * np.pi * 440 * np.arange(48000) / 48000)).astype(np.float32)
+    formats = {".wav": {}, ".flac": {}, ".ogg": {}, ".opus": {"format": "OGG", "subtype": "OPUS"},
+               ".mp3": {"format": "MP3"}, ".aif": {"format": "AIFF"}, ".aiff": {"format": "AIFF"}}
+    assert set(AUDIO_SUFFIXES) == set(formats)  # a suffix added must be one load_audio reads (below)
+    for suffix, kw in formats.items():
+        sf.write(tmp_path / f"tone{suffix}", tone, 48000, **kw)
+    (tmp_path / "tone.m4a").write_bytes(b"\x00\x00\x00\x20ftypM4A ")  # libsndfile reads no m4a
+    got = expand_songs([tmp_path])
+    assert sorted(p.suffix for p in got) == sorted(AUDIO_SUFFIXES)
+    for p in got:
+        assert abs(load_audio(p).duration - 1.0) < 0.1, p
+
 def test_workers_take_the_longest_songs_first(tmp_path):
     lengths = {"a": 12.0, "b": 20.0, "c": 10.0, "d": 16.0}  # demo songs round to whole bars
     plan = [{"song": _song(tmp_path / f"{k}.wav", seconds=v), "stem": k} for k, v in lengths.items()]
