@@ -383,6 +383,16 @@ def test_paper_rating_stays_selectable(tmp_path):
     assert R.shape == (5, 20) and np.isfinite(R).all()
 
 
+
+def test_one_take_asks_for_another_or_the_paper_rating(tmp_path, capsys):
+    """The descriptor rating rates a take against the other takes: with one take there are
+    none, and build-pack says so (exit 2, no pack) instead of failing inside the learner."""
+    out = tmp_path / "one"
+    rc = main(["build-pack", str(data_dir("tang2018") / "DANCE_W_20"), "--genre", "waltz", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and not out.exists()
+    assert "1 take with music was given (DANCE_W_20)" in err and "--rating paper" in err
+
 def test_analysis_cache_key_follows_the_importer_that_read_the_take(tmp_path):
     """The cache key covers the importer's own code: another importer (or another version
     of its module) gives another key; the same one gives the same key."""
