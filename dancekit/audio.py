@@ -15,6 +15,16 @@ SILENCE_RMS = 1e-4  # below this RMS (full scale 1.0) a file counts as silent
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".opus", ".mp3", ".aif", ".aiff")
 
 
+def audio_beside(path) -> list[Path]:
+    """The audio files beside ``path`` with its stem (``take.bvh`` -> ``take.wav``,
+    :data:`AUDIO_SUFFIXES`, any case), in name order: a motion file's music."""
+    import glob
+
+    p = Path(path)
+    return sorted(f for f in p.parent.glob(f"{glob.escape(p.stem)}.*")
+                  if f != p and f.suffix.lower() in AUDIO_SUFFIXES and f.is_file())
+
+
 @dataclass(frozen=True, eq=False)
 class Audio:
     """Mono audio.

@@ -332,6 +332,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     music_takes = corpus.music_takes
     return {
         "pack": str(out), "takes": len(corpus.library), "music_takes": len(music_takes),
+        "motion_only_takes": [a.name for a in corpus.extra],
         "beats": int(sum(a.info.get("beats", 0) for a in music_takes)), "pairs": int(learned.pairs),
         "segments": int(built.n_segments), "graph": "knn" if built.sparse else "dense",
         "graph_nodes": int(len(built.graph.nodes)), "graph_edges": int(len(built.graph.edge_sources)),
@@ -412,9 +413,9 @@ def analyse_corpus(paths, motion_only, genre: str, unit: str, plugins, st: Stage
     else:
         resynced, bar_clock = [], {"before": None, "shifted": {}}
     music_takes = [a for a in analyses if a.has_music]
-    extra = []
+    extra = [a for a in analyses if not a.has_music]  # a take given without its music: graph nodes only
     for p in motion_only:
-        extra += analyse_path(p, plugins, unit="beat", use_cache=use_cache)
+        extra += analyse_path(p, plugins, unit="beat", use_cache=use_cache, with_audio=False)
     if not music_takes:
         raise DancekitError("none of the takes has music; build-pack needs takes danced to music")
     unit, meter = choose_unit(unit, music_takes, bar_clock)

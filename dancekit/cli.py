@@ -231,6 +231,8 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                f"{summary['beats']} beats, {summary['pairs']} pairs, {summary['graph_nodes']} graph nodes "
                f"of {summary['segments']} segments ({summary['still_segments']} still ones left out), "
                f"{summary['graph_edges']} edges ({summary['graph']} graph)")
+    if summary["motion_only_takes"]:
+        typer.echo("takes without music (graph nodes only, not training pairs): " + ", ".join(summary["motion_only_takes"]))
     typer.echo("sync per take (scale, offset s, confidence; capture's beat alignment under the raw clock -> chosen):")
     for k, v in summary["sync"].items():
         if v:
@@ -543,8 +545,7 @@ def export_cmd(motion_path: Path = typer.Argument(..., help="Motion: .npz from s
     if src.suffix.lower() == ".npz":
         motion = _motion_npz(src)
     else:
-        opts = {"with_audio": False} if src.is_dir() else {}
-        motion = read_takes(src, host(), **opts)[0].motion
+        motion = read_takes(src, host(), with_audio=False)[0].motion
     if fps:
         motion = motion.resampled(fps)
     mk = None

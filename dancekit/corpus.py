@@ -8,6 +8,7 @@ analysis parameters.
 """
 from __future__ import annotations
 
+import glob
 import hashlib
 import json
 import os
@@ -92,7 +93,8 @@ def _source_key(path: Path, params: dict, importer=None) -> str:
     h.update(_code_digest().encode())
     if importer is not None:
         h.update(f"{importer.name}:{_module_digest(type(importer).__module__)}".encode())
-    files = sorted(path.rglob("*")) if path.is_dir() else [path]
+    # a file's take may read files beside it under its stem (a BVH take's music, take.wav)
+    files = sorted(path.rglob("*")) if path.is_dir() else sorted({path, *path.parent.glob(f"{glob.escape(path.stem)}.*")})
     for f in files:
         if f.is_file():
             st = f.stat()
@@ -414,15 +416,17 @@ def _load(path: Path) -> TakeAnalysis:
 
 def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
                  use_cache: bool = True, scale_prior: float | None = None,
-                 sync_method: str = "beats", beat_shift: int = 0) -> list[TakeAnalysis]:
+                 sync_method: str = "beats", beat_shift: int = 0, with_audio: bool = True) -> list[TakeAnalysis]:
     """Import ``path`` with its importer from ``plugins`` (a
-    :class:`dancekit.plugins.PluginHost`) and analyse each of its takes, through the cache."""
+    :class:`dancekit.plugins.PluginHost`) and analyse each of its takes, through the cache.
+    ``with_audio=False``: as motion only (the importer leaves the music it would read out)."""
     from .take import find_importer
 
     path = Path(path)
     importer = find_importer(path, plugins)
     key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior, "sync": sync_method,
-                             **({"beat_shift": int(beat_shift)} if beat_shift else {})}, importer)
+                             **({"beat_shift": int(beat_shift)} if beat_shift else {}),
+                             **({} if with_audio else {"audio": False})}, importer)
     cached = cache_dir() / f"{path.name}-{key}.npz"
     if use_cache and cached.exists():
         try:
@@ -431,7 +435,7 @@ def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre
             return [a]
         except Exception:  # a stale or broken cache entry is recomputed
             cached.unlink(missing_ok=True)
-    takes = importer.read(path)
+    takes = importer.read(path) if with_audio else importer.read(path, with_audio=False)
     out = []
     for take in takes:
         if genre:

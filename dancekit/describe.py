@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .errors import require_file
-from .audio import AUDIO_SUFFIXES
+from .audio import AUDIO_SUFFIXES, audio_beside
 from .take import read_takes
 
 
@@ -25,8 +25,7 @@ def describe_audio(path) -> dict:
 
 def describe_motion(path, plugins, importer: str | None = None, **options) -> dict:
     """fps, frames, duration, joints, rig mapping and reconstruction error."""
-    takes = read_takes(path, plugins, importer, with_audio=False, **options) if Path(path).is_dir() else \
-        read_takes(path, plugins, importer, **options)
+    takes = read_takes(path, plugins, importer, with_audio=False, **options)
     out = []
     for take in takes:
         m = take.motion
@@ -92,6 +91,7 @@ def describe(path, plugins, importer: str | None = None, **options) -> dict:
     if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES and importer is None:
         return describe_audio(p)
     d = describe_motion(p, plugins, importer, **options)
-    if p.is_dir() and len(d["takes"]) == 1 and any(f.suffix.lower() in AUDIO_SUFFIXES for f in p.iterdir()):
+    if len(d["takes"]) == 1 and (p.is_dir() and any(f.suffix.lower() in AUDIO_SUFFIXES for f in p.iterdir())
+                                 or p.is_file() and audio_beside(p)):
         d["sync"] = describe_sync(p, plugins)
     return d

@@ -43,7 +43,8 @@ class Importer:
         raise NotImplementedError
 
     def read(self, path: Path, **options) -> list:  # pragma: no cover - interface
-        """Return a list of :class:`~dancekit.take.Take`."""
+        """Return a list of :class:`~dancekit.take.Take`. ``with_audio=False`` among the
+        options: leave the takes' music out (motion only)."""
         raise NotImplementedError
 
     def genre_hint(self, path: Path) -> str | None:

@@ -635,8 +635,31 @@ def _error_figures(a: np.ndarray, b: np.ndarray) -> dict:
             "max_error_m": float(e.max())}
 
 
+def music_beside(path) -> Path | None:
+    """The music a BVH take was danced to: the audio file beside it with the same stem
+    (``take.bvh`` + ``take.wav``, any of :data:`dancekit.audio.AUDIO_SUFFIXES`, any case),
+    or None.
+
+    Raises
+    ------
+    MotionFormatError
+        more than one such file (which one is the music is not guessed)
+    """
+    from dancekit.audio import audio_beside
+
+    p = Path(path)
+    found = audio_beside(p)
+    if len(found) > 1:
+        raise MotionFormatError(f"{p}: more than one music file beside it ({', '.join(f.name for f in found)}); "
+                                "keep the one it was danced to, or import with with_audio=False")
+    return found[0] if found else None
+
+
 class BvhImporter(Importer):
-    """Reads ``*.bvh`` files into one Take each (audio None, genre None)."""
+    """Reads ``*.bvh`` files into one Take each (genre None). A take danced to music has
+    its music beside it under the same stem (:func:`music_beside`: ``salsa_01.bvh`` +
+    ``salsa_01.wav``); its clock starts as the identity (motion and music start
+    together) and build-pack estimates the drift and offset (:mod:`dancekit.sync`)."""
 
     name = "bvh"
     description = "Biovision BVH motion capture (any channels, cm or m), mapped onto the canonical rig"
@@ -646,8 +669,10 @@ class BvhImporter(Importer):
         return p.suffix.lower() == ".bvh" and p.is_file()
 
     def read(self, path, units: str = "auto", fps: float | None = None,
-             mapping: dict | None = None, **options) -> list[Take]:
-        """Read one BVH file.
+             mapping: dict | None = None, with_audio: bool = True, sample_rate: int = 22050,
+             **options) -> list[Take]:
+        """Read one BVH file, and the music beside it (:func:`music_beside`) unless
+        ``with_audio`` is False (resampled to ``sample_rate`` Hz).
 
         Parameters
         ----------
@@ -728,7 +753,14 @@ class BvhImporter(Importer):
         if fps is not None and float(fps) != motion.fps:
             motion = motion.resampled(float(fps))
             report["resampled_fps"] = float(fps)
-        return [Take(name=p.stem, motion=motion, audio=None, genre=None, report=report)]
+        audio = None
+        music = music_beside(p) if with_audio else None
+        if music is not None:
+            from dancekit.audio import load_audio
+
+            audio = load_audio(music, sample_rate)
+            report["music_file"] = str(music)
+        return [Take(name=p.stem, motion=motion, audio=audio, genre=None, report=report)]
 
 
 # -- writing -----------------------------------------------------------------

@@ -450,3 +450,48 @@ def test_cmu_60_01_header():
     bvh = read_bvh(path)
     assert bvh.n_frames == 2242 and bvh.fps == 120.0
     assert len(bvh.joint_names) == 43 and bvh.values.shape == (2242, 6 + 42 * 3)
+
+
+def test_bvh_takes_with_their_music_beside_them_build_a_pack(tmp_path, monkeypatch, capsys):
+    """``take.bvh`` + ``take.wav`` is a take danced to music: build-pack syncs and learns from
+    it, inspect reports its clock, the analysis cache follows the music file, a BVH with no
+    music joins as graph nodes only, and ``--motion-only`` leaves a take's music out."""
+    import soundfile as sf
+
+    from dancekit.cli import main
+    from dancekit.corpus import _source_key
+    from dancekit.starter.choreographer import starter_takes
+
+    monkeypatch.setenv("DANCEKIT_CACHE", str(tmp_path / "cache"))
+    takes = tmp_path / "takes"
+    takes.mkdir()
+    for i, t in enumerate(starter_takes(n_songs=4, seconds=16, seed=0)):
+        BvhExporter().write(t.motion, takes / f"tk{i}.bvh")
+        if i < 3:
+            sf.write(takes / f"tk{i}.wav", np.asarray(t.audio.samples, dtype=np.float32), t.audio.sample_rate)
+    assert BvhImporter().read(takes / "tk0.bvh")[0].audio is not None
+    assert BvhImporter().read(takes / "tk0.bvh", with_audio=False)[0].audio is None
+    assert BvhImporter().read(takes / "tk3.bvh")[0].audio is None
+
+    out = tmp_path / "pack"
+    assert main(["build-pack", str(takes), "--genre", "starter", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["music_takes"] == 3 and summary["motion_only_takes"] == ["tk3"]
+    assert set(summary["sync"]) == {"tk0", "tk1", "tk2"} and all(s["estimated"] for s in summary["sync"].values())
+
+    assert main(["inspect", str(takes / "tk1.bvh"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["sync"]["method"] == "beats"
+
+    key = _source_key(takes / "tk0.bvh", {}, BvhImporter())
+    sf.write(takes / "tk0.wav", np.zeros(22050 * 16, dtype=np.float32) + 0.1, 22050)  # other music
+    assert _source_key(takes / "tk0.bvh", {}, BvhImporter()) != key
+
+    out2 = tmp_path / "pack2"
+    assert main(["build-pack", str(takes / "tk1.bvh"), str(takes / "tk2.bvh"), "--motion-only", str(takes / "tk0.bvh"),
+                 "--genre", "starter", "--out", str(out2), "--json"]) == 0
+    s2 = json.loads(capsys.readouterr().out)
+    assert s2["music_takes"] == 2 and s2["motion_only_takes"] == ["tk0"]
+
+    (takes / "tk1.ogg").write_bytes((takes / "tk1.wav").read_bytes())
+    with pytest.raises(MotionFormatError, match="more than one music file beside it"):
+        BvhImporter().read(takes / "tk1.bvh")
