@@ -540,8 +540,9 @@ def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, r
 
     seg_take, has_music = corpus.segment_take, corpus.segment_has_music
     music_ids = np.unique(seg_take[has_music])
+    # two takes are enough: each is held out against the other (descriptor_balance)
     heldout = np.sort(rng.choice(music_ids, size=min(HELDOUT_TAKES, len(music_ids)), replace=False)) \
-        if len(music_ids) >= 3 else np.zeros(0, dtype=np.int64)
+        if len(music_ids) >= 2 else np.zeros(0, dtype=np.int64)
     with st.stage("prior"):
         tr = descriptor_training(corpus.library, dist_fn, seg_take, has_music, rng, heldout)
     with st.stage("learner"):
@@ -811,7 +812,12 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
 
     Each held-out take gets a model fitted without it and a motion prior that
-    leaves it out; its own segments are not candidates. Also returns the
+    leaves it out; its own segments are not candidates. With two takes no row
+    leaves a take out altogether (each pairs one's music with the other's
+    motion), so the model is fitted without the held-out take's music only
+    (``heldout_fit_with_motion``); without this a two-take pack had no balance
+    and replayed its takes (eval of three BVH salsa takes: take replay 0.99 at
+    the default lambda 0.6). Also returns the
     held-out Spearman correlation of the rating (and of the motion prior
     alone) with the true ``Dist_m``, per take. A sparse graph comes as ``edges``
     (:class:`dancekit.graph.EdgeList`) with its good-jump cost ``jump``
@@ -829,12 +835,15 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     else:
         costs, succ = edges, None
     refs, D = tr["refs"], tr["distances"]
-    cases, spearman, spearman_prior, kept = [], {}, {}, []
+    cases, spearman, spearman_prior, kept, partial = [], {}, {}, [], []
     for t in heldout:
         r_idx = np.flatnonzero(tr["ref_take"] == t)
         if len(r_idx) < 4:
             continue
         keep = (tr["row_music_take"] != t) & (tr["row_motion_take"] != t)
+        if not keep.any():  # two takes: every row pairs one's music with the other's motion
+            keep = tr["row_music_take"] != t  # the held-out music stays out; its motion is no candidate
+            partial.append(int(t))
         model = make().fit(tr["X"][keep], tr["y"][keep])
         prior_t = _leave_out_prior(tr["per_take_sum"], tr["per_take_n"], nodes, np.full(W, t), seg_take[nodes])
         pz = np.zeros(len(seg_take))
@@ -882,6 +891,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     out["rule"] = rule
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]
+    out["heldout_fit_with_motion"] = partial  # takes whose held-out model saw their motion (two-take packs)
     out["heldout_spearman"] = spearman
     out["heldout_spearman_prior"] = spearman_prior
     return out
@@ -923,6 +933,7 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
         entry.update({"lambda": balance["lambda"], "successor_cost": round(balance["successor_cost"], 6),
                       "music_weight": balance["music_weight"],
                       "balance": {"heldout_takes": balance["heldout_takes"],
+                                  "heldout_fit_with_motion": balance["heldout_fit_with_motion"],
                                   "successor_cost_rel": balance["successor_cost_rel"],
                                   "typical_jump": round(balance["typical_jump"], 6),
                                   "heldout_W_m": round(balance["W"], 5), "rule": balance["rule"],

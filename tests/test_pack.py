@@ -422,3 +422,22 @@ def test_shipped_pack_schema_is_a_valid_schema():
     schema = load_schema("pack.schema.json")
     jsonschema.validators.validator_for(schema).check_schema(schema)
     assert schema_validator("pack.schema.json") is schema_validator("pack.schema.json")
+
+
+def test_two_takes_choose_their_balance_by_holding_out_each(tmp_path):
+    """Two takes are enough to cross-validate the balance, each held out against the other;
+    without it the pack fell back to the default lambda and replayed its takes (eval of 3
+    cha-cha takes, 2 per fold: take replay 0.97)."""
+    from dancekit.balance import LAMBDA_GRID, MAX_REPLAY
+    from dancekit.build import build_pack
+
+    root = data_dir("tang2018")
+    out = tmp_path / "two"
+    build_pack([root / "DANCE_C_2", root / "DANCE_C_4"], "cha-cha", out, seed=0)
+    b = json.loads((out / "pack.json").read_text())["rating"]["balance"]
+    assert b["heldout_takes"] == [0, 1] and b["heldout_fit_with_motion"] == [0, 1]
+    assert set(b["heldout_spearman"]) == {"0", "1"} and min(b["heldout_spearman"].values()) > 0.3
+    r = json.loads((out / "pack.json").read_text())["rating"]
+    chosen = [row for row in b["table"] if row["lambda"] == r["lambda"]
+              and row["successor_cost_rel"] == b["successor_cost_rel"] and row["music_weight"] == r["music_weight"]]
+    assert r["lambda"] in LAMBDA_GRID and chosen and chosen[0]["replay"] <= MAX_REPLAY
