@@ -15,6 +15,23 @@ SILENCE_RMS = 1e-4  # below this RMS (full scale 1.0) a file counts as silent
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".opus", ".mp3", ".aif", ".aiff")
 
 
+#: A stretch of a song is silent when it lies this far below the song's median RMS (dB):
+#: a break the music makes, not a quiet passage (those are a third of the median or so).
+SILENT_DB = -40.0
+
+
+def quiet_frames(samples: np.ndarray, frame: int) -> np.ndarray:
+    """``(len(samples) // frame,)`` bool: the non-overlapping frames of ``frame`` samples
+    whose RMS lies :data:`SILENT_DB` below the song's median frame RMS (or under
+    :data:`SILENCE_RMS`)."""
+    x = np.asarray(samples, dtype=np.float32)
+    nb = len(x) // int(frame)
+    if nb == 0:
+        return np.zeros(0, dtype=bool)
+    rms = np.sqrt(np.mean(x[:nb * frame].reshape(nb, frame).astype(np.float64) ** 2, axis=1))
+    return rms < max(SILENCE_RMS, float(np.median(rms)) * 10.0 ** (SILENT_DB / 20.0))
+
+
 def audio_beside(path) -> list[Path]:
     """The audio files beside ``path`` with its stem (``take.bvh`` -> ``take.wav``,
     :data:`AUDIO_SUFFIXES`, any case), in name order: a motion file's music."""

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .audio import quiet_frames
 from .errors import ArgumentError, AudioError
 from .spectral import segment_means
 
@@ -419,6 +420,20 @@ def _every_other_beat_bar(feats: dict, frames: np.ndarray, parity: int):
     return estimate_downbeats(accent_cues(feats, np.asarray(frames)[parity::2]), min_t=-np.inf, half_level=True)
 
 
+def _held_through_silence(chroma: np.ndarray, quiet: np.ndarray) -> np.ndarray:
+    """``chroma (12, T)`` with each quiet frame (``quiet (<=T,)`` bool,
+    :func:`dancekit.audio.quiet_frames` at the hop) holding the last sounding frame's
+    chroma: silence has no harmony, and its normalised noise read as harmony changes
+    (a 12 s break in a 104 s waltz took the bar's t from 3.0 to 1.7, under the 2.5 needed)."""
+    q = np.zeros(chroma.shape[1], dtype=bool)
+    q[:min(len(quiet), len(q))] = quiet[:len(q)]
+    if not q.any():
+        return chroma
+    src = np.where(~q, np.arange(len(q)), 0)
+    np.maximum.accumulate(src, out=src)  # the last sounding frame at or before each frame
+    return chroma[:, src]
+
+
 def accent_features(samples, sample_rate, hop_length, env, spectrum=None):
     """Frame-level features the accent cues are read from: the onset
     envelope ``env`` (T,), a low-band (< ~150 Hz) onset envelope (T,) and
@@ -436,6 +451,7 @@ def accent_features(samples, sample_rate, hop_length, env, spectrum=None):
     # standard tuning: a beat-to-beat harmony change needs no tuning estimate (which costs ~1 s)
     chroma = spectral.chroma(spec)
     n = min(len(env), len(low_env), chroma.shape[1])
+    chroma = _held_through_silence(chroma[:, :n], quiet_frames(samples, hop_length))
     return {"onset": np.asarray(env)[:n], "low": low_env[:n], "chroma": chroma[:, :n]}
 
 

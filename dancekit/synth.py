@@ -87,8 +87,9 @@ class MusicGrid:
     grid_downbeats : (D,) indices into ``grid_times`` of the bar starts
     first, last : indices into ``grid_times`` of the first and last tracked beat
     bounds : (n, 2) seconds, the music segments (beats or bars) to dance
-    idle : (n,) bool, segments outside the tracked beats (danced with the
-        pack's calmest motion and declared ``idle`` in the markers)
+    idle : (n,) bool, segments outside the tracked beats or silent
+        (:func:`silent_segments`), danced with the pack's calmest motion and
+        declared ``idle`` in the markers
     spectrum : the song's :class:`dancekit.spectral.Spectrum` (one STFT, read
         by the beats and the sections)
     """
@@ -125,6 +126,32 @@ def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, durati
         m = int(beats_per_bar)
         down = np.arange(int(down[0]) % m, len(grid), m)
     return grid, down, k0
+
+
+#: Frames (samples at the audio's rate, 46 ms at 22050 Hz) a segment's silence is read in.
+SILENT_BLOCK = 1024
+
+
+def silent_segments(samples: np.ndarray, sample_rate: int, bounds: np.ndarray) -> np.ndarray:
+    """``(n,)`` bool: music segments ``bounds (n, 2)`` (seconds) with no sound in them.
+
+    The beat tracker places beats through a silent break at the song's tempo (its
+    dynamic programme needs no onsets to go on), so a break in the middle of a song
+    was danced through; such a segment is idle instead. Silent: every frame of
+    :data:`SILENT_BLOCK` samples in it is quiet (:func:`dancekit.audio.quiet_frames`);
+    a quiet passage that still carries music is danced."""
+    from .audio import quiet_frames
+
+    quiet = quiet_frames(samples, SILENT_BLOCK)
+    nb = len(quiet)
+    if nb == 0 or len(bounds) == 0:
+        return np.zeros(len(bounds), dtype=bool)
+    per = SILENT_BLOCK / float(sample_rate)
+    # the frames inside each segment (at least the one it starts in)
+    a = np.clip(np.ceil(np.asarray(bounds[:, 0]) / per - 1e-9).astype(np.int64), 0, nb - 1)
+    b = np.clip(np.floor(np.asarray(bounds[:, 1]) / per + 1e-9).astype(np.int64), a + 1, nb)
+    loud = np.concatenate([[0], np.cumsum(~quiet)])  # frames with sound before each frame
+    return (loud[b] - loud[a]) == 0
 
 
 def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_beats_per_bar: int | None = None,
@@ -166,7 +193,8 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
     if len(bounds) < 2:
         raise AudioError(f"{audio.path}: the music gives {len(bounds)} {unit}(s) to dance; give music at least "
                          f"two {unit}s long")
-    idle = (bounds[:, 1] <= grid[first] + 1e-6) | (bounds[:, 0] >= grid[last] - 1e-6)
+    idle = (bounds[:, 1] <= grid[first] + 1e-6) | (bounds[:, 0] >= grid[last] - 1e-6) \
+        | silent_segments(audio.samples, audio.sample_rate, bounds)
     if start_s is not None or end_s is not None:
         lo = 0.0 if start_s is None else float(start_s)
         hi = audio.duration if end_s is None else float(end_s)

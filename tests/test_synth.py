@@ -452,3 +452,42 @@ def test_synth_dances_no_segment_more_than_the_use_limit(song, pack, results):
     assert v["standing"] == pytest.approx(share[danced].mean(), abs=1e-4)
     assert plain.cost <= varied.cost
     assert all(r.path.tolist() == varied.path.tolist() for r in results.values())
+
+
+def test_a_silent_break_in_the_song_is_idle_and_keeps_the_bar(tmp_path):
+    """The tracker carries beats through a silent break at the song's tempo; the segments
+    inside it are idle (declared in the markers), the music either side is danced, and
+    the break's silence does not blur the bar (its chroma read as harmony changes)."""
+    from dancekit.starter import demo_song
+
+    x = np.asarray(demo_song(40.0, seed=3).samples, dtype=np.float32)
+    gap = x.copy()
+    gap[16 * 22050:24 * 22050] = 0.0
+    pack = load_pack("starter", host())
+    whole = synthesise(_wav(tmp_path / "whole.wav", x), pack)
+    broken = synthesise(_wav(tmp_path / "gap.wav", gap), pack)
+    assert not whole.idle[1:-1].any()
+    mid = (broken.bounds[:, 0] >= 16.0) & (broken.bounds[:, 1] <= 24.0)
+    assert mid.sum() >= 12 and broken.idle[mid].all()  # 8 s at ~117 BPM: 15 beats, all idle
+    sounding = (broken.bounds[:, 1] < 15.5) | (broken.bounds[:, 0] > 24.5)
+    assert not broken.idle[sounding][1:-1].any()
+    assert broken.beats_per_bar == whole.beats_per_bar == 4
+    assert broken.report["coverage"]["idle_s"] >= 7.0
+
+
+def _wav(path, x):
+    sf.write(path, x, 22050)
+    return path
+
+
+def test_silent_segments_are_silence_not_quiet_music():
+    from dancekit.synth import silent_segments
+
+    sr = 22050
+    t = np.arange(12 * sr) / sr
+    x = (0.5 * np.sin(2 * np.pi * 220 * t)).astype(np.float32)
+    x[4 * sr:6 * sr] *= 0.1  # 20 dB down: quiet music, danced
+    x[8 * sr:10 * sr] = 1e-6 * np.sin(2 * np.pi * 50 * t[8 * sr:10 * sr])  # a break
+    bounds = np.stack([np.arange(0, 11.5, 0.5), np.arange(0.5, 12.0, 0.5)], axis=1)
+    got = silent_segments(x, sr, bounds)
+    assert got.tolist() == [bool(8.0 <= a and b <= 10.0) for a, b in bounds]
