@@ -933,7 +933,8 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
         entry.update({"lambda": balance["lambda"], "successor_cost": round(balance["successor_cost"], 6),
                       "music_weight": balance["music_weight"],
                       "balance": {"heldout_takes": balance["heldout_takes"],
-                                  "heldout_fit_with_motion": balance["heldout_fit_with_motion"],
+                                  **({"heldout_fit_with_motion": balance["heldout_fit_with_motion"]}
+                                     if balance["heldout_fit_with_motion"] else {}),  # two-take packs
                                   "successor_cost_rel": balance["successor_cost_rel"],
                                   "typical_jump": round(balance["typical_jump"], 6),
                                   "heldout_W_m": round(balance["W"], 5), "rule": balance["rule"],
