@@ -8,6 +8,7 @@ import pytest
 import soundfile as sf
 
 from dancekit.cli import main
+from dancekit.defaults import DEFAULT_LAMBDA
 from dancekit.markers import validate_markers
 from dancekit.pack import load_pack, load_schema
 from dancekit.synth import synthesise
@@ -134,9 +135,15 @@ def test_pins_are_honoured(song, pack, results):
 
 def test_phrase_seams_move_the_changes_of_move_to_section_starts(song, pack, results):
     """A dear natural successor at the section starts makes the dance change move
-    there; at 0 the report still counts them, and the optimum is the plain one."""
-    plain = synthesise(song, pack, solver="cpu", phrase_seams=0, max_uses=0)
-    strong = synthesise(song, pack, solver="cpu", phrase_seams=20, max_uses=0)
+    there; at 0 the report still counts them, and the optimum is the plain one. With
+    free natural successors and the default lambda, so that the plain dance plays
+    takes on across some section starts (this pack's own balance, a successor as dear
+    as a good jump, changes move at every one of them)."""
+    from dataclasses import replace
+
+    free = replace(pack, manifest=dict(pack.manifest, rating=dict(pack.manifest["rating"], successor_cost=0.0)))
+    plain = synthesise(song, free, solver="cpu", phrase_seams=0, max_uses=0, lam=DEFAULT_LAMBDA)
+    strong = synthesise(song, free, solver="cpu", phrase_seams=20, max_uses=0, lam=DEFAULT_LAMBDA)
     rp, rs = plain.report["phrase_seams"], strong.report["phrase_seams"]
     assert rp["section_starts"] == rs["section_starts"] >= 2
     assert rs["seams_at_section_starts"] == 1.0 > rp["seams_at_section_starts"]
