@@ -132,6 +132,22 @@ def label_points(pos: np.ndarray) -> tuple[dict, dict, tuple[str, ...], dict]:
     return points, aux, ("Hips", "Neck", "Head"), decided
 
 
+def take_music(folder: Path) -> Path:
+    """A take folder's music: ``audio.mp3`` (the layout's), else the one other ``audio.*``
+    that :func:`dancekit.audio.load_audio` reads (``audio.wav``, ``audio.flac`` ...)."""
+    from dancekit.audio import audio_beside
+
+    found = audio_beside(folder / "audio")
+    mp3 = [f for f in found if f.name == "audio.mp3"]
+    if mp3 or len(found) == 1:
+        return (mp3 or found)[0]
+    if found:
+        raise MotionFormatError(f"{folder}: more than one music file ({', '.join(f.name for f in found)}); "
+                                "keep the one the take was danced to")
+    raise MotionFormatError(f"{folder}: Tang take folder has no audio.mp3 (or audio.wav, .flac, .ogg ...); "
+                            "add it or import with with_audio=False")
+
+
 class TangImporter(Importer):
     name = "tang"
     description = "Tang et al. 2018 take folders (skeletons.json + config.json + audio.mp3)"
@@ -162,11 +178,7 @@ class TangImporter(Importer):
                                     "frames, in an object like {\"start_position\": 0}") from None
         audio = None
         if with_audio:
-            audio_path = folder / "audio.mp3"
-            if not audio_path.exists():
-                raise MotionFormatError(f"{folder}: Tang take folder has no audio.mp3; "
-                                        "add it or import with with_audio=False")
-            audio = load_audio(audio_path, sample_rate)
+            audio = load_audio(take_music(folder), sample_rate)
         genre = self.genre_hint(folder)
         return [Take(folder.name, motion, audio, genre=genre, time_offset=start,
                      report={"reconstruction": report, "config": config, "nominal_fps": NOMINAL_FPS,

@@ -102,3 +102,32 @@ def test_inspect_tang_take_json(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["fps_nominal"] == 25.0 and d["frames"] == 1430
     assert 0 < d["reconstruction_error"]["mean_error_m"] < 0.05
+
+
+def test_a_take_folder_reads_its_music_in_any_format_we_decode(tmp_path):
+    """``audio.mp3`` is the layout's, but a studio's take folder may hold ``audio.wav``."""
+    import shutil
+
+    import pytest
+    import soundfile as sf
+
+    from dancekit.audio import load_audio
+    from dancekit.errors import MotionFormatError
+
+    src = data_dir("tang2018", "DANCE_W_20")
+    take = tmp_path / "DANCE_W_99"
+    take.mkdir()
+    for f in ("skeletons.json", "config.json"):
+        shutil.copy(src / f, take / f)
+    with pytest.raises(MotionFormatError, match="no audio.mp3 .or audio.wav"):
+        TangImporter().read(take)
+    music = load_audio(src / "audio.mp3")
+    sf.write(take / "audio.wav", music.samples, music.sample_rate)
+    got = TangImporter().read(take)[0]
+    assert got.audio is not None and got.genre == "waltz"
+    assert abs(got.audio.duration - music.duration) < 0.01
+    sf.write(take / "audio.flac", music.samples[: music.sample_rate * 10], music.sample_rate)
+    with pytest.raises(MotionFormatError, match="more than one music file"):
+        TangImporter().read(take)
+    shutil.copy(src / "audio.mp3", take / "audio.mp3")  # the layout's own file wins
+    assert TangImporter().read(take)[0].audio.path.name == "audio.mp3"
