@@ -1,4 +1,4 @@
-"""Audio loading: wav, flac, ogg and mp3 to mono float32."""
+"""Audio loading: wav, flac, ogg (vorbis, opus), mp3 and aiff to mono float32; silence."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -38,8 +38,8 @@ def audio_beside(path) -> list[Path]:
     import glob
 
     p = Path(path)
-    return sorted(f for f in p.parent.glob(f"{glob.escape(p.stem)}.*")
-                  if f != p and f.suffix.lower() in AUDIO_SUFFIXES and f.is_file())
+    return sorted(f for f in p.parent.glob(f"{glob.escape(p.stem)}.*")  # not salsa.01.wav for salsa.bvh
+                  if f != p and f.stem == p.stem and f.suffix.lower() in AUDIO_SUFFIXES and f.is_file())
 
 
 @dataclass(frozen=True, eq=False)

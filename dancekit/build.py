@@ -284,13 +284,12 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     with st.stage("analyse takes"):
         corpus = analyse_corpus(paths, motion_only, genre, unit, plugins, st, jobs=jobs, use_cache=use_cache,
                                 sync_method=sync_method, client=client)
-    if rating == "descriptors" and len(corpus.music_takes) < 2:
-        got = ", ".join(a.name for a in corpus.music_takes) or "none"
+    if rating == "descriptors" and len(corpus.library) < 2:  # a motion-only take is another take
         raise DancekitError(
-            f"the descriptor rating learns from several dancers (each take's motion is rated against the other "
-            f"takes' music and motion), but {len(corpus.music_takes)} take with music was given ({got}); add "
-            f"another take of genre {genre!r}, or build with --rating paper (the paper's correlation rating, "
-            f"which one take can train)")
+            f"the descriptor rating learns from several dancers (each take's music is rated against the other "
+            f"takes' motion), but only one take was given ({corpus.library[0].name}); add another take of genre "
+            f"{genre!r} (with its music, or --motion-only), or build with --rating paper (the paper's correlation "
+            f"rating, which one take can train)")
     with st.stage("features"):
         feats = normalised_features(corpus)
     if feats.pairs < 10:

@@ -127,7 +127,9 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
             mapped = {k: v for k, v in t["mapping"].items() if v}
             typer.echo("  mapping: " + ", ".join(f"{k}->{v}" for k, v in mapped.items()))
     s = d.get("sync")
-    if s:
+    if s and "error" in s:
+        typer.echo(f"  clock: not estimated: {s['error']}")
+    elif s:
         conf = s.get("confidence")
         typer.echo(f"  clock: music = {s['offset_s']:+.3f} s + {s['scale']:.4f} x motion ({s['method']}"
                    + (f", confidence {conf:.2f}" if conf is not None else "") + (", at the search limit" if s["at_limit"] else "")

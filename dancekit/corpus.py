@@ -93,7 +93,8 @@ def _source_key(path: Path, params: dict, importer=None) -> str:
     h.update(_code_digest().encode())
     if importer is not None:
         h.update(f"{importer.name}:{_module_digest(type(importer).__module__)}".encode())
-    # a file's take may read files beside it under its stem (a BVH take's music, take.wav)
+    # a file's take may read files beside it under its stem (a BVH take's music, take.wav): all of
+    # them, not only the audio an importer reads today (a stale analysis costs more than a rerun)
     files = sorted(path.rglob("*")) if path.is_dir() else sorted({path, *path.parent.glob(f"{glob.escape(path.stem)}.*")})
     for f in files:
         if f.is_file():
@@ -438,6 +439,8 @@ def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre
     takes = importer.read(path) if with_audio else importer.read(path, with_audio=False)
     out = []
     for take in takes:
+        if not with_audio:  # motion only, also from an importer that does not know the option
+            take.audio = None
         if genre:
             take.genre = genre
         a = analyse_take(take, unit=unit, fps=fps, scale_prior=scale_prior, sync_method=sync_method,

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import require_file
+from .errors import MotionFormatError, require_file
 from .audio import AUDIO_SUFFIXES, audio_beside
 from .take import read_takes
 
@@ -93,5 +93,8 @@ def describe(path, plugins, importer: str | None = None, **options) -> dict:
     d = describe_motion(p, plugins, importer, **options)
     if len(d["takes"]) == 1 and (p.is_dir() and any(f.suffix.lower() in AUDIO_SUFFIXES for f in p.iterdir())
                                  or p.is_file() and audio_beside(p)):
-        d["sync"] = describe_sync(p, plugins)
+        try:
+            d["sync"] = describe_sync(p, plugins)
+        except MotionFormatError as e:  # the motion reads, its music does not (two candidates): say so
+            d["sync"] = {"error": str(e)}
     return d

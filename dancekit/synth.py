@@ -147,7 +147,7 @@ def silent_segments(samples: np.ndarray, sample_rate: int, bounds: np.ndarray) -
     if nb == 0 or len(bounds) == 0:
         return np.zeros(len(bounds), dtype=bool)
     per = SILENT_BLOCK / float(sample_rate)
-    # the frames inside each segment (at least the one it starts in)
+    # the frames wholly inside each segment (at least the first one starting in it)
     a = np.clip(np.ceil(np.asarray(bounds[:, 0]) / per - 1e-9).astype(np.int64), 0, nb - 1)
     b = np.clip(np.floor(np.asarray(bounds[:, 1]) / per + 1e-9).astype(np.int64), a + 1, nb)
     loud = np.concatenate([[0], np.cumsum(~quiet)])  # frames with sound before each frame
@@ -433,7 +433,7 @@ def _round(x, nd: int = 3):
 
 
 def coverage_report(bounds: np.ndarray, idle: np.ndarray, duration_s: float) -> dict:
-    """Seconds of the song danced, idle (no tracked beat) and not covered (before
+    """Seconds of the song danced, idle (no tracked beat, or a silent break) and not covered (before
     the first and after the last music segment)."""
     span = bounds[:, 1] - bounds[:, 0]
     return {"danced_s": round(float(span[~idle].sum()), 3), "idle_s": round(float(span[idle].sum()), 3),

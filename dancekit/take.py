@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .audio import Audio
+from .audio import AUDIO_SUFFIXES, Audio  # noqa: F401 (AUDIO_SUFFIXES' home before dancekit.audio)
 from .motion import Motion
 
 

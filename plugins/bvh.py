@@ -651,7 +651,7 @@ def music_beside(path) -> Path | None:
     found = audio_beside(p)
     if len(found) > 1:
         raise MotionFormatError(f"{p}: more than one music file beside it ({', '.join(f.name for f in found)}); "
-                                "keep the one it was danced to, or import with with_audio=False")
+                                "keep the one it was danced to, or give the take with --motion-only")
     return found[0] if found else None
 
 

@@ -138,12 +138,12 @@ def take_music(folder: Path) -> Path:
     from dancekit.audio import audio_beside
 
     found = audio_beside(folder / "audio")
-    mp3 = [f for f in found if f.name == "audio.mp3"]
+    mp3 = [f for f in found if f.name.lower() == "audio.mp3"]
     if mp3 or len(found) == 1:
         return (mp3 or found)[0]
     if found:
         raise MotionFormatError(f"{folder}: more than one music file ({', '.join(f.name for f in found)}); "
-                                "keep the one the take was danced to")
+                                "keep the one the take was danced to, or give the take with --motion-only")
     raise MotionFormatError(f"{folder}: Tang take folder has no audio.mp3 (or audio.wav, .flac, .ogg ...); "
                             "add it or import with with_audio=False")
 

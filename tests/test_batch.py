@@ -41,7 +41,6 @@ def test_expand_songs_from_files_folders_and_lists(tmp_path):
         expand_songs([tmp_path / "empty"])
 
 
-
 def test_a_folder_of_songs_yields_only_files_the_audio_loader_reads(tmp_path):
     import soundfile as sf
 
@@ -58,6 +57,7 @@ def test_a_folder_of_songs_yields_only_files_the_audio_loader_reads(tmp_path):
     assert sorted(p.suffix for p in got) == sorted(AUDIO_SUFFIXES)
     for p in got:
         assert abs(load_audio(p).duration - 1.0) < 0.1, p
+
 
 def test_workers_take_the_longest_songs_first(tmp_path):
     lengths = {"a": 12.0, "b": 20.0, "c": 10.0, "d": 16.0}  # demo songs round to whole bars

@@ -495,3 +495,26 @@ def test_bvh_takes_with_their_music_beside_them_build_a_pack(tmp_path, monkeypat
     (takes / "tk1.ogg").write_bytes((takes / "tk1.wav").read_bytes())
     with pytest.raises(MotionFormatError, match="more than one music file beside it"):
         BvhImporter().read(takes / "tk1.bvh")
+
+
+def test_music_beside_a_bvh_is_its_own_stem_only(tmp_path, capsys):
+    """``salsa.bvh`` takes ``salsa.wav``, not ``salsa.01.wav`` (another take's music); two
+    files of its own stem are an error that inspect reports as the clock's, motion still shown."""
+    import soundfile as sf
+
+    from dancekit.cli import main
+    from dancekit_plugins.bvh import music_beside
+    from dancekit.starter.choreographer import starter_takes
+
+    t = starter_takes(n_songs=1, seconds=10, seed=0)[0]
+    BvhExporter().write(t.motion, tmp_path / "salsa.bvh")
+    tone = np.asarray(t.audio.samples, dtype=np.float32)
+    for name in ("salsa.01.wav", "salsa.02.WAV"):
+        sf.write(tmp_path / name, tone, t.audio.sample_rate)
+    assert music_beside(tmp_path / "salsa.bvh") is None
+    sf.write(tmp_path / "salsa.wav", tone, t.audio.sample_rate)
+    assert music_beside(tmp_path / "salsa.bvh") == tmp_path / "salsa.wav"
+    sf.write(tmp_path / "salsa.flac", tone, t.audio.sample_rate)
+    assert main(["inspect", str(tmp_path / "salsa.bvh"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["frames"] == t.motion.n_frames and "more than one music file" in d["sync"]["error"]

@@ -391,7 +391,8 @@ def test_one_take_asks_for_another_or_the_paper_rating(tmp_path, capsys):
     rc = main(["build-pack", str(data_dir("tang2018") / "DANCE_W_20"), "--genre", "waltz", "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 2 and not out.exists()
-    assert "1 take with music was given (DANCE_W_20)" in err and "--rating paper" in err
+    assert "only one take was given (DANCE_W_20)" in err and "--rating paper" in err and "--motion-only" in err
+
 
 def test_analysis_cache_key_follows_the_importer_that_read_the_take(tmp_path):
     """The cache key covers the importer's own code: another importer (or another version
@@ -427,7 +428,7 @@ def test_shipped_pack_schema_is_a_valid_schema():
 def test_two_takes_choose_their_balance_by_holding_out_each(tmp_path):
     """Two takes are enough to cross-validate the balance, each held out against the other;
     without it the pack fell back to the default lambda and replayed its takes (eval of 3
-    cha-cha takes, 2 per fold: take replay 0.97)."""
+    cha-cha takes, 2 per fold: take replay 0.965)."""
     from dancekit.balance import LAMBDA_GRID, MAX_REPLAY
     from dancekit.build import build_pack
 
@@ -441,3 +442,17 @@ def test_two_takes_choose_their_balance_by_holding_out_each(tmp_path):
     chosen = [row for row in b["table"] if row["lambda"] == r["lambda"]
               and row["successor_cost_rel"] == b["successor_cost_rel"] and row["music_weight"] == r["music_weight"]]
     assert r["lambda"] in LAMBDA_GRID and chosen and chosen[0]["replay"] <= MAX_REPLAY
+
+
+def test_one_take_with_music_and_a_motion_only_take_builds(tmp_path):
+    """The descriptor rating rates one take's music against the other takes' motion, so a
+    motion-only take is enough of an other; the motion-only take's music is never read."""
+    from dancekit.build import build_pack
+
+    root = data_dir("tang2018")
+    out = tmp_path / "mo"
+    summary = build_pack([root / "DANCE_W_20"], "waltz", out, motion_only=(root / "DANCE_W_23",), seed=0)
+    assert summary["music_takes"] == 1 and summary["motion_only_takes"] == ["DANCE_W_23"]
+    m = json.loads((out / "pack.json").read_text())
+    assert [t["name"] for t in m["takes"]] == ["DANCE_W_20", "DANCE_W_23"]
+    assert m["training"]["references"] == summary["pairs"]  # only W_20's music is a reference
