@@ -42,6 +42,9 @@ MIN_MOTION_AGREEMENT = 0.3
 #: of the onset autocorrelation) the signal is said to have no pulse. White
 #: noise gives 1.7-5.0, the tang2018 songs 6.2-127.
 MIN_PULSE_CLARITY = 5.5
+#: Music shorter than this (seconds) that shows no clear pulse is told it is too short: cuts of
+#: hacienda 2-4 s long read a clarity of 0.0-4.6, 5 s and longer dance.
+SHORT_MUSIC_S = 5.0
 #: librosa's onset-strength peak trails a sharp attack by about
 #: ``ONSET_LATENCY_SECONDS + 0.5 * hop_length / sample_rate`` (measured on
 #: click tracks at 22.05 kHz: 24 ms mean lag at hop 512, 19.5 ms at hop 256,
@@ -537,7 +540,10 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         raise AudioError(no_beats)
     clarity = pulse_clarity(env, rate)
     if clarity < MIN_PULSE_CLARITY:
-        raise AudioError(f"{no_beats} (pulse clarity {clarity:.1f} < {MIN_PULSE_CLARITY})")
+        seconds = len(y) / float(sample_rate)
+        short = (f"; it is only {seconds:.1f} s long, and a pulse takes about {SHORT_MUSIC_S:g} s of music to "
+                 "find") if seconds < SHORT_MUSIC_S else ""
+        raise AudioError(f"{no_beats} (pulse clarity {clarity:.1f} < {MIN_PULSE_CLARITY}){short}")
     # tempo and beats from the median-aggregated envelope, as librosa.beat.beat_track does
     env_b, _ = onset_envelope(y, sample_rate, hop_length, aggregate="median", spectrum=spec)
     tg = tempogram(env_b, sample_rate, hop_length)

@@ -498,3 +498,17 @@ def test_silent_segments_are_silence_not_quiet_music():
     bounds = np.stack([np.arange(0, 11.5, 0.5), np.arange(0.5, 12.0, 0.5)], axis=1)
     got = silent_segments(x, sr, bounds)
     assert got.tolist() == [bool(8.0 <= a and b <= 10.0) for a, b in bounds]
+
+
+def test_music_too_short_for_a_pulse_says_so(song, small_pack, tmp_path, capsys):
+    """A 3 s cut of real music has too few beats for its pulse to show: the error says the
+    cut is short, not only that the music has no steady pulse; a 6 s cut dances."""
+    x, sr = sf.read(song, dtype="float32")
+    for seconds, ok in ((3, False), (6, True)):
+        f = tmp_path / f"cut{seconds}.wav"
+        sf.write(f, x[20 * sr:(20 + seconds) * sr], sr)
+        code = main(["synth", str(f), "--pack", str(small_pack[0]), "--out", str(tmp_path / f"o{seconds}")])
+        err = capsys.readouterr().err
+        assert (code == 0) == ok, err
+        if not ok:
+            assert "only 3.0 s long" in err and code == 2
