@@ -426,8 +426,9 @@ def _every_other_beat_bar(feats: dict, frames: np.ndarray, parity: int):
 def _held_through_silence(chroma: np.ndarray, quiet: np.ndarray) -> np.ndarray:
     """``chroma (12, T)`` with each quiet frame (``quiet (<=T,)`` bool,
     :func:`dancekit.audio.quiet_frames` at the hop) holding the last sounding frame's
-    chroma (a quiet start holds the first frame's): silence has no harmony, and its normalised noise read as harmony changes
-    (a 12 s break in a 104 s waltz took the bar's t from 3.0 to 1.7, under the 2.5 needed)."""
+    chroma (a quiet start holds the first frame's): silence has no harmony, and its
+    normalised noise read as harmony changes (a 12 s break in hacienda, 104 s, at the
+    waltz pack's tempo took the bar's t from 3.0 to 1.7, under the 2.5 needed)."""
     q = np.zeros(chroma.shape[1], dtype=bool)
     q[:min(len(quiet), len(q))] = quiet[:len(q)]
     if not q.any():
