@@ -234,7 +234,8 @@ class _Blob:
 
 
 def gltf_document(motion: Motion, markers: dict | None = None, mesh: bool = True,
-                  root_motion: bool = True, clip_name: str = "clip") -> tuple[gl.GLTF2, bytes]:
+                  root_motion: bool = True, clip_name: str = "clip",
+                  markers_checked: bool = False) -> tuple[gl.GLTF2, bytes]:
     """The glTF document of a clip and its binary buffer.
 
     Parameters
@@ -250,6 +251,10 @@ def gltf_document(motion: Motion, markers: dict | None = None, mesh: bool = True
         See :func:`split_root_motion`.
     clip_name : str
         Animation name (sanitised).
+    markers_checked : bool
+        ``markers`` passed :func:`~dancekit.markers.validate_markers` already (the
+        exporter checks them before any work); otherwise they are checked here. The
+        check is a quarter of a second on a 462 s song, so it runs once.
 
     Returns
     -------
@@ -319,7 +324,7 @@ def gltf_document(motion: Motion, markers: dict | None = None, mesh: bool = True
         channel(j, gl.ROTATION, local_q[:, j])
     anim = gl.Animation(name=anim_name, samplers=samplers, channels=channels)
     if markers is not None:
-        anim.extras = {"dancekit": validate_markers(markers)}
+        anim.extras = {"dancekit": markers if markers_checked else validate_markers(markers)}
     doc.animations.append(anim)
     data = bytes(blob.data) + b"\0" * (-len(blob.data) % 4)
     doc.buffers.append(gl.Buffer(byteLength=len(data)))
@@ -399,7 +404,8 @@ class GltfExporter(Exporter):
             motion = motion.resampled(float(fps))
         if markers is not None:
             validate_markers(markers)
-        doc, blob = gltf_document(motion, markers, mesh=mesh, root_motion=root_motion, clip_name=path.stem)
+        doc, blob = gltf_document(motion, markers, mesh=mesh, root_motion=root_motion, clip_name=path.stem,
+                                  markers_checked=True)
         if suffix == ".glb":
             write_atomic(path, glb_bytes(doc, blob))
         else:
