@@ -91,6 +91,12 @@ MIN_FOLLOW = 0.0
 #: lambdas in all, from it upward: the music term raises the transition cost (waltz,
 #: tang2018: a music weight of 0.02 at lambda 0.01 went over the smoothness limit).
 FOLLOW_LAMBDA_STEPS = 3
+#: The use limit's price rounds at each grid point, with no repair of what they leave
+#: over the limit (:func:`dancekit.solve.solve_varied`; synth repairs it). With synth's
+#: 8 rounds and the repair here too, the balance chose larger lambdas, and leave-one-song-out
+#: on tang2018 went: cha-cha G 0.142 -> 0.122, its intensity correlation 0.29 -> -0.03;
+#: rumba G 0.157 -> 0.225 but intensity 0.21 -> 0.03; waltz G 0.256 -> 0.249.
+BALANCE_ROUNDS = 24
 
 
 def intensity_correlation(a, b) -> float:
@@ -153,7 +159,8 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         used more than this many times (:func:`dancekit.solve.solve_varied`; 0: no limit),
         but without synth's standing limit (:func:`dancekit.feet.standing_limit`): with
         it here too, tang2018 cha-cha (leave one song out) went from G 0.142 and take
-        replay 0.160 to G 0.139 and replay 0.346
+        replay 0.160 to G 0.139 and replay 0.346; and by the price rounds alone
+        (:data:`BALANCE_ROUNDS`, no :func:`dancekit.solve.repair_uses`)
     follow : ``(node_rank (W,), music_ranks [(n_k,)], capture_corrs (K,))``, optional (rule
         ``follow``): each node's motion-intensity rank, each held-out take's music-loudness
         rank per music segment, and each held-out dancer's own correlation of the two
@@ -188,7 +195,8 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         for k, D in enumerate(truths):
             if (k, mw) not in ratings:
                 ratings[(k, mw)] = np.ascontiguousarray(rate(k, mw), dtype=np.float32)
-            res = solve_varied(ratings[(k, mw)], graphs[c], lam=lam, max_uses=max_uses, pins={}, solver=solver, g=None)
+            res = solve_varied(ratings[(k, mw)], graphs[c], lam=lam, max_uses=max_uses, pins={}, solver=solver, g=None,
+                               rounds=BALANCE_ROUNDS, repair=False)
             figs.append(path_figures(np.asarray(res.path), D, costs, successor, node_rank))
             paths.append(np.asarray(res.path))
         row = {"lambda": lam, "successor_cost_rel": c, "music_weight": mw,

@@ -412,7 +412,8 @@ def _synth_one(music, pack, out, fmt, exporter, lock, name, pins, constraints, s
     v, ft = report.get("variety") or {}, report.get("feet") or {}
     if v.get("max_uses"):
         typer.echo(f"variety: {v['distinct_segments']} distinct segments, most used {v['most_uses']} times "
-                   f"(limit {v['use_limit']}; over it by {v['over']}; {v['rounds']} solves)")
+                   f"(limit {v['use_limit']}; over it by {v['over']}; {v['rounds']} solves, "
+                   f"{v.get('repair_solves', 0)} window solves to repair)")
     if "contact_share" in ft:
         stand = f" (limit {v['standing_limit']:.0%})" if "standing_limit" in v else ""
         typer.echo(f"feet: a foot planted in {ft['contact_share']:.0%} of frames{stand}, skating "

@@ -748,8 +748,9 @@ def solve(R, transitions, lam: float = DEFAULT_LAMBDA, pins: dict[int, int] | No
                        timings={"divisions": t1 - t0, "dp": t2 - t1, "total": t3 - t0})
 
 
-#: Largest number of solves of :func:`solve_varied`.
-VARIETY_ROUNDS = 24
+#: Largest number of solves of :func:`solve_varied` for the use limit (:func:`repair_uses`
+#: moves what they leave over it: 24 rounds without it).
+VARIETY_ROUNDS = 8
 #: :func:`solve_varied` stops once the uses over the limit are at most this share of the
 #: counted music segments (the rounds settle slowly near the limit: a 20,000-segment pack,
 #: whose mirrored and stretched copies of a segment take its place, still had 2-10 over
@@ -765,8 +766,9 @@ VARIETY_GROWTH = 2.0
 #: unit of planted share, and its growth in each round the dance ends over the limit ...
 STAND_PRICE = 1e-4
 STAND_GROWTH = 1.5
-#: ... in at most this many rounds more than the use limit's.
-STAND_ROUNDS = 12
+#: ... in at most this many rounds more than the use limit's (so 36 in all, as when the
+#: use limit had 24 rounds: a salsa pack whose transitions dominate needs 23).
+STAND_ROUNDS = 28
 
 
 def check_max_uses(max_uses) -> int:
@@ -826,9 +828,196 @@ def _row_prices(R: np.ndarray, rows: np.ndarray, limit: int, step: float, rounds
     return price
 
 
+#: :func:`repair_uses` re-solves this many music segments either side of a use to move
+#: (then the wider window for what the first leaves over) ...
+REPAIR_HALOS = (3, 8)
+#: ... over this many best-rated segments of each music segment (and the path's own) ...
+REPAIR_CANDIDATES = 48
+#: ... forbidding, at most this many times, a segment the move pushed over the limit.
+REPAIR_TRIES = 8
+
+
+def _window_path(R, T, lam: float, pins: dict, alt=None, alt_rows=()):
+    """``(m,)`` int64 path minimising eq. 3 over ``R (m, C)`` and ``T (C, C)``
+    (``alt (C, C)`` into the rows ``alt_rows``), with ``pins`` (row -> column)
+    kept, or None when every path is forbidden: the exact DP of a small window
+    in numpy, float64, ties to the lowest index (:func:`repair_uses`)."""
+    m, C = R.shape
+    W = np.asarray(R, dtype=np.float64).copy()
+    for k, u in pins.items():
+        keep = W[k, u]
+        W[k] = np.inf
+        W[k, u] = keep
+
+    def weighted(t):  # lam * t, a forbidden transition staying inf for lam = 0 too
+        t = np.asarray(t, dtype=np.float64)
+        out = np.full(t.shape, np.inf)
+        ok = np.isfinite(t)
+        out[ok] = float(lam) * t[ok]
+        return out
+
+    lt = weighted(T)
+    la = None if alt is None else weighted(alt)
+    rows_alt = set(alt_rows)
+    back = np.zeros((m, C), dtype=np.int64)
+    v = W[0]
+    cols = np.arange(C)
+    for k in range(1, m):
+        M = v[:, None] + (la if (la is not None and k in rows_alt) else lt)
+        back[k] = np.argmin(M, axis=0)
+        v = M[back[k], cols] + W[k]
+    e = int(np.argmin(v))
+    if not np.isfinite(v[e]):
+        return None
+    path = np.empty(m, dtype=np.int64)
+    path[-1] = e
+    for k in range(m - 1, 0, -1):
+        path[k - 1] = back[k, path[k]]
+    return path
+
+
+def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None,
+                phrase_starts=None, phrase_transitions=None, share=None, stand_limit: float = np.inf,
+                max_solves: int | None = None):
+    """``(path (n,) int64, solves)``: ``path`` with its uses over ``limit`` moved
+    to other segments, cheapest move first, each by an exact local re-solve.
+
+    The use limit's price rounds (:func:`solve_varied`) can end with uses over
+    the limit where the transitions, which their prices leave out, outweigh the
+    rating's spread (a 155-segment salsa pack still danced one segment 31
+    times with a limit of 6 after 24 rounds). A move of the use of an overused
+    segment ``s`` at counted music segment ``j``: the window of
+    ``REPAIR_HALOS[0]`` music segments either side of ``j`` (clipped to the
+    song) is solved exactly for eq. 3 of the unpriced ``R`` (with
+    ``phrase_starts``; :func:`_window_path`), the segments just outside it and
+    the ``pins`` kept, among each row's :data:`REPAIR_CANDIDATES` best-rated
+    segments and the path's own, with ``s`` and every segment that has no use
+    to spare outside the window forbidden on its counted rows; a segment the
+    window's answer pushes over the limit (a window may loop two segments) is
+    forbidden too and the window solved again, at most
+    :data:`REPAIR_TRIES` times. The move's price is the window's change of
+    eq. 3, which can be negative: the rounds' path is optimal for the priced
+    rating, not for ``R``.
+
+    Every move is priced on the path as it is, the cheapest taken first (a
+    move whose price rose since is re-queued), and kept only if it lowers the
+    uses over the limit and keeps the mean planted ``share`` of the counted
+    rows within ``stand_limit`` (or does not raise it where it is over). What
+    is left over is tried again with the wider window ``REPAIR_HALOS[1]``.
+    It stops when no use is over the limit, no move is left, or after
+    ``max_solves`` window solves (default ``5 * n``).
+
+    ``R (n, w)``, ``counted (n,)`` bool, ``share (w,)`` optional. A move keeps
+    every transition allowed, so the result is a path of the same graph.
+    Measured (8 rounds, then this): subcities with a cha-cha pack 145 -> 0
+    over in 3417 window solves (about 1 s); with the starter pack 50 -> 0 in
+    910; the salsa pack 0 over.
+    """
+    import heapq
+
+    R = np.asarray(R, dtype=np.float32)
+    n, w = R.shape
+    path = np.array(path, dtype=np.int64)
+    rows = np.asarray(counted, dtype=bool)
+    pins = dict(pins or {})
+    starts = sorted(int(k) for k in (phrase_starts or ()))
+    transitions = as_transitions(transitions)
+    alt = None if phrase_transitions is None else as_transitions(phrase_transitions)
+    max_solves = 5 * n if max_solves is None else int(max_solves)
+    sh = None if share is None else np.asarray(share, dtype=np.float64)
+    n_rows = max(int(rows.sum()), 1)
+
+    def uses_of(p):
+        return np.bincount(p[rows], minlength=w)
+
+    def standing(p):
+        return float(sh[p[rows]].sum() / n_rows) if sh is not None else 0.0
+
+    solves = 0
+
+    def move(p, uses, s, j, halo):
+        """(new path, eq.-3 rise) of moving the use of ``s`` at ``j``, or None."""
+        nonlocal solves
+        a, b = max(0, j - halo), min(n - 1, j + halo)
+        lo, hi = max(0, a - 1), min(n - 1, b + 1)
+        sub = R[lo:hi + 1].copy()
+        inside = np.zeros(hi - lo + 1, dtype=bool)
+        inside[a - lo:b - lo + 1] = rows[a:b + 1]
+        free = inside.copy()  # the counted rows a pin does not hold
+        outside = uses - np.bincount(p[lo:hi + 1][inside], minlength=w)  # counted uses outside the window
+        full = outside >= limit  # no use to spare outside the window
+        full[s] = True
+        local = {k - lo: u for k, u in pins.items() if lo <= k <= hi}
+        free[list(local)] = False
+        if lo < a:
+            local[0] = int(p[lo])
+        if hi > b:
+            local[hi - lo] = int(p[hi])
+        ph = [k - lo for k in starts if lo < k <= hi]
+        more = {"phrase_starts": ph, "phrase_transitions": alt} if ph and alt is not None else {}
+        for _ in range(REPAIR_TRIES):
+            sub[np.ix_(free, full)] = np.inf
+            cand = np.unique(np.concatenate([
+                np.argpartition(sub, min(REPAIR_CANDIDATES, w) - 1, axis=1)[:, :REPAIR_CANDIDATES].ravel(),
+                p[lo:hi + 1], np.fromiter(local.values(), dtype=np.int64)]))
+            pos = np.full(w, -1, dtype=np.int64)
+            pos[cand] = np.arange(len(cand))
+            tsub = transitions.cost(cand[:, None], cand[None, :])
+            asub = alt.cost(cand[:, None], cand[None, :]) if more else None
+            solves += 1
+            rp = _window_path(sub[:, cand], tsub, lam, {k: int(pos[u]) for k, u in local.items()},
+                              asub, ph)
+            if rp is None:
+                return None
+            rp = cand[np.asarray(rp, dtype=np.int64)]
+            new = objective(R[lo:hi + 1], transitions, lam, rp, **more)
+            if not np.isfinite(new):
+                return None
+            after = outside + np.bincount(rp[inside], minlength=w)
+            grown = (after > limit) & (after > uses)  # a segment pushed over the limit: forbid it, solve again
+            if not grown.any():
+                q = p.copy()
+                q[lo:hi + 1] = rp
+                return q, float(new - objective(R[lo:hi + 1], transitions, lam, p[lo:hi + 1], **more))
+            full |= grown
+        return None
+
+    uses = uses_of(path)
+    over = int(np.maximum(uses - limit, 0).sum())
+    for halo in REPAIR_HALOS:  # a wider window where the narrow one found no move
+        heap = []
+        for s in np.flatnonzero(uses > limit):
+            for j in np.flatnonzero((path == s) & rows):
+                if int(j) in pins or solves >= max_solves:
+                    continue
+                m = move(path, uses, int(s), int(j), halo)
+                if m is not None:
+                    heapq.heappush(heap, (m[1], int(j), int(s)))
+        while heap and over > 0 and solves < max_solves:
+            _, j, s = heapq.heappop(heap)
+            if path[j] != s or uses[s] <= limit:
+                continue
+            m = move(path, uses, s, j, halo)  # on the path as it is now
+            if m is None:
+                continue
+            q, rise = m
+            if heap and rise > heap[0][0] + 1e-6:  # dearer than it was: back in line
+                heapq.heappush(heap, (rise, j, s))
+                continue
+            u2 = uses_of(q)
+            over2 = int(np.maximum(u2 - limit, 0).sum())
+            st, st2 = standing(path), standing(q)
+            if over2 >= over or (st2 > stand_limit and st2 > st):
+                continue
+            path, uses, over = q, u2, over2
+        if over == 0:
+            break
+    return path, solves
+
+
 def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0, counted=None,
                  rounds: int = VARIETY_ROUNDS, step: float = VARIETY_STEP, standing=None,
-                 **kwargs) -> SolveResult:
+                 repair: bool = True, **kwargs) -> SolveResult:
     """:func:`solve`, with no motion segment danced more than :func:`use_limit` times.
 
     Eq. 3 alone lets a few "hub" segments, calm ones that lie near every dance
@@ -849,10 +1038,21 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     overuse moved from segment to segment without settling), until the uses
     over the limit are at most :data:`VARIETY_SLACK` of the counted music
     segments, for at most ``rounds`` solves. Each round is the exact optimum
-    of eq. 3 with the priced rating; the result is the round's path with the
+    of eq. 3 with the priced rating; the best round is the one with the
     fewest uses over the limit (then the lowest eq.-3 cost of the unpriced
-    ``R``), so it may keep a few uses over the limit. ``max_uses = 0`` is the
-    plain optimum (the paper's DP).
+    ``R``). Where it still has uses over the limit, ``repair`` (default on)
+    moves them by local exact re-solves (:func:`repair_uses`), so the limit
+    is kept unless no allowed move is left. ``max_uses = 0`` is the plain
+    optimum (the paper's DP).
+
+    The rounds alone did not keep the limit where the transitions outweigh the
+    rating's spread, since their prices leave the transitions out: after 24
+    rounds, subcities (1041 beats) with a cha-cha pack kept 122 uses over a
+    limit of 7, a salsa pack of 155 segments danced one segment 31 times with
+    a limit of 6 (20 distinct segments). Eight rounds and the repair keep the
+    limit on both (0 over) at a lower eq.-3 cost of ``R`` (subcities with
+    the cha-cha pack 528.9 -> 513.9, with the starter pack 253.4 -> 243.4),
+    and take 19 -> 8 solves on subcities with the starter pack.
 
     Measured on tang2018 cha-cha (leave one song out, 4 songs, 2 walks): a
     fixed price step (0.002 a round per use over) gave G 0.107, a step growing
@@ -884,7 +1084,8 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     ``kwargs`` go to :func:`solve` (``pins``, ``solver``, ``g``, ``jobs``,
     phrase starts). Returns a :class:`SolveResult` whose ``cost`` is eq. 3 of
     ``R`` and whose ``variety`` holds ``use_limit``, ``most_uses``, ``over``
-    (uses over the limit, summed) and ``rounds`` (solves run).
+    (uses over the limit, summed), ``rounds`` (solves run) and
+    ``repair_solves`` (the repair's window solves).
     """
     max_uses = check_max_uses(max_uses)
     res = solve(R, transitions, lam=lam, **kwargs)
@@ -938,10 +1139,16 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
         r.cost = objective(R, transitions, lam, r.path, **phrase)
         if (stood > stand_limit, over, r.cost) < best_key:
             best, best_key, best_nu = r, (stood > stand_limit, over, r.cost), nu
-    best_over = best_key[1]
+    best_over, moved = best_key[1], 0
+    if best_over and repair:
+        path, moved = repair_uses(R, transitions, lam, best.path, rows, limit, pins=kwargs.get("pins"),
+                                  share=share, stand_limit=stand_limit, **phrase)
+        cost = objective(R, transitions, lam, path, **phrase)
+        if excess(path)[1] < best_over and np.isfinite(cost):
+            best.path, best.cost, best_over = path, cost, excess(path)[1]
     stand_report = {} if share is None else {
         "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": best_nu}
     best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),
-                    "over": best_over, "rounds": k, **stand_report}
+                    "over": best_over, "rounds": k, "repair_solves": moved, **stand_report}
     best.timings = dict(best.timings, variety=time.perf_counter() - t0)
     return best
