@@ -159,11 +159,13 @@ def test_batch_synth_resumes_reports_failures_and_workers_agree(tmp_path):
              cwd=tmp_path)
     assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["summary"]["skipped"] == 2
 
-    # two worker processes: the same clips, byte for byte
-    r = _cli("synth", songs / "one.wav", songs / "two.wav", "--pack", "starter", "--out", "out2", "--jobs", "2",
-             "--json", cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout.splitlines()[-1])["summary"]["ok"] == 2
+    # two at a time (this process takes the longest song, a worker the others): the same clips,
+    # byte for byte, and the failing song reported without stopping the rest
+    r = _cli("synth", songs, "--pack", "starter", "--out", "out2", "--jobs", "2", "--json", cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    lines = [json.loads(ln) for ln in r.stdout.splitlines()]
+    assert {d["stem"]: d["status"] for d in lines[:-1]} == {"one": "ok", "two": "ok", "hush": "failed"}
+    assert (lines[-1]["summary"]["ok"], lines[-1]["summary"]["failed"]) == (2, 1)
     assert (tmp_path / "out2" / "two.glb").read_bytes() == first
     for suffix in (".npz", ".beats.json"):
         assert (tmp_path / "out2" / f"one{suffix}").read_bytes() == (tmp_path / "out" / f"one{suffix}").read_bytes()
