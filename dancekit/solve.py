@@ -167,6 +167,27 @@ class Transitions:
         out[found] = self.in_costs[pos_c[found]]
         return out
 
+    def submatrix(self, nodes) -> np.ndarray:
+        """``(C, C)`` float32 costs among ``nodes (C,)`` (distinct ints), ``[i, j]`` the edge
+        ``nodes[i] -> nodes[j]``, ``inf`` where absent: for a sparse graph from the nodes'
+        own in-edges (a few hundred nodes of a 20,000-segment graph in well under 1 ms,
+        where :meth:`cost` over every pair searches all its edges)."""
+        nodes = np.asarray(nodes, dtype=np.int64)
+        if not self.is_sparse:
+            return self.matrix[np.ix_(nodes, nodes)]
+        C = nodes.size
+        out = np.full((C, C), np.inf, dtype=np.float32)
+        pos = np.full(self.w, -1, dtype=np.int64)
+        pos[nodes] = np.arange(C)
+        starts, ends = self.in_indptr[nodes], self.in_indptr[nodes + 1]
+        counts = ends - starts
+        edge = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
+        col = np.repeat(np.arange(C), counts)
+        row = pos[self.in_sources[edge]]
+        inside = row >= 0
+        out[row[inside], col[inside]] = self.in_costs[edge[inside]]
+        return out
+
     def _in_keys(self) -> np.ndarray:
         if "_keys" not in self.solver_cache:
             tgt = np.repeat(np.arange(self.w, dtype=np.int64), np.diff(self.in_indptr))
@@ -962,8 +983,8 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
                 p[lo:hi + 1], np.fromiter(local.values(), dtype=np.int64)]))
             pos = np.full(w, -1, dtype=np.int64)
             pos[cand] = np.arange(len(cand))
-            tsub = transitions.cost(cand[:, None], cand[None, :])
-            asub = alt.cost(cand[:, None], cand[None, :]) if more else None
+            tsub = transitions.submatrix(cand)
+            asub = alt.submatrix(cand) if more else None
             solves += 1
             rp = _window_path(sub[:, cand], tsub, lam, {k: int(pos[u]) for k, u in local.items()},
                               asub, ph)

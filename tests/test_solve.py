@@ -565,6 +565,22 @@ def test_use_limit_keeps_prices_finite_where_a_music_segment_has_one_allowed_seg
     assert (res.path[:10] == 0).all() and np.isfinite(res.cost)
 
 
+def test_submatrix_gives_the_costs_among_a_set_of_nodes_dense_and_sparse():
+    from dancekit.solve import Transitions
+
+    rng = np.random.default_rng(1)
+    for trial in range(30):
+        w = int(rng.integers(2, 40))
+        T = rng.random((w, w)).astype(np.float32)
+        T[rng.random((w, w)) < 0.6] = np.inf
+        s, t = np.nonzero(np.isfinite(T))
+        dense, sparse = Transitions.dense(T), Transitions.sparse(s, t, T[s, t], w)
+        nodes = rng.choice(w, size=int(rng.integers(1, w + 1)), replace=False)
+        want = T[np.ix_(nodes, nodes)]
+        assert np.array_equal(dense.submatrix(nodes), want), trial
+        assert np.array_equal(sparse.submatrix(nodes), want), trial
+
+
 def test_window_path_is_the_exact_optimum_of_its_window():
     """The repair's small DP against every path of tiny problems: forbidden transitions,
     inf ratings, pins at either end or inside, other costs into some rows."""
