@@ -188,6 +188,25 @@ class Transitions:
         out[row[inside], col[inside]] = self.in_costs[edge[inside]]
         return out
 
+    def cheapest_before(self, node: int, k: int) -> np.ndarray:
+        """The (at most) ``k`` sources of the cheapest edges into ``node``, int64."""
+        if not self.is_sparse:
+            col = self.matrix[:, node]
+        else:
+            lo, hi = self.in_indptr[node], self.in_indptr[node + 1]
+            src, c = self.in_sources[lo:hi], self.in_costs[lo:hi]
+            return src[np.argsort(c, kind="stable")[:k]].astype(np.int64)
+        ok = np.flatnonzero(np.isfinite(col))
+        return ok[np.argsort(col[ok], kind="stable")[:k]].astype(np.int64)
+
+    def cheapest_after(self, node: int, k: int) -> np.ndarray:
+        """The (at most) ``k`` targets of the cheapest edges out of ``node``, int64."""
+        if not self.is_sparse:
+            row = self.matrix[node]
+            ok = np.flatnonzero(np.isfinite(row))
+            return ok[np.argsort(row[ok], kind="stable")[:k]].astype(np.int64)
+        return self.reversed().cheapest_before(node, k)
+
     def _in_keys(self) -> np.ndarray:
         if "_keys" not in self.solver_cache:
             tgt = np.repeat(np.arange(self.w, dtype=np.int64), np.diff(self.in_indptr))
@@ -854,6 +873,9 @@ def _row_prices(R: np.ndarray, rows: np.ndarray, limit: int, step: float, rounds
 REPAIR_HALOS = (3, 8)
 #: ... over this many best-rated segments of each music segment (and the path's own) ...
 REPAIR_CANDIDATES = 48
+#: ... and the ends' this many cheapest ways in and out (the candidates above need not
+#: join the fixed ends on a sparse graph) ...
+REPAIR_WAYS = 8
 #: ... forbidding, at most this many times, a segment the move pushed over the limit.
 REPAIR_TRIES = 8
 
@@ -926,13 +948,16 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
     rows within ``stand_limit`` (or does not raise it where it is over). What
     is left over is tried again with the wider window ``REPAIR_HALOS[1]``.
     It stops when no use is over the limit, no move is left, or after
-    ``max_solves`` window solves (default ``5 * n``).
+    ``max_solves`` window solves (default ``5 * n``; a window is not started past it).
 
     ``R (n, w)``, ``counted (n,)`` bool, ``share (w,)`` optional. A move keeps
     every transition allowed, so the result is a path of the same graph.
     Measured (8 rounds, then this): subcities with a cha-cha pack 145 -> 0
-    over in 3417 window solves (about 1 s); with the starter pack 50 -> 0 in
-    910; the salsa pack 0 over.
+    over in 3397 window solves (about 1 s); with the starter pack 50 -> 0 in
+    914; the salsa pack 0 over. Uses can still be left over: a move must keep
+    every other segment within the limit (no chains of swaps), stay inside a
+    window of at most 8 music segments either side, among its candidates, and
+    within the solve budget; pins and a sparse graph narrow the moves.
     """
     import heapq
 
@@ -940,8 +965,8 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
     n, w = R.shape
     path = np.array(path, dtype=np.int64)
     rows = np.asarray(counted, dtype=bool)
-    pins = dict(pins or {})
-    starts = sorted(int(k) for k in (phrase_starts or ()))
+    pins = {int(k): int(u) for k, u in (pins or {}).items()}
+    starts = sorted(int(k) for k in (() if phrase_starts is None else phrase_starts))
     transitions = as_transitions(transitions)
     alt = None if phrase_transitions is None else as_transitions(phrase_transitions)
     max_solves = 5 * n if max_solves is None else int(max_solves)
@@ -976,11 +1001,15 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
             local[hi - lo] = int(p[hi])
         ph = [k - lo for k in starts if lo < k <= hi]
         more = {"phrase_starts": ph, "phrase_transitions": alt} if ph and alt is not None else {}
+        ways = np.concatenate([transitions.cheapest_after(int(p[lo]), REPAIR_WAYS) if lo < a else [],
+                               transitions.cheapest_before(int(p[hi]), REPAIR_WAYS) if hi > b else []])
         for _ in range(REPAIR_TRIES):
+            if solves >= max_solves:
+                return None
             sub[np.ix_(free, full)] = np.inf
             cand = np.unique(np.concatenate([
                 np.argpartition(sub, min(REPAIR_CANDIDATES, w) - 1, axis=1)[:, :REPAIR_CANDIDATES].ravel(),
-                p[lo:hi + 1], np.fromiter(local.values(), dtype=np.int64)]))
+                p[lo:hi + 1], np.fromiter(local.values(), dtype=np.int64), ways]).astype(np.int64))
             pos = np.full(w, -1, dtype=np.int64)
             pos[cand] = np.arange(len(cand))
             tsub = transitions.submatrix(cand)
@@ -1062,8 +1091,8 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     of eq. 3 with the priced rating; the best round is the one with the
     fewest uses over the limit (then the lowest eq.-3 cost of the unpriced
     ``R``). Where it still has uses over the limit, ``repair`` (default on)
-    moves them by local exact re-solves (:func:`repair_uses`), so the limit
-    is kept unless no allowed move is left. ``max_uses = 0`` is the plain
+    moves them by local exact re-solves (:func:`repair_uses`), which keep the
+    limit on every problem measured (below), though not by proof. ``max_uses = 0`` is the plain
     optimum (the paper's DP).
 
     The rounds alone did not keep the limit where the transitions outweigh the
@@ -1167,6 +1196,7 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
         cost = objective(R, transitions, lam, path, **phrase)
         if excess(path)[1] < best_over and np.isfinite(cost):
             best.path, best.cost, best_over = path, cost, excess(path)[1]
+            best.fixed = {j: u for j, u in best.fixed.items() if path[j] == u}  # a moved division segment is not fixed
     stand_report = {} if share is None else {
         "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": best_nu}
     best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),

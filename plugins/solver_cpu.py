@@ -96,8 +96,8 @@ _layer_lock = threading.Lock()
 #: seconds it has spent, plus this solve's predicted seconds, stay within what loading
 #: numba costs; then the kernels load. A process that needs the kernels anyway loses at
 #: most that much, and one that does not never pays for them (a use-limited dance,
-#: ``solve_varied``, solves 4-24 rounds of one chain: a 3-min song with the starter pack
-#: takes 15 rounds, 0.31-0.34 s in all on numpy). The prediction is this solve's relaxations
+#: ``solve_varied``, solves up to 8 rounds of one chain: a 3-min song with the starter pack
+#: took 15 rounds before that cap, 0.31-0.34 s in all on numpy). The prediction is this solve's relaxations
 #: (steps x w^2, or steps x edges) at the rate numpy last reached here, or at
 #: :data:`NUMPY_RATE_PRIOR` before the first, kept apart for dense and sparse graphs;
 #: measured on a 2-core machine, numpy's dense pass relaxes 2.2-2.7e9 a second at

@@ -618,29 +618,63 @@ def test_window_path_is_the_exact_optimum_of_its_window():
 
 
 def test_repair_moves_the_uses_over_the_limit_by_local_re_solves():
-    """From the plain optimum, which loops the hub for the whole song, the repair alone
-    keeps the limit: every move is an allowed path, pins stay, and uncounted segments keep
-    their hub; solve_varied cut to one round leaves the overuse without it."""
+    """From a pinned optimum that loops the hub, the repair alone keeps the limit on the
+    counted rows: every move is an allowed path, the pins stay (one on a segment the repair
+    would otherwise move away from), and the uncounted rows may keep the hub as often as
+    they like. solve_varied after two rounds is over the limit without it and not with it."""
     from dancekit.solve import repair_uses, solve_varied
 
     R, T = _hub_problem()
     n, w = R.shape
-    T[3, 4:] = np.inf  # node 3 leads only to 0-4
+    R[:6, 0] = 0.3  # the uncounted rows below prefer node 5, ...
+    R[:6, 5] = 0.05
     cpu = host().get("solver", "cpu")
-    plain = solve(R, T, lam=0.5, solver=cpu, g=None)
+    pins = {12: 0, 20: 7}  # ... and row 20 is pinned to node 7, which nothing else prefers
+    start = solve(R, T, lam=0.5, pins=pins, solver=cpu, g=None)
+    assert start.path[20] == 7 and (start.path[6:] == 0).sum() > 10
     counted = np.ones(n, dtype=bool)
-    counted[:4] = False
-    path, solves = repair_uses(R, T, 0.5, plain.path, counted, 5, pins={12: 0, 20: 7})
-    uses = np.bincount(path[counted], minlength=w)
-    assert uses.max() <= 5 and solves > 0
-    assert path[12] == 0 and path[20] == 7 and (path[:4] == 0).all()
+    counted[:6] = False
+    path, solves = repair_uses(R, T, 0.5, start.path, counted, 5, pins={12.0: 0, 20: 7})  # float keys as solve takes
+    assert np.bincount(path[counted], minlength=w).max() <= 5 and solves > 0
+    assert path[12] == 0 and path[20] == 7
+    assert (path[:6] == 5).sum() > 5  # uncounted uses are not limited
     assert np.isfinite(objective(R, T, 0.5, path))  # only allowed transitions
-    cut = solve_varied(R, T, lam=0.5, max_uses=2, solver=cpu, g=None, rounds=1, repair=False)
+    R, T = _hub_problem()
+    cut = solve_varied(R, T, lam=0.5, max_uses=2, solver=cpu, g=None, rounds=2, repair=False)
     assert cut.variety["over"] > 0
-    fixed = solve_varied(R, T, lam=0.5, max_uses=2, solver=cpu, g=None, rounds=1)
+    fixed = solve_varied(R, T, lam=0.5, max_uses=2, solver=cpu, g=None, rounds=2)
     assert fixed.variety["over"] == 0 and fixed.variety["repair_solves"] > 0
     assert np.bincount(fixed.path, minlength=w).max() <= fixed.variety["use_limit"]
     assert fixed.cost == pytest.approx(objective(R, T, 0.5, fixed.path))
+
+
+def test_repair_finds_the_one_way_out_of_a_hub_and_works_on_sparse_graphs():
+    """A hub whose only exit is the worst-rated segment: the window's candidates include
+    the ends' cheapest ways in and out, so the uses still move; the same on the sparse form
+    of the graph, with phrase starts, gives the same path."""
+    from dancekit.solve import Transitions, repair_uses
+
+    rng = np.random.default_rng(4)
+    n, w = 40, 100
+    R = (0.3 + 0.2 * rng.random((n, w))).astype(np.float32)
+    R[:, 0], R[:, 99] = 0.05, 0.9
+    T = (0.1 + 0.1 * rng.random((w, w))).astype(np.float32)
+    T[0, :] = np.inf
+    T[0, 0], T[0, 99] = 0.0, 0.1  # the hub loops, or leaves through 99 only
+    start = np.zeros(n, dtype=np.int64)  # the hub for the whole song
+    rows = np.ones(n, dtype=bool)
+    path, _ = repair_uses(R, T, 0.5, start, rows, 4)
+    assert np.bincount(path, minlength=w)[0] <= 4 and np.isfinite(objective(R, T, 0.5, path))
+    s, t = np.nonzero(np.isfinite(T))
+    sparse = Transitions.sparse(s, t, T[s, t], w)
+    A = T.copy()
+    A[np.isfinite(A)] += 0.05
+    alt_s = Transitions.sparse(s, t, A[s, t], w)
+    starts = np.array([10, 25])  # an array, as solve takes
+    dense_path, _ = repair_uses(R, T, 0.5, start, rows, 4, phrase_starts=starts, phrase_transitions=A)
+    sparse_path, _ = repair_uses(R, sparse, 0.5, start, rows, 4, phrase_starts=starts, phrase_transitions=alt_s)
+    assert dense_path.tolist() == sparse_path.tolist()
+    assert np.bincount(dense_path, minlength=w).max() <= 4
 
 
 def _standing_problem(n=40, w=16, seed=9):
