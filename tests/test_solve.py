@@ -677,6 +677,36 @@ def test_repair_finds_the_one_way_out_of_a_hub_and_works_on_sparse_graphs():
     assert np.bincount(dense_path, minlength=w).max() <= 4
 
 
+def test_repair_keeps_the_standing_limit_and_a_pinned_use():
+    """Moves that would plant the dance's feet beyond the standing limit are not taken
+    (without the limit the cheapest moves go to the planted segments), and a use pinned on
+    the overused segment stays. With the limit some uses stay over it: the repair takes
+    single moves, and the moves left would need swaps."""
+    from dancekit.solve import repair_uses
+
+    rng = np.random.default_rng(7)
+    n, w = 30, 12
+    R = (0.4 + 0.05 * rng.random((n, w))).astype(np.float32)
+    R[:, 0] = 0.05  # the hub, feet moving
+    R[:, 1:6] = 0.15  # next best: segments that stand
+    share = np.zeros(w)
+    share[1:6] = 1.0
+    T = (0.05 + 0.05 * rng.random((w, w))).astype(np.float32)
+    np.fill_diagonal(T, np.inf)  # as a pack's graph: no segment follows itself
+    start = solve(R, T, lam=0.5, solver=host().get("solver", "cpu"), g=None).path  # hops between the hub and one more
+    rows = np.ones(n, dtype=bool)
+    assert np.bincount(start, minlength=w).max() > 5
+    free, _ = repair_uses(R, T, 0.5, start, rows, 5, share=share)
+    assert share[free].mean() > 0.3  # the cheap moves stand
+    held, _ = repair_uses(R, T, 0.5, start, rows, 5, share=share, stand_limit=0.3, pins={7: 0})
+    assert share[held].mean() <= 0.3 and held[7] == 0
+
+    def over(p):
+        return int(np.maximum(np.bincount(p, minlength=w) - 5, 0).sum())
+
+    assert over(free) == 0 and over(held) < over(start)  # fewer moves are left to it, not none
+
+
 def _standing_problem(n=40, w=16, seed=9):
     """Half the nodes plant a foot all the time (share 1) and are rated a little better
     (the calm bias of a rating that predicts distance); the other half never do."""
