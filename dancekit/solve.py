@@ -954,7 +954,7 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
     every transition allowed, so the result is a path of the same graph.
     Measured (8 rounds, then this): subcities with a cha-cha pack 145 -> 0
     over in 3397 window solves (about 1 s); with the starter pack 50 -> 0 in
-    914; the salsa pack 0 over. Uses can still be left over: a move must keep
+    915; the salsa pack 0 over. Uses can still be left over: a move must keep
     every other segment within the limit (no chains of swaps), stay inside a
     window of at most 8 music segments either side, among its candidates, and
     within the solve budget; pins and a sparse graph narrow the moves.
