@@ -43,6 +43,25 @@ def audio_beside(path) -> list[Path]:
                   if f != p and f.stem == p.stem and f.suffix.lower() in AUDIO_SUFFIXES and f.is_file())
 
 
+def music_file_beside(path, prefer: str | None = None) -> Path | None:
+    """The one music file beside ``path`` under its stem (:func:`audio_beside`), the file
+    named ``prefer`` when it is among them (a layout's own, ``audio.mp3``), or None.
+
+    Raises
+    ------
+    MotionFormatError
+        several candidates and none preferred: which one the take was danced to is not guessed
+    """
+    from .errors import MotionFormatError
+
+    found = audio_beside(path)
+    chosen = [f for f in found if prefer is not None and f.name.lower() == prefer.lower()] or found
+    if len(chosen) > 1:
+        raise MotionFormatError(f"{path}: more than one music file beside it ({', '.join(f.name for f in found)}); "
+                                "keep the one it was danced to, or give the take with --motion-only")
+    return chosen[0] if chosen else None
+
+
 @dataclass(frozen=True, eq=False)
 class Audio:
     """Mono audio.
@@ -72,8 +91,8 @@ class Audio:
 
 def channel_mean(data: np.ndarray) -> np.ndarray:
     """``(N,)`` float32 mean of ``data (N, C)``'s channels, the columns added in order and
-    divided by ``C``: the same numbers as ``data.mean(axis=1)`` for ``C`` under 8, about 5x
-    faster (numpy's reduction along a short axis took 0.45 s of a 462 s song's 1.5 s decode)."""
+    divided by ``C``: the same numbers as ``data.mean(axis=1)`` for ``C`` under 8, about 10x
+    faster (numpy's reduction along a short axis: 0.41 s against 0.04 s on a 462 s stereo song)."""
     mono = data[:, 0].copy()
     for c in range(1, data.shape[1]):
         mono += data[:, c]

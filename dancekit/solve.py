@@ -190,22 +190,16 @@ class Transitions:
 
     def cheapest_before(self, node: int, k: int) -> np.ndarray:
         """The (at most) ``k`` sources of the cheapest edges into ``node``, int64."""
-        if not self.is_sparse:
-            col = self.matrix[:, node]
-        else:
+        if self.is_sparse:
             lo, hi = self.in_indptr[node], self.in_indptr[node + 1]
-            src, c = self.in_sources[lo:hi], self.in_costs[lo:hi]
-            return src[np.argsort(c, kind="stable")[:k]].astype(np.int64)
-        ok = np.flatnonzero(np.isfinite(col))
-        return ok[np.argsort(col[ok], kind="stable")[:k]].astype(np.int64)
+            return _cheapest(self.in_sources[lo:hi], self.in_costs[lo:hi], k)
+        return _cheapest(np.arange(self.w), self.matrix[:, node], k)
 
     def cheapest_after(self, node: int, k: int) -> np.ndarray:
         """The (at most) ``k`` targets of the cheapest edges out of ``node``, int64."""
-        if not self.is_sparse:
-            row = self.matrix[node]
-            ok = np.flatnonzero(np.isfinite(row))
-            return ok[np.argsort(row[ok], kind="stable")[:k]].astype(np.int64)
-        return self.reversed().cheapest_before(node, k)
+        if self.is_sparse:
+            return self.reversed().cheapest_before(node, k)
+        return _cheapest(np.arange(self.w), self.matrix[node], k)
 
     def _in_keys(self) -> np.ndarray:
         if "_keys" not in self.solver_cache:
@@ -250,6 +244,13 @@ class Transitions:
             r._reversed = self
             self._reversed = r
         return self._reversed
+
+
+def _cheapest(ids: np.ndarray, costs: np.ndarray, k: int) -> np.ndarray:
+    """The ``k`` of ``ids`` with the lowest finite ``costs`` (ties in ``ids`` order), int64."""
+    ok = np.isfinite(costs)
+    ids, costs = ids[ok], costs[ok]
+    return ids[np.argsort(costs, kind="stable")[:k]].astype(np.int64)
 
 
 def _check_costs(c: np.ndarray, what: str) -> None:
@@ -1193,9 +1194,9 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     if best_over and repair:
         path, moved = repair_uses(R, transitions, lam, best.path, rows, limit, pins=kwargs.get("pins"),
                                   share=share, stand_limit=stand_limit, **phrase)
-        cost = objective(R, transitions, lam, path, **phrase)
-        if excess(path)[1] < best_over and np.isfinite(cost):
-            best.path, best.cost, best_over = path, cost, excess(path)[1]
+        cost, left = objective(R, transitions, lam, path, **phrase), excess(path)[1]
+        if left < best_over and np.isfinite(cost):
+            best.path, best.cost, best_over = path, cost, left
             best.fixed = {j: u for j, u in best.fixed.items() if path[j] == u}  # a moved division segment is not fixed
     stand_report = {} if share is None else {
         "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": best_nu}

@@ -638,21 +638,11 @@ def _error_figures(a: np.ndarray, b: np.ndarray) -> dict:
 def music_beside(path) -> Path | None:
     """The music a BVH take was danced to: the audio file beside it with the same stem
     (``take.bvh`` + ``take.wav``, any of :data:`dancekit.audio.AUDIO_SUFFIXES`, any case),
-    or None.
+    or None; :class:`MotionFormatError` for more than one such file
+    (:func:`dancekit.audio.music_file_beside`)."""
+    from dancekit.audio import music_file_beside
 
-    Raises
-    ------
-    MotionFormatError
-        more than one such file (which one is the music is not guessed)
-    """
-    from dancekit.audio import audio_beside
-
-    p = Path(path)
-    found = audio_beside(p)
-    if len(found) > 1:
-        raise MotionFormatError(f"{p}: more than one music file beside it ({', '.join(f.name for f in found)}); "
-                                "keep the one it was danced to, or give the take with --motion-only")
-    return found[0] if found else None
+    return music_file_beside(Path(path))
 
 
 class BvhImporter(Importer):

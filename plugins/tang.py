@@ -135,17 +135,13 @@ def label_points(pos: np.ndarray) -> tuple[dict, dict, tuple[str, ...], dict]:
 def take_music(folder: Path) -> Path:
     """A take folder's music: ``audio.mp3`` (the layout's), else the one other ``audio.*``
     that :func:`dancekit.audio.load_audio` reads (``audio.wav``, ``audio.flac`` ...)."""
-    from dancekit.audio import audio_beside
+    from dancekit.audio import music_file_beside
 
-    found = audio_beside(folder / "audio")
-    mp3 = [f for f in found if f.name.lower() == "audio.mp3"]
-    if mp3 or len(found) == 1:
-        return (mp3 or found)[0]
-    if found:
-        raise MotionFormatError(f"{folder}: more than one music file ({', '.join(f.name for f in found)}); "
-                                "keep the one the take was danced to, or give the take with --motion-only")
-    raise MotionFormatError(f"{folder}: Tang take folder has no audio.mp3 (or audio.wav, .flac, .ogg ...); "
-                            "add it or import with with_audio=False")
+    music = music_file_beside(folder / "audio", prefer="audio.mp3")
+    if music is None:
+        raise MotionFormatError(f"{folder}: Tang take folder has no audio.mp3 (or audio.wav, .flac, .ogg ...); "
+                                "add it, or give the take with --motion-only")
+    return music
 
 
 class TangImporter(Importer):
