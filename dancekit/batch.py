@@ -44,6 +44,7 @@ class SynthSettings:
     foot_lock: bool = True
     phrase_seams: float | None = None
     max_uses: int | None = None
+    one_tempo: bool = False
     mesh: bool = True
     pins: tuple = field(default_factory=tuple)
     layout: str = "flat"
@@ -155,7 +156,8 @@ def dance_song(song: Path, pack, out_dir, stem: str, settings: SynthSettings, ex
                             lam=settings.lam, pins=list(settings.pins), g=settings.g, score_backend=settings.score_backend,
                             graph=settings.graph, blend_seconds=settings.blend_seconds, progress=progress,
                             start_s=settings.start_s, end_s=settings.end_s, foot_lock=settings.foot_lock,
-                            phrase_seams=settings.phrase_seams, max_uses=settings.max_uses)
+                            phrase_seams=settings.phrase_seams, max_uses=settings.max_uses,
+                            one_tempo=settings.one_tempo)
         t1 = time.perf_counter()
         report = write_clip(result, out_dir, stem, settings.fmt, fps=settings.fps, mesh=settings.mesh,
                             exporter=exporter, lock=held, layout=settings.layout,

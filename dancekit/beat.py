@@ -103,7 +103,10 @@ class Beats:
         music's own beats where the dance beats show none; ``pairs``: at the
         music's own level, a 4-beat bar read as a 2-beat bar of every other
         beat where the beats show none; ``prior``: a 2-beat reading made the
-        4-beat bar of a known metre, ``track_beats(meter_prior=4)``; None: no bar).
+        4-beat bar of a known metre, ``track_beats(meter_prior=4)``; None: no bar),
+        ``tempo_map`` (None for one tempo; where the music changes tempo, its spans
+        ``[{"start_s", "bpm"}]`` at the dance level, tracked span by span, see
+        :func:`tempo_map`).
     """
 
     times: np.ndarray
@@ -482,7 +485,7 @@ def accent_cues(features: dict, frames: np.ndarray) -> np.ndarray:
 def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | None = None,
                 prefer_periods_seconds=None, hop_length: int = 512, tightness: float = 100.0,
                 downbeats: bool = True, name: str | None = None, spectrum=None,
-                meter_prior: int | None = None) -> Beats:
+                meter_prior: int | None = None, tempo_changes: bool = True) -> Beats:
     """Beat-track music with Ellis' DP tracker and a tempo-octave rule.
 
     Parameters
@@ -513,6 +516,8 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         music shows none, the best phase at the genre's metre fell on madmom's
         downbeats no more often than chance. Only at the music's own level
         (``level`` 1).
+    tempo_changes : bool, follow a change of tempo (:func:`tempo_map`; one metrical
+        level for the whole song); False tracks one tempo throughout
 
     Returns
     -------
@@ -547,7 +552,8 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
         raise AudioError(f"{no_beats} (pulse clarity {clarity:.1f} < {MIN_PULSE_CLARITY}){short}")
     # tempo and beats from the median-aggregated envelope, as librosa.beat.beat_track does
     env_b, _ = onset_envelope(y, sample_rate, hop_length, aggregate="median", spectrum=spec)
-    tg = tempogram(env_b, sample_rate, hop_length)
+    bpms, mean_strength, rows = tempogram(env_b, sample_rate, hop_length, frame_rows=True)
+    tg = (bpms, mean_strength)
     t0 = global_tempo(env_b, sample_rate, hop_length, tempogram_=tg)
     tempo, cands, scores = choose_tempo(env, rate, t0, tempo_hint_bpm, prefer_periods_seconds)
     level = metrical_level(tempo / t0)
@@ -555,13 +561,17 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     # dance tempo is a metrical level of it; the dance beats are then every other music
     # beat (level 1/2), the music beats (1), or those plus the onset peak between them (2)
     track_bpm = refine_tempo(env_b, sample_rate, hop_length, t0 if level else tempo, tempogram=tg)
-    frames, times, strength = _tracked(env_b, rate, sample_rate, hop_length, track_bpm, tightness)
+    tmap = tempo_map(rows, bpms, rate, track_bpm) if tempo_changes else None  # None: one tempo
+    del rows
+    frames, times, strength = _tracked(env_b, rate, sample_rate, hop_length, track_bpm, tightness, tmap)
     if len(frames) < 2:
         raise AudioError(no_beats)
     info = {"librosa_tempo_bpm": t0, "tempo_candidates": cands, "tempo_scores": scores,
             "pulse_clarity": clarity, "level": level, "music_beat_times": times,
             "music_tempo_bpm": track_bpm if level else None,
-            "music_beats": int(len(frames))}
+            "music_beats": int(len(frames)),
+            "tempo_map": None if tmap is None else [dict(x, bpm=round(x["bpm"] * (level or 1.0), 3))
+                                                    for x in tmap.spans()]}
     feats = accent_features(y, sample_rate, hop_length, env, spec) if (downbeats or level == 0.5) else None
     if level == 0.5:
         # the dance beats are every other music beat: those on the 4-beat bar's downbeat and
@@ -629,6 +639,148 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     strength = strength / strength.max() if strength.max() > 0 else np.zeros_like(strength)
     return Beats(times=np.asarray(times, dtype=np.float64), tempo_bpm=float(track_bpm * (level or 1.0)),
                  downbeats=np.asarray(down, dtype=int), beats_per_bar=m, strength=strength, info=info)
+
+
+#: A tempo change is looked for in blocks of ``TEMPO_BLOCK_S`` seconds every ``TEMPO_STEP_S``
+#: (the song's frame-wise tempogram averaged over each block, librosa's tempo prior around the
+#: song's tempo): where at least ``TEMPO_CHANGE_BLOCKS`` blocks in a row (30 s of music)
+#: agree within ``TEMPO_RUN_SPREAD`` (log ratio) on a tempo more than ``TEMPO_CHANGE_MIN``
+#: (log ratio, 6 %) from the song's and not its half or double (within
+#: ``TEMPO_OCTAVE_SPREAD``: a half-time passage keeps the beat), that tempo is a candidate,
+#: and the frame-wise Viterbi path (:func:`tempo_map`) decides whether and where the song
+#: changes to it. Measured on the 40 shared files (36 tang2018 songs, 4 game tracks): single
+#: blocks stray by 2/3, 3/4, 4/3 and 3/2 (DANCE_W_10, W_11: two blocks in a row at 3/2),
+#: subcities has 7 blocks in a row at half its tempo; the path keeps every one at one tempo
+#: (their beats are unchanged). With 3 blocks (40 s) the three joins of real music in
+#: ``bench/bench_tempo_change.py``, 50 s a part, were missed twice.
+TEMPO_BLOCK_S = 20.0
+TEMPO_STEP_S = 10.0
+TEMPO_CHANGE_BLOCKS = 2
+TEMPO_CHANGE_MIN = float(np.log(1.06))
+TEMPO_RUN_SPREAD = 0.04
+TEMPO_OCTAVE_SPREAD = 0.05
+#: Where a tempo change was found, the frame-wise tempogram is read at each of the tempi and
+#: a Viterbi path over them pays this many seconds of full autocorrelation to switch.
+TEMPO_SWITCH_S = 4.0
+
+
+@dataclass(frozen=True, eq=False)
+class TempoMap:
+    """A song's tempo, span by span.
+
+    Parameters
+    ----------
+    starts_s : ndarray, (K,) seconds each span starts (the first 0)
+    bpm : ndarray, (K,) its tempo, beats per minute
+    frame_bpm : ndarray, (T,) the tempo at every onset frame
+    """
+
+    starts_s: np.ndarray
+    bpm: np.ndarray
+    frame_bpm: np.ndarray
+
+    def spans(self) -> list[dict]:
+        """``[{"start_s", "bpm"}]``, rounded for a report."""
+        return [{"start_s": round(float(s), 3), "bpm": round(float(b), 3)} for s, b in zip(self.starts_s, self.bpm)]
+
+
+def _tempo_peak(strength: np.ndarray, bpms: np.ndarray, start_bpm: float, std_octaves: float) -> float:
+    """The tempogram peak under librosa's log-normal prior (:func:`dancekit.spectral.tempo`)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        prior = -0.5 * ((np.log2(bpms) - np.log2(start_bpm)) / std_octaves) ** 2
+    prior[: int(np.argmax(bpms < 320.0))] = -np.inf
+    return float(bpms[int(np.argmax(np.log1p(1e6 * strength) + prior))])
+
+
+def tempo_map(rows: np.ndarray, bpms: np.ndarray, frame_rate: float, bpm: float) -> TempoMap | None:
+    """The song's tempo spans where its tempo changes, else None.
+
+    1. Block tempi (:data:`TEMPO_BLOCK_S`, :data:`TEMPO_STEP_S`) against ``bpm``; a run of
+       :data:`TEMPO_CHANGE_BLOCKS` blocks at one other tempo (not ``bpm``'s half or double)
+       is a change. None when there is no such run.
+    2. The tempi (``bpm`` and each run's) are read off every frame's autocorrelation (at
+       their lags, interpolated) and a Viterbi path over them, paying
+       :data:`TEMPO_SWITCH_S` seconds of autocorrelation per switch, gives the spans.
+    3. Each tempo is refined on its own spans' mean tempogram (:func:`_span_tempo`).
+
+    Parameters
+    ----------
+    rows : ndarray, (T, L) the frame-wise tempogram
+        (:func:`dancekit.spectral.tempogram` with ``frame_rows=True``)
+    bpms : ndarray, (L,) tempo of each lag
+    frame_rate : float, onset frames per second
+    bpm : float, the song's tempo (the tracker's)
+    """
+    n, L = rows.shape
+    step = int(round(TEMPO_STEP_S * frame_rate))
+    per_block = int(round(TEMPO_BLOCK_S / TEMPO_STEP_S))  # steps in a block
+    chunks = n // step
+    if chunks < per_block + TEMPO_CHANGE_BLOCKS - 1:
+        return None
+    part = np.add.reduceat(rows[:chunks * step], np.arange(0, chunks * step, step), axis=0)  # (chunks, L)
+    c = np.concatenate([np.zeros((1, L)), np.cumsum(part, axis=0)])
+    blocks = (c[per_block:] - c[:-per_block]) / (per_block * step)
+    lr = np.array([np.log(_tempo_peak(b, bpms, bpm, 1.0) / bpm) for b in blocks])
+    other = ((np.abs(lr) > TEMPO_CHANGE_MIN) & (np.abs(lr - np.log(0.5)) > TEMPO_OCTAVE_SPREAD)
+             & (np.abs(lr - np.log(2.0)) > TEMPO_OCTAVE_SPREAD))
+    states = [0.0]
+    i = 0
+    while i < len(lr):
+        if not other[i]:
+            i += 1
+            continue
+        j = i + 1
+        while j < len(lr) and other[j] and abs(lr[j] - np.median(lr[i:j])) <= TEMPO_RUN_SPREAD:
+            j += 1
+        r = float(np.median(lr[i:j]))
+        if j - i >= TEMPO_CHANGE_BLOCKS and all(abs(r - q) > TEMPO_RUN_SPREAD for q in states):
+            states.append(r)
+        i = j
+    if len(states) == 1:
+        return None
+    S = len(states)
+    lags = np.clip(60.0 * frame_rate / (bpm * np.exp(states)), 1.0, L - 2.0)
+    lo = np.floor(lags).astype(int)
+    fr = lags - lo
+    score = rows[:, lo] * (1.0 - fr) + rows[:, lo + 1] * fr  # (T, S)
+    switch = TEMPO_SWITCH_S * frame_rate
+    V = score[0].copy()
+    back = np.zeros((n, S), dtype=np.int8)
+    idx = np.arange(S)
+    for t in range(1, n):
+        k = int(np.argmax(V))
+        stay = V >= V[k] - switch
+        back[t] = np.where(stay, idx, k)
+        V = np.where(stay, V, V[k] - switch) + score[t]
+    path = np.empty(n, dtype=np.int64)
+    path[-1] = int(np.argmax(V))
+    for t in range(n - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    if (path == path[0]).all():
+        return None
+    tempo_of = np.array([_span_tempo(rows[path == s].mean(axis=0), bpms, bpm * np.exp(states[s]))
+                         if (path == s).any() else bpm * np.exp(states[s]) for s in range(S)])
+    path = np.unique(tempo_of, return_inverse=True)[1][path]  # states that came to one tempo are one
+    tempo_of = np.unique(tempo_of)
+    if (path == path[0]).all():
+        return None
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(path)) + 1])
+    return TempoMap(starts_s=starts / frame_rate, bpm=tempo_of[path[starts]], frame_bpm=tempo_of[path])
+
+
+def _span_tempo(strength: np.ndarray, bpms: np.ndarray, near_bpm: float) -> float:
+    """A span's tempo from its mean tempogram ``strength (L,)``: the peak nearest
+    ``near_bpm`` (0.1-octave prior), unless the span read alone (librosa's default
+    prior, 120 BPM, one octave) beats at a tempo that is no octave of it (3/2, 4/3, ...
+    away: the song's tempo can be a compromise of its parts, a 2/3 of one of them); then
+    that tempo's octave nearest ``near_bpm``."""
+    t = _tempo_peak(strength, bpms, near_bpm, 0.1)
+    own = _tempo_peak(strength, bpms, 120.0, 1.0)
+    r = np.log2(own / t)
+    if abs(r - np.round(r)) * np.log(2.0) <= TEMPO_CHANGE_MIN:
+        return t
+    k = np.round(np.log2(near_bpm / own))
+    return float(_tempo_peak(strength, bpms, own * 2.0 ** k, 0.1))
 
 
 #: Dance-to-music tempo ratios taken from the music's own tracked beats.
@@ -734,11 +886,13 @@ def ellis_beats(env: np.ndarray, frame_rate: float, bpm: float, tightness: float
     return np.flatnonzero(beats)
 
 
-def _tracked(env, rate, sample_rate, hop_length, bpm, tightness):
+def _tracked(env, rate, sample_rate, hop_length, bpm, tightness, tmap: TempoMap | None = None):
     """Ellis' tracker at ``bpm`` (:func:`ellis_beats`), then the weak leading and
     trailing beats dropped (:func:`_trim_weak_ends`). Returns frames (B,),
-    latency-corrected times (B,) s and onset strength (B,)."""
-    frames = ellis_beats(env, rate, bpm, tightness)
+    latency-corrected times (B,) s and onset strength (B,).
+
+    With a tempo map, each span is tracked on its own at its tempo (:func:`_span_beats`)."""
+    frames = ellis_beats(env, rate, bpm, tightness) if tmap is None else _span_beats(env, rate, tmap, tightness)
     if len(frames) < 2:
         return frames, np.zeros(len(frames)), np.zeros(len(frames))
     times = np.maximum(_onset_times(env, rate, frames), 0.0)
@@ -746,6 +900,61 @@ def _tracked(env, rate, sample_rate, hop_length, bpm, tightness):
     keep = _trim_weak_ends(strength)
     return frames[keep], times[keep], strength[keep]
 
+
+#: Seconds either side of a tempo change that the trackers of the two spans leave out
+#: (the beats there are continued at the span's period): the tracker reads a beat path
+#: back from its piece's last beat, and a piece ending in the next span's music can take
+#: the other of two phases a syncopated part offers (hacienda's first 48.6 s tracked at
+#: 129 BPM up to 44-49.0 s: 0.92-1.0 of the beats on librosa's, up to 49.3 s: 0.68). The
+#: change itself is found within about 0.8 s.
+TEMPO_SEAM_S = 2.0
+
+
+def _span_beats(env: np.ndarray, rate: float, tmap: TempoMap, tightness: float) -> np.ndarray:
+    """``(B,)`` beat frames of a song that changes tempo: each span of ``tmap`` tracked
+    on its own at its tempo (:func:`ellis_beats`, as if it were a song of its own: its
+    envelope scaled by its own spread, its path read back from its own last beat), short
+    of :data:`TEMPO_SEAM_S` at each change, less its beats within a period of that cut;
+    the beats continued from there to the change at the span's period, each on the
+    strongest onset frame within 2 frames;
+    where two spans meet, of two beats closer than half the shorter period the weaker
+    is dropped."""
+    edges = np.concatenate([[0], np.round(np.asarray(tmap.starts_s[1:]) * rate).astype(int), [len(env)]])
+    seam = int(round(TEMPO_SEAM_S * rate))
+    last = len(edges) - 2
+    out: list[int] = []
+    for k, (a, b, span_bpm) in enumerate(zip(edges[:-1], edges[1:], tmap.bpm)):
+        period = rate * 60.0 / float(span_bpm)
+        cut_a, cut_b = (seam if k > 0 else 0), (seam if k < last else 0)
+        if b - a - cut_a - cut_b < 4 * period:
+            cut_a = cut_b = 0
+        f = ellis_beats(env[a + cut_a:b - cut_b], rate, float(span_bpm), tightness) + a + cut_a
+        # a piece's first and last beat can fall off the beat (its path is read back from
+        # whichever frame ends it): those within a period of a cut are continued instead
+        f = f[(f >= a + cut_a + (period if cut_a else 0)) & (f <= b - cut_b - (period if cut_b else 0))].tolist()
+        if not f:
+            continue
+        if cut_a:  # back to the change
+            while f[0] - period > a:
+                f.insert(0, _snap(env, f[0] - period))
+        if cut_b:  # on to the change
+            while f[-1] + period < b:
+                f.append(_snap(env, f[-1] + period))
+        while out and f and f[0] - out[-1] < 0.5 * min(period, prev_period):
+            if env[f[0]] > env[out[-1]]:
+                out.pop()
+            else:
+                f.pop(0)
+        out += f
+        prev_period = period
+    return np.unique(np.asarray(out, dtype=int))
+
+
+def _snap(env: np.ndarray, frame: float) -> int:
+    """The frame of the largest ``env`` within 2 frames of ``frame``."""
+    lo = int(np.clip(round(frame) - 2, 0, len(env) - 1))
+    hi = int(np.clip(round(frame) + 3, lo + 1, len(env)))
+    return lo + int(np.argmax(env[lo:hi]))
 
 def _double_level(env, rate, frames, times, strength):
     """The music beats plus, between each two, the onset peak within +-2

@@ -334,6 +334,7 @@ def synth_cmd(ctx: typer.Context,
               no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Leave the feet as assembled (no IK pinning of planted feet)."),
               phrase_seams: Optional[float] = typer.Option(None, "--phrase-seams", help="What playing a captured take on across the start of a music section costs, in good jumps (default 1; 0: no preference for changing move there)."),
               max_uses: Optional[int] = typer.Option(None, "--max-uses", help="Most times one captured segment is danced in the song (default: the pack's, 4 in packs built with the default; more where a small library dances a long song; 0: no limit, the paper's plain optimum, which loops a few calm segments)."),
+              one_tempo: bool = typer.Option(False, "--one-tempo", help="Track one tempo for the whole song, even where the music changes tempo (by default the beats follow a change; the markers' tempo_map says where)."),
               start: Optional[float] = typer.Option(None, "--start", help="Dance from this second of the music (default: its start)."),
               end: Optional[float] = typer.Option(None, "--end", help="Dance up to this second of the music (default: its end)."),
               jobs: int = typer.Option(1, "--jobs", help="Batch: local worker processes (each loads the pack once)."),
@@ -359,7 +360,7 @@ def synth_cmd(ctx: typer.Context,
         raise DancekitError(f"--jobs must be between 1 and 256, got {jobs}")
     settings = dict(solver=solver, fps=fps, lam=lam, g=gap, score_backend=score_backend, graph=graph,
                     blend_seconds=blend, start_s=start, end_s=end, foot_lock=not no_foot_lock,
-                    phrase_seams=phrase_seams, max_uses=max_uses, mesh=not no_mesh, layout=layout,
+                    phrase_seams=phrase_seams, max_uses=max_uses, one_tempo=one_tempo, mesh=not no_mesh, layout=layout,
                     exporter_options=exporter_options)
     if scheduler or len(music) != 1 or music[0].is_dir() or music[0].suffix.lower() in LIST_SUFFIXES:
         return _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name=name, pins=list(pin),

@@ -162,10 +162,16 @@ def markers_for(result, fps: float) -> dict:
         else:
             spans.append({"start": b[j, 0] - t0, "end": b[j, 1] - t0, "kind": kind})
     sections = [{"start": s["start"] - t0, "end": s["end"] - t0, "label": s["label"]} for s in result.sections]
+    tempo_map = (result.report.get("tempo") or {}).get("map")
+    if tempo_map:  # clip time: the spans that start before the clip start with it
+        clip_end = float(result.bounds[-1, 1]) - t0
+        starts = [max(0.0, float(x["start_s"]) - t0) for x in tempo_map]
+        tempo_map = [{"start": a, "bpm": float(x["bpm"])} for k, (a, x) in enumerate(zip(starts, tempo_map))
+                     if a < clip_end and (k + 1 == len(starts) or starts[k + 1] > 0.0)]
     return build_markers(result.beat_times[idx] - t0, downbeats=down if len(down) else None,
                          tempo_bpm=result.tempo_bpm, beats_per_bar=result.beats_per_bar,
                          strength=result.strength[idx], segments=segs, audio_path=result.audio_path,
-                         audio_offset=t0, fps=fps, spans=spans, sections=sections)
+                         audio_offset=t0, fps=fps, spans=spans, sections=sections, tempo_map=tempo_map or None)
 
 
 def export_motion(motion, out_path: Path, exporter, markers: dict | None, **options) -> Path:

@@ -68,7 +68,7 @@ def _downbeat_indices(downbeats, beat_times: np.ndarray, beats_per_bar: int | No
 def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
                   beats_per_bar: int | None = None, strength=None, segments=None,
                   audio_path=None, audio_offset: float = 0.0, fps: float = 30, spans=None,
-                  sections=None) -> dict:
+                  sections=None, tempo_map=None) -> dict:
     """The beat-markers object of a clip.
 
     Parameters
@@ -103,6 +103,9 @@ def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
         ``start``, ``end`` (clip seconds), ``kind`` (``dance`` or ``idle``).
     sections : sequence of dict or None
         Music sections: ``start``, ``end`` (clip seconds), ``label``.
+    tempo_map : sequence of dict or None
+        Where the music changes tempo: its spans, ``start`` (clip seconds, the
+        first 0) and ``bpm``; None (the field left out) for one tempo.
 
     Returns
     -------
@@ -142,6 +145,8 @@ def build_markers(beat_times, downbeats=None, tempo_bpm: float | None = None,
     if sections is not None:
         obj["sections"] = [{"start": float(x["start"]), "end": float(x["end"]), "label": str(x["label"])}
                            for x in sections]
+    if tempo_map is not None:
+        obj["tempo_map"] = [{"start": float(x["start"]), "bpm": float(x["bpm"])} for x in tempo_map]
     if beats_per_bar:
         obj["time_signature"] = {"beats_per_bar": int(beats_per_bar), "beat_unit": 4}
     if audio_path is not None:

@@ -214,7 +214,8 @@ def _next_fast_len(n: int) -> int:
 TEMPOGRAM_CHUNK = 256
 
 
-def tempogram(env: np.ndarray, sample_rate: int, hop: int = HOP, ac_seconds: float = 8.0):
+def tempogram(env: np.ndarray, sample_rate: int, hop: int = HOP, ac_seconds: float = 8.0,
+              frame_rows: bool = False):
     """Mean autocorrelation tempogram of an onset envelope: 8 s Hann-windowed
     autocorrelations at every frame, each divided by its largest value, averaged
     over the song (``librosa.feature.tempogram`` then its mean).
@@ -223,6 +224,8 @@ def tempogram(env: np.ndarray, sample_rate: int, hop: int = HOP, ac_seconds: flo
     -------
     bpms : ndarray, (L,) tempo of each lag (lag 0: inf)
     strength : ndarray, (L,) mean normalised autocorrelation per lag
+    rows : ndarray, (T, L) float64, every frame's normalised autocorrelation (the
+        frame-wise tempogram), only with ``frame_rows=True``
     """
     x = np.asarray(env, dtype=np.float64)
     win = int(int(ac_seconds * sample_rate) // hop)
@@ -243,6 +246,8 @@ def tempogram(env: np.ndarray, sample_rate: int, hop: int = HOP, ac_seconds: flo
     bpms = np.empty(win)
     bpms[0] = np.inf
     bpms[1:] = 60.0 * sample_rate / (hop * np.arange(1.0, win))
+    if frame_rows:
+        return bpms, ac.mean(axis=0), ac
     return bpms, ac.mean(axis=0)
 
 

@@ -104,22 +104,31 @@ class MusicGrid:
     spectrum: object = None
 
 
-def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, duration_s: float):
+#: Beat periods at each end of the tracked beats that a song changing tempo is continued at.
+END_PERIOD_BEATS = 8
+
+
+def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, duration_s: float,
+                 tempo_changes: bool = False):
     """Beat times filled back to the song's start and on to its end at the
     median beat period, in whole bars when the metre is known (so the bar
-    phase runs on). Returns the grid, its downbeat indices and the number of
-    beats put in front."""
-    period = float(np.median(np.diff(times)))
-    k0 = int(np.floor(times[0] / period + 1e-6))
-    k1 = int(np.floor((duration_s - times[-1]) / period + 1e-6))
+    phase runs on). With ``tempo_changes`` (the beats follow a tempo map), each
+    end is continued at the median of its own :data:`END_PERIOD_BEATS` periods.
+    Returns the grid, its downbeat indices and the number of beats put in front."""
+    gaps = np.diff(times)
+    period = float(np.median(gaps))
+    front_period = float(np.median(gaps[:END_PERIOD_BEATS])) if tempo_changes else period
+    back_period = float(np.median(gaps[-END_PERIOD_BEATS:])) if tempo_changes else period
+    k0 = int(np.floor(times[0] / front_period + 1e-6))
+    k1 = int(np.floor((duration_s - times[-1]) / back_period + 1e-6))
     if beats_per_bar and len(downbeats):
         k0 = k0 - (k0 % int(beats_per_bar))  # the prepended beats are whole bars
     k0 = max(k0, 0)
-    while k0 > 0 and times[0] - period * k0 < 0:  # the floor's 1e-6 may reach just below 0 s
+    while k0 > 0 and times[0] - front_period * k0 < 0:  # the floor's 1e-6 may reach just below 0 s
         k0 -= int(beats_per_bar) if (beats_per_bar and len(downbeats) and k0 >= int(beats_per_bar)) else 1
     k0 = max(k0, 0)
-    front = times[0] - period * np.arange(k0, 0, -1)
-    back = times[-1] + period * np.arange(1, k1 + 1)
+    front = times[0] - front_period * np.arange(k0, 0, -1)
+    back = times[-1] + back_period * np.arange(1, k1 + 1)
     grid = np.concatenate([front, times, back])
     down = np.asarray(downbeats, dtype=int) + k0
     if beats_per_bar and len(downbeats):
@@ -155,7 +164,7 @@ def silent_segments(samples: np.ndarray, sample_rate: int, bounds: np.ndarray) -
 
 
 def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_beats_per_bar: int | None = None,
-                   start_s: float | None = None, end_s: float | None = None) -> MusicGrid:
+                   start_s: float | None = None, end_s: float | None = None, one_tempo: bool = False) -> MusicGrid:
     """Beats, the grid over the whole song and the music segments (pairs) a pack's unit asks for.
 
     The pack's metre (``pack_beats_per_bar``) is the tracker's ``meter_prior``: a 2-beat
@@ -164,7 +173,8 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
     pack's; otherwise (or with no metre found) in
     groups of the pack's beats per bar from the first downbeat (or beat), so
     the steps stay on beats. ``start_s`` / ``end_s`` keep only the segments
-    inside that span of the music (seconds).
+    inside that span of the music (seconds). ``one_tempo``: track one tempo even where
+    the music changes tempo (:func:`dancekit.beat.tempo_map`).
     """
     from .beat import track_beats
     from .pairs import pairs_from_beats
@@ -173,12 +183,13 @@ def music_segments(audio, unit: str, tempo_hint_bpm: float | None = None, pack_b
     spectrum = analyse(audio.samples, audio.sample_rate)
     prior = int(pack_beats_per_bar) if pack_beats_per_bar in (2, 3, 4) else None
     beats = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=tempo_hint_bpm, name=str(audio.path),
-                        spectrum=spectrum, meter_prior=prior)
+                        spectrum=spectrum, meter_prior=prior, tempo_changes=not one_tempo)
     if len(beats.times) < 3:
         raise AudioError(f"{audio.path}: only {len(beats.times)} beats found; give music at least "
                          "two beats long with a steady pulse")
     down = beats.downbeats if beats.downbeats is not None else np.zeros(0, dtype=int)
-    grid, gdown, k0 = _extend_grid(beats.times, down, beats.beats_per_bar, audio.duration)
+    grid, gdown, k0 = _extend_grid(beats.times, down, beats.beats_per_bar, audio.duration,
+                                   tempo_changes=bool(beats.info.get("tempo_map")))
     first, last = k0, k0 + len(beats.times) - 1
     if unit == "bar":
         m = pack_beats_per_bar or beats.beats_per_bar
@@ -211,7 +222,8 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
                pins=None, g: float | None = DEFAULT_GAP, score_backend: str = "numpy", graph: str = "auto",
                blend_seconds: float = 0.5, jobs: int | None = None, progress=None,
                start_s: float | None = None, end_s: float | None = None, foot_lock: bool = True,
-               phrase_seams: float | None = None, max_uses: int | None = None) -> SynthResult:
+               phrase_seams: float | None = None, max_uses: int | None = None,
+               one_tempo: bool = False) -> SynthResult:
     """Choreograph ``music`` (a path, or its audio decoded or being decoded already:
     :func:`dancekit.audio.as_audio`) with ``pack``; see the module docstring.
 
@@ -234,7 +246,9 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
 
     ``start_s`` / ``end_s`` (seconds of the music) dance only that span;
     by default the whole song is danced (:func:`music_segments`). ``foot_lock``
-    pins planted feet on the floor (:func:`dancekit.feet.lock_feet`)."""
+    pins planted feet on the floor (:func:`dancekit.feet.lock_feet`). ``one_tempo``
+    tracks one tempo even where the music changes tempo (the default follows a
+    change, :func:`dancekit.beat.tempo_map`)."""
     from .pairs import windows
     from .solve import Transitions, check_max_uses, solve_varied
 
@@ -270,7 +284,7 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
     tick("music")
     audio = as_audio(music)
     mg = music_segments(audio, pack.manifest["unit"], pack.manifest.get("tempo_bpm_median"),
-                        pack.manifest.get("beats_per_bar"), start_s, end_s)
+                        pack.manifest.get("beats_per_bar"), start_s, end_s, one_tempo)
     beats, bounds = mg.beats, mg.bounds
     timings["beats_s"] = time.perf_counter() - t
     nodes = pack.graph.nodes
@@ -372,7 +386,8 @@ def synthesise(music, pack: GenrePack, solver: str = DEFAULT_SOLVER, fps: float 
                                   "pack_bpm": pack.manifest.get("tempo_bpm_median"),
                                   "chosen_bpm": round(float(beats.tempo_bpm), 3),
                                   "level": beats.info.get("level"),
-                                  "music_bpm": beats.info.get("music_tempo_bpm")},
+                                  "music_bpm": beats.info.get("music_tempo_bpm"),
+                                  "map": beats.info.get("tempo_map")},
                         "meter": {"beats_per_bar": beats.beats_per_bar,
                                   "downbeat_t": _round(beats.info.get("downbeat_t")),
                                   "downbeat_source": beats.info.get("downbeat_level"),

@@ -388,3 +388,53 @@ def test_half_level_keeps_the_dance_beats_own_four_beat_bar_where_the_music_was_
     half = track_beats(audio.samples, audio.sample_rate, tempo_hint_bpm=80.7)
     assert half.info["level"] == 0.5 and half.info["music_tempo_bpm"] > 150
     assert half.beats_per_bar == 4 and half.info["downbeat_level"] == "dance"
+
+
+def _tempo_change_song(a_bpm, b_bpm, seconds=45.0):
+    """Two starter songs joined on a bar line: (samples, true beat times (s), the join (s))."""
+    from dancekit.starter.music import make_song, section_bars
+
+    secs = ["verse", "chorus", "verse"]
+    a = make_song(float(a_bpm), secs, 3, SR, section_bars(seconds, a_bpm, secs))
+    b = make_song(float(b_bpm), secs, 4, SR, section_bars(seconds, b_bpm, secs))
+    bars = len(a.beat_times) // 4
+    join = a.beat_times[0] + bars * 4 * 60.0 / a_bpm
+    cut = int(round(join * SR))
+    y = np.concatenate([np.asarray(a.samples[:cut], np.float32), np.asarray(b.samples, np.float32)])
+    true = np.concatenate([np.asarray(a.beat_times)[np.asarray(a.beat_times) < join - 1e-6],
+                           np.asarray(b.beat_times) + cut / SR])
+    return y, true, cut / SR
+
+
+@pytest.mark.parametrize("a_bpm,b_bpm", [(128, 96), (96, 128), (120, 150)])
+def test_a_song_that_changes_tempo_is_tracked_span_by_span(a_bpm, b_bpm):
+    """The beats follow the tempo change (one tempo for the whole song put every other
+    step of one part between its beats), the map says where it changes, and the bar
+    runs on across a change on a bar line."""
+    y, true, join = _tempo_change_song(a_bpm, b_bpm)
+    b = track_beats(y, SR)
+    spans = b.info["tempo_map"]
+    assert spans is not None and len(spans) == 2
+    assert abs(spans[1]["start_s"] - join) < 2.0
+    for span, bpm in zip(spans, (a_bpm, b_bpm)):
+        assert abs(np.log(span["bpm"] / bpm)) < 0.03
+    near = np.min(np.abs(b.times[:, None] - true[None, :]), axis=1)
+    for part in (b.times < join, b.times >= join):
+        assert (near[part] < 0.07).mean() >= 0.95
+    hit = np.min(np.abs(true[:, None] - b.times[None, :]), axis=1) < 0.07
+    assert hit.mean() >= 0.95  # every beat of both parts, not every other one
+    assert b.beats_per_bar == 4
+
+
+def test_a_steady_song_has_no_tempo_map_and_one_tempo_can_be_asked_for():
+    """No tempo map where the tempo holds (even over a long song at one tempo), the
+    same beats as one tempo asked for; asked for, one tempo also on a song that changes."""
+    y, _ = click_track(100.0, 90.0, accent_every=4)
+    steady = track_beats(y, SR)
+    assert steady.info["tempo_map"] is None
+    np.testing.assert_array_equal(steady.times, track_beats(y, SR, tempo_changes=False).times)
+    y, true, join = _tempo_change_song(128, 96)
+    one = track_beats(y, SR, tempo_changes=False)
+    assert one.info["tempo_map"] is None
+    near = np.min(np.abs(one.times[:, None] - true[None, :]), axis=1)
+    assert (near[one.times >= join] < 0.07).mean() < 0.5  # one tempo: every other step off the beat

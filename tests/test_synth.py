@@ -512,3 +512,31 @@ def test_music_too_short_for_a_pulse_says_so(song, small_pack, tmp_path, capsys)
         assert (code == 0) == ok, err
         if not ok:
             assert "only 3.0 s long" in err and code == 2
+
+
+def test_a_song_that_changes_tempo_is_danced_on_both_tempi(tmp_path, capsys):
+    """synth follows a change of tempo: markers on the beats of both parts, the change in
+    the markers' ``tempo_map`` (valid against the schema) and ``--json``; ``--one-tempo``
+    keeps one tempo, with every other step of the second part between its beats."""
+    from tests.test_beat import _tempo_change_song
+
+    y, true, join = _tempo_change_song(128, 96)
+    wav = _wav(tmp_path / "change.wav", y)
+    got = {}
+    for flag in ([], ["--one-tempo"]):
+        out = tmp_path / ("one" if flag else "follow")
+        assert main(["synth", str(wav), "--pack", "starter", "--out", str(out), "--json", *flag]) == 0
+        report = json.loads(capsys.readouterr().out)
+        markers = json.loads((out / "change.beats.json").read_text())
+        validate_markers(markers)
+        t = np.asarray(markers["beat_times"]) + markers["audio"]["offset"]
+        near = np.min(np.abs(t[:, None] - true[None, :]), axis=1) < 0.07
+        got[bool(flag)] = (report, markers, near[t >= join + 1.0].mean())
+    report, markers, second = got[False]
+    assert [round(x["bpm"]) for x in report["tempo"]["map"]] == [129, 96]
+    assert len(markers["tempo_map"]) == 2 and markers["tempo_map"][0]["start"] == 0.0
+    assert abs(markers["tempo_map"][1]["start"] + markers["audio"]["offset"] - join) < 2.0
+    assert second >= 0.95
+    report, markers, second = got[True]
+    assert report["tempo"]["map"] is None and "tempo_map" not in markers
+    assert second < 0.5
