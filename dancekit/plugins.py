@@ -97,6 +97,14 @@ class Solver:
     def solve_chain(self, scores, transitions, lam, start=None, end=None):  # pragma: no cover
         raise NotImplementedError
 
+    def plan(self, relaxations: float | None) -> None:
+        """Told before a solve how much work the caller may still ask of this solver in
+        the problem at hand, this solve's included: ``relaxations`` (steps x w^2 on a
+        dense graph, steps x edges on a sparse one; :func:`dancekit.solve.solve_varied`
+        runs up to 8 rounds of one chain), or None when that problem is done. A solver
+        with a start-up cost may use it to tell whether paying that cost is worth it
+        (the cpu solver's kernels); the results must not depend on it. Ignored here."""
+
 
 class ForwardPassSolver(Solver):
     """A solver given by its forward relaxation alone; the DP around it is shared.

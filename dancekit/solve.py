@@ -1139,9 +1139,27 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     ``repair_solves`` (the repair's window solves).
     """
     max_uses = check_max_uses(max_uses)
-    res = solve(R, transitions, lam=lam, **kwargs)
-    if not max_uses:
-        return res
+    solver = kwargs.get("solver")
+    tr = as_transitions(transitions)
+    per_solve = float(np.shape(R)[0]) * (tr.n_edges if tr.is_sparse else float(tr.w) ** 2)
+
+    def plan(solves):  # the most work this problem may still ask of the solver
+        if hasattr(solver, "plan"):
+            solver.plan(None if solves is None else solves * per_solve)
+
+    plan(rounds if max_uses else 1)
+    try:
+        res = solve(R, transitions, lam=lam, **kwargs)
+        if not max_uses:
+            return res
+        return _rounds(res, R, transitions, lam, max_uses, counted, rounds, step, standing, repair, plan, kwargs)
+    finally:
+        plan(None)
+
+
+def _rounds(res, R, transitions, lam, max_uses, counted, rounds, step, standing, repair, plan, kwargs):
+    """:func:`solve_varied`'s rounds and repair, from the plain optimum ``res``; ``plan(solves)``
+    tells the solver how many solves may still follow."""
     R = np.asarray(R, dtype=np.float32)
     n, w = R.shape
     rows = np.ones(n, dtype=bool) if counted is None else np.asarray(counted, dtype=bool)
@@ -1183,6 +1201,7 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
         if stood > stand_limit:  # the price on planted feet grows while the dance stands too much
             nu = nu * STAND_GROWTH if nu else STAND_PRICE
         priced = np.where(rows[:, None], R + price[None, :] + (np.float32(nu) * share[None, :] if nu else 0), R)
+        plan((rounds if stood <= stand_limit else rounds + STAND_ROUNDS) - k)
         r = solve(priced, transitions, lam=lam, **kwargs)
         k += 1
         uses, over = excess(r.path)

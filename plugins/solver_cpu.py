@@ -108,6 +108,12 @@ NUMPY_RATE_PRIOR = {"dense": 1.5e9, "sparse": 1.5e8}
 _numpy_seconds = 0.0
 _numpy_rate: dict = {}
 _kernels = None
+#: The work still planned for the problem at hand (:meth:`CpuSolver.plan`), or None. With a
+#: plan the choice is made at once, with the horizon known: numpy to the end when all of it
+#: is predicted to take no longer than loading the kernels, else the kernels now. Without
+#: the plan, subcities (462 s, 1041 beats) with the starter pack ran 7 of its 8 rounds on
+#: numpy (0.69 s) and then loaded the kernels (0.63 s) for the last one.
+_planned: float | None = None
 
 
 def kernels():
@@ -134,6 +140,8 @@ def _numpy_work(weighted, m: int, w: int) -> float | None:
     work = float(m) * (weighted.n_edges if weighted.is_sparse else float(w) * w)
     kind = "sparse" if weighted.is_sparse else "dense"
     rate = _numpy_rate.get(kind, NUMPY_RATE_PRIOR[kind])
+    if _planned is not None and _planned >= work:
+        return work if _planned / rate <= NUMPY_FIRST_SECONDS else None
     if _numpy_seconds + work / rate > NUMPY_FIRST_SECONDS:
         return None
     return work
@@ -141,13 +149,15 @@ def _numpy_work(weighted, m: int, w: int) -> float | None:
 
 def _forward_numpy_timed(H0, weighted, R_steps, work: float):
     """numpy's forward pass, its seconds and rate kept for the next :func:`_numpy_work`."""
-    global _numpy_seconds, _numpy_rate
+    global _numpy_seconds, _numpy_rate, _planned
     from dancekit.solve import forward_pass_numpy
 
     t = time.perf_counter()
     out = forward_pass_numpy(H0, weighted, R_steps)
     spent = time.perf_counter() - t
     _numpy_seconds += spent
+    if _planned is not None:
+        _planned -= work
     if spent > 0:
         _numpy_rate["sparse" if weighted.is_sparse else "dense"] = work / spent
     return out
@@ -280,6 +290,11 @@ class CpuSolver(ForwardPassSolver):
     name = "cpu"
     description = "multi-threaded numba dynamic programme (dense and sparse)"
     forward_pass = staticmethod(forward_pass_cpu)
+
+    def plan(self, relaxations):
+        """Keep the work still to come (:data:`_planned`) for the numpy-or-kernels choice."""
+        global _planned
+        _planned = None if relaxations is None else float(relaxations)
 
 
 @hookimpl

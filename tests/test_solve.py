@@ -437,6 +437,57 @@ def test_threads_follow_the_load(monkeypatch):
     assert others is None or others >= 0
 
 
+def test_a_planned_problem_chooses_numpy_or_the_kernels_at_once():
+    """Told the work to come (Solver.plan, as solve_varied tells it its rounds), the cpu
+    solver decides at once: numpy to the end when all of it fits the kernels' load cost,
+    even past that budget in sum of seconds (without the plan it loads the kernels once
+    numpy has spent the budget); the kernels at once when it does not fit; plan(None)
+    brings back the rule without a horizon. Results equal numpy's either way."""
+    import subprocess
+    import sys
+
+    code = r"""
+import sys, numpy as np
+from dancekit.solve import Transitions, forward_pass_numpy
+from dancekit_plugins import solver_cpu as sc
+rng = np.random.default_rng(3)
+R = rng.random((60, 300), dtype=np.float32)
+W = Transitions.dense(rng.random((300, 300), dtype=np.float32)).weighted(0.6)
+work = 59 * 300 ** 2
+solver = sc.CpuSolver()
+sc.NUMPY_FIRST_SECONDS = 1.0
+sc._numpy_seconds = 0.999  # the budget nearly spent: without a plan, the next solve loads the kernels
+solver.plan(4 * work)   # a few ms a solve: all four fit the budget, numpy for all
+for _ in range(4):
+    H, back = sc.forward_pass_cpu(R[0], W, R[1:])
+print("numba" in sys.modules)
+solver.plan(None)
+H2, back2 = sc.forward_pass_cpu(R[0], W, R[1:])
+print("numba" in sys.modules)
+Hr, br = forward_pass_numpy(R[0], W, R[1:])
+assert np.array_equal(H, Hr) and np.array_equal(back, br) and np.array_equal(H2, Hr) and np.array_equal(back2, br)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "True"]
+    code = r"""
+import sys, numpy as np
+from dancekit.solve import Transitions
+from dancekit_plugins import solver_cpu as sc
+rng = np.random.default_rng(3)
+R = rng.random((60, 300), dtype=np.float32)
+W = Transitions.dense(rng.random((300, 300), dtype=np.float32)).weighted(0.6)
+sc.NUMPY_FIRST_SECONDS = 0.02
+sc._numpy_rate["dense"] = 59 * 300 ** 2 / 0.004
+sc.CpuSolver().plan(8 * 59 * 300 ** 2)  # 32 ms predicted: past the load cost, the kernels now
+sc.forward_pass_cpu(R[0], W, R[1:])
+print("numba" in sys.modules, sc._numpy_seconds)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", "0.0"]
+
+
 def test_first_small_solve_of_a_process_skips_numba():
     """A fresh process's first small cpu solves run numpy's forward pass (same result) without
     importing numba; one predicted to take numpy past NUMPY_FIRST_SECONDS, counting the seconds
