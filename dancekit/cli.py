@@ -292,7 +292,9 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
     mt = m.get("meter") if isinstance(m.get("meter"), dict) else {}
     if mt.get("meter"):
         typer.echo(f"  metre {mt['meter']} (the music's bar agrees with the dancer's on {mt.get('agree')}/"
-                   f"{mt.get('takes')} takes; dancers' motion period {mt.get('motion_period_beats')} beats)")
+                   f"{mt.get('takes')} takes, on {mt.get('agree_reproducible', '?')} of the "
+                   f"{mt.get('reproducible', '?')} whose halves show the dancer the same bar; dancers' motion "
+                   f"period {mt.get('motion_period_beats')} beats)")
     r = m.get("rating") if isinstance(m.get("rating"), dict) else {"kind": "paper"}
     if r.get("kind") == "descriptors":
         typer.echo(f"  rating descriptors ({', '.join(r.get('descriptors_used') or r.get('descriptors') or [])}), "

@@ -374,8 +374,18 @@ def bar_agreement(analyses) -> dict:
     """Share of takes whose music bar phase agrees with the dancer's: the takes'
     ``info["bar"]["offset"]`` against the genre's most common (meter, offset).
 
-    Returns ``{"takes", "with_meter", "meter", "offset", "agree", "share"}``;
-    ``share`` counts every take (one without a meter disagrees).
+    The dancer's phase is a reading of the motion that can itself be noise: a take is
+    ``reproducible`` when the two halves of its beats, read alone, give the dancer the
+    same phase (:func:`motion_phase_halves`). On tang2018 (takes whose music shows the
+    genre's metre): waltz 20 of 23, 18 of them agreeing; rumba 2 of 6, both agreeing;
+    cha-cha 0 of 3. Rumba and cha-cha dancers step every 2 beats of a 4-beat bar, and no
+    motion cue tried (root travel, joint or foot speed, bounce, their profile over the bar
+    against the genre's) read their bar alike in both halves of more than half the takes,
+    so an agreement there says little either way.
+
+    Returns ``{"takes", "with_meter", "meter", "offset", "agree", "share",
+    "reproducible", "agree_reproducible"}``; ``share`` counts every take (one without a
+    meter disagrees); ``agree_reproducible`` counts the reproducible takes that agree.
     """
     from collections import Counter
 
@@ -383,10 +393,39 @@ def bar_agreement(analyses) -> dict:
     keys = Counter((b["beats_per_bar"], b["offset"]) for b in bars if b and b.get("offset") is not None)
     n = len(bars)
     if not keys:
-        return {"takes": n, "with_meter": 0, "meter": None, "offset": None, "agree": 0, "share": 0.0}
+        return {"takes": n, "with_meter": 0, "meter": None, "offset": None, "agree": 0, "share": 0.0,
+                "reproducible": 0, "agree_reproducible": 0}
     (meter, off), agree = keys.most_common(1)[0]
+    same = [bool(b and b["beats_per_bar"] == meter
+                 and motion_phase_halves(a.motion.positions, a.motion.fps, _motion_beat_frames(a), int(meter)))
+            for a, b in zip(analyses, bars)]
     return {"takes": n, "with_meter": int(sum(1 for b in bars if b)), "meter": int(meter), "offset": int(off),
-            "agree": int(agree), "share": round(agree / max(n, 1), 3)}
+            "agree": int(agree), "share": round(agree / max(n, 1), 3), "reproducible": int(sum(same)),
+            "agree_reproducible": int(sum(1 for s, b in zip(same, bars) if s and b.get("offset") == off))}
+
+
+def _motion_beat_frames(a: TakeAnalysis) -> np.ndarray:
+    """``(B,)`` motion frames (float) of the take's music beats, under its clock."""
+    sync = a.info.get("sync") or {}
+    offset, scale = (float(sync["offset_s"]), float(sync["scale"])) if sync else (0.0, 1.0)
+    return (np.asarray(a.beat_times, dtype=float) - offset) / scale * a.motion.fps
+
+
+def motion_phase_halves(positions: np.ndarray, fps: float, beat_frames: np.ndarray, beats_per_bar: int) -> bool:
+    """Whether the dancer's bar phase (:func:`dancekit.sync.motion_bar_phase`) read on the
+    first half of the beats alone is the one read on the second half alone (the halves
+    split at a bar of the beats, so their phases count alike).
+
+    ``positions (F, J, 3)`` metres, joint 0 the root; ``beat_frames (B,)`` motion frames
+    (float) of the music's beats."""
+    from .sync import motion_bar_phase
+
+    frames = np.asarray(beat_frames, dtype=float)
+    m = int(beats_per_bar)
+    h = (len(frames) // 2) // m * m
+    first, _ = motion_bar_phase(positions, fps, frames[:h + 1], m)
+    second, _ = motion_bar_phase(positions, fps, frames[h:], m)
+    return first is not None and first == second
 
 
 def _save(path: Path, a: TakeAnalysis):

@@ -975,8 +975,9 @@ def format_table(result: dict) -> str:
         before = mt.get("agreement_before_bar_clock") or {}
         lines += ["", f"Unit {settings.get('unit')}; metre {mt['meter']}: the music's bar agrees with the dancer's on "
                       f"{mt['agree']}/{mt['takes']} takes ({mt['share']:.0%}; under the beat clock alone "
-                      f"{before.get('agree', '?')}/{before.get('takes', '?')}); dancers' motion period "
-                      f"{mt.get('motion_period_beats')} beats"]
+                      f"{before.get('agree', '?')}/{before.get('takes', '?')}); on "
+                      f"{mt.get('agree_reproducible', '?')} of the {mt.get('reproducible', '?')} takes whose halves "
+                      f"show the dancer the same bar; dancers' motion period {mt.get('motion_period_beats')} beats"]
     lines += ["", "Test takes: " + ", ".join(Path(t).name for t in result.get("test_takes", [])),
               "Training takes: " + (", ".join(Path(t).name for t in result.get("train_takes", []))
                                     + (" (each fold leaves its test take out)"

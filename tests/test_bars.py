@@ -66,3 +66,27 @@ def test_cut_bars_makes_three_beat_segments_on_the_downbeats(waltz):
     assert held.info["bar_source"] == "music"
     h0 = np.abs((s["offset_s"] + s["scale"] * held.segment_frames[:, 0:1] / held.motion.fps) - bt[None, :]).argmin(axis=1)
     assert (h0 % 3 == int(a.info["downbeat_beats"][0]) % 3).all()
+
+
+def test_the_dancers_bar_is_read_alike_in_both_halves_of_a_waltz_and_not_of_noise(waltz):
+    """A waltz dancer's long step shows the same bar in each half of the take; a take whose
+    motion is shuffled beat by beat (the same steps, no bar) does not, on most takes."""
+    from dancekit.corpus import _motion_beat_frames, motion_phase_halves
+
+    _, analyses = waltz
+    assert sum(motion_phase_halves(a.motion.positions, a.motion.fps, _motion_beat_frames(a), 3)
+               for a in analyses) >= 5
+    rng = np.random.default_rng(0)
+    shuffled = []
+    for a in analyses:  # the same beat-long steps in a random order: no bar left to read
+        pos, frames = a.motion.positions, _motion_beat_frames(a)
+        f = np.clip(np.round(frames).astype(int), 0, len(pos))
+        steps = [pos[x:y] for x, y in zip(f[:-1], f[1:]) if y > x]
+        for _ in range(10):
+            order = rng.permutation(len(steps))
+            bounds = np.concatenate([[0], np.cumsum([len(steps[k]) for k in order])]).astype(float)
+            shuffled.append(motion_phase_halves(np.concatenate([steps[k] for k in order]), a.motion.fps,
+                                                bounds, 3))
+    assert np.mean(shuffled) < 0.5  # chance: 1 in 3
+    report = bar_agreement(analyses)
+    assert report["agree_reproducible"] <= report["reproducible"] <= report["with_meter"]
