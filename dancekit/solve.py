@@ -1004,6 +1004,22 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
         more = {"phrase_starts": ph, "phrase_transitions": alt} if ph and alt is not None else {}
         ways = np.concatenate([transitions.cheapest_after(int(p[lo]), REPAIR_WAYS) if lo < a else [],
                                transitions.cheapest_before(int(p[hi]), REPAIR_WAYS) if hi > b else []])
+        full0 = full.copy()
+        for widen in ((False, True) if transitions.is_sparse else (False,)):
+            if widen:  # the best-rated seldom join up on a sparse graph: the path's own neighbours too
+                ways = np.concatenate([ways] + [f(int(x), REPAIR_WAYS) for x in np.unique(p[lo:hi + 1])
+                                                for f in (transitions.cheapest_after, transitions.cheapest_before)])
+                full[:] = full0
+                sub = R[lo:hi + 1].copy()
+            got = tries(sub, full, free, local, ways, lo, hi, inside, outside, p, uses, more, ph)
+            if got is not None:
+                return got
+        return None
+
+    def tries(sub, full, free, local, ways, lo, hi, inside, outside, p, uses, more, ph):
+        """``move``'s window solves, over each row's best-rated segments, the path's own and
+        ``ways``; ``sub`` and ``full`` are updated in place."""
+        nonlocal solves
         for _ in range(REPAIR_TRIES):
             if solves >= max_solves:
                 return None

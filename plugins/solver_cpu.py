@@ -99,8 +99,8 @@ _layer_lock = threading.Lock()
 #: ``solve_varied``, solves up to 8 rounds of one chain: a 3-min song with the starter pack
 #: took 15 rounds before that cap, 0.31-0.34 s in all on numpy). The prediction is this solve's relaxations
 #: (steps x w^2, or steps x edges) at the rate numpy has reached here so far (its passes
-#: pooled with :data:`NUMPY_RATE_PRIOR`, see :data:`RATE_PRIOR_WORK`), kept apart for dense
-#: and sparse graphs;
+#: pooled with :data:`NUMPY_RATE_PRIOR`, see :data:`RATE_PRIOR_SECONDS`), kept apart for
+#: dense and sparse graphs;
 #: measured on a 2-core machine, numpy's dense pass relaxes 2.2-2.7e9 a second at
 #: w <= 1000, 1.9e9 at w = 2000 and 1.4e9 at 4000, its sparse pass 1.5-2.0e8 edges a
 #: second. ``0.0`` always loads the kernels.
@@ -109,18 +109,21 @@ NUMPY_RATE_PRIOR = {"dense": 1.5e9, "sparse": 1.5e8}
 _numpy_seconds = 0.0
 _numpy_rate: dict = {}
 _numpy_done: dict = {}  # kind -> [relaxations, seconds] numpy has run
-#: The prior rate counts as this many relaxations measured (about 0.05 s of numpy): a first
-#: pass of a few steps, all overhead, would otherwise set the rate (subcities' first of 43
-#: parts read 10x too slow and sent an 8-round plan to the kernels, 1.4 s for 0.8 s).
-RATE_PRIOR_WORK = 1e8
+#: The prior rate counts as this many seconds of numpy measured: a first pass of a few
+#: steps, all overhead, would otherwise set the rate (subcities' first of 43 parts read
+#: 10x too slow, and its plan, which fitted numpy, went to the kernels: 1.4 s for 0.8 s).
+RATE_PRIOR_SECONDS = 0.05
 _kernels = None
 #: The work still planned for the problem at hand (:meth:`CpuSolver.plan`), or None. With a
-#: plan the choice is made with the horizon known: numpy to the end when all of it is
-#: predicted to take no longer on numpy than loading the kernels and running it on them
-#: (:data:`KERNEL_RATE_PRIOR`), else the kernels now. Without the plan, subcities (462 s,
-#: 1041 beats) with the starter pack ran 7 of its 8 rounds on numpy (0.69 s) and then
-#: loaded the kernels (0.63 s) for the last one; on that pack's 473 segments the serial
-#: kernel relaxes only 1.07x as fast as numpy (measured 2.6e9 against 2.4e9 a second).
+#: plan, numpy runs on past the seconds budget when all that is left is predicted to take
+#: no longer on numpy than loading the kernels and running it on them
+#: (:data:`KERNEL_RATE_PRIOR`); otherwise the rule above holds. Without the plan, subcities
+#: (462 s, 1041 beats) with the starter pack ran 7 of its 8 rounds on numpy (0.69 s) and
+#: then loaded the kernels (0.63 s) for the last one; on that pack's 473 segments the
+#: serial kernel relaxes only 1.07x as fast as numpy (measured 2.6e9 against 2.4e9 a
+#: second). The plan does not load the kernels early: numpy's rate, read on small passes,
+#: is mostly their overhead, and a choice made on it loaded the kernels (1.0 s) for a
+#: kNN cha-cha pack's hacienda whose rounds all took 0.44 s on numpy.
 _planned: float | None = None
 #: Relaxations a second the kernels reach on real packs, for the plan's choice (2 cores,
 #: measured: dense 2.6e9 serial at w = 473, 3.7-5.1e9 threaded at w = 623-643, where the
@@ -153,9 +156,9 @@ def _numpy_work(weighted, m: int, w: int) -> float | None:
     work = float(m) * (weighted.n_edges if weighted.is_sparse else float(w) * w)
     kind = "sparse" if weighted.is_sparse else "dense"
     rate = _numpy_rate.get(kind, NUMPY_RATE_PRIOR[kind])
-    if _planned is not None and _planned >= work:
-        numpy_s, kernels_s = _planned / rate, NUMPY_FIRST_SECONDS + _planned / KERNEL_RATE_PRIOR[kind]
-        return work if numpy_s <= kernels_s else None
+    if _planned is not None and _planned >= work and \
+            _planned / rate <= NUMPY_FIRST_SECONDS + _planned / KERNEL_RATE_PRIOR[kind]:
+        return work  # all that is left is predicted cheaper on numpy than loading the kernels for it
     if _numpy_seconds + work / rate > NUMPY_FIRST_SECONDS:
         return None
     return work
@@ -172,12 +175,13 @@ def _forward_numpy_timed(H0, weighted, R_steps, work: float):
     _numpy_seconds += spent
     if _planned is not None:
         _planned -= work
-    if spent > 0:  # all numpy's passes so far, and the prior as if it were one more pass of RATE_PRIOR_WORK
+    if spent > 0:  # all numpy's passes so far, and the prior as if it were RATE_PRIOR_SECONDS more of them
         kind = "sparse" if weighted.is_sparse else "dense"
         done = _numpy_done.setdefault(kind, [0.0, 0.0])
         done[0] += work
         done[1] += spent
-        _numpy_rate[kind] = (RATE_PRIOR_WORK + done[0]) / (RATE_PRIOR_WORK / NUMPY_RATE_PRIOR[kind] + done[1])
+        _numpy_rate[kind] = ((RATE_PRIOR_SECONDS * NUMPY_RATE_PRIOR[kind] + done[0])
+                             / (RATE_PRIOR_SECONDS + done[1]))
     return out
 
 

@@ -437,13 +437,12 @@ def test_threads_follow_the_load(monkeypatch):
     assert others is None or others >= 0
 
 
-def test_a_planned_problem_chooses_numpy_or_the_kernels_at_once():
+def test_a_planned_problem_runs_numpy_past_the_budget_where_what_is_left_fits():
     """Told the work to come (Solver.plan, as solve_varied tells it its rounds), the cpu
-    solver decides at once: numpy to the end when all of it takes numpy no longer than
-    loading the kernels and running it on them, even past the load budget in sum of
-    seconds (without the plan it loads the kernels once numpy has spent the budget); the
-    kernels at once when it does not; plan(None) brings back the rule without a horizon.
-    Results equal numpy's either way."""
+    solver runs numpy to the end when all of it takes numpy no longer than loading the
+    kernels and running it on them, even past the load budget in sum of seconds (without
+    the plan it loads the kernels once numpy has spent the budget); plan(None) brings back
+    the rule without a horizon. Results equal numpy's either way."""
     import subprocess
     import sys
 
@@ -471,6 +470,9 @@ assert np.array_equal(H, Hr) and np.array_equal(back, br) and np.array_equal(H2,
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "True"]
+    # a plan numpy does not fit (kernels as good as free): the rule without a horizon, which
+    # with the budget spent loads the kernels; kernels no faster than numpy (a small pack's
+    # serial scan): numpy however much is planned
     code = r"""
 import sys, numpy as np
 from dancekit.solve import Transitions
@@ -478,23 +480,19 @@ from dancekit_plugins import solver_cpu as sc
 rng = np.random.default_rng(3)
 R = rng.random((60, 300), dtype=np.float32)
 W = Transitions.dense(rng.random((300, 300), dtype=np.float32)).weighted(0.6)
-sc.NUMPY_FIRST_SECONDS = 0.02
+sc.NUMPY_FIRST_SECONDS = 1.0
+sc._numpy_seconds = 0.999
 sc._numpy_rate["dense"] = 59 * 300 ** 2 / 0.004
-sc.KERNEL_RATE_PRIOR["dense"] = 1e12  # kernels as good as free once loaded
-sc.CpuSolver().plan(8 * 59 * 300 ** 2)  # 32 ms on numpy, past the 20 ms load: the kernels now
+sc.KERNEL_RATE_PRIOR["dense"] = @K@
+sc.CpuSolver().plan(1000 * 59 * 300 ** 2)  # 4 s on numpy
 sc.forward_pass_cpu(R[0], W, R[1:])
-print("numba" in sys.modules, sc._numpy_seconds)
+print("numba" in sys.modules)
 """
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["True", "0.0"]
-    # kernels no faster than numpy (a small pack's serial scan): numpy however much is planned
-    code = code.replace('sc._numpy_rate["dense"] = 59 * 300 ** 2 / 0.004',
-                        'sc._numpy_rate["dense"] = sc.KERNEL_RATE_PRIOR["dense"] = 59 * 300 ** 2 / 0.004')
-    code = code.replace('sc.KERNEL_RATE_PRIOR["dense"] = 1e12  # kernels as good as free once loaded', '')
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split()[0] == "False"
+    for kernel, loads in (("1e12", "True"), ('sc._numpy_rate["dense"]', "False")):
+        out = subprocess.run([sys.executable, "-c", code.replace("@K@", kernel)], capture_output=True,
+                             text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split() == [loads]
 
 
 def test_first_small_solve_of_a_process_skips_numba():
