@@ -879,6 +879,13 @@ REPAIR_CANDIDATES = 48
 REPAIR_WAYS = 8
 #: ... forbidding, at most this many times, a segment the move pushed over the limit.
 REPAIR_TRIES = 8
+#: On a sparse graph, what the windows leave over is tried once more (the wider window)
+#: with the cheapest :data:`REPAIR_WAYS` ways in and out of each of the path's own segments
+#: in it as candidates too: the best-rated segments of a 20,000-segment kNN graph seldom
+#: join up (subsea with such a pack: 23 uses over a limit of 4 without them, 0 with them).
+#: Tried as a second try of every failing window instead, it spent the solve budget on
+#: random sparse problems and left more over there (24 -> 42).
+REPAIR_NEIGHBOURS = True
 
 
 def _window_path(R, T, lam: float, pins: dict, alt=None, alt_rows=()):
@@ -982,7 +989,7 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
 
     solves = 0
 
-    def move(p, uses, s, j, halo):
+    def move(p, uses, s, j, halo, widen=False):
         """(new path, eq.-3 rise) of moving the use of ``s`` at ``j``, or None."""
         nonlocal solves
         a, b = max(0, j - halo), min(n - 1, j + halo)
@@ -1004,17 +1011,10 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
         more = {"phrase_starts": ph, "phrase_transitions": alt} if ph and alt is not None else {}
         ways = np.concatenate([transitions.cheapest_after(int(p[lo]), REPAIR_WAYS) if lo < a else [],
                                transitions.cheapest_before(int(p[hi]), REPAIR_WAYS) if hi > b else []])
-        full0 = full.copy()
-        for widen in ((False, True) if transitions.is_sparse else (False,)):
-            if widen:  # the best-rated seldom join up on a sparse graph: the path's own neighbours too
-                ways = np.concatenate([ways] + [f(int(x), REPAIR_WAYS) for x in np.unique(p[lo:hi + 1])
-                                                for f in (transitions.cheapest_after, transitions.cheapest_before)])
-                full[:] = full0
-                sub = R[lo:hi + 1].copy()
-            got = tries(sub, full, free, local, ways, lo, hi, inside, outside, p, uses, more, ph)
-            if got is not None:
-                return got
-        return None
+        if widen:  # the best-rated seldom join up on a sparse graph: the path's own neighbours too
+            ways = np.concatenate([ways] + [f(int(x), REPAIR_WAYS) for x in np.unique(p[lo:hi + 1])
+                                            for f in (transitions.cheapest_after, transitions.cheapest_before)])
+        return tries(sub, full, free, local, ways, lo, hi, inside, outside, p, uses, more, ph)
 
     def tries(sub, full, free, local, ways, lo, hi, inside, outside, p, uses, more, ph):
         """``move``'s window solves, over each row's best-rated segments, the path's own and
@@ -1051,20 +1051,23 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
 
     uses = uses_of(path)
     over = int(np.maximum(uses - limit, 0).sum())
-    for halo in REPAIR_HALOS:  # a wider window where the narrow one found no move
+    stages = [(halo, False) for halo in REPAIR_HALOS]  # a wider window where the narrow one found no move
+    if transitions.is_sparse and REPAIR_NEIGHBOURS:
+        stages.append((REPAIR_HALOS[-1], True))
+    for halo, widen in stages:
         heap = []
         for s in np.flatnonzero(uses > limit):
             for j in np.flatnonzero((path == s) & rows):
                 if int(j) in pins or solves >= max_solves:
                     continue
-                m = move(path, uses, int(s), int(j), halo)
+                m = move(path, uses, int(s), int(j), halo, widen)
                 if m is not None:
                     heapq.heappush(heap, (m[1], int(j), int(s)))
         while heap and over > 0 and solves < max_solves:
             _, j, s = heapq.heappop(heap)
             if path[j] != s or uses[s] <= limit:
                 continue
-            m = move(path, uses, s, j, halo)  # on the path as it is now
+            m = move(path, uses, s, j, halo, widen)  # on the path as it is now
             if m is None:
                 continue
             q, rise = m

@@ -817,3 +817,35 @@ def test_standing_shares_count_the_frames_assembly_samples():
     s, limit = standing_limit(lib, np.array([2, 0]))
     assert s.tolist() == [0.5, 1.0] and limit == pytest.approx(0.75 + STANDING_SLACK)
     assert standing_shares(SimpleNamespace(foot_contacts=None), [0]) is None
+
+
+def test_repair_on_a_sparse_graph_tries_the_paths_own_neighbours(monkeypatch):
+    """On a sparse ring graph (each segment joined to its 6 nearest), the best-rated
+    segments of a window seldom join up; the last stage, with the path's own segments'
+    cheapest ways as candidates, moves uses the windows could not (24 -> 9 over here), and
+    the path keeps to the graph's edges."""
+    from dancekit import solve as S
+    from dancekit.plugins import host
+
+    rng = np.random.default_rng(2)
+    w, n = 300, 80
+    at = rng.random(w)
+    src, dst, cost = [], [], []
+    for a in range(w):
+        d = np.abs(at - at[a])
+        d = np.minimum(d, 1 - d)
+        d[a] = np.inf
+        for b in np.argsort(d)[:6]:
+            src.append(a)
+            dst.append(b)
+            cost.append(50 * d[b])
+    T = S.Transitions.sparse(np.array(src), np.array(dst), np.array(cost, np.float32), w)
+    R = (0.5 + 0.1 * rng.random((n, w))).astype(np.float32)
+    solver = host().get("solver", "numpy")
+    over = {}
+    for on in (False, True):
+        monkeypatch.setattr(S, "REPAIR_NEIGHBOURS", on)
+        res = S.solve_varied(R, T, lam=0.3, max_uses=3, solver=solver, rounds=2)
+        over[on] = res.variety["over"]
+        assert np.isfinite(T.cost(res.path[:-1], res.path[1:])).all()
+    assert over[True] < over[False]
