@@ -24,7 +24,7 @@ import numpy as np
 
 from .audio import quiet_frames
 from .errors import ArgumentError, AudioError
-from .spectral import segment_means
+from .spectral import segment_means, tempo_peak
 
 #: Tempo range (BPM) preferred when nothing else decides the tempo octave.
 PREFERRED_TEMPO_BPM = (70.0, 180.0)
@@ -670,26 +670,16 @@ class TempoMap:
 
     Parameters
     ----------
-    starts_s : ndarray, (K,) seconds each span starts (the first 0)
+    starts_s : ndarray, (K,) seconds each span starts (the first 0; onset-frame times)
     bpm : ndarray, (K,) its tempo, beats per minute
-    frame_bpm : ndarray, (T,) the tempo at every onset frame
     """
 
     starts_s: np.ndarray
     bpm: np.ndarray
-    frame_bpm: np.ndarray
 
     def spans(self) -> list[dict]:
         """``[{"start_s", "bpm"}]``, rounded for a report."""
         return [{"start_s": round(float(s), 3), "bpm": round(float(b), 3)} for s, b in zip(self.starts_s, self.bpm)]
-
-
-def _tempo_peak(strength: np.ndarray, bpms: np.ndarray, start_bpm: float, std_octaves: float) -> float:
-    """The tempogram peak under librosa's log-normal prior (:func:`dancekit.spectral.tempo`)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        prior = -0.5 * ((np.log2(bpms) - np.log2(start_bpm)) / std_octaves) ** 2
-    prior[: int(np.argmax(bpms < 320.0))] = -np.inf
-    return float(bpms[int(np.argmax(np.log1p(1e6 * strength) + prior))])
 
 
 def tempo_map(rows: np.ndarray, bpms: np.ndarray, frame_rate: float, bpm: float) -> TempoMap | None:
@@ -701,7 +691,11 @@ def tempo_map(rows: np.ndarray, bpms: np.ndarray, frame_rate: float, bpm: float)
     2. The tempi (``bpm`` and each run's) are read off every frame's autocorrelation (at
        their lags, interpolated) and a Viterbi path over them, paying
        :data:`TEMPO_SWITCH_S` seconds of autocorrelation per switch, gives the spans.
-    3. Each tempo is refined on its own spans' mean tempogram (:func:`_span_tempo`).
+    3. Each span's tempo is its own beat, the peak of its mean tempogram under librosa's
+       default prior (as the song's is read when it holds one tempo; a span read near the
+       song's tempo instead came out at half its beat where the song's was a compromise of
+       its parts: 120 -> 80 BPM tracked at 60 then 81); tempi within
+       :data:`TEMPO_CHANGE_MIN` of each other are one.
 
     Parameters
     ----------
@@ -720,7 +714,7 @@ def tempo_map(rows: np.ndarray, bpms: np.ndarray, frame_rate: float, bpm: float)
     part = np.add.reduceat(rows[:chunks * step], np.arange(0, chunks * step, step), axis=0)  # (chunks, L)
     c = np.concatenate([np.zeros((1, L)), np.cumsum(part, axis=0)])
     blocks = (c[per_block:] - c[:-per_block]) / (per_block * step)
-    lr = np.array([np.log(_tempo_peak(b, bpms, bpm, 1.0) / bpm) for b in blocks])
+    lr = np.array([np.log(tempo_peak(bpms, b, bpm, 1.0) / bpm) for b in blocks])
     other = ((np.abs(lr) > TEMPO_CHANGE_MIN) & (np.abs(lr - np.log(0.5)) > TEMPO_OCTAVE_SPREAD)
              & (np.abs(lr - np.log(2.0)) > TEMPO_OCTAVE_SPREAD))
     states = [0.0]
@@ -758,29 +752,20 @@ def tempo_map(rows: np.ndarray, bpms: np.ndarray, frame_rate: float, bpm: float)
         path[t - 1] = back[t, path[t]]
     if (path == path[0]).all():
         return None
-    tempo_of = np.array([_span_tempo(rows[path == s].mean(axis=0), bpms, bpm * np.exp(states[s]))
-                         if (path == s).any() else bpm * np.exp(states[s]) for s in range(S)])
-    path = np.unique(tempo_of, return_inverse=True)[1][path]  # states that came to one tempo are one
-    tempo_of = np.unique(tempo_of)
+    # each span at its own beat, read as librosa reads a song's (its default prior): as a
+    # song of its own, so every span stands at the same level to its music
+    tempo_of = np.array([tempo_peak(bpms, rows[path == s].mean(axis=0)) if (path == s).any() else np.inf
+                         for s in range(S)])
+    order = np.argsort(tempo_of)
+    merged = np.empty(S, dtype=np.int64)  # tempi within TEMPO_CHANGE_MIN of the one below are one
+    for k, s in enumerate(order):
+        merged[s] = merged[order[k - 1]] if k and np.log(tempo_of[s] / tempo_of[order[k - 1]]) <= TEMPO_CHANGE_MIN \
+            else s
+    path = merged[path]
     if (path == path[0]).all():
         return None
     starts = np.concatenate([[0], np.flatnonzero(np.diff(path)) + 1])
-    return TempoMap(starts_s=starts / frame_rate, bpm=tempo_of[path[starts]], frame_bpm=tempo_of[path])
-
-
-def _span_tempo(strength: np.ndarray, bpms: np.ndarray, near_bpm: float) -> float:
-    """A span's tempo from its mean tempogram ``strength (L,)``: the peak nearest
-    ``near_bpm`` (0.1-octave prior), unless the span read alone (librosa's default
-    prior, 120 BPM, one octave) beats at a tempo that is no octave of it (3/2, 4/3, ...
-    away: the song's tempo can be a compromise of its parts, a 2/3 of one of them); then
-    that tempo's octave nearest ``near_bpm``."""
-    t = _tempo_peak(strength, bpms, near_bpm, 0.1)
-    own = _tempo_peak(strength, bpms, 120.0, 1.0)
-    r = np.log2(own / t)
-    if abs(r - np.round(r)) * np.log(2.0) <= TEMPO_CHANGE_MIN:
-        return t
-    k = np.round(np.log2(near_bpm / own))
-    return float(_tempo_peak(strength, bpms, own * 2.0 ** k, 0.1))
+    return TempoMap(starts_s=starts / frame_rate, bpm=tempo_of[path[starts]])
 
 
 #: Dance-to-music tempo ratios taken from the music's own tracked beats.
@@ -916,9 +901,9 @@ def _span_beats(env: np.ndarray, rate: float, tmap: TempoMap, tightness: float) 
     envelope scaled by its own spread, its path read back from its own last beat), short
     of :data:`TEMPO_SEAM_S` at each change, less its beats within a period of that cut;
     the beats continued from there to the change at the span's period, each on the
-    strongest onset frame within 2 frames;
-    where two spans meet, of two beats closer than half the shorter period the weaker
-    is dropped."""
+    strongest onset frame within 2 frames; where two spans meet, of two beats closer than
+    half the shorter period the weaker is dropped, and a gap of about two or more periods
+    (each side's beats stop short of the change) is split evenly, on onsets."""
     edges = np.concatenate([[0], np.round(np.asarray(tmap.starts_s[1:]) * rate).astype(int), [len(env)]])
     seam = int(round(TEMPO_SEAM_S * rate))
     last = len(edges) - 2
@@ -945,6 +930,10 @@ def _span_beats(env: np.ndarray, rate: float, tmap: TempoMap, tightness: float) 
                 out.pop()
             else:
                 f.pop(0)
+        if out and f:  # a gap of about two beats at the change (each side stops short of it): split it
+            gap = f[0] - out[-1]
+            k = int(round(gap / (0.5 * (period + prev_period)))) - 1
+            out += [_snap(env, out[-1] + gap * i / (k + 1)) for i in range(1, k + 1)]
         out += f
         prev_period = period
     return np.unique(np.asarray(out, dtype=int))

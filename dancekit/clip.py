@@ -168,6 +168,7 @@ def markers_for(result, fps: float) -> dict:
         starts = [max(0.0, float(x["start_s"]) - t0) for x in tempo_map]
         tempo_map = [{"start": a, "bpm": float(x["bpm"])} for k, (a, x) in enumerate(zip(starts, tempo_map))
                      if a < clip_end and (k + 1 == len(starts) or starts[k + 1] > 0.0)]
+        tempo_map = tempo_map if len(tempo_map) > 1 else None  # a clip trimmed to one tempo has none
     return build_markers(result.beat_times[idx] - t0, downbeats=down if len(down) else None,
                          tempo_bpm=result.tempo_bpm, beats_per_bar=result.beats_per_bar,
                          strength=result.strength[idx], segments=segs, audio_path=result.audio_path,

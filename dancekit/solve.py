@@ -1014,12 +1014,6 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
         if widen:  # the best-rated seldom join up on a sparse graph: the path's own neighbours too
             ways = np.concatenate([ways] + [f(int(x), REPAIR_WAYS) for x in np.unique(p[lo:hi + 1])
                                             for f in (transitions.cheapest_after, transitions.cheapest_before)])
-        return tries(sub, full, free, local, ways, lo, hi, inside, outside, p, uses, more, ph)
-
-    def tries(sub, full, free, local, ways, lo, hi, inside, outside, p, uses, more, ph):
-        """``move``'s window solves, over each row's best-rated segments, the path's own and
-        ``ways``; ``sub`` and ``full`` are updated in place."""
-        nonlocal solves
         for _ in range(REPAIR_TRIES):
             if solves >= max_solves:
                 return None

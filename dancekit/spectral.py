@@ -258,6 +258,13 @@ def tempo(env: np.ndarray, sample_rate: int, hop: int = HOP, start_bpm: float = 
     (``librosa.feature.tempo``). ``tempogram_``: the envelope's tempogram when the
     caller has it (asking twice with other priors costs one tempogram)."""
     bpms, strength = tempogram(env, sample_rate, hop) if tempogram_ is None else tempogram_
+    return tempo_peak(bpms, strength, start_bpm, std_bpm, max_bpm)
+
+
+def tempo_peak(bpms: np.ndarray, strength: np.ndarray, start_bpm: float = 120.0, std_bpm: float = 1.0,
+               max_bpm: float = 320.0) -> float:
+    """The peak (BPM) of a tempogram ``strength (L,)`` over the tempi ``bpms (L,)`` under
+    :func:`tempo`'s log-normal prior."""
     with np.errstate(divide="ignore", invalid="ignore"):
         prior = -0.5 * ((np.log2(bpms) - np.log2(start_bpm)) / std_bpm) ** 2
     prior[: int(np.argmax(bpms < max_bpm))] = -np.inf

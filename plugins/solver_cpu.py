@@ -109,15 +109,18 @@ NUMPY_RATE_PRIOR = {"dense": 1.5e9, "sparse": 1.5e8}
 _numpy_seconds = 0.0
 _numpy_rate: dict = {}
 _numpy_done: dict = {}  # kind -> [relaxations, seconds] numpy has run
+_numpy_excess = 0.0  # seconds numpy has taken beyond what the kernels would have (KERNEL_RATE_PRIOR)
 #: The prior rate counts as this many seconds of numpy measured: a first pass of a few
 #: steps, all overhead, would otherwise set the rate (subcities' first of 43 parts read
 #: 10x too slow, and its plan, which fitted numpy, went to the kernels: 1.4 s for 0.8 s).
 RATE_PRIOR_SECONDS = 0.05
 _kernels = None
 #: The work still planned for the problem at hand (:meth:`CpuSolver.plan`), or None. With a
-#: plan, numpy runs on past the seconds budget when all that is left is predicted to take
-#: no longer on numpy than loading the kernels and running it on them
-#: (:data:`KERNEL_RATE_PRIOR`); otherwise the rule above holds. Without the plan, subcities
+#: plan, numpy runs on past the seconds budget while what it costs beyond the kernels
+#: (:data:`KERNEL_RATE_PRIOR`), in this process so far and in all that is planned, stays
+#: within loading them (the ski-rental rule again, its rent the excess over the kernels: a
+#: batch worker that dances many songs loads them once the excess adds up); otherwise the
+#: rule above holds. Without the plan, subcities
 #: (462 s, 1041 beats) with the starter pack ran 7 of its 8 rounds on numpy (0.69 s) and
 #: then loaded the kernels (0.63 s) for the last one; on that pack's 473 segments the
 #: serial kernel relaxes only 1.07x as fast as numpy (measured 2.6e9 against 2.4e9 a
@@ -157,8 +160,8 @@ def _numpy_work(weighted, m: int, w: int) -> float | None:
     kind = "sparse" if weighted.is_sparse else "dense"
     rate = _numpy_rate.get(kind, NUMPY_RATE_PRIOR[kind])
     if _planned is not None and _planned >= work and \
-            _planned / rate <= NUMPY_FIRST_SECONDS + _planned / KERNEL_RATE_PRIOR[kind]:
-        return work  # all that is left is predicted cheaper on numpy than loading the kernels for it
+            _numpy_excess + _planned / rate - _planned / KERNEL_RATE_PRIOR[kind] <= NUMPY_FIRST_SECONDS:
+        return work  # what numpy costs over the kernels, in this process so far and still to come, fits the load
     if _numpy_seconds + work / rate > NUMPY_FIRST_SECONDS:
         return None
     return work
@@ -166,13 +169,14 @@ def _numpy_work(weighted, m: int, w: int) -> float | None:
 
 def _forward_numpy_timed(H0, weighted, R_steps, work: float):
     """numpy's forward pass, its seconds and rate kept for the next :func:`_numpy_work`."""
-    global _numpy_seconds, _numpy_rate, _planned
+    global _numpy_seconds, _numpy_rate, _planned, _numpy_excess
     from dancekit.solve import forward_pass_numpy
 
     t = time.perf_counter()
     out = forward_pass_numpy(H0, weighted, R_steps)
     spent = time.perf_counter() - t
     _numpy_seconds += spent
+    _numpy_excess += spent - work / KERNEL_RATE_PRIOR["sparse" if weighted.is_sparse else "dense"]
     if _planned is not None:
         _planned -= work
     if spent > 0:  # all numpy's passes so far, and the prior as if it were RATE_PRIOR_SECONDS more of them

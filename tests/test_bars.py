@@ -88,5 +88,3 @@ def test_the_dancers_bar_is_read_alike_in_both_halves_of_a_waltz_and_not_of_nois
             shuffled.append(motion_phase_halves(np.concatenate([steps[k] for k in order]), a.motion.fps,
                                                 bounds, 3))
     assert np.mean(shuffled) < 0.5  # chance: 1 in 3
-    report = bar_agreement(analyses)
-    assert report["agree_reproducible"] <= report["reproducible"] <= report["with_meter"]

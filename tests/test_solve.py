@@ -488,6 +488,14 @@ sc.CpuSolver().plan(1000 * 59 * 300 ** 2)  # 4 s on numpy
 sc.forward_pass_cpu(R[0], W, R[1:])
 print("numba" in sys.modules)
 """
+    # ... and across problems: numpy's excess over the kernels adds up to the load cost
+    code_many = code.replace('sc._numpy_seconds = 0.999', 'sc._numpy_seconds = sc._numpy_excess = 0.999')
+    code_many = code_many.replace('sc.CpuSolver().plan(1000 * 59 * 300 ** 2)  # 4 s on numpy',
+                                  'sc.CpuSolver().plan(4 * 59 * 300 ** 2)')
+    out = subprocess.run([sys.executable, "-c", code_many.replace("@K@", "1e12")], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True"]
     for kernel, loads in (("1e12", "True"), ('sc._numpy_rate["dense"]', "False")):
         out = subprocess.run([sys.executable, "-c", code.replace("@K@", kernel)], capture_output=True,
                              text=True, timeout=300)

@@ -540,3 +540,8 @@ def test_a_song_that_changes_tempo_is_danced_on_both_tempi(tmp_path, capsys):
     report, markers, second = got[True]
     assert report["tempo"]["map"] is None and "tempo_map" not in markers
     assert second < 0.5
+    # trimmed to the first part: one tempo in the clip, so its markers have no map
+    out = tmp_path / "trimmed"
+    assert main(["synth", str(wav), "--pack", "starter", "--out", str(out), "--end", "30", "--json"]) == 0
+    capsys.readouterr()
+    assert "tempo_map" not in json.loads((out / "change.beats.json").read_text())
