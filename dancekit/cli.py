@@ -100,6 +100,9 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
     if d["kind"] == "audio":
         typer.echo(f"{d['path']}: audio, {d['duration_s']} s, {d['sample_rate_hz']} Hz, "
                    f"tempo {d['tempo_bpm']} BPM, {d['beats']} beats")
+        if d.get("tempo_map"):
+            typer.echo("  changes tempo: " + ", ".join(f"{x['bpm']:.1f} BPM from {x['start_s']:.1f} s"
+                                                       for x in d["tempo_map"]))
         return
     for t in d["takes"]:
         line = (f"{t['name']}: {t['frames']} frames at {t['fps']:g} fps ({t['duration_s']} s), "

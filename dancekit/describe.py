@@ -9,7 +9,9 @@ from .take import read_takes
 
 
 def describe_audio(path) -> dict:
-    """Duration (s), sample rate (Hz), tempo estimate (BPM) and beat count."""
+    """Duration (s), sample rate (Hz), tempo estimate (BPM), beat count, metre, and where
+    the music changes tempo its spans (``tempo_map``, see :func:`dancekit.beat.tempo_map`;
+    None for one tempo)."""
     from .audio import load_audio
     from .beat import track_beats
 
@@ -19,7 +21,7 @@ def describe_audio(path) -> dict:
         "kind": "audio", "path": str(path), "duration_s": round(audio.duration, 3),
         "sample_rate_hz": audio.info["source_sample_rate"], "channels": audio.info["channels"],
         "tempo_bpm": round(float(beats.tempo_bpm), 2), "beats": int(len(beats.times)),
-        "beats_per_bar": beats.beats_per_bar,
+        "beats_per_bar": beats.beats_per_bar, "tempo_map": beats.info.get("tempo_map"),
     }
 
 

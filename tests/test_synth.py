@@ -540,6 +540,9 @@ def test_a_song_that_changes_tempo_is_danced_on_both_tempi(tmp_path, capsys):
     report, markers, second = got[True]
     assert report["tempo"]["map"] is None and "tempo_map" not in markers
     assert second < 0.5
+    # inspect names the change
+    assert main(["inspect", str(wav)]) == 0
+    assert "changes tempo: 129.2 BPM from 0.0 s, 95.7 BPM from" in capsys.readouterr().out
     # trimmed to the first part: one tempo in the clip, so its markers have no map
     out = tmp_path / "trimmed"
     assert main(["synth", str(wav), "--pack", "starter", "--out", str(out), "--end", "30", "--json"]) == 0
