@@ -16,9 +16,9 @@ Each song is danced by a fresh ``dancekit synth SONG --pack PACK --json`` proces
 user runs it. Per song, pack and mode it prints the share of the clip's beat markers
 within 70 ms of a reference beat in each part (at the clip's level: a dance at twice the
 music's beat is checked against the reference beats and their midpoints), the tempo map's
-change against the join, and the dance tempo in each part with its ratio to the part's
-reference tempo (one metrical level for the song: the same ratio in both parts); then the
-medians over the songs.
+change against the join, the dance tempo in each part with its ratio to the part's
+reference tempo (one metrical level for the song: the same ratio in both parts) and the
+metre found; then the medians over the songs.
 """
 from __future__ import annotations
 
@@ -105,6 +105,7 @@ def measure(report: dict, ref: np.ndarray, join: float) -> dict:
     return {"on_beat": [round(float(near[p].mean()), 3) if p.any() else None for p in parts],
             "change_error_s": None if change is None else round(change, 2),
             "dance_bpm": [round(b, 1) for b in bpm],
+            "beats_per_bar": report["meter"]["beats_per_bar"],
             "dance_to_music": [round(b / r, 2) for b, r in zip(bpm, ref_bpm)]}
 
 
@@ -137,15 +138,17 @@ def main():
                     rows.append({"song": name, "pack": pack, "mode": "--one-tempo" if one else "follow", **m})
                     print(f"{name:26s} {Path(pack).name:10s} {rows[-1]['mode']:12s} on beat (part 1, 2) "
                           f"{m['on_beat']}  change found {m['change_error_s']} s from the join  "
-                          f"dance BPM {m['dance_bpm']} (x music {m['dance_to_music']})", flush=True)
+                          f"dance BPM {m['dance_bpm']} (x music {m['dance_to_music']}), "
+                          f"metre {m['beats_per_bar']}", flush=True)
     print()
     for mode in ("follow", "--one-tempo"):
         sel = [r for r in rows if r["mode"] == mode]
         worse = [min(x for x in r["on_beat"] if x is not None) for r in sel]
         same = sum(1 for r in sel if abs(np.log(r["dance_to_music"][0] / r["dance_to_music"][1])) < 0.1)
+        metre = sum(1 for r in sel if r["beats_per_bar"])
         print(f"{mode:12s} median over songs x packs of the worse part's on-beat share: "
               f"{statistics.median(worse):.3f} (lowest {min(worse):.3f}, {len(sel)} clips); "
-              f"both parts at one dance-to-music ratio on {same}")
+              f"both parts at one dance-to-music ratio on {same}; a metre on {metre}")
     if a.json:
         a.json.write_text(json.dumps(rows, indent=1))
 

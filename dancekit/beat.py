@@ -411,6 +411,87 @@ def estimate_downbeats(cues: np.ndarray, min_t: float = MIN_DOWNBEAT_T, half_lev
     return int(m), int(p), float(t)
 
 
+def _music_bar(feats: dict, frames: np.ndarray, level, meter_prior):
+    """``(beats_per_bar, phase, t, source)`` of dance beats at ``frames`` (B,) at the music's
+    own level or twice it (``level`` 1 or 2): :func:`estimate_downbeats` on their accents;
+    with none there, every other beat read as half tempo reads it (``pairs``); a 2-beat bar
+    made the 4-beat one of a known metre ``meter_prior`` (``prior``). See :func:`track_beats`."""
+    cues = accent_cues(feats, frames)
+    m, phase, t_best = estimate_downbeats(cues)
+    source = "dance" if m is not None else None
+    if m is None and level == 1.0 and len(frames) >= 32:
+        # no bar on the beats themselves: read every other beat as half tempo does; a
+        # clear 2-beat bar there, at the parity of the backbeat reading's downbeat, is
+        # the music's 4/4 bar
+        down, _ = backbeat_phase(cues)
+        m_d, _, t_d = _every_other_beat_bar(feats, frames, down % 2)
+        if m_d == 2 and t_d >= MIN_DOWNBEAT_T:
+            m, phase, t_best, source = 4, down, t_d, "pairs"
+    if m == 2 and meter_prior == 4 and level == 1.0 and len(frames) >= 16:
+        # a 2-beat bar where the metre is known to be 4: the 4-beat bar starting on the
+        # one of its two downbeats where the harmony changes more (the chroma cue, beats
+        # at that phase against those at the other), where that is clear; an even pair
+        # (a drum loop) keeps its 2-beat bar
+        i, chroma_change = np.arange(cues.shape[1]) % 4, cues[2]  # accent_cues' third row
+        a, b = phase % 2, phase % 2 + 2
+        t_ab = _welch_t(chroma_change[i == a], chroma_change[i == b])
+        if abs(t_ab) >= MIN_DOWNBEAT_T:
+            phase = a if t_ab > 0 else b
+            m, t_best, source = 4, float(abs(t_ab)), "prior"
+    return m, phase, t_best, source
+
+
+def span_downbeats(feats: dict, frames: np.ndarray, times: np.ndarray, starts_s, level, meter_prior) -> tuple:
+    """Metre and downbeats of a song that changes tempo, its bar read span by span.
+
+    Each span's beats (``frames (B,)``, at ``times (B,)`` seconds, spans from ``starts_s``)
+    are read alone, as a song's are (:func:`_music_bar`); the song's metre is the one read on
+    the most beats, and
+    each span where it was read has its own bar phase (a change off a bar line moves the
+    bar: hacienda joined at a beat to the music of DANCE_R_2, both 4/4 alone, showed no
+    metre read whole). A span that shows no bar of that metre continues the one before it.
+
+    Parameters
+    ----------
+    feats : dict, :func:`accent_features` of the song
+    frames : ndarray, (B,) onset frames of the dance beats
+    times : ndarray, (B,) their seconds
+    starts_s : array_like, (S,) seconds each tempo span starts (the first <= 0)
+    level, meter_prior : as :func:`_music_bar` takes them
+
+    Returns
+    -------
+    beats_per_bar : int or None
+    downbeats : ndarray, (D,) int, indices into ``times`` (empty without a metre)
+    t : float, the beat-weighted mean Welch t of the spans read in that metre (nan without)
+    source : str or None, how the longest such span's bar was read (:func:`_music_bar`)
+    """
+    edges = np.searchsorted(np.asarray(times, dtype=float), np.asarray(starts_s, dtype=float)[1:])
+    bounds = list(zip(np.concatenate([[0], edges]), np.concatenate([edges, [len(times)]])))
+    reads = [_music_bar(feats, frames[a:b], level, meter_prior) if b - a >= 2 else (None, None, float("nan"), None)
+             for a, b in bounds]
+    weight: dict = {}
+    for (a, b), (m, _, _, _) in zip(bounds, reads):
+        if m is not None:
+            weight[m] = weight.get(m, 0) + (b - a)
+    if not weight:
+        return None, np.zeros(0, dtype=int), float("nan"), None
+    m = max(weight, key=lambda k: (weight[k], -k))
+    down, ts, ws, sources = [], [], [], []
+    for (a, b), (mk, pk, tk, src) in zip(bounds, reads):
+        if mk == m:
+            start = a + int(pk)
+            ts.append(tk)
+            ws.append(b - a)
+            sources.append((b - a, src))
+        elif down:  # no bar of its own: the one before runs on
+            start = down[-1] + m * int(np.ceil((a - down[-1]) / m))
+        else:
+            continue
+        down += list(range(start, b, m))
+    return m, np.asarray(down, dtype=int), float(np.average(ts, weights=ws)), max(sources)[1]
+
+
 def backbeat_phase(cues: np.ndarray) -> tuple[int, float]:
     """The downbeat of a 4-beat bar: ``(phase, t)``, the beat index ``< 4`` whose mean of
     the cues' Welch t statistics (that beat of the bar against the others), signed by
@@ -604,36 +685,21 @@ def track_beats(samples: np.ndarray, sample_rate: int, tempo_hint_bpm: float | N
     elif level == 2.0:
         frames, times, strength = _double_level(env_b, rate, frames, times, strength)
     m = phase = None
+    down = None  # downbeat indices, where they are not every m-th beat from ``phase``
     t_best = float("nan")
     info["downbeat_level"] = None
     if downbeats and len(frames) >= 2:
         if level == 0.5:
             m, phase, t_best, info["downbeat_level"] = bar
+        elif tmap is not None:  # the bar read span by span: a change need not fall on a bar line
+            m, down, t_best, info["downbeat_level"] = span_downbeats(
+                feats, frames, times, np.asarray(tmap.starts_s) - (ONSET_LATENCY_SECONDS + 0.5 / rate),
+                level, meter_prior)
         else:
-            cues = accent_cues(feats, frames)
-            m, phase, t_best = estimate_downbeats(cues)
-            info["downbeat_level"] = "dance" if m is not None else None
-            if m is None and level == 1.0 and len(frames) >= 32:
-                # no bar on the beats themselves: read every other beat as half tempo does; a
-                # clear 2-beat bar there, at the parity of the backbeat reading's downbeat, is
-                # the music's 4/4 bar
-                down, _ = backbeat_phase(cues)
-                m_d, _, t_d = _every_other_beat_bar(feats, frames, down % 2)
-                if m_d == 2 and t_d >= MIN_DOWNBEAT_T:
-                    m, phase, t_best, info["downbeat_level"] = 4, down, t_d, "pairs"
-            if m == 2 and meter_prior == 4 and level == 1.0 and len(frames) >= 16:
-                # a 2-beat bar where the metre is known to be 4: the 4-beat bar starting on the
-                # one of its two downbeats where the harmony changes more (the chroma cue, beats
-                # at that phase against those at the other), where that is clear; an even pair
-                # (a drum loop) keeps its 2-beat bar
-                i, chroma_change = np.arange(cues.shape[1]) % 4, cues[2]  # accent_cues' third row
-                a, b = phase % 2, phase % 2 + 2
-                t_ab = _welch_t(chroma_change[i == a], chroma_change[i == b])
-                if abs(t_ab) >= MIN_DOWNBEAT_T:
-                    phase = a if t_ab > 0 else b
-                    m, t_best, info["downbeat_level"] = 4, float(abs(t_ab)), "prior"
+            m, phase, t_best, info["downbeat_level"] = _music_bar(feats, frames, level, meter_prior)
     info["downbeat_t"] = t_best
-    down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
+    if down is None:
+        down = np.arange(phase, len(frames), m) if m is not None else np.zeros(0, dtype=int)
     if len(times) < 2:
         raise AudioError(no_beats)
     strength = strength / strength.max() if strength.max() > 0 else np.zeros_like(strength)

@@ -418,7 +418,8 @@ def segment_bar_phase(bounds_start_s: np.ndarray, beat_times: np.ndarray, downbe
     ----------
     bounds_start_s : (P,) seconds, segment starts (on beats)
     beat_times : (B,) seconds
-    downbeats : indices into ``beat_times`` of bar starts, or None
+    downbeats : indices into ``beat_times`` of bar starts, or None (every ``beats_per_bar``
+        beats, or moved where a song changes tempo off a bar line)
     beats_per_bar : int or None
     """
     s = np.asarray(bounds_start_s, dtype=float)
@@ -426,4 +427,7 @@ def segment_bar_phase(bounds_start_s: np.ndarray, beat_times: np.ndarray, downbe
         return np.full(len(s), -1, dtype=np.int64)
     bt = np.asarray(beat_times, dtype=float)
     idx = np.clip(np.searchsorted(bt, s - 1e-6), 0, max(len(bt) - 1, 0))
-    return ((idx - int(downbeats[0])) % int(beats_per_bar)).astype(np.int64)
+    d = np.sort(np.asarray(downbeats, dtype=np.int64))
+    last = np.searchsorted(d, idx, side="right") - 1  # the bar each beat is in (a song that changes
+    ref = d[np.maximum(last, 0)]                       # tempo can move its bar); before the first, its phase
+    return ((idx - ref) % int(beats_per_bar)).astype(np.int64)

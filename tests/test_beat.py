@@ -390,19 +390,23 @@ def test_half_level_keeps_the_dance_beats_own_four_beat_bar_where_the_music_was_
     assert half.beats_per_bar == 4 and half.info["downbeat_level"] == "dance"
 
 
-def _tempo_change_song(a_bpm, b_bpm, seconds=45.0):
-    """Two starter songs joined on a bar line: (samples, true beat times (s), the join (s))."""
+def _tempo_change_song(a_bpm, b_bpm, seconds=45.0, extra_beats=0, downbeats=False):
+    """Two starter songs joined on a bar line (or ``extra_beats`` after it): (samples, true
+    beat times (s), the join (s)), and with ``downbeats`` the true downbeat times (s) too."""
     from dancekit.starter.music import make_song, section_bars
 
     secs = ["verse", "chorus", "verse"]
     a = make_song(float(a_bpm), secs, 3, SR, section_bars(seconds, a_bpm, secs))
     b = make_song(float(b_bpm), secs, 4, SR, section_bars(seconds, b_bpm, secs))
-    bars = len(a.beat_times) // 4
-    join = a.beat_times[0] + bars * 4 * 60.0 / a_bpm
+    bars = len(a.beat_times) // 4 - (1 if extra_beats else 0)
+    join = a.beat_times[0] + (bars * 4 + extra_beats) * 60.0 / a_bpm
     cut = int(round(join * SR))
     y = np.concatenate([np.asarray(a.samples[:cut], np.float32), np.asarray(b.samples, np.float32)])
-    true = np.concatenate([np.asarray(a.beat_times)[np.asarray(a.beat_times) < join - 1e-6],
-                           np.asarray(b.beat_times) + cut / SR])
+    at = np.asarray(a.beat_times)
+    true = np.concatenate([at[at < join - 1e-6], np.asarray(b.beat_times) + cut / SR])
+    if downbeats:  # the starter songs' bars start on their first beat
+        down = np.concatenate([at[::4][at[::4] < join - 1e-6], np.asarray(b.beat_times)[::4] + cut / SR])
+        return y, true, cut / SR, down
     return y, true, cut / SR
 
 
@@ -441,3 +445,15 @@ def test_a_steady_song_has_no_tempo_map_and_one_tempo_can_be_asked_for():
     assert one.info["tempo_map"] is None
     near = np.min(np.abs(one.times[:, None] - true[None, :]), axis=1)
     assert (near[one.times >= join] < 0.07).mean() < 0.5  # one tempo: every other step off the beat
+
+
+def test_a_change_off_the_bar_line_moves_the_bar_and_keeps_the_metre():
+    """Joined two beats into a bar, the bar moves at the change: read span by span, both
+    parts keep their 4/4 and their own downbeats (read whole, the song showed no metre)."""
+    y, true, join, down = _tempo_change_song(128, 96, extra_beats=2, downbeats=True)
+    b = track_beats(y, SR)
+    assert b.info["tempo_map"] is not None and b.beats_per_bar == 4
+    got = b.times[b.downbeats]
+    for part in (down < join - 4.0, down > join + 4.0):
+        near = np.min(np.abs(down[part][:, None] - got[None, :]), axis=1) < 0.07
+        assert near.mean() >= 0.8
