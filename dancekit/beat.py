@@ -998,26 +998,30 @@ def _span_beats(env: np.ndarray, rate: float, tmap: TempoMap, tightness: float) 
                 f.pop(0)
         if out and f:  # a gap of about two beats at the change (each side stops short of it): split it
             gap = f[0] - out[-1]
-            k = int(round(gap / (0.5 * (period + prev_period)))) - 1
-            out += [_snap(env, out[-1] + gap * i / (k + 1)) for i in range(1, k + 1)]
+            missing = int(round(gap / (0.5 * (period + prev_period)))) - 1
+            out += [_snap(env, out[-1] + gap * i / (missing + 1)) for i in range(1, missing + 1)]
         out += f
         prev_period = period
     return np.unique(np.asarray(out, dtype=int))
 
 
+def _peak_near(env: np.ndarray, frames) -> np.ndarray:
+    """``(K,)`` int: for each of ``frames (K,)`` (rounded), the frame of the largest ``env``
+    within 2 frames of it (the earliest of equals)."""
+    at = np.round(np.atleast_1d(np.asarray(frames, dtype=float))).astype(int)
+    win = np.clip(at[:, None] + np.arange(-2, 3)[None, :], 0, len(env) - 1)
+    return win[np.arange(len(at)), np.argmax(env[win], axis=1)]
+
+
 def _snap(env: np.ndarray, frame: float) -> int:
-    """The frame of the largest ``env`` within 2 frames of ``frame``."""
-    lo = int(np.clip(round(frame) - 2, 0, len(env) - 1))
-    hi = int(np.clip(round(frame) + 3, lo + 1, len(env)))
-    return lo + int(np.argmax(env[lo:hi]))
+    """:func:`_peak_near` of one frame."""
+    return int(_peak_near(env, [frame])[0])
 
 def _double_level(env, rate, frames, times, strength):
     """The music beats plus, between each two, the onset peak within +-2
     frames of the midpoint (the midpoint itself where there is no peak).
     Returns frames, times (s) and strength, each (2B - 1,)."""
-    mid_f = np.round(0.5 * (frames[:-1] + frames[1:])).astype(int)
-    win = np.clip(mid_f[:, None] + np.arange(-2, 3)[None, :], 0, len(env) - 1)
-    peak = win[np.arange(len(mid_f)), np.argmax(env[win], axis=1)]
+    peak = _peak_near(env, 0.5 * (frames[:-1] + frames[1:]))
     has_peak = env[peak] > 0
     mid_t = np.where(has_peak, _onset_times(env, rate, peak), 0.5 * (times[:-1] + times[1:]))
     mid_t = np.clip(mid_t, times[:-1] + 1e-3, times[1:] - 1e-3)

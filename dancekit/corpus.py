@@ -297,7 +297,7 @@ def cut_bars(a: TakeAnalysis, beats_per_bar: int, genre_offset: int | None = Non
     offset, scale = (float(sync["offset_s"]), float(sync["scale"])) if sync else (0.0, 1.0)
     phase, source = None, "none"
     if (use_motion or not a.has_music) and (genre_offset is not None or not a.has_music):
-        mp, t = motion_bar_phase(pos, fps, (bt - offset) / scale * fps, m)
+        mp, t = motion_bar_phase(pos, fps, _motion_beat_frames(a), m)
         if mp is not None and (t >= MIN_MOTION_BAR_T or not a.has_music):
             phase, source = (mp + (genre_offset or 0)) % m, "motion"
     own = a.info.get("downbeat_beats")

@@ -37,6 +37,7 @@ import itertools
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -1079,6 +1080,22 @@ def repair_uses(R, transitions, lam: float, path, counted, limit: int, pins=None
     return path, solves
 
 
+@contextmanager
+def _work_plan(solver, per_solve: float, solves: int):
+    """Tell ``solver`` (:meth:`dancekit.plugins.Solver.plan`) the most work a problem may still
+    ask: ``solves`` solves of ``per_solve`` relaxations now; yields ``plan(solves)`` for the
+    solves still to come; says None when the problem is done, however it ends."""
+    def plan(k):
+        if hasattr(solver, "plan"):
+            solver.plan(None if k is None else k * per_solve)
+
+    plan(solves)
+    try:
+        yield plan
+    finally:
+        plan(None)
+
+
 def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0, counted=None,
                  rounds: int = VARIETY_ROUNDS, step: float = VARIETY_STEP, standing=None,
                  repair: bool = True, **kwargs) -> SolveResult:
@@ -1152,87 +1169,72 @@ def solve_varied(R, transitions, lam: float = DEFAULT_LAMBDA, max_uses: int = 0,
     ``repair_solves`` (the repair's window solves).
     """
     max_uses = check_max_uses(max_uses)
-    solver = kwargs.get("solver")
     tr = as_transitions(transitions)
-    per_solve = float(np.shape(R)[0]) * (tr.n_edges if tr.is_sparse else float(tr.w) ** 2)
-
-    def plan(solves):  # the most work this problem may still ask of the solver
-        if hasattr(solver, "plan"):
-            solver.plan(None if solves is None else solves * per_solve)
-
-    plan(rounds if max_uses else 1)
-    try:
+    with _work_plan(kwargs.get("solver"), float(np.shape(R)[0]) * (tr.n_edges if tr.is_sparse else float(tr.w) ** 2),
+                    rounds if max_uses else 1) as plan:
         res = solve(R, transitions, lam=lam, **kwargs)
         if not max_uses:
             return res
-        return _rounds(res, R, transitions, lam, max_uses, counted, rounds, step, standing, repair, plan, kwargs)
-    finally:
-        plan(None)
+        R = np.asarray(R, dtype=np.float32)
+        n, w = R.shape
+        rows = np.ones(n, dtype=bool) if counted is None else np.asarray(counted, dtype=bool)
+        if rows.shape != (n,):
+            raise ArgumentError(f"counted must be one bool per music segment ({n}), got shape {rows.shape}")
+        limit = use_limit(max_uses, int(rows.sum()), w)
+        phrase = {k: kwargs[k] for k in ("phrase_starts", "phrase_transitions") if kwargs.get(k) is not None}
 
+        def excess(path):
+            uses = np.bincount(path[rows], minlength=w)
+            return uses, int(np.maximum(uses - limit, 0).sum())
 
-def _rounds(res, R, transitions, lam, max_uses, counted, rounds, step, standing, repair, plan, kwargs):
-    """:func:`solve_varied`'s rounds and repair, from the plain optimum ``res``; ``plan(solves)``
-    tells the solver how many solves may still follow."""
-    R = np.asarray(R, dtype=np.float32)
-    n, w = R.shape
-    rows = np.ones(n, dtype=bool) if counted is None else np.asarray(counted, dtype=bool)
-    if rows.shape != (n,):
-        raise ArgumentError(f"counted must be one bool per music segment ({n}), got shape {rows.shape}")
-    limit = use_limit(max_uses, int(rows.sum()), w)
-    phrase = {k: kwargs[k] for k in ("phrase_starts", "phrase_transitions") if kwargs.get(k) is not None}
+        t0 = time.perf_counter()
+        slack = int(VARIETY_SLACK * rows.sum())
 
-    def excess(path):
-        uses = np.bincount(path[rows], minlength=w)
-        return uses, int(np.maximum(uses - limit, 0).sum())
+        share, stand_limit = None, np.inf
+        if standing is not None:
+            share, stand_limit = np.asarray(standing[0], dtype=np.float32), float(standing[1])
+            if share.shape != (w,) or not np.isfinite(share).all() or not np.isfinite(stand_limit):
+                raise ArgumentError(f"standing needs one finite share per motion segment ({w}) and a finite limit")
 
-    t0 = time.perf_counter()
-    slack = int(VARIETY_SLACK * rows.sum())
+        def stands(path):
+            return float(share[path[rows]].mean()) if share is not None and rows.any() else 0.0
 
-    share, stand_limit = None, np.inf
-    if standing is not None:
-        share, stand_limit = np.asarray(standing[0], dtype=np.float32), float(standing[1])
-        if share.shape != (w,) or not np.isfinite(share).all() or not np.isfinite(stand_limit):
-            raise ArgumentError(f"standing needs one finite share per motion segment ({w}) and a finite limit")
-
-    def stands(path):
-        return float(share[path[rows]].mean()) if share is not None and rows.any() else 0.0
-
-    price = np.zeros(w, dtype=np.float32)
-    uses, over = excess(res.path)
-    if over > slack:
-        price = _row_prices(R, rows, limit, step)
-    r, stood, nu, k = res, stands(res.path), 0.0, 1
-    # the best round: keeping the standing limit first, then the fewest uses over, then eq. 3 of R
-    best, best_key, best_nu = res, (stood > stand_limit, over, res.cost), 0.0
-    stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
-    priced = np.where(rows[:, None], R + price[None, :], R)
-    while (over > slack and k < rounds) or (stood > stand_limit and k < rounds + STAND_ROUNDS):
+        price = np.zeros(w, dtype=np.float32)
+        uses, over = excess(res.path)
         if over > slack:
-            price = price + _price_rise(priced, np.where(rows, r.path, -1), uses, limit,
-                                        step * VARIETY_GROWTH ** stuck)
-            stuck += uses > limit
-        if stood > stand_limit:  # the price on planted feet grows while the dance stands too much
-            nu = nu * STAND_GROWTH if nu else STAND_PRICE
-        priced = np.where(rows[:, None], R + price[None, :] + (np.float32(nu) * share[None, :] if nu else 0), R)
-        plan((rounds if stood <= stand_limit else rounds + STAND_ROUNDS) - k)
-        r = solve(priced, transitions, lam=lam, **kwargs)
-        k += 1
-        uses, over = excess(r.path)
-        stood = stands(r.path)
-        r.cost = objective(R, transitions, lam, r.path, **phrase)
-        if (stood > stand_limit, over, r.cost) < best_key:
-            best, best_key, best_nu = r, (stood > stand_limit, over, r.cost), nu
-    best_over, moved = best_key[1], 0
-    if best_over and repair:
-        path, moved = repair_uses(R, transitions, lam, best.path, rows, limit, pins=kwargs.get("pins"),
-                                  share=share, stand_limit=stand_limit, **phrase)
-        cost, left = objective(R, transitions, lam, path, **phrase), excess(path)[1]
-        if left < best_over and np.isfinite(cost):
-            best.path, best.cost, best_over = path, cost, left
-            best.fixed = {j: u for j, u in best.fixed.items() if path[j] == u}  # a moved division segment is not fixed
-    stand_report = {} if share is None else {
-        "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": best_nu}
-    best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),
-                    "over": best_over, "rounds": k, "repair_solves": moved, **stand_report}
-    best.timings = dict(best.timings, variety=time.perf_counter() - t0)
-    return best
+            price = _row_prices(R, rows, limit, step)
+        r, stood, nu, k = res, stands(res.path), 0.0, 1
+        # the best round: keeping the standing limit first, then the fewest uses over, then eq. 3 of R
+        best, best_key, best_nu = res, (stood > stand_limit, over, res.cost), 0.0
+        stuck = np.zeros(w)  # rounds each segment has ended over the limit: its step doubles with each
+        priced = np.where(rows[:, None], R + price[None, :], R)
+        while (over > slack and k < rounds) or (stood > stand_limit and k < rounds + STAND_ROUNDS):
+            if over > slack:
+                price = price + _price_rise(priced, np.where(rows, r.path, -1), uses, limit,
+                                            step * VARIETY_GROWTH ** stuck)
+                stuck += uses > limit
+            if stood > stand_limit:  # the price on planted feet grows while the dance stands too much
+                nu = nu * STAND_GROWTH if nu else STAND_PRICE
+            priced = np.where(rows[:, None], R + price[None, :] + (np.float32(nu) * share[None, :] if nu else 0), R)
+            plan((rounds if stood <= stand_limit else rounds + STAND_ROUNDS) - k)
+            r = solve(priced, transitions, lam=lam, **kwargs)
+            k += 1
+            uses, over = excess(r.path)
+            stood = stands(r.path)
+            r.cost = objective(R, transitions, lam, r.path, **phrase)
+            if (stood > stand_limit, over, r.cost) < best_key:
+                best, best_key, best_nu = r, (stood > stand_limit, over, r.cost), nu
+        best_over, moved = best_key[1], 0
+        if best_over and repair:
+            path, moved = repair_uses(R, transitions, lam, best.path, rows, limit, pins=kwargs.get("pins"),
+                                      share=share, stand_limit=stand_limit, **phrase)
+            cost, left = objective(R, transitions, lam, path, **phrase), excess(path)[1]
+            if left < best_over and np.isfinite(cost):
+                best.path, best.cost, best_over = path, cost, left
+                best.fixed = {j: u for j, u in best.fixed.items() if path[j] == u}  # a moved division segment is not fixed
+        stand_report = {} if share is None else {
+            "standing": round(stands(best.path), 4), "standing_limit": round(stand_limit, 4), "standing_price": best_nu}
+        best.variety = {"use_limit": limit, "most_uses": int(excess(best.path)[0].max(initial=0)),
+                        "over": best_over, "rounds": k, "repair_solves": moved, **stand_report}
+        best.timings = dict(best.timings, variety=time.perf_counter() - t0)
+        return best

@@ -112,10 +112,10 @@ def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, durati
                  tempo_changes: bool = False):
     """Beat times filled back to the song's start and on to its end at the
     median beat period, in whole bars when the metre is known (so the bar
-    phase runs on). With ``tempo_changes`` (the beats follow a tempo map), each
-    end is continued at the median of its own :data:`END_PERIOD_BEATS` periods, and
-    the tracked downbeats are kept as they are (a change can move the bar) and
-    continued from the first and the last.
+    phase runs on: the tracked downbeats are kept as they are, a tempo change can
+    move the bar, and continued from the first and the last). With
+    ``tempo_changes`` (the beats follow a tempo map), each end is continued at the
+    median of its own :data:`END_PERIOD_BEATS` periods.
     Returns the grid, its downbeat indices and the number of beats put in front."""
     gaps = np.diff(times)
     period = float(np.median(gaps))
@@ -133,13 +133,10 @@ def _extend_grid(times: np.ndarray, downbeats: np.ndarray, beats_per_bar, durati
     back = times[-1] + back_period * np.arange(1, k1 + 1)
     grid = np.concatenate([front, times, back])
     down = np.asarray(downbeats, dtype=int) + k0
-    if beats_per_bar and len(downbeats):
+    if beats_per_bar and len(downbeats):  # the tracked bars as they are, continued both ways
         m = int(beats_per_bar)
-        if tempo_changes:  # the tracked bars as they are (a change can move the bar), continued both ways
-            down = np.concatenate([np.arange(int(down[0]) % m, int(down[0]), m), down,
-                                   np.arange(int(down[-1]) + m, len(grid), m)])
-        else:
-            down = np.arange(int(down[0]) % m, len(grid), m)
+        down = np.concatenate([np.arange(int(down[0]) % m, int(down[0]), m), down,
+                               np.arange(int(down[-1]) + m, len(grid), m)])
     return grid, down, k0
 
 

@@ -111,8 +111,9 @@ _numpy_rate: dict = {}
 _numpy_done: dict = {}  # kind -> [relaxations, seconds] numpy has run
 _numpy_excess = 0.0  # seconds numpy has taken beyond what the kernels would have (KERNEL_RATE_PRIOR)
 #: The prior rate counts as this many seconds of numpy measured: a first pass of a few
-#: steps, all overhead, would otherwise set the rate (subcities' first of 43 parts read
-#: 10x too slow, and its plan, which fitted numpy, went to the kernels: 1.4 s for 0.8 s).
+#: steps, mostly overhead, would otherwise set the rate (with the last pass's rate alone,
+#: subcities' plan, which fits numpy, went to the kernels after 2 of its 344 passes: the
+#: DP took 1.7 s, where numpy runs its 8 rounds in 0.8 s).
 RATE_PRIOR_SECONDS = 0.05
 _kernels = None
 #: The work still planned for the problem at hand (:meth:`CpuSolver.plan`), or None. With a
@@ -175,12 +176,12 @@ def _forward_numpy_timed(H0, weighted, R_steps, work: float):
     t = time.perf_counter()
     out = forward_pass_numpy(H0, weighted, R_steps)
     spent = time.perf_counter() - t
+    kind = "sparse" if weighted.is_sparse else "dense"
     _numpy_seconds += spent
-    _numpy_excess += spent - work / KERNEL_RATE_PRIOR["sparse" if weighted.is_sparse else "dense"]
+    _numpy_excess += spent - work / KERNEL_RATE_PRIOR[kind]
     if _planned is not None:
         _planned -= work
     if spent > 0:  # all numpy's passes so far, and the prior as if it were RATE_PRIOR_SECONDS more of them
-        kind = "sparse" if weighted.is_sparse else "dense"
         done = _numpy_done.setdefault(kind, [0.0, 0.0])
         done[0] += work
         done[1] += spent
