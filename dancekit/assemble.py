@@ -59,17 +59,26 @@ class Library:
 
     def sample(self, segment: int, u: np.ndarray):
         """Rotations ``(T, J, 4)`` and root ``(T, 3)`` at fractions ``u (T,)`` in [0, 1] of a segment."""
-        t = self.segment_take[segment]
+        u = np.asarray(u, dtype=float)
+        return self.sample_many(np.full(u.shape, int(segment)), u)
+
+    def sample_many(self, segments: np.ndarray, u: np.ndarray):
+        """Rotations ``(M, J, 4)`` and root ``(M, 3)``, float64: sample ``k`` at fraction
+        ``u[k]`` in [0, 1] of segment ``segments[k]`` (``(M,)`` each), interpolated
+        between the two nearest frames of its take (slerp, linear)."""
+        seg = np.asarray(segments, dtype=np.int64)
+        t = self.segment_take[seg]
         a, b = self.take_frame_start[t], self.take_frame_start[t + 1]
-        f0, f1 = self.segment_frames[segment]
-        f = np.clip(f0 + u * (f1 - f0), 0, b - a - 1)
-        i0 = np.floor(f).astype(int)
-        i1 = np.minimum(i0 + 1, b - a - 1)
-        w = (f - i0)[:, None]
+        f0, f1 = self.segment_frames[seg, 0], self.segment_frames[seg, 1]
+        last = b - a - 1
+        f = np.clip(f0 + u * (f1 - f0), 0, last)
+        i0 = np.floor(f).astype(np.int64)
+        i1 = np.minimum(i0 + 1, last)
+        w = f - i0
         q0, q1 = (np.asarray(self.rotations[a + i], dtype=np.float64) for i in (i0, i1))
         r0, r1 = (np.asarray(self.root_translation[a + i], dtype=np.float64) for i in (i0, i1))
-        q = rot.slerp(q0, q1, w)
-        r = r0 * (1 - w) + r1 * w
+        q = rot.slerp(q0, q1, w[:, None])
+        r = r0 * (1 - w[:, None]) + r1 * w[:, None]
         return q, r
 
 
@@ -91,6 +100,10 @@ def assembled_contacts(library: Library, path: np.ndarray, bounds_seconds: np.nd
     return out
 
 
+#: Offsets (radians, metres) at or below this are rounding, not a jump (:func:`decaying_offset`).
+NEGLIGIBLE_OFFSET = 1e-9
+
+
 def decaying_offset(x0: np.ndarray, v0: np.ndarray, tau: np.ndarray, duration: float) -> np.ndarray:
     """Inertialization offset ``(F, K)`` at times ``tau (F,)`` seconds after a seam.
 
@@ -98,37 +111,46 @@ def decaying_offset(x0: np.ndarray, v0: np.ndarray, tau: np.ndarray, duration: f
     second) and acceleration ``(-8 v0 t1 - 20 x0) / t1^2`` at ``tau = 0`` and value,
     velocity and acceleration 0 at ``t1`` (0 after). ``t1 = duration``, or
     ``-5 x0 / v0`` when shorter (the velocity heads to zero so fast that the
-    quintic would overshoot), never under 1e-3 s.
+    quintic would overshoot), never under 1e-3 s; ``duration`` where ``|x0[k]|`` is
+    at most :data:`NEGLIGIBLE_OFFSET`.
+
+    ``x0`` and ``v0`` are ``(K,)`` (one seam), or ``(F, K)``: each time its own seam.
     """
-    x0 = np.asarray(x0, dtype=float).ravel()
-    v0 = np.asarray(v0, dtype=float).ravel()
-    sign = np.where(x0 < 0, -1.0, 1.0)
-    x, v = x0 * sign, v0 * sign
-    toward = (x > 0) & (v < 0)
-    t1 = np.full_like(x, float(duration))
-    t1[toward] = np.clip(-5.0 * x[toward] / v[toward], 1e-3, duration)
+    x0 = np.asarray(x0, dtype=float)
+    v0 = np.asarray(v0, dtype=float)
+    if x0.ndim < 2:
+        x0, v0 = x0.ravel(), v0.ravel()
+    neg = x0 < 0
+    x, v = np.abs(x0), np.where(neg, -v0, v0)  # the offset made positive
+    # an offset of rounding size (a heading the anchoring matched) has no side to head
+    # towards: its velocity is blended over the whole duration, whatever its sign
+    toward = (x > NEGLIGIBLE_OFFSET) & (v < 0)
+    d = float(duration)
+    t1 = np.where(toward, np.minimum(np.maximum(-5.0 * x / np.where(toward, v, -1.0), 1e-3), d), d)
     a = (-8.0 * v * t1 - 20.0 * x) / t1 ** 2
     A = -(a * t1 ** 2 + 6.0 * v * t1 + 12.0 * x) / (2.0 * t1 ** 5)
     B = (3.0 * a * t1 ** 2 + 16.0 * v * t1 + 30.0 * x) / (2.0 * t1 ** 4)
     C = -(3.0 * a * t1 ** 2 + 12.0 * v * t1 + 20.0 * x) / (2.0 * t1 ** 3)
     t = np.minimum(np.asarray(tau, dtype=float)[:, None], t1)
     val = ((((A * t + B) * t + C) * t + 0.5 * a) * t + v) * t + x
-    return val * sign
+    return np.where(neg, -val, val)
 
 
-def _end_velocities(q3: np.ndarray, r3: np.ndarray, h: float):
-    """Angular ``(J, 3)`` rad/s and root ``(3,)`` m/s velocity at the first of three poses.
+def _end_velocities(q3: np.ndarray, r3: np.ndarray, h):
+    """Angular ``(..., J, 3)`` rad/s and root ``(..., 3)`` m/s velocity at the first of three poses.
 
-    ``q3 (3, J, 4)``, ``r3 (3, 3)`` at times ``0, h, 2h`` (``h`` may be negative: the
-    velocity at the last of three earlier poses, given newest first). Second-order
-    one-sided differences of the rotation vectors relative to the first pose, so a
-    motion sampled across a seam gives the same velocity from either side to O(h^2).
+    ``q3 (..., 3, J, 4)``, ``r3 (..., 3, 3)`` at times ``0, h, 2h`` (``h``, seconds, a
+    number or ``(...)``, may be negative: the velocity at the last of three earlier
+    poses, given newest first). Second-order one-sided differences of the rotation
+    vectors relative to the first pose, so a motion sampled across a seam gives the
+    same velocity from either side to O(h^2).
     """
-    base = rot.conjugate(q3[0])
-    d1 = rot.to_rotvec(rot.multiply(q3[1], base))
-    d2 = rot.to_rotvec(rot.multiply(q3[2], base))
-    w = (4.0 * d1 - d2) / (2.0 * h)
-    v = (4.0 * (r3[1] - r3[0]) - (r3[2] - r3[0])) / (2.0 * h)
+    h = np.asarray(h, dtype=float)
+    base = rot.conjugate(q3[..., 0, :, :])
+    d1 = rot.to_rotvec(rot.multiply(q3[..., 1, :, :], base))
+    d2 = rot.to_rotvec(rot.multiply(q3[..., 2, :, :], base))
+    w = (4.0 * d1 - d2) / (2.0 * h[..., None, None])
+    v = (4.0 * (r3[..., 1, :] - r3[..., 0, :]) - (r3[..., 2, :] - r3[..., 0, :])) / (2.0 * h[..., None])
     return w, v
 
 
@@ -148,85 +170,99 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
     motion : Motion starting at time ``bounds_seconds[0, 0]`` (frame 0)
     report : dict with ``seam_frames`` and seam vs inside-segment joint speed
         and acceleration maxima (m/s, m/s^2)
+
+    Every segment's frames are sampled and its end velocities taken in one
+    batch; only the hand-over from one segment to the next (where it starts,
+    its heading, the seam's jump and what is left of it at the segment's end)
+    runs segment by segment, on the end poses alone; the turns, shifts and
+    blends are then applied to all frames at once.
     """
+    path = np.asarray(path, dtype=np.int64)
     t0 = bounds_seconds[0, 0]
     total = bounds_seconds[-1, 1] - t0
     n_frames = int(np.floor(total * fps)) + 1
     times = t0 + np.arange(n_frames) / fps
     seg_of_frame = np.clip(np.searchsorted(bounds_seconds[:, 1], times, side="right"), 0, len(path) - 1)
     J = library.rotations.shape[1]
-    out_q = np.empty((n_frames, J, 4))
-    out_r = np.empty((n_frames, 3))
-    prev_end_q = None
-    prev_end_root = np.array([0.0, 0.0, 0.0])
-    prev_end_yaw = 0.0
-    prev_end_y = None
-    prev_end_w = prev_end_v = None
-    prev_seg = None
-    seam_frames = []
     dt = 1.0 / fps
-    for j, s in enumerate(path):
-        frames = np.flatnonzero(seg_of_frame == j)
-        if len(frames) == 0:
-            continue
-        a, b = bounds_seconds[j]
-        length = max(b - a, 1e-9)
-        u = (times[frames] - a) / length
-        h = min(dt / length, 0.5)  # one output frame, as a fraction of the segment
-        # The segment's frames, plus three poses at each end for the hand-over velocities.
-        ends = np.array([0.0, h, 2 * h, 1.0, 1.0 - h, 1.0 - 2 * h])
-        q, r = library.sample(int(s), np.concatenate([ends, u]))
-        yaw_start = float(rot.yaw_of(q[0, 0]))
-        turn = 0.0 if prev_end_q is None else prev_end_yaw - yaw_start
-        shift_floor = np.array([r[0, 0], 0.0, r[0, 2]])
-        anchor = np.zeros(3) if prev_end_q is None else prev_end_root
-        Ry = rot.about_y(turn)
-        # Turn and shift the whole segment onto the anchor.
-        new_r = anchor + rot.apply(Ry, r - shift_floor)
-        new_r[:, 1] = r[:, 1]
-        new_q = q.copy()
-        new_q[:, 0] = rot.multiply(Ry, q[:, 0])
-        start_q, start_r, end_q, end_r = new_q[0], new_r[0], new_q[3], new_r[3]
-        w_in, v_in = _end_velocities(new_q[0:3], new_r[0:3], h * length)
-        w_end, v_end = _end_velocities(new_q[3:6], new_r[3:6], -h * length)
-        new_q, new_r = new_q[6:], new_r[6:]
-        offset = None
-        if prev_end_q is not None:
-            seam_frames.append(int(frames[0]))
-            natural = (prev_seg is not None
-                       and library.segment_take[prev_seg[0]] == library.segment_take[s]
-                       and abs(library.segment_frames[prev_seg[0], 1] - library.segment_frames[s, 0]) < 1e-6
-                       and abs(prev_seg[1] / length - 1.0) < 0.01)
+    # the segments that own frames, in order (seg_of_frame never decreases)
+    lo = np.searchsorted(seg_of_frame, np.arange(len(path)), side="left")
+    hi = np.searchsorted(seg_of_frame, np.arange(len(path)), side="right")
+    used = np.flatnonzero(hi > lo)
+    a_s, b_s = bounds_seconds[used, 0], bounds_seconds[used, 1]
+    length = np.maximum(b_s - a_s, 1e-9)
+    h = np.minimum(dt / length, 0.5)  # one output frame, as a fraction of the segment
+    # Three poses at each end of every segment, for the hand-over velocities.
+    ends = np.stack([np.zeros_like(h), h, 2 * h, np.ones_like(h), 1.0 - h, 1.0 - 2 * h], axis=1)  # (m, 6)
+    eq, er = library.sample_many(np.repeat(path[used], 6), ends.ravel())
+    eq, er = eq.reshape(len(used), 6, J, 4), er.reshape(len(used), 6, 3)
+    w_in_all, v_in_all = _end_velocities(eq[:, 0:3], er[:, 0:3], h * length)      # un-turned
+    w_end_all, v_end_all = _end_velocities(eq[:, 3:6], er[:, 3:6], -h * length)
+    yaw_start = rot.yaw_of(eq[:, 0, 0])
+    seg_take, seg_frames = library.segment_take, library.segment_frames
+
+    turn = np.zeros(len(used))
+    anchor = np.zeros((len(used), 3))
+    blend_x0 = np.zeros((len(used), 3 * J + 3))
+    blend_v0 = np.zeros((len(used), 3 * J + 3))
+    blended = np.zeros(len(used), dtype=bool)
+    seam_frames = []
+    prev = None  # (end pose (J, 4), floor root (3,), hip height, heading, w (J, 3), v (3,), segment, length)
+    for k, j in enumerate(used):
+        s = int(path[j])
+        L = float(length[k])
+        if prev is not None:
+            end_q0, end_root, end_y, end_yaw, end_w, end_v, prev_s, prev_len = prev
+            turn[k] = end_yaw - yaw_start[k]
+            anchor[k] = end_root
+        Ry = rot.about_y(turn[k])
+        # this segment's end poses turned and shifted onto its anchor (only the root turns)
+        start_q, end_q = eq[k, 0].copy(), eq[k, 3].copy()
+        start_q[0], end_q[0] = rot.multiply(Ry, eq[k, [0, 3], 0])
+        ev = rot.apply(Ry, np.stack([w_in_all[k, 0], v_in_all[k], w_end_all[k, 0], v_end_all[k]]))
+        w_in, w_end = w_in_all[k].copy(), w_end_all[k].copy()
+        w_in[0], v_in, w_end[0], v_end = ev
+        end_r = anchor[k] + rot.apply(Ry, er[k, 3] - np.array([er[k, 0, 0], 0.0, er[k, 0, 2]]))
+        end_r[1] = er[k, 3, 1]
+        if prev is not None:
+            seam_frames.append(int(lo[j]))
+            natural = (seg_take[prev_s] == seg_take[s] and abs(seg_frames[prev_s, 1] - seg_frames[s, 0]) < 1e-6
+                       and abs(prev_len / L - 1.0) < 0.01)
             if not natural:  # a natural successor at the same speed continues as it is
                 # The jump at the seam: in each rotation, the hip height and the velocities.
-                x_rot = rot.to_rotvec(rot.multiply(prev_end_q, rot.conjugate(start_q)))  # (J, 3)
-                x0 = np.concatenate([x_rot.ravel(), [0.0, prev_end_y - start_r[1], 0.0]])
-                v0 = np.concatenate([(prev_end_w - w_in).ravel(), prev_end_v - v_in])
+                x_rot = rot.to_rotvec(rot.multiply(end_q0, rot.conjugate(start_q)))  # (J, 3)
+                blend_x0[k] = np.concatenate([x_rot.ravel(), [0.0, end_y - er[k, 0, 1], 0.0]])
+                blend_v0[k] = np.concatenate([(end_w - w_in).ravel(), end_v - v_in])
+                blended[k] = True
+                # Hand over the pose and velocity the output reaches at this segment's end: a
+                # segment shorter than the blend still carries part of its offset there.
+                eps = min(1e-3, 0.5 * L)
+                o = decaying_offset(blend_x0[k], blend_v0[k], np.array([L, L - eps]), blend_seconds)
+                e_rot, e_root = o[:, :3 * J].reshape(2, J, 3), o[:, 3 * J:]
+                end_q = rot.multiply(rot.from_rotvec(e_rot[0]), end_q)
+                end_r = end_r + e_root[0]
+                w_end = w_end + (e_rot[0] - e_rot[1]) / eps
+                v_end = v_end + (e_root[0] - e_root[1]) / eps
+        prev = (end_q, np.array([end_r[0], 0.0, end_r[2]]), float(end_r[1]), float(rot.yaw_of(end_q[0])),
+                w_end, v_end, s, L)
 
-                def offset(t):
-                    o = decaying_offset(x0, v0, np.atleast_1d(np.asarray(t, dtype=float)), blend_seconds)
-                    return o[:, :3 * J].reshape(-1, J, 3), o[:, 3 * J:]
-
-                o_rot, o_root = offset(times[frames] - a)
-                new_q = rot.multiply(rot.from_rotvec(o_rot), new_q)
-                new_r = new_r + o_root
-        out_q[frames] = new_q
-        out_r[frames] = new_r
-        # Hand over the pose and velocity the output reaches at this segment's end: a
-        # segment shorter than the blend still carries part of its offset there.
-        if offset is not None:
-            eps = min(1e-3, 0.5 * length)
-            (e_rot, e_rot0), (e_root, e_root0) = offset([length, length - eps])
-            end_q = rot.multiply(rot.from_rotvec(e_rot), end_q)
-            end_r = end_r + e_root
-            w_end = w_end + (e_rot - e_rot0) / eps
-            v_end = v_end + (e_root - e_root0) / eps
-        prev_end_q, prev_end_w, prev_end_v = end_q, w_end, v_end
-        prev_end_root = np.array([end_r[0], 0.0, end_r[2]])
-        prev_end_y = end_r[1]
-        prev_end_yaw = float(rot.yaw_of(prev_end_q[0]))
-        prev_seg = (int(s), length)
-    motion = Motion(skeleton, fps, rot.make_continuous(out_q), out_r, {"synthesised": True})
+    # All frames at once: sampled, turned and shifted onto their anchors, then blended.
+    k_of_frame = np.searchsorted(used, seg_of_frame)        # every frame's segment owns frames
+    j_of_frame = used[k_of_frame]
+    u = (times - a_s[k_of_frame]) / length[k_of_frame]
+    q, r = library.sample_many(path[j_of_frame], u)
+    Ry = rot.about_y(turn[k_of_frame])
+    out_r = anchor[k_of_frame] + rot.apply(Ry, r - np.stack([er[k_of_frame, 0, 0], np.zeros(n_frames),
+                                                              er[k_of_frame, 0, 2]], axis=1))
+    out_r[:, 1] = r[:, 1]
+    q[:, 0] = rot.multiply(Ry, q[:, 0])
+    f = np.flatnonzero(blended[k_of_frame])
+    if len(f):
+        kf = k_of_frame[f]
+        o = decaying_offset(blend_x0[kf], blend_v0[kf], times[f] - a_s[kf], blend_seconds)
+        q[f] = rot.multiply(rot.from_rotvec(o[:, :3 * J].reshape(-1, J, 3)), q[f])
+        out_r[f] += o[:, 3 * J:]
+    motion = Motion(skeleton, fps, rot.make_continuous(q), out_r, {"synthesised": True})
     return motion, seam_report(motion, np.array(seam_frames, dtype=int))
 
 

@@ -201,10 +201,17 @@ def _init_worker(pack_ref: str, fmt: str, settings: dict):
     _WORKER["settings"] = SynthSettings(**settings)
 
 
-def _worker_song(entry: dict, out_dir: str) -> dict:
+def _worker_song(entry: dict, out_dir: str, audio=None) -> dict:
+    """In a worker: dance one song (``audio``: its :class:`dancekit.audio.Audio` when the
+    batch process decoded it, else None: decoded here)."""
     w = _WORKER
     return _outcome(entry, lambda: dance_song(Path(entry["song"]), w["pack"], out_dir, entry["stem"],
-                                              w["settings"], w["exporter"]))
+                                              w["settings"], w["exporter"], audio=audio))
+
+
+def _worker_ready() -> bool:
+    """A task that only makes the pool start a worker (which imports dancekit and loads the pack)."""
+    return "pack" in _WORKER
 
 
 def _skipped(plan: list[dict], out_dir, fmt: str, tell, layout: str = "flat") -> tuple[dict, list[int]]:
@@ -275,13 +282,29 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
+        from .audio import prefetch_audio
+
         # spawn: numba's and BLAS's threads do not survive a fork
         pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=mp.get_context("spawn"),
                                    initializer=_init_worker,
                                    initargs=(str(pack_ref), settings.fmt, asdict(settings)))
         try:
-            futures = {pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
-                                   str(out_dir)): i for i in longest_first(plan, todo)}
+            order = longest_first(plan, todo)
+            # The longest song is the batch's critical path: this process, idle while the
+            # workers start, decodes it meanwhile and hands its samples over (the four shared
+            # songs: subcities' 1.2-1.7 s of decoding off that path).
+            ahead = prefetch_audio(plan[order[0]]["song"])
+            for _ in range(min(jobs, len(todo))):
+                pool.submit(_worker_ready)  # the workers start now, not at the first song
+            try:
+                audio = ahead.result()
+            except Exception:  # unreadable: its worker decodes it again and reports the error
+                audio = None
+            futures = {}
+            for k, i in enumerate(order):
+                futures[pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
+                                    str(out_dir), audio if k == 0 else None)] = i
+            del audio, ahead
             for fut in as_completed(futures):
                 i = futures[fut]
                 try:

@@ -177,15 +177,16 @@ def _smooth(x):
 
 
 def _blend_weights(n_frames: int, runs, blend: int) -> np.ndarray:
+    """``(n_frames,)`` pin weights: 1 on each contact run ``(a, b)`` (frames ``a .. b-1``),
+    easing to 0 over ``blend`` frames either side (the largest where ramps meet)."""
     w = np.zeros(n_frames)
+    ramp = _smooth(1.0 - np.arange(1, blend + 1) / (blend + 1))  # k = 1 .. blend frames outside a run
     for a, b in runs:
         w[a:b] = 1.0
-        for k in range(1, blend + 1):
-            f = float(_smooth(1.0 - k / (blend + 1)))
-            if a - k >= 0:
-                w[a - k] = max(w[a - k], f)
-            if b - 1 + k < n_frames:
-                w[b - 1 + k] = max(w[b - 1 + k], f)
+        before = np.arange(a - 1, max(a - blend, 0) - 1, -1)  # a-1, a-2, ... (k = 1, 2, ...)
+        after = np.arange(b, min(b + blend, n_frames))
+        w[before] = np.maximum(w[before], ramp[:len(before)])
+        w[after] = np.maximum(w[after], ramp[:len(after)])
     return w
 
 

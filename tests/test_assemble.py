@@ -59,6 +59,20 @@ def test_decaying_offset_starts_at_the_jump_and_ends_flat():
     assert y.min() >= -1e-12 and np.all(y[np.linspace(0, T, 501) >= t1] == 0)
 
 
+def test_a_rounding_sized_offset_still_blends_the_velocity_jump():
+    """A jump of rounding size (the heading the anchoring already matched) has no side:
+    its velocity jump is spread over the whole blend whichever sign the rounding left,
+    where a 1e-16 offset "heading to zero" had been cut to 1 ms (a kink in the turn)."""
+    v0 = np.array([-0.3, 0.3, -0.3])
+    t = np.linspace(0.0, 0.5, 51)
+    curves = [decaying_offset(np.array(x0), v0, t, 0.5) for x0 in ([3e-16, -3e-16, 0.0], [-3e-16, 3e-16, 0.0])]
+    np.testing.assert_allclose(curves[0], curves[1], atol=1e-12)
+    assert np.abs(curves[0][10]).min() > 0.01  # 0.1 s in, the offset still carries the velocity
+    # a real jump heading to zero still decays early, without overshoot
+    y = decaying_offset(np.array([0.05]), np.array([-30.0]), t, 0.5)[:, 0]
+    assert y.min() >= -1e-12 and y[t >= 5 * 0.05 / 30.0].max() == 0.0
+
+
 def test_seams_carry_velocity_across():
     """A piece that ends where the next starts but moving the other way: the turn is spread out."""
     from dancekit import rotations as rot

@@ -159,8 +159,8 @@ def test_batch_synth_resumes_reports_failures_and_workers_agree(tmp_path):
              cwd=tmp_path)
     assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["summary"]["skipped"] == 2
 
-    # two at a time (this process takes the longest song, a worker the others): the same clips,
-    # byte for byte, and the failing song reported without stopping the rest
+    # two at a time (the longest song first, decoded by this process while the workers start and
+    # handed over): the same clips, byte for byte, and the failing song reported without stopping the rest
     r = _cli("synth", songs, "--pack", "starter", "--out", "out2", "--jobs", "2", "--json", cwd=tmp_path)
     assert r.returncode == 1, r.stderr
     lines = [json.loads(ln) for ln in r.stdout.splitlines()]
@@ -169,6 +169,17 @@ def test_batch_synth_resumes_reports_failures_and_workers_agree(tmp_path):
     assert (tmp_path / "out2" / "two.glb").read_bytes() == first
     for suffix in (".npz", ".beats.json"):
         assert (tmp_path / "out2" / f"one{suffix}").read_bytes() == (tmp_path / "out" / f"one{suffix}").read_bytes()
+
+    # the longest song cannot be decoded: its worker decodes it again and reports why
+    more = tmp_path / "more"
+    more.mkdir()
+    sf.write(more / "long_hush.wav", np.zeros(22050 * 14, dtype=np.float32), 22050)
+    r = _cli("synth", more / "long_hush.wav", songs / "one.wav", "--pack", "starter", "--out", "out4", "--jobs", "2",
+             "--json", cwd=tmp_path)
+    assert r.returncode == 1, r.stderr
+    by = {d["stem"]: d for d in map(json.loads, r.stdout.splitlines()[:-1])}
+    assert by["long_hush"]["status"] == "failed" and "silent" in by["long_hush"]["error"]
+    assert (tmp_path / "out4" / "one.glb").read_bytes() == (tmp_path / "out" / "one.glb").read_bytes()
 
     # one song's options do not apply to a batch; bad --jobs
     r = _cli("synth", songs, "--pack", "starter", "--out", "out3", "--name", "x", cwd=tmp_path)

@@ -253,6 +253,21 @@ def test_markers_validation_raises_only_dancekit_errors(m):
     _only_dancekit_errors(validate_markers, m)
 
 
+@FUZZ
+@given(m=manifest_edit({"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
+                        "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0], "beat_strength": [1, 0, 0, 0],
+                        "segments": [{"start": 0.0, "end": 0.5, "take": "a", "segment": 3}],
+                        "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}))
+def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
+    """The compiled check (jsonschema-rs) only lets a markers object skip jsonschema: it
+    must never pass one that jsonschema finds a problem in."""
+    from dancekit.markers import _fast_validator, _schema_valid, _validator
+
+    assert _fast_validator() is not None  # a declared dependency
+    if _schema_valid(m):
+        assert not list(_validator().iter_errors(m))
+
+
 # -- a long run --------------------------------------------------------------------------
 @pytest.mark.slow
 @settings(max_examples=max(3000, EXAMPLES), deadline=None, derandomize=True,
