@@ -201,17 +201,10 @@ def _init_worker(pack_ref: str, fmt: str, settings: dict):
     _WORKER["settings"] = SynthSettings(**settings)
 
 
-def _worker_song(entry: dict, out_dir: str, audio=None) -> dict:
-    """In a worker: dance one song (``audio``: its :class:`dancekit.audio.Audio` when the
-    batch process decoded it, else None: decoded here)."""
+def _worker_song(entry: dict, out_dir: str) -> dict:
     w = _WORKER
     return _outcome(entry, lambda: dance_song(Path(entry["song"]), w["pack"], out_dir, entry["stem"],
-                                              w["settings"], w["exporter"], audio=audio))
-
-
-def _worker_ready() -> bool:
-    """A task that only makes the pool start a worker (which imports dancekit and loads the pack)."""
-    return "pack" in _WORKER
+                                              w["settings"], w["exporter"]))
 
 
 def _skipped(plan: list[dict], out_dir, fmt: str, tell, layout: str = "flat") -> tuple[dict, list[int]]:
@@ -245,78 +238,131 @@ def longest_first(plan: list[dict], todo: list[int]) -> list[int]:
     return sorted(todo, key=lambda i: -song_seconds(plan[i]["song"]))
 
 
+def first_song(plan: list[dict], jobs: int) -> int | None:
+    """The index into ``plan`` of the song :func:`run_batch` dances first in this
+    process (the first not skipped; with several jobs the longest), or None."""
+    todo = [i for i, e in enumerate(plan) if not e["skip"]]
+    if not todo:
+        return None
+    return longest_first(plan, todo)[0] if jobs > 1 and len(todo) > 1 else todo[0]
+
+
 def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSettings, exporter,
-              jobs: int = 1, on_result=None) -> list[dict]:
+              jobs: int = 1, on_result=None, ahead=None) -> list[dict]:
     """Dance every song of ``plan`` (:func:`plan_batch`) not marked ``skip``.
 
     Parameters
     ----------
-    pack : the loaded pack (used when ``jobs == 1``)
+    pack : the loaded pack (this process dances with it)
     pack_ref : its name or folder (each worker loads it once when ``jobs > 1``)
-    exporter : the exporter of ``settings.fmt`` (None for npz), for ``jobs == 1``
-    jobs : local worker processes (1: this process, the next song decoding on a thread
-        while one dances; more: the longest songs first, :func:`longest_first`)
+    exporter : the exporter of ``settings.fmt`` (None for npz)
+    jobs : songs danced at once (1: in this process, the next song decoding on a thread
+        while one dances; N: this process and ``N - 1`` worker processes, the longest
+        songs first (:func:`longest_first`): this process dances the longest, with the
+        pack it has loaded while the workers start, then takes songs from the same queue)
     on_result : callable ``(result: dict)`` called as each song ends, in finishing order
+        (from one thread at a time)
+    ahead : the :func:`dancekit.audio.prefetch_audio` of the song :func:`first_song`
+        names, when the caller started it (used only if it is that song)
 
     Returns
     -------
     list of dict, one per song in ``plan`` order: ``song``, ``stem``,
     ``status`` (ok, skipped, failed), ``seconds``, and ``clip`` or ``error``
     """
+    from .audio import prefetch_audio
+
     if jobs < 1:
         raise ArgumentError(f"--jobs must be at least 1, got {jobs}")
     tell = on_result or (lambda r: None)
     results, todo = _skipped(plan, out_dir, settings.fmt, tell, settings.layout)
-    if jobs == 1 or len(todo) <= 1:
-        from .audio import prefetch_audio
+    if not todo:
+        return [results[i] for i in range(len(plan))]
+    jobs = min(jobs, len(todo))
+    order = todo if jobs == 1 else longest_first(plan, todo)
+    if ahead is None or Path(ahead.path) != Path(plan[order[0]]["song"]).resolve():
+        ahead = prefetch_audio(plan[order[0]]["song"])
 
+    def here(i, audio):
+        e = plan[i]
+        return _outcome(e, lambda: dance_song(Path(e["song"]), pack, out_dir, e["stem"], settings, exporter,
+                                              audio=audio))
+
+    if jobs == 1:
         # the next song decodes on a thread while this one dances (libsndfile releases the GIL)
-        ahead = prefetch_audio(plan[todo[0]]["song"]) if todo else None
-        for k, i in enumerate(todo):
-            e, audio = plan[i], ahead
-            ahead = prefetch_audio(plan[todo[k + 1]]["song"]) if k + 1 < len(todo) else None
-            results[i] = _outcome(e, lambda e=e, audio=audio: dance_song(Path(e["song"]), pack, out_dir, e["stem"],
-                                                                         settings, exporter, audio=audio))
+        for k, i in enumerate(order):
+            audio = ahead
+            ahead = prefetch_audio(plan[order[k + 1]]["song"]) if k + 1 < len(order) else None
+            results[i] = here(i, audio)
             tell(results[i])
-    else:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        return [results[i] for i in range(len(plan))]
 
-        from .audio import prefetch_audio
+    import multiprocessing as mp
+    from collections import deque
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-        # spawn: numba's and BLAS's threads do not survive a fork
-        pool = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=mp.get_context("spawn"),
-                                   initializer=_init_worker,
-                                   initargs=(str(pack_ref), settings.fmt, asdict(settings)))
-        try:
-            order = longest_first(plan, todo)
-            # The longest song is the batch's critical path: this process, idle while the
-            # workers start, decodes it meanwhile and hands its samples over (the four shared
-            # songs: subcities' 1.2-1.7 s of decoding off that path).
-            ahead = prefetch_audio(plan[order[0]]["song"])
-            for _ in range(min(jobs, len(todo))):
-                pool.submit(_worker_ready)  # the workers start now, not at the first song
-            try:
-                audio = ahead.result()
-            except Exception:  # unreadable: its worker decodes it again and reports the error
-                audio = None
-            futures = {}
-            for k, i in enumerate(order):
-                futures[pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
-                                    str(out_dir), audio if k == 0 else None)] = i
-            del audio, ahead
-            for fut in as_completed(futures):
-                i = futures[fut]
+    queue = deque(order[1:])
+    taking, telling = threading.Lock(), threading.Lock()
+
+    def take():
+        with taking:
+            return queue.popleft() if queue else None
+
+    def done(i, r):
+        with telling:
+            results[i] = r
+            tell(r)
+
+    def failed(i, e):
+        return {"song": str(plan[i]["song"]), "stem": plan[i]["stem"], "status": "failed",
+                "error": f"worker process failed: {type(e).__name__}: {e}", "seconds": 0.0}
+
+    # spawn: numba's and BLAS's threads do not survive a fork
+    pool = ProcessPoolExecutor(max_workers=jobs - 1, mp_context=mp.get_context("spawn"),
+                               initializer=_init_worker, initargs=(str(pack_ref), settings.fmt, asdict(settings)))
+
+    def feed():
+        """Keep every worker on a song from the queue until it is empty (a thread of its own)."""
+        running = {}
+
+        def submit():
+            i = take()
+            if i is not None:
                 try:
-                    results[i] = fut.result()
+                    running[pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
+                                        str(out_dir))] = i
+                except Exception as e:  # the pool broke (a worker was killed): this song fails too
+                    done(i, failed(i, e))
+            return i
+
+        for _ in range(jobs - 1):
+            submit()
+        while running:
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for f in finished:
+                i = running.pop(f)
+                try:
+                    r = f.result()
                 except Exception as e:  # the worker itself died (killed, out of memory)
-                    results[i] = {"song": str(plan[i]["song"]), "stem": plan[i]["stem"], "status": "failed",
-                                  "error": f"worker process failed: {type(e).__name__}: {e}", "seconds": 0.0}
-                tell(results[i])
-        except BaseException:  # Ctrl-C: drop the queued songs rather than dance them all first
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
+                    r = failed(i, e)
+                done(i, r)
+                submit()
+
+    feeder = threading.Thread(target=feed, name="dancekit-batch-feeder", daemon=True)
+    feeder.start()
+    try:
+        # this process: the longest song, with the pack it has, while the workers start; then
+        # songs from the same queue
+        i, audio = order[0], ahead
+        while i is not None:
+            done(i, here(i, audio))
+            i, audio = take(), None
+        feeder.join()
+    except BaseException:  # Ctrl-C: drop the queued songs rather than dance them all first
+        queue.clear()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
     return [results[i] for i in range(len(plan))]
 
 

@@ -159,8 +159,8 @@ def test_batch_synth_resumes_reports_failures_and_workers_agree(tmp_path):
              cwd=tmp_path)
     assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1])["summary"]["skipped"] == 2
 
-    # two at a time (the longest song first, decoded by this process while the workers start and
-    # handed over): the same clips, byte for byte, and the failing song reported without stopping the rest
+    # two at a time (this process dances the longest song while a worker starts and takes the others):
+    # the same clips, byte for byte, and the failing song reported without stopping the rest
     r = _cli("synth", songs, "--pack", "starter", "--out", "out2", "--jobs", "2", "--json", cwd=tmp_path)
     assert r.returncode == 1, r.stderr
     lines = [json.loads(ln) for ln in r.stdout.splitlines()]
@@ -170,7 +170,7 @@ def test_batch_synth_resumes_reports_failures_and_workers_agree(tmp_path):
     for suffix in (".npz", ".beats.json"):
         assert (tmp_path / "out2" / f"one{suffix}").read_bytes() == (tmp_path / "out" / f"one{suffix}").read_bytes()
 
-    # the longest song cannot be decoded: its worker decodes it again and reports why
+    # the longest song (this process's) cannot be danced: reported, the worker's song danced
     more = tmp_path / "more"
     more.mkdir()
     sf.write(more / "long_hush.wav", np.zeros(22050 * 14, dtype=np.float32), 22050)
