@@ -24,11 +24,15 @@ class MarkersError(DancekitError):
     """A beat-markers object that breaks the schema or contradicts itself."""
 
 
+#: The shipped schema of the beat markers (``dancekit/schemas/``).
+SCHEMA_NAME = "beat-markers.schema.json"
+
+
 def schema_path() -> Path:
     """Path of the shipped ``dancekit/schemas/beat-markers.schema.json``."""
     from .resources import schema_path as shipped
 
-    return shipped("beat-markers.schema.json")
+    return shipped(SCHEMA_NAME)
 
 
 @lru_cache(maxsize=1)
@@ -177,31 +181,6 @@ def _validator():
     return jsonschema.Draft202012Validator(_schema())
 
 
-@lru_cache(maxsize=1)
-def _fast_validator():
-    """jsonschema-rs's compiled validator of the schema, or None where it is not installed.
-
-    It only accepts: a long song's markers (1,000 beats and segments) take it
-    about 1 ms against jsonschema's 0.2-0.35 s, twice per clip (built, then checked
-    again by the exporter). Anything it does not pass, or cannot read (numpy
-    scalars), goes to jsonschema, which names the problem."""
-    try:
-        import jsonschema_rs
-    except ImportError:
-        return None
-    return jsonschema_rs.validator_for(_schema())
-
-
-def _schema_valid(obj) -> bool:
-    fast = _fast_validator()
-    if fast is None:
-        return False
-    try:
-        return bool(fast.is_valid(obj))
-    except (TypeError, ValueError):  # a value that is not plain JSON: the full check judges
-        return False
-
-
 def validate_markers(obj: dict) -> dict:
     """Check a markers object against the schema and its own consistency.
 
@@ -215,7 +194,10 @@ def validate_markers(obj: dict) -> dict:
     dict
         ``obj`` unchanged, for chaining.
     """
-    errors = [] if _schema_valid(obj) else sorted(_validator().iter_errors(obj), key=lambda e: list(e.absolute_path))
+    from .resources import schema_accepts
+
+    errors = [] if schema_accepts(SCHEMA_NAME, obj) else sorted(_validator().iter_errors(obj),
+                                                                 key=lambda e: list(e.absolute_path))
     if errors:
         e = errors[0]
         where = "/".join(str(p) for p in e.absolute_path) or "(top level)"

@@ -139,6 +139,10 @@ def schema_validator(name: str):
 
 
 def _validate_manifest(manifest: dict, where: str):
+    from .resources import schema_accepts
+
+    if schema_accepts("pack.schema.json", manifest):
+        return
     from jsonschema.exceptions import best_match
 
     e = best_match(schema_validator("pack.schema.json").iter_errors(manifest))

@@ -6,6 +6,8 @@ dancekit finds them wherever it was installed, not relative to a checkout.
 """
 from __future__ import annotations
 
+import json
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -34,3 +36,30 @@ def schema_path(name: str) -> Path:
 def bundled_packs_dir() -> Path:
     """The folder of the built-in genre packs (``dancekit/genres``)."""
     return package_path("genres")
+
+
+@lru_cache(maxsize=8)
+def compiled_schema(name: str):
+    """jsonschema-rs's compiled validator of the shipped schema ``name``, or None where it
+    is not installed (:func:`schema_accepts`)."""
+    try:
+        import jsonschema_rs
+    except ImportError:
+        return None
+    return jsonschema_rs.validator_for(json.loads(schema_path(name).read_text()))
+
+
+def schema_accepts(name: str, obj) -> bool:
+    """True when ``obj`` is valid against the shipped schema ``name`` by the compiled check.
+
+    Only a fast accept: False (not valid, a value that is not plain JSON such as a numpy
+    scalar, or jsonschema-rs missing) sends the caller to jsonschema, which names the
+    problem. A long song's markers (1,000 beats and segments) take it about 1 ms against
+    jsonschema's 0.2-0.35 s, and it spares a fresh process jsonschema's import (~0.1 s)."""
+    fast = compiled_schema(name)
+    if fast is None:
+        return False
+    try:
+        return bool(fast.is_valid(obj))
+    except (TypeError, ValueError):
+        return False

@@ -261,11 +261,25 @@ def test_markers_validation_raises_only_dancekit_errors(m):
 def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
     """The compiled check (jsonschema-rs) only lets a markers object skip jsonschema: it
     must never pass one that jsonschema finds a problem in."""
-    from dancekit.markers import _fast_validator, _schema_valid, _validator
+    from dancekit.markers import SCHEMA_NAME, _validator
+    from dancekit.resources import compiled_schema, schema_accepts
 
-    assert _fast_validator() is not None  # a declared dependency
-    if _schema_valid(m):
+    assert compiled_schema(SCHEMA_NAME) is not None  # a declared dependency
+    if schema_accepts(SCHEMA_NAME, m):
         assert not list(_validator().iter_errors(m))
+
+
+@FUZZ
+@given(m=manifest_edit(_MANIFEST))
+def test_fast_manifest_check_accepts_only_what_the_schema_accepts(m):
+    """As for the markers: a pack manifest the compiled check passes skips jsonschema, so it
+    must be one jsonschema finds nothing wrong in."""
+    from dancekit.pack import schema_validator
+    from dancekit.resources import schema_accepts
+
+    assert schema_accepts("pack.schema.json", _MANIFEST)
+    if schema_accepts("pack.schema.json", m):
+        assert not list(schema_validator("pack.schema.json").iter_errors(m))
 
 
 # -- a long run --------------------------------------------------------------------------

@@ -401,9 +401,10 @@ def test_broken_markers_rejected(motion, breakage, tmp_path):
     mk = json.loads(json.dumps(markers_for(motion)))
     mk["audio"] = {"file": "a.wav", "offset": 0.0, "sha256": "0" * 64}
     validate_markers(mk)  # the unbroken object passes
-    from dancekit.markers import _schema_valid
+    from dancekit.markers import SCHEMA_NAME
+    from dancekit.resources import schema_accepts
 
-    assert _schema_valid(mk)  # on the compiled check alone
+    assert schema_accepts(SCHEMA_NAME, mk)  # on the compiled check alone
     if breakage == "missing_key":
         del mk["beat_times"]
     elif breakage == "negative_time":
@@ -420,7 +421,7 @@ def test_broken_markers_rejected(motion, breakage, tmp_path):
         mk["segments"][0]["end"] = mk["segments"][0]["start"] - 0.1
     elif breakage == "unsorted":
         mk["beat_times"][1], mk["beat_times"][2] = mk["beat_times"][2], mk["beat_times"][1]
-    assert not _schema_valid(mk) or breakage in ("length_mismatch", "downbeat_out_of_range", "segment_backwards",
+    assert not schema_accepts(SCHEMA_NAME, mk) or breakage in ("length_mismatch", "downbeat_out_of_range", "segment_backwards",
                                                  "unsorted")  # what the schema cannot say
     with pytest.raises(MarkersError):
         validate_markers(mk)
