@@ -57,11 +57,6 @@ class Library:
         f0, f1 = self.segment_frames[segment]
         return a + np.clip(np.rint(f0 + u * (f1 - f0)).astype(int), 0, b - a - 1)
 
-    def sample(self, segment: int, u: np.ndarray):
-        """Rotations ``(T, J, 4)`` and root ``(T, 3)`` at fractions ``u (T,)`` in [0, 1] of a segment."""
-        u = np.asarray(u, dtype=float)
-        return self.sample_many(np.full(u.shape, int(segment)), u)
-
     def sample_many(self, segments: np.ndarray, u: np.ndarray):
         """Rotations ``(M, J, 4)`` and root ``(M, 3)``, float64: sample ``k`` at fraction
         ``u[k]`` in [0, 1] of segment ``segments[k]`` (``(M,)`` each), interpolated

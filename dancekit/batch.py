@@ -321,8 +321,17 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
     pool = ProcessPoolExecutor(max_workers=jobs - 1, mp_context=mp.get_context("spawn"),
                                initializer=_init_worker, initargs=(str(pack_ref), settings.fmt, asdict(settings)))
 
+    fault: list = []
+
     def feed():
-        """Keep every worker on a song from the queue until it is empty (a thread of its own)."""
+        """Keep every worker on a song from the queue until it is empty (a thread of its own;
+        what goes wrong in it is raised again in this thread, after the songs here)."""
+        try:
+            _feed()
+        except BaseException as e:
+            fault.append(e)
+
+    def _feed():
         running = {}
 
         def submit():
@@ -358,6 +367,8 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
             done(i, here(i, audio))
             i, audio = take(), None
         feeder.join()
+        if fault:
+            raise fault[0]
     except BaseException:  # Ctrl-C: drop the queued songs rather than dance them all first
         queue.clear()
         pool.shutdown(wait=False, cancel_futures=True)
