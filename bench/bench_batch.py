@@ -38,7 +38,9 @@ CLI = [sys.executable, "-c", "import sys; from dancekit.cli import main; sys.exi
 def _import_path(tree: Path) -> str:
     """PYTHONPATH that imports ``tree``'s dancekit and its plugins (``plugins/`` installs as
     ``dancekit_plugins``: a link to it in a folder of its own)."""
-    shim = Path(tempfile.gettempdir()) / f"dancekit-baseline-{abs(hash(str(tree)))}"
+    import hashlib
+
+    shim = Path(tempfile.gettempdir()) / f"dancekit-baseline-{hashlib.sha256(str(tree).encode()).hexdigest()[:12]}"
     shim.mkdir(exist_ok=True)
     link = shim / "dancekit_plugins"
     if not link.exists():

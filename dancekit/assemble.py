@@ -27,7 +27,7 @@ class Library:
     """The motion library of a pack, as arrays.
 
     rotations : (N, J, 4) all takes' local rotations, concatenated (as stored: a
-        pack's float32; :meth:`sample` computes in float64)
+        pack's float32; :meth:`sample_many` computes in float64)
     root_translation : (N, 3) metres
     take_frame_start : (T + 1,) frame offsets of each take
     segment_take : (S,), segment_frames : (S, 2) frames within the take
@@ -95,6 +95,8 @@ def assembled_contacts(library: Library, path: np.ndarray, bounds_seconds: np.nd
     return out
 
 
+#: Output frames :func:`assemble` samples and blends at a time (bounds its temporaries: ~40 MB).
+FRAME_BLOCK = 4096
 #: Offsets (radians, metres) at or below this are rounding, not a jump (:func:`decaying_offset`).
 NEGLIGIBLE_OFFSET = 1e-9
 
@@ -241,23 +243,28 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
         prev = (end_q, np.array([end_r[0], 0.0, end_r[2]]), float(end_r[1]), float(rot.yaw_of(end_q[0])),
                 w_end, v_end, s, L)
 
-    # All frames at once: sampled, turned and shifted onto their anchors, then blended.
-    k_of_frame = np.searchsorted(used, seg_of_frame)        # every frame's segment owns frames
-    j_of_frame = used[k_of_frame]
-    u = (times - a_s[k_of_frame]) / length[k_of_frame]
-    q, r = library.sample_many(path[j_of_frame], u)
-    Ry = rot.about_y(turn[k_of_frame])
-    out_r = anchor[k_of_frame] + rot.apply(Ry, r - np.stack([er[k_of_frame, 0, 0], np.zeros(n_frames),
-                                                              er[k_of_frame, 0, 2]], axis=1))
-    out_r[:, 1] = r[:, 1]
-    q[:, 0] = rot.multiply(Ry, q[:, 0])
-    f = np.flatnonzero(blended[k_of_frame])
-    if len(f):
-        kf = k_of_frame[f]
-        o = decaying_offset(blend_x0[kf], blend_v0[kf], times[f] - a_s[kf], blend_seconds)
-        q[f] = rot.multiply(rot.from_rotvec(o[:, :3 * J].reshape(-1, J, 3)), q[f])
-        out_r[f] += o[:, 3 * J:]
-    motion = Motion(skeleton, fps, rot.make_continuous(q), out_r, {"synthesised": True})
+    # The frames, a block at a time (bounded memory): sampled, turned and shifted onto their
+    # anchors, then blended.
+    out_q = np.empty((n_frames, J, 4))
+    out_r = np.empty((n_frames, 3))
+    for lo_f in range(0, n_frames, FRAME_BLOCK):
+        fr = slice(lo_f, min(n_frames, lo_f + FRAME_BLOCK))
+        k_of_frame = np.searchsorted(used, seg_of_frame[fr])   # every frame's segment owns frames
+        u = (times[fr] - a_s[k_of_frame]) / length[k_of_frame]
+        q, r = library.sample_many(path[used[k_of_frame]], u)
+        Ry = rot.about_y(turn[k_of_frame])
+        shift = np.stack([er[k_of_frame, 0, 0], np.zeros(len(u)), er[k_of_frame, 0, 2]], axis=1)
+        rr = anchor[k_of_frame] + rot.apply(Ry, r - shift)
+        rr[:, 1] = r[:, 1]
+        q[:, 0] = rot.multiply(Ry, q[:, 0])
+        f = np.flatnonzero(blended[k_of_frame])
+        if len(f):
+            kf = k_of_frame[f]
+            o = decaying_offset(blend_x0[kf], blend_v0[kf], times[fr][f] - a_s[kf], blend_seconds)
+            q[f] = rot.multiply(rot.from_rotvec(o[:, :3 * J].reshape(-1, J, 3)), q[f])
+            rr[f] += o[:, 3 * J:]
+        out_q[fr], out_r[fr] = q, rr
+    motion = Motion(skeleton, fps, rot.make_continuous(out_q), out_r, {"synthesised": True})
     return motion, seam_report(motion, np.array(seam_frames, dtype=int))
 
 

@@ -1,8 +1,8 @@
 """Dancing many songs in one call: ``dancekit synth SONG... --out OUT``.
 
-One process loads the pack once and dances every song; with ``jobs > 1``
-that many local worker processes each load the pack once and take songs
-from a shared queue. Each song's clip set (:func:`clip_files`) is written
+One process loads the pack once and dances every song; with ``jobs > 1`` it
+dances the longest song itself while ``jobs - 1`` local worker processes
+each load the pack once, and all of them take songs from one queue. Each song's clip set (:func:`clip_files`) is written
 atomically by :func:`dancekit.clip.write_clip`, so a song whose set is
 complete was danced to the end: a rerun skips it (resumable) unless
 ``force``. A song that fails is reported and the others go on.
@@ -303,13 +303,20 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
 
     queue = deque(order[1:])
     taking, telling = threading.Lock(), threading.Lock()
+    stopped = threading.Event()  # the batch was interrupted: nothing more is reported
 
     def take():
         with taking:
             return queue.popleft() if queue else None
 
+    def give_back(i):
+        with taking:
+            queue.appendleft(i)
+
     def done(i, r):
         with telling:
+            if stopped.is_set():
+                return
             results[i] = r
             tell(r)
 
@@ -332,16 +339,17 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
             fault.append(e)
 
     def _feed():
-        running = {}
+        running, broken = {}, []
 
         def submit():
-            i = take()
+            i = None if broken or stopped.is_set() else take()
             if i is not None:
                 try:
                     running[pool.submit(_worker_song, {"song": str(plan[i]["song"]), "stem": plan[i]["stem"]},
                                         str(out_dir))] = i
-                except Exception as e:  # the pool broke (a worker was killed): this song fails too
-                    done(i, failed(i, e))
+                except Exception:  # the pool broke (a worker was killed): this process dances the rest
+                    broken.append(i)
+                    give_back(i)
             return i
 
         for _ in range(jobs - 1):
@@ -370,8 +378,10 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
         if fault:
             raise fault[0]
     except BaseException:  # Ctrl-C: drop the queued songs rather than dance them all first
+        stopped.set()
         queue.clear()
         pool.shutdown(wait=False, cancel_futures=True)
+        feeder.join(timeout=1.0)
         raise
     pool.shutdown()
     return [results[i] for i in range(len(plan))]

@@ -57,9 +57,26 @@ def schema_accepts(name: str, obj) -> bool:
     problem. A long song's markers (1,000 beats and segments) take it about 1 ms against
     jsonschema's 0.2-0.35 s, and it spares a fresh process jsonschema's import (~0.1 s)."""
     fast = compiled_schema(name)
-    if fast is None:
+    if fast is None or not _plain_json(obj):
         return False
     try:
         return bool(fast.is_valid(obj))
     except (TypeError, ValueError):
         return False
+
+
+def _plain_json(obj) -> bool:
+    """True when ``obj``'s containers are only dicts with string keys and lists (jsonschema-rs
+    reads a tuple as an array, where jsonschema says it is not one)."""
+    stack = [obj]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, dict):
+            if not all(isinstance(k, str) for k in x):
+                return False
+            stack.extend(v for v in x.values() if isinstance(v, (dict, list, tuple)))
+        elif isinstance(x, list):
+            stack.extend(v for v in x if isinstance(v, (dict, list, tuple)))
+        elif isinstance(x, tuple):
+            return False
+    return True

@@ -95,3 +95,24 @@ def test_seams_carry_velocity_across():
     assert raw.mean() > 1.0
     near = turn[12:18]  # frames around the seam (frame 15)
     assert np.all(near.max(axis=0) < 0.8 * raw + 1e-9), (near.max(axis=0), raw)
+
+
+def test_frames_in_blocks_give_the_same_motion(monkeypatch):
+    """The frames are sampled and blended a block at a time (bounded memory): any block size,
+    one frame or all, gives the same motion to the bit, seams across block edges included."""
+    import dancekit.assemble as A
+
+    m = random_motion(F=400, fps=30.0, amount=0.5, seed=5)
+    lib = library_from(m, 9)
+    rng = np.random.default_rng(1)
+    path = rng.integers(0, len(lib.segment_frames), 40)
+    ends = np.cumsum(rng.uniform(0.2, 0.6, 40))
+    bounds = np.stack([np.r_[0.0, ends[:-1]], ends], axis=1)
+    got = []
+    for block in (10 ** 9, 7, 1):
+        monkeypatch.setattr(A, "FRAME_BLOCK", block)
+        out, report = assemble(lib, m.skeleton, path, bounds, fps=30.0)
+        got.append((out.rotations, out.root_translation, report))
+    for q, r, rep in got[1:]:
+        assert np.array_equal(q, got[0][0]) and np.array_equal(r, got[0][1]) and rep == got[0][2]
+    assert got[0][2]["seams"] == 39

@@ -256,7 +256,7 @@ def test_markers_validation_raises_only_dancekit_errors(m):
 @FUZZ
 @given(m=manifest_edit({"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
                         "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0], "beat_strength": [1, 0, 0, 0],
-                        "segments": [{"start": 0.0, "end": 0.5, "take": "a", "segment": 3}],
+                        "segments": [{"start": 0.0, "end": 0.5, "take": "a", "take_start": 2.0}],
                         "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}))
 def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
     """The compiled check (jsonschema-rs) only lets a markers object skip jsonschema: it
@@ -265,6 +265,13 @@ def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
     from dancekit.resources import compiled_schema, schema_accepts
 
     assert compiled_schema(SCHEMA_NAME) is not None  # a declared dependency
+    base = {"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
+            "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0], "beat_strength": [1, 0, 0, 0],
+            "segments": [{"start": 0.0, "end": 0.5, "take": "a", "take_start": 2.0}],
+            "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}
+    assert schema_accepts(SCHEMA_NAME, base)
+    # what jsonschema says is no array, jsonschema-rs would read as one: not plain JSON, not accepted
+    assert not schema_accepts(SCHEMA_NAME, dict(base, beat_times=tuple(base["beat_times"])))
     if schema_accepts(SCHEMA_NAME, m):
         assert not list(_validator().iter_errors(m))
 
