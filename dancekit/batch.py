@@ -238,17 +238,16 @@ def longest_first(plan: list[dict], todo: list[int]) -> list[int]:
     return sorted(todo, key=lambda i: -song_seconds(plan[i]["song"]))
 
 
-def first_song(plan: list[dict], jobs: int) -> int | None:
-    """The index into ``plan`` of the song :func:`run_batch` dances first in this
-    process (the first not skipped; with several jobs the longest), or None."""
+def batch_order(plan: list[dict], jobs: int) -> list[int]:
+    """The indices into ``plan`` of the songs :func:`run_batch` dances, in the order it
+    starts them: those not skipped, in plan order, or with several jobs the longest first
+    (:func:`longest_first`; the first is the one this process dances)."""
     todo = [i for i, e in enumerate(plan) if not e["skip"]]
-    if not todo:
-        return None
-    return longest_first(plan, todo)[0] if jobs > 1 and len(todo) > 1 else todo[0]
+    return longest_first(plan, todo) if jobs > 1 and len(todo) > 1 else todo
 
 
 def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSettings, exporter,
-              jobs: int = 1, on_result=None, ahead=None) -> list[dict]:
+              jobs: int = 1, on_result=None, order=None, ahead=None) -> list[dict]:
     """Dance every song of ``plan`` (:func:`plan_batch`) not marked ``skip``.
 
     Parameters
@@ -262,8 +261,10 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
         pack it has loaded while the workers start, then takes songs from the same queue)
     on_result : callable ``(result: dict)`` called as each song ends, in finishing order
         (from one thread at a time)
-    ahead : the :func:`dancekit.audio.prefetch_audio` of the song :func:`first_song`
-        names, when the caller started it (used only if it is that song)
+    order : :func:`batch_order` of ``plan`` and ``jobs``, when the caller has it (it reads
+        every song's length from its file)
+    ahead : the :func:`dancekit.audio.prefetch_audio` of ``order[0]``, when the caller
+        started it (used only if it is that song)
 
     Returns
     -------
@@ -278,8 +279,8 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
     results, todo = _skipped(plan, out_dir, settings.fmt, tell, settings.layout)
     if not todo:
         return [results[i] for i in range(len(plan))]
+    order = batch_order(plan, jobs) if order is None else list(order)
     jobs = min(jobs, len(todo))
-    order = todo if jobs == 1 else longest_first(plan, todo)
     if ahead is None or Path(ahead.path) != Path(plan[order[0]]["song"]).resolve():
         ahead = prefetch_audio(plan[order[0]]["song"])
 

@@ -432,7 +432,7 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
     import time
 
     from .audio import prefetch_audio
-    from .batch import (SynthSettings, dask_session, expand_songs, first_song, plan_batch, run_batch, run_batch_dask,
+    from .batch import (SynthSettings, batch_order, dask_session, expand_songs, plan_batch, run_batch, run_batch_dask,
                         summarise)
     from .pack import load_pack
 
@@ -446,8 +446,8 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
     songs = expand_songs(music)
     fmt = fmt.lstrip(".").lower()
     plan = plan_batch(songs, out, fmt, force=force, layout=settings["layout"])  # before any work: stems, --out
-    first = None if scheduler else first_song(plan, jobs)
-    ahead = None if first is None else prefetch_audio(plan[first]["song"])  # decoding while the pack loads
+    order = None if scheduler else batch_order(plan, jobs)
+    ahead = prefetch_audio(plan[order[0]]["song"]) if order else None  # decoding while the pack loads
     p = load_pack(pack, host())  # an unknown or broken pack fails here, once
     cfg = SynthSettings(fmt=fmt, **settings)
     with _progress(not as_json) as progress:
@@ -469,7 +469,8 @@ def _synth_batch(music, pack, out, fmt, exporter, jobs, force, as_json, name, pi
             with dask_session(scheduler, jobs) as client:
                 results = run_batch_dask(plan, p, out, cfg, client, on_result=tell)
         else:
-            results = run_batch(plan, p, pack, out, cfg, exporter, jobs=jobs, on_result=tell, ahead=ahead)
+            results = run_batch(plan, p, pack, out, cfg, exporter, jobs=jobs, on_result=tell, order=order,
+                                ahead=ahead)
     summary = summarise(results, time.perf_counter() - t0)
     summary.update(jobs=jobs, pack=p.name, out=str(out), scheduler=scheduler)
     if as_json:

@@ -7,12 +7,9 @@ clip time 0 is audio time ``audio.offset``.
 """
 from __future__ import annotations
 
-import json
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-
 
 from .storage import sha256_of
 from .errors import DancekitError, require_file
@@ -33,14 +30,6 @@ def schema_path() -> Path:
     from .resources import schema_path as shipped
 
     return shipped(SCHEMA_NAME)
-
-
-@lru_cache(maxsize=1)
-def _schema() -> dict:
-    p = schema_path()
-    if not p.exists():
-        raise MarkersError(f"beat-markers schema {p} is missing; reinstall dancekit from its source tree")
-    return json.loads(p.read_text())
 
 
 def _downbeat_indices(downbeats, beat_times: np.ndarray, beats_per_bar: int | None) -> np.ndarray:
@@ -174,13 +163,6 @@ def _segment(seg: dict) -> dict:
     return out
 
 
-@lru_cache(maxsize=1)
-def _validator():
-    import jsonschema
-
-    return jsonschema.Draft202012Validator(_schema())
-
-
 def validate_markers(obj: dict) -> dict:
     """Check a markers object against the schema and its own consistency.
 
@@ -194,9 +176,9 @@ def validate_markers(obj: dict) -> dict:
     dict
         ``obj`` unchanged, for chaining.
     """
-    from .resources import schema_accepts
+    from .resources import schema_accepts, schema_validator
 
-    errors = [] if schema_accepts(SCHEMA_NAME, obj) else sorted(_validator().iter_errors(obj),
+    errors = [] if schema_accepts(SCHEMA_NAME, obj) else sorted(schema_validator(SCHEMA_NAME).iter_errors(obj),
                                                                  key=lambda e: list(e.absolute_path))
     if errors:
         e = errors[0]

@@ -18,7 +18,6 @@ import os
 import shutil
 import tempfile
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -27,17 +26,12 @@ from . import __version__
 from .errors import ArgumentError, PackError, PackIntegrityError
 from .pack_arrays import (ARRAY_FILES, FeatureArrays, GraphArrays, LibraryArrays, check_pack_arrays, read_pack_arrays,
                           write_pack_arrays)
+from .resources import load_schema, schema_accepts, schema_validator  # noqa: F401 (load_schema, schema_validator: part of this module's API)
 from .storage import sha256_of
 
 FORMAT = "dancekit-pack"
 FORMAT_VERSION = 1
 MANIFEST = "pack.json"
-
-
-def load_schema(name: str) -> dict:
-    from .resources import schema_path
-
-    return json.loads(schema_path(name).read_text())
 
 
 def manifest_digest(manifest: dict) -> str:
@@ -128,19 +122,7 @@ class GenrePack:
         return EdgeList(self.n_segments, src, dst, np.asarray(costs, dtype=np.float32), nxt)
 
 
-@lru_cache(maxsize=4)
-def schema_validator(name: str):
-    """A jsonschema validator of the shipped schema ``name``, built once per process
-    (``jsonschema.validate`` re-checks the schema itself on every call)."""
-    import jsonschema
-
-    schema = load_schema(name)
-    return jsonschema.validators.validator_for(schema)(schema)
-
-
 def _validate_manifest(manifest: dict, where: str):
-    from .resources import schema_accepts
-
     if schema_accepts("pack.schema.json", manifest):
         return
     from jsonschema.exceptions import best_match

@@ -38,6 +38,22 @@ def bundled_packs_dir() -> Path:
     return package_path("genres")
 
 
+def load_schema(name: str) -> dict:
+    """The shipped JSON schema ``name`` (e.g. ``pack.schema.json``), parsed."""
+    return json.loads(schema_path(name).read_text())
+
+
+@lru_cache(maxsize=8)
+def schema_validator(name: str):
+    """A jsonschema validator of the shipped schema ``name``, built once per process
+    (``jsonschema.validate`` re-checks the schema itself on every call); it names what is
+    wrong where :func:`schema_accepts` does not pass an object."""
+    import jsonschema
+
+    schema = load_schema(name)
+    return jsonschema.validators.validator_for(schema)(schema)
+
+
 @lru_cache(maxsize=8)
 def compiled_schema(name: str):
     """jsonschema-rs's compiled validator of the shipped schema ``name``, or None where it
@@ -46,7 +62,7 @@ def compiled_schema(name: str):
         import jsonschema_rs
     except ImportError:
         return None
-    return jsonschema_rs.validator_for(json.loads(schema_path(name).read_text()))
+    return jsonschema_rs.validator_for(load_schema(name))
 
 
 def schema_accepts(name: str, obj) -> bool:

@@ -106,9 +106,7 @@ _layer_lock = threading.Lock()
 #: second. ``0.0`` always loads the kernels.
 NUMPY_FIRST_SECONDS = 0.7
 NUMPY_RATE_PRIOR = {"dense": 1.5e9, "sparse": 1.5e8}
-_numpy_seconds = 0.0
-_numpy_rate: dict = {}
-_numpy_done: dict = {}  # kind -> [relaxations, seconds] numpy has run
+_numpy_done: dict = {}  # kind ("dense", "sparse") -> [relaxations, seconds] numpy has run in this process
 _numpy_excess = 0.0  # seconds numpy has taken beyond what the kernels would have (KERNEL_RATE_PRIOR)
 #: The prior rate counts as this many seconds of numpy measured: a first pass of a few
 #: steps, mostly overhead, would otherwise set the rate (with the last pass's rate alone,
@@ -152,6 +150,18 @@ def kernels():
     return _kernels
 
 
+def numpy_seconds() -> float:
+    """Seconds numpy's forward passes have taken in this process."""
+    return sum(seconds for _, seconds in _numpy_done.values())
+
+
+def numpy_rate(kind: str) -> float:
+    """Relaxations a second numpy has reached here on ``kind`` graphs: all its passes so far,
+    and :data:`NUMPY_RATE_PRIOR` as if it were :data:`RATE_PRIOR_SECONDS` more of them."""
+    work, seconds = _numpy_done.get(kind, (0.0, 0.0))
+    return (RATE_PRIOR_SECONDS * NUMPY_RATE_PRIOR[kind] + work) / (RATE_PRIOR_SECONDS + seconds)
+
+
 def _numpy_work(weighted, m: int, w: int) -> float | None:
     """The relaxations of this solve when it should run on numpy (see
     :data:`NUMPY_FIRST_SECONDS`), else None."""
@@ -159,34 +169,31 @@ def _numpy_work(weighted, m: int, w: int) -> float | None:
         return None
     work = float(m) * (weighted.n_edges if weighted.is_sparse else float(w) * w)
     kind = "sparse" if weighted.is_sparse else "dense"
-    rate = _numpy_rate.get(kind, NUMPY_RATE_PRIOR[kind])
+    rate = numpy_rate(kind)
     if _planned is not None and _planned >= work and \
             _numpy_excess + _planned / rate - _planned / KERNEL_RATE_PRIOR[kind] <= NUMPY_FIRST_SECONDS:
         return work  # what numpy costs over the kernels, in this process so far and still to come, fits the load
-    if _numpy_seconds + work / rate > NUMPY_FIRST_SECONDS:
+    if numpy_seconds() + work / rate > NUMPY_FIRST_SECONDS:
         return None
     return work
 
 
 def _forward_numpy_timed(H0, weighted, R_steps, work: float):
-    """numpy's forward pass, its seconds and rate kept for the next :func:`_numpy_work`."""
-    global _numpy_seconds, _numpy_rate, _planned, _numpy_excess
+    """numpy's forward pass, its work and seconds kept for the next :func:`_numpy_work`."""
+    global _planned, _numpy_excess
     from dancekit.solve import forward_pass_numpy
 
     t = time.perf_counter()
     out = forward_pass_numpy(H0, weighted, R_steps)
     spent = time.perf_counter() - t
     kind = "sparse" if weighted.is_sparse else "dense"
-    _numpy_seconds += spent
     _numpy_excess += spent - work / KERNEL_RATE_PRIOR[kind]
     if _planned is not None:
         _planned -= work
-    if spent > 0:  # all numpy's passes so far, and the prior as if it were RATE_PRIOR_SECONDS more of them
+    if spent > 0:
         done = _numpy_done.setdefault(kind, [0.0, 0.0])
         done[0] += work
         done[1] += spent
-        _numpy_rate[kind] = ((RATE_PRIOR_SECONDS * NUMPY_RATE_PRIOR[kind] + done[0])
-                             / (RATE_PRIOR_SECONDS + done[1]))
     return out
 
 

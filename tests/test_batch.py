@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +21,33 @@ def _song(path, seconds=8.0, seed=0):
     s = demo_song(seconds, seed=seed)
     sf.write(path, np.asarray(s.samples, dtype=np.float32), 22050)
     return path
+
+
+@pytest.mark.slow
+def test_jobs_batch_dances_its_longest_song_in_this_process(tmp_path, monkeypatch):
+    """With --jobs 2 this process dances the longest song (with its pack, while the worker
+    starts) and the worker the other; every song reported once, in plan order."""
+    import dancekit.batch as B
+    from dancekit.pack import load_pack
+    from dancekit.plugins import host
+
+    short, long_ = _song(tmp_path / "a.wav", 8.0, seed=1), _song(tmp_path / "b.wav", 16.0, seed=2)  # 11 s, 15 s
+    here = []
+    real = B.dance_song
+
+    def recorded(song, *args, **kwargs):
+        here.append(Path(song).name)
+        return real(song, *args, **kwargs)
+
+    monkeypatch.setattr(B, "dance_song", recorded)
+    plan = B.plan_batch([short, long_], tmp_path / "out", "glb")
+    assert B.batch_order(plan, 2) == [1, 0] and B.batch_order(plan, 1) == [0, 1]
+    told = []
+    res = B.run_batch(plan, load_pack("starter", host()), "starter", tmp_path / "out", B.SynthSettings(),
+                      host().exporter_for("glb"), jobs=2, on_result=told.append)
+    assert here == ["b.wav"]  # a.wav went to the worker
+    assert [r["stem"] for r in res] == ["a", "b"] and all(r["status"] == "ok" for r in res)
+    assert sorted(r["stem"] for r in told) == ["a", "b"]
 
 
 def test_expand_songs_from_files_folders_and_lists(tmp_path):

@@ -261,8 +261,8 @@ def test_markers_validation_raises_only_dancekit_errors(m):
 def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
     """The compiled check (jsonschema-rs) only lets a markers object skip jsonschema: it
     must never pass one that jsonschema finds a problem in."""
-    from dancekit.markers import SCHEMA_NAME, _validator
-    from dancekit.resources import compiled_schema, schema_accepts
+    from dancekit.markers import SCHEMA_NAME
+    from dancekit.resources import compiled_schema, schema_accepts, schema_validator
 
     assert compiled_schema(SCHEMA_NAME) is not None  # a declared dependency
     base = {"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
@@ -273,7 +273,7 @@ def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
     # what jsonschema says is no array, jsonschema-rs would read as one: not plain JSON, not accepted
     assert not schema_accepts(SCHEMA_NAME, dict(base, beat_times=tuple(base["beat_times"])))
     if schema_accepts(SCHEMA_NAME, m):
-        assert not list(_validator().iter_errors(m))
+        assert not list(schema_validator(SCHEMA_NAME).iter_errors(m))
 
 
 @FUZZ

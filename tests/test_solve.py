@@ -456,7 +456,8 @@ W = Transitions.dense(rng.random((300, 300), dtype=np.float32)).weighted(0.6)
 work = 59 * 300 ** 2
 solver = sc.CpuSolver()
 sc.NUMPY_FIRST_SECONDS = 1.0
-sc._numpy_seconds = 0.999  # the budget nearly spent: without a plan, the next solve loads the kernels
+sc._numpy_done["dense"] = [sc.NUMPY_RATE_PRIOR["dense"] * 0.999, 0.999]  # the budget nearly spent, at the
+# prior's rate: without a plan, the next solve loads the kernels
 solver.plan(4 * work)   # a few ms a solve: all four fit the budget, numpy for all
 for _ in range(4):
     H, back = sc.forward_pass_cpu(R[0], W, R[1:])
@@ -481,22 +482,22 @@ rng = np.random.default_rng(3)
 R = rng.random((60, 300), dtype=np.float32)
 W = Transitions.dense(rng.random((300, 300), dtype=np.float32)).weighted(0.6)
 sc.NUMPY_FIRST_SECONDS = 1.0
-sc._numpy_seconds = 0.999
-sc._numpy_rate["dense"] = 59 * 300 ** 2 / 0.004
+sc.RATE_PRIOR_SECONDS = 0.0
+sc._numpy_done["dense"] = [59 * 300 ** 2 / 0.004 * 0.999, 0.999]  # 0.999 s spent, 4 ms a solve
 sc.KERNEL_RATE_PRIOR["dense"] = @K@
 sc.CpuSolver().plan(1000 * 59 * 300 ** 2)  # 4 s on numpy
 sc.forward_pass_cpu(R[0], W, R[1:])
 print("numba" in sys.modules)
 """
     # ... and across problems: numpy's excess over the kernels adds up to the load cost
-    code_many = code.replace('sc._numpy_seconds = 0.999', 'sc._numpy_seconds = sc._numpy_excess = 0.999')
+    code_many = code.replace('sc.RATE_PRIOR_SECONDS = 0.0', 'sc.RATE_PRIOR_SECONDS = 0.0; sc._numpy_excess = 0.999')
     code_many = code_many.replace('sc.CpuSolver().plan(1000 * 59 * 300 ** 2)  # 4 s on numpy',
                                   'sc.CpuSolver().plan(4 * 59 * 300 ** 2)')
     out = subprocess.run([sys.executable, "-c", code_many.replace("@K@", "1e12")], capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True"]
-    for kernel, loads in (("1e12", "True"), ('sc._numpy_rate["dense"]', "False")):
+    for kernel, loads in (("1e12", "True"), ('sc.numpy_rate("dense")', "False")):
         out = subprocess.run([sys.executable, "-c", code.replace("@K@", kernel)], capture_output=True,
                              text=True, timeout=300)
         assert out.returncode == 0, out.stderr
@@ -522,10 +523,10 @@ sc.NUMPY_FIRST_SECONDS = 0.05
 R1, W1 = problem(50, 300)          # 4.4e6 relaxations: ~0.005 s on numpy
 H1, back1 = sc.forward_pass_cpu(R1[0], W1, R1[1:])   # the numpy path
 print("numba" in sys.modules, sc._kernels is None)
-assert 0 < sc._numpy_seconds < sc.NUMPY_FIRST_SECONDS and sc._numpy_rate["dense"] > 0
-assert "sparse" not in sc._numpy_rate  # a dense pass's rate does not stand for a sparse one
+assert 0 < sc.numpy_seconds() < sc.NUMPY_FIRST_SECONDS and sc._numpy_done["dense"][0] > 0
+assert "sparse" not in sc._numpy_done  # a dense pass's rate does not stand for a sparse one
 R, W = problem(600, 800)           # 3.8e8: predicted past the budget at numpy's measured rate
-assert 599 * 800 ** 2 / sc._numpy_rate["dense"] > sc.NUMPY_FIRST_SECONDS
+assert 599 * 800 ** 2 / sc.numpy_rate("dense") > sc.NUMPY_FIRST_SECONDS
 H, back = sc.forward_pass_cpu(R[0], W, R[1:])
 Hr, br = forward_pass_numpy(R[0], W, R[1:])
 assert np.array_equal(H, Hr) and np.array_equal(back, br)
@@ -548,7 +549,7 @@ W = Transitions.dense(rng.random((300, 300), dtype=np.float32)).weighted(0.6)
 solves = 0
 while sc._kernels is None and solves < 10000:
     sc.forward_pass_cpu(R[0], W, R[1:]); solves += 1
-print(solves, sc._numpy_seconds)
+print(solves, sc.numpy_seconds())
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
