@@ -27,7 +27,8 @@ from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_t
                      pack_skeleton, resync_outliers)
 from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
-from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER, SELECTION_LEARNER
+from .defaults import (DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER,
+                       SELECTION_LEARNER)
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
@@ -200,8 +201,13 @@ def make_learner(learner_cls, seed: int, params: dict | None = None):
     return learner_cls(**kw)
 
 
-def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0) -> None:
+def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0,
+                     objective: str = DEFAULT_OBJECTIVE) -> None:
     """Raise :class:`ArgumentError` for out-of-range build options (cheap; before any work)."""
+    from .rating import OBJECTIVES
+
+    if objective not in OBJECTIVES:
+        raise ArgumentError(f"--objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     if not (0 <= min_motion < 1):
         raise ArgumentError(f"--min-motion must be in [0, 1) (a fraction of the median segment speed), "
                             f"got {min_motion}")
@@ -217,7 +223,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                description: str | None = None, rating: str = "descriptors",
                sync_method: str = "beats", solver: str = DEFAULT_SOLVER, segment_distances=None, plugins=None,
                balance_rule: str = DEFAULT_BALANCE, graph: str = "auto", client=None,
-               max_uses: int = DEFAULT_MAX_USES) -> dict:
+               max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -252,6 +258,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     max_uses : the synthesis's limit on the uses of one segment in a song, with
         which the balance is cross-validated (:func:`dancekit.solve.solve_varied`;
         recorded in the pack, synth's default)
+    objective : what the descriptor rating's learner fits (:data:`dancekit.rating.OBJECTIVES`):
+        ``rank`` (how the candidates for one music segment differ) or ``label`` (eq. 1 as is)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -273,7 +281,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     learner = learner or DEFAULT_LEARNERS[rating]
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
-    check_build_args(min_motion=min_motion, negative_ratio=negative_ratio)
+    check_build_args(min_motion=min_motion, negative_ratio=negative_ratio, objective=objective)
     check_out(out, name)
     created = created or build_time()  # a bad SOURCE_DATE_EPOCH fails before any work
     plugins = plugins or host()  # the flow resolves its providers here, once
@@ -303,7 +311,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         learned = paper_rating(feats, dist_fn, make, learner, learner_cls, plugins, st, rng,
                                negative_ratio=negative_ratio, seed=seed)
     else:
-        learned = descriptor_rating(corpus, dist_fn, make, learner, st, rng, seed=seed)
+        learned = descriptor_rating(corpus, dist_fn, make, learner, st, rng, seed=seed, objective=objective)
     with st.stage("graph"):
         built = motion_graph_of(corpus.library, graph, min_motion=min_motion, velocity_weight=graph_velocity_weight,
                                 keep_quantile=keep_quantile, seed=seed)
@@ -313,7 +321,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             balance = descriptor_balance(learned.training_rows, make, built.graph, built.successors,
                                          corpus.segment_take, learned.heldout, plugins.get("solver", solver),
                                          rule=balance_rule, edges=built.edges, jump=built.jump,
-                                         max_uses=max_uses)
+                                         max_uses=max_uses, objective=objective)
     with st.stage("write"):
         genres = sorted({a.genre or genre for a in corpus.library})
         library = LibraryArrays.from_takes(
@@ -476,7 +484,8 @@ class LearnedRating:
     per learner on held-out groups; training : the manifest's ``training`` entry;
     training_rows : the descriptor rating's training data
     (:func:`descriptor_training`; None for ``paper``); heldout : the takes the balance
-    is chosen on; pairs : motion-music pairs.
+    is chosen on; pairs : motion-music pairs; objective : what the descriptor rating's
+    learner was fitted to (:data:`dancekit.rating.OBJECTIVES`; None for ``paper``).
     """
 
     model: object
@@ -488,6 +497,7 @@ class LearnedRating:
     pairs: int
     training_rows: dict | None = None
     heldout: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    objective: str | None = None
 
 
 def paper_rating(feats: NormalisedFeatures, dist_fn, make, learner: str, learner_cls, plugins, st: Stages,
@@ -530,12 +540,12 @@ def paper_rating(feats: NormalisedFeatures, dist_fn, make, learner: str, learner
 
 
 def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, rng: np.random.Generator,
-                      seed: int) -> LearnedRating:
+                      seed: int, objective: str = "label") -> LearnedRating:
     """The descriptor rating (:mod:`dancekit.descriptors`): the motion prior against
-    reference music segments, the learner on pair descriptors, its accuracy against the
-    constant predictor and the prior alone, and the takes held out for the balance."""
+    reference music segments, the learner on pair descriptors fitted to ``objective``
+    (``rank`` or ``label``, :func:`fit_descriptor_model`), and the takes held out for the
+    balance."""
     from .balance import HELDOUT_TAKES
-    from .rating import accuracy_table
 
     seg_take, has_music = corpus.segment_take, corpus.segment_has_music
     music_ids = np.unique(seg_take[has_music])
@@ -544,20 +554,38 @@ def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, r
         if len(music_ids) >= 2 else np.zeros(0, dtype=np.int64)
     with st.stage("prior"):
         tr = descriptor_training(corpus.library, dist_fn, seg_take, has_music, rng, heldout)
-    with st.stage("learner"):
-        model = make().fit(tr["X"], tr["y"])
-        factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median")}
-        n_groups = len(np.unique(tr["row_music_take"]))
-        accuracy = accuracy_table(factories, tr["X"], tr["y"], folds=min(10, n_groups), seed=seed,
-                                  groups=tr["row_music_take"]) if n_groups >= 2 else {learner: None, "constant": None}
-        if n_groups >= 2:  # the motion prior alone, for comparison (not used by the rating)
-            accuracy["prior only"] = accuracy_table({"p": lambda: _FirstColumn(make)}, tr["X_all"], tr["y"],
-                                                    folds=min(10, n_groups), seed=seed,
-                                                    groups=tr["row_music_take"])["p"]
     P = int(has_music.sum())
     training = {"pairs": P, "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
                 "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean())}
-    return LearnedRating(model, np.zeros(0, dtype=np.int64), [], "descriptors", accuracy, training, P, tr, heldout)
+    with st.stage("learner"):
+        return fit_descriptor_model(
+            LearnedRating(None, np.zeros(0, dtype=np.int64), [], "descriptors", {}, training, P, tr, heldout),
+            make, learner, objective, seed)
+
+
+def fit_descriptor_model(learned: LearnedRating, make, learner: str, objective: str, seed: int) -> LearnedRating:
+    """``learned`` with its learner fitted to ``objective`` (``rank`` or ``label``,
+    :func:`objective_rows`) on all its training rows, and the accuracy table: eq. 2 of
+    the learner, the constant predictor and the motion prior alone, cross-validated over
+    music takes on the objective's own targets."""
+    from dataclasses import replace
+
+    from .rating import accuracy_table
+
+    tr = learned.training_rows
+    X, y = objective_rows(tr, make, objective)
+    model = make().fit(X, y)
+    factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median")}
+    n_groups = len(np.unique(tr["row_music_take"]))
+    accuracy = accuracy_table(factories, X, y, folds=min(10, n_groups), seed=seed,
+                              groups=tr["row_music_take"]) if n_groups >= 2 else {learner: None, "constant": None}
+    if n_groups >= 2:  # the motion prior alone, for comparison (not used by the rating)
+        accuracy["prior only"] = accuracy_table({"p": lambda: _FirstColumn(make)},
+                                                *objective_rows(tr, make, objective, X=tr["X_all"]),
+                                                folds=min(10, n_groups), seed=seed,
+                                                groups=tr["row_music_take"])["p"]
+    return replace(learned, model=model, accuracy=accuracy, objective=objective,
+                   training={**learned.training, "objective": objective})
 
 
 @dataclass
@@ -691,7 +719,7 @@ def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, bal
                   **({} if sparse else {"keep_quantile": keep_quantile}),
                   "min_motion": min_motion, "still_segments": int(built.still.sum()),
                   "median_segment_speed_mps": round(float(np.median(built.speed)), 4)},
-        "rating": rating_entry(rating, learned.training_rows, balance, max_uses),
+        "rating": rating_entry(rating, learned.training_rows, balance, max_uses, learned.objective or "label"),
         "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in corpus.music_takes])),
         "takes": take_entries,
     }
@@ -746,7 +774,8 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     ``duration_s``, ``bar_phase``, ``music_intensity``), the reference
     indices and their ``distances (S, R)``, per-take distance sums, the
     prior's mean/std, and the training rows ``X (N, 4)``, ``y (N,)``,
-    ``row_music_take``, ``row_motion_take``.
+    ``row_music_take``, ``row_motion_take``, ``row_reference`` (the row's reference
+    music segment, an index into ``refs``).
     """
     from .descriptors import (MUSIC_CONTEXT, motion_prior, music_context, music_intensity, music_metric,
                               neighbour_weights, normalised_rank, pair_descriptors, song_music_vectors)
@@ -802,13 +831,14 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
             "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
             "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
             "ref_music": ref_music, "music_metric": metric, "neighbours_z": nbr_z.astype(np.float32), "beat_alignment": beat_align,
-            "row_motion_take": seg_take[u]}
+            "row_motion_take": seg_take[u], "row_reference": r_of_k}
 
 
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
                        heldout: np.ndarray, solver, rule: str = DEFAULT_BALANCE, edges: EdgeList | None = None,
-                       jump: float | None = None, max_uses: int = 0) -> dict:
-    """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`).
+                       jump: float | None = None, max_uses: int = 0, objective: str = "label") -> dict:
+    """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`)
+    of the rating fitted to ``objective`` (:func:`objective_rows`).
 
     Each held-out take gets a model fitted without it and a motion prior that
     leaves it out; its own segments are not candidates. With two takes no row
@@ -843,7 +873,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         if not keep.any():  # two takes: every row pairs one's music with the other's motion
             keep = tr["row_music_take"] != t  # the held-out music stays out; its motion is no candidate
             partial.append(int(t))
-        model = make().fit(tr["X"][keep], tr["y"][keep])
+        model = make().fit(*objective_rows(tr, make, objective, keep))
         prior_t = _leave_out_prior(tr["per_take_sum"], tr["per_take_n"], nodes, np.full(W, t), seg_take[nodes])
         pz = np.zeros(len(seg_take))
         pz[nodes] = (prior_t - tr["prior_mean_m"]) / tr["prior_std_m"]
@@ -896,6 +926,27 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     return out
 
 
+def objective_rows(tr: dict, make, objective: str, keep: np.ndarray | None = None, X: np.ndarray | None = None):
+    """The training rows ``(X (N, K), y (N,))`` the descriptor rating's learner is fitted
+    on for ``objective``, ``rank`` or ``label`` (:data:`dancekit.rating.OBJECTIVES`).
+
+    ``keep (rows,)`` bool selects rows (a held-out fit), ``X`` replaces ``tr["X"]`` (the
+    accuracy table's prior-only rows). ``rank`` moves each reference music segment's
+    rows onto the overall mean (:func:`dancekit.rating.within_groups`), descriptors too
+    when the learner is linear (:attr:`dancekit.plugins.Learner.linear`).
+    """
+    from .rating import within_groups
+
+    X = tr["X"] if X is None else X
+    y = tr["y"]
+    if keep is not None:
+        X, y = X[keep], y[keep]
+    if objective == "label":
+        return X, y
+    groups = tr["row_reference"] if keep is None else tr["row_reference"][keep]
+    return within_groups(X, y, groups, features=bool(getattr(make(), "linear", False)))
+
+
 class _FirstColumn:
     """A learner on the first descriptor only (the motion prior), for the accuracy table."""
 
@@ -910,7 +961,8 @@ class _FirstColumn:
         return self.model_.predict(np.asarray(X)[:, :1])
 
 
-def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: int = DEFAULT_MAX_USES) -> dict:
+def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: int = DEFAULT_MAX_USES,
+                 objective: str = "label") -> dict:
     """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance and
     the use limit (``max_uses``) synth applies, with which the balance was chosen."""
     from .descriptors import DESCRIPTOR_NAMES
@@ -922,6 +974,7 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
     from .descriptors import BEAT_WEIGHT, MUSIC_CONTEXT, RATING_DESCRIPTORS
 
     entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES), "beat_weight": BEAT_WEIGHT,
+             "objective": objective,
              "music_context": MUSIC_CONTEXT,
              "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),

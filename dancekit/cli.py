@@ -15,7 +15,7 @@ import numpy as np
 import typer
 
 from .errors import DancekitError
-from .defaults import DEFAULT_BALANCE, DEFAULT_GAP, DEFAULT_MAX_USES, DEFAULT_SOLVER
+from .defaults import DEFAULT_BALANCE, DEFAULT_GAP, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER
 from .storage import build_time
 from .plugins import host
 
@@ -197,6 +197,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    rating: str = typer.Option("descriptors", help="Rating: descriptors (music neighbours, motion prior, intensity, tempo, bar phase) or paper (correlation coefficients, mRMR)."),
                    sync: str = typer.Option("beats", help="Motion-to-music clock: beats (music beats on the dancer's kinetic minima) or envelope (onset cross-correlation)."),
                    balance: str = typer.Option(DEFAULT_BALANCE, "--balance", help="Music weight of the descriptor rating: follow (the default: the lowest held-out W whose dance follows the music's loudness at least as closely as the held-out dancers do), w (the largest whose held-out W is within 2 % of the lowest), energy (the dance as energetic as the held-out dancers: fewer planted feet and calm repeats, lower G)."),
+                   objective: str = typer.Option(DEFAULT_OBJECTIVE, "--objective", help="What the descriptor rating's learner fits: label (the default: the eq.-1 label of every pair as it is) or rank (how the candidates for one music segment differ from each other)."),
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
                    max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times synth dances one captured segment in a song (0: no limit, the paper's plain optimum); the balance is cross-validated with it and the pack keeps it as synth's default."),
@@ -211,7 +212,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     """Learn a genre from captured dance and its music into a genre pack."""
     from .build import build_pack, check_build_args
 
-    check_build_args(min_motion=min_motion, negative_ratio=negatives)  # before reading any take
+    check_build_args(min_motion=min_motion, negative_ratio=negatives, objective=objective)  # before reading any take
     from .solve import check_max_uses
 
     check_max_uses(max_uses)
@@ -227,7 +228,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                              negative_ratio=negatives, motion_only=tuple(motion_only),
                              min_motion=min_motion, use_cache=not no_cache, progress=progress,
                              rating=rating, sync_method=sync, balance_rule=balance, graph=graph,
-                             client=client, max_uses=max_uses)
+                             client=client, max_uses=max_uses, objective=objective)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
@@ -301,11 +302,12 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
     r = m.get("rating") if isinstance(m.get("rating"), dict) else {"kind": "paper"}
     if r.get("kind") == "descriptors":
         typer.echo(f"  rating descriptors ({', '.join(r.get('descriptors_used') or r.get('descriptors') or [])}), "
-                   f"learner {m['learner']['name']}; lambda {r.get('lambda')}, successor cost "
+                   f"learner {m['learner']['name']} fitted to {r.get('objective', 'label')}; lambda {r.get('lambda')}, successor cost "
                    f"{r.get('successor_cost')}, music weight {r.get('music_weight')}, beat weight {r.get('beat_weight')}")
     else:
         typer.echo(f"  rating paper, learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
-    typer.echo("  accuracy: " + ", ".join(f"{k} {v}" for k, v in m["accuracy"].items()))
+    on = " (eq. 2 on the rank objective's targets)" if r.get("objective") == "rank" else ""
+    typer.echo(f"  accuracy{on}: " + ", ".join(f"{k} {v}" for k, v in m["accuracy"].items()))
     for t in m["takes"]:
         s = t.get("sync") or {}
         typer.echo(f"  take {t['name']:<14} {t['genre']:<8} {t['frames']:>6} frames, {t.get('segments', 0):>4} segments"
@@ -674,6 +676,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              seed: int = typer.Option(0, help="Random seed."),
              rating: str = typer.Option("descriptors", help="Rating of the evaluation packs: descriptors or paper."),
              balance: str = typer.Option(DEFAULT_BALANCE, "--balance", help="Music weight of the evaluation packs: follow, w or energy (see build-pack)."),
+             objective: str = typer.Option(DEFAULT_OBJECTIVE, "--objective", help="What the evaluation packs' rating fits: label or rank (see build-pack)."),
              learner: Optional[str] = typer.Option(None, help="Learner for the evaluation packs (default ridge)."),
              sync: str = typer.Option("beats", help="Motion-to-music clock: beats or envelope."),
              walks: int = typer.Option(10, help="Independent walks averaged for random and sms."),
@@ -687,6 +690,9 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
     from .solve import check_max_uses
 
     check_max_uses(max_uses)  # before reading any take
+    from .build import check_build_args
+
+    check_build_args(objective=objective)
     known = None
     if starter:
         if data or test:
@@ -711,7 +717,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
         result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                           test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
                           learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
-                          balance_rule=balance, max_uses=max_uses,
+                          balance_rule=balance, max_uses=max_uses, objective=objective,
                           unit=unit, foot_lock=not no_foot_lock)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)

@@ -19,6 +19,10 @@ DEFAULT_MAX_USES = 4
 #: loudness at least as closely as the held-out dancers do. Chosen on tang2018
 #: leave-one-song-out: waltz intensity correlation 0.009 (rule w) -> 0.211 at G 0.264 -> 0.258.
 DEFAULT_BALANCE = "follow"
+#: What the descriptor rating's learner fits (``build-pack --objective``,
+#: :data:`dancekit.rating.OBJECTIVES`): ``label``, the eq.-1 label of every training pair.
+#: ``rank`` was measured against it on tang2018 leave-one-song-out (the rating module).
+DEFAULT_OBJECTIVE = "label"
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
 #: The rating's learner per rating kind (``build-pack --rating``).

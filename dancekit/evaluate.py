@@ -83,7 +83,7 @@ from pathlib import Path
 
 import numpy as np
 from .filters import gaussian_filter1d
-from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_SOLVER
+from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER
 
 from .errors import ArgumentError, DancekitError
 from .balance import intensity_correlation
@@ -535,7 +535,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     capture["music_meter"] = analysis.info.get("beats_per_bar") if analysis.info.get("unit") != "bar" \
         else (analysis.info.get("beats_per_bar") if analysis.info.get("bar_source") == "music" else None)
     figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
-               "capture": capture, "methods": {}, "balance": dict(ctx.balance)}
+               "capture": capture, "methods": {},
+               "balance": dict(ctx.balance, objective=(pack.manifest.get("rating") or {}).get("objective"))}
     D = ctx.capture_distances
     pct = (np.argsort(np.argsort(D, axis=1), axis=1) / max(ctx.w - 1, 1)) * 100.0
 
@@ -660,7 +661,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
              foot_lock: bool = True, plugins=None, balance_rule: str = DEFAULT_BALANCE,
-             max_uses: int = DEFAULT_MAX_USES) -> dict:
+             max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -685,6 +686,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         pack's cross-validated lambda and successor cost)
     max_uses : ours' (and the packs' balance's) limit on the uses of one
         segment in a song (:func:`dancekit.solve.solve_varied`; 0: the plain optimum)
+    objective : what the packs' descriptor rating fits (:data:`dancekit.rating.OBJECTIVES`)
     walks : independent walks averaged for the stochastic baselines
     known : the scripted answer of generated takes, name ->
         :func:`dancekit.starter.choreographer.beat_families` (``data_paths``
@@ -720,6 +722,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     from .solve import check_max_uses
 
     max_uses = check_max_uses(max_uses)  # before the takes' analysis
+    from .build import check_build_args
+
+    check_build_args(objective=objective)
     if unit not in ("auto", "beat", "bar"):
         raise ArgumentError(f"--unit must be auto, beat or bar, got {unit!r}")
     rng = np.random.default_rng(seed)
@@ -804,7 +809,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                                      unit=unit, negative_ratio=negative_ratio, learner_params=learner_params,
                                      rating=rating, sync_method=sync_method, solver=solver,
                                      segment_distances=table, plugins=plugins, balance_rule=balance_rule,
-                                     max_uses=max_uses)
+                                     max_uses=max_uses, objective=objective)
                 pack = load_pack(out, plugins)
                 accuracies.append(summary["accuracy"])
                 if test_paths:
@@ -830,7 +835,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                   test_takes=[analysed[tp].name for tp, _ in plans])
     result["settings"] = {
         "rating": rating, "balance": balance_rule, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
-        "max_uses": max_uses,
+        "max_uses": max_uses, "objective": objective,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
         "unit": unit, "meter": meter, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,
@@ -927,7 +932,8 @@ def format_table(result: dict) -> str:
             "| seams on bar | diversity |")
     settings = result.get("settings", {})
     lines = [f"**{result.get('genre', '')}**: {result.get('protocol', '')}, {result.get('folds', len(result['per_song']))} "
-             f"held-out songs; rating {settings.get('rating', '?')}, learner {settings.get('learner', '?')}, "
+             f"held-out songs; rating {settings.get('rating', '?')}, learner {settings.get('learner', '?')} "
+             f"(objective {settings.get('objective', 'label')}), "
              f"clock {settings.get('sync', '?')}; ours dances a segment at most {settings.get('max_uses', '?')} times "
              f"a song (0: no limit); random and sms: mean of {settings.get('walks', 1)} walks per song; "
              f"p = paired Wilcoxon vs dancekit", "", head, "|" + "---|" * 19]

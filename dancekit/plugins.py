@@ -140,6 +140,11 @@ class Learner:
 
     name: str = ""
     description: str = ""
+    #: True when ``predict`` is affine in ``X`` (:meth:`linear_coefficients` gives it once
+    #: fitted). The descriptor rating's ``rank`` objective then centres the descriptors of
+    #: each music segment's rows as well as their labels
+    #: (:func:`dancekit.rating.within_groups`).
+    linear: bool = False
 
     def fit(self, X, y):  # pragma: no cover - interface
         """Fit on ``X (N, K)`` float, labels ``y (N,)`` in [0, 1]; return self."""

@@ -89,6 +89,69 @@ def training_set(n_pairs: int, pair_genre, dist_fn: Callable[[np.ndarray, np.nda
             np.concatenate([np.zeros(n), neg_labels]))
 
 
+#: What the descriptor rating's learner is fitted to (``build-pack --objective``):
+#:
+#: ``label`` (the default, :data:`dancekit.defaults.DEFAULT_OBJECTIVE`)
+#:     the eq.-1 label of every training row as it is.
+#: ``rank``
+#:     how the candidates for one music segment differ from each other: each
+#:     reference music segment's rows have their mean label (and, for a linear
+#:     learner, their mean descriptors) replaced by the overall mean
+#:     (:func:`within_groups`). The rating is only used to choose among the
+#:     candidates for a music segment, and the pointwise fit lets differences
+#:     *between* music segments set the coefficients: on tang2018 it gives the tempo
+#:     mismatch a negative weight (waltz -0.052: a segment that must be time-warped
+#:     more is rated better); within segments the weight is -0.009.
+#:
+#: Measured on tang2018, leave one song out (``dancekit eval --objective``), label -> rank:
+#: held-out Spearman of the rating with ``Dist_m`` waltz 0.424 -> 0.451, cha-cha
+#: 0.490 -> 0.498; but G waltz 0.258 -> 0.246 and cha-cha 0.143 -> 0.114, and the
+#: dance followed the waltz music's loudness far less (intensity correlation 0.180 ->
+#: 0.048, captures 0.057): the balance's cross-validation chose smaller music
+#: weights. Choosing the objective per pack by the balance's held-out ``W`` was
+#: no better (waltz G 0.254, cha-cha 0.135). So ``label`` stays the default.
+OBJECTIVES = ("label", "rank")
+
+
+def within_groups(X, y, groups, features: bool = True):
+    """Rows with each group's mean moved onto the overall mean (the *within* transform).
+
+    For a linear learner with an intercept, fitting ``X'`` to ``y'`` gives the
+    fixed-effects estimate: the coefficients of how rows of one group differ,
+    with nothing learnt from how the groups' means differ; its intercept keeps
+    predictions on the labels' scale. ``features=False`` moves the labels only
+    (for a learner that is not linear, whose splits must see the descriptors as
+    they are).
+
+    Parameters
+    ----------
+    X : (N, K) float, descriptors
+    y : (N,) float, labels
+    groups : (N,) int, the group of each row (its reference music segment)
+
+    Returns
+    -------
+    X' (N, K), y' (N,) float64
+    """
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    g = np.asarray(groups)
+    if X.ndim != 2 or y.shape != (len(X),) or g.shape != (len(X),):
+        raise ArgumentError(f"within_groups needs X (N, K), y (N,) and groups (N,), got {X.shape}, {y.shape}, "
+                            f"{g.shape}")
+    if len(y) == 0:
+        return X.copy(), y.copy()
+    _, gi = np.unique(g, return_inverse=True)
+    gi = gi.ravel()
+    n = np.bincount(gi).astype(float)
+    y_out = y - (np.bincount(gi, y) / n)[gi] + y.mean()
+    if not features:
+        return X.copy(), y_out
+    means = np.stack([np.bincount(gi, X[:, c], minlength=len(n)) / n for c in range(X.shape[1])], axis=1) \
+        if X.shape[1] else np.zeros((len(n), 0))
+    return X - means[gi] + X.mean(axis=0), y_out
+
+
 def fold_assignment(n: int, folds: int = 10, seed: int = 0) -> np.ndarray:
     """Fold number ``(n,)`` of each example: a seeded shuffle cut into ``folds`` near-equal parts."""
     if folds < 2 or folds > n:

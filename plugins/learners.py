@@ -703,6 +703,7 @@ class RidgeLearner(_Estimator, Learner):
     """
 
     name = "ridge"
+    linear = True
 
     def __init__(self, alpha: float = 1.0):
         self.alpha = alpha

@@ -336,3 +336,66 @@ def test_balance_solves_every_grid_point_under_the_use_limit():
     varied = choose_balance(lambda k, mw: R.copy(), [truth], costs, succ, 1.0, solver, max_uses=2, **kw)
     assert all(r["W"] == pytest.approx(0.2) for r in plain["table"])
     assert all(r["W"] > 0.3 for r in varied["table"])
+
+
+def _confounded_rows(n_groups=40, rows=24, seed=0):
+    """Rows whose groups (music segments) differ in a way that reverses a descriptor's effect:
+    within a group, a larger descriptor means a larger label (slope +0.5), while the groups
+    with a larger mean descriptor have far smaller labels (slope -2 between groups)."""
+    rng = np.random.default_rng(seed)
+    g = np.repeat(np.arange(n_groups), rows)
+    centre = rng.normal(0, 1, n_groups)
+    x = centre[g] + rng.normal(0, 0.3, len(g))
+    y = 0.5 * (x - centre[g]) - 2.0 * centre[g] + rng.normal(0, 0.05, len(g))
+    other = rng.normal(0, 1, len(g))  # a descriptor that carries nothing
+    return np.column_stack([x, other]), y, g
+
+
+def test_within_groups_fits_how_candidates_of_one_music_segment_differ():
+    from sklearn.linear_model import Ridge
+
+    from dancekit.rating import within_groups
+
+    X, y, g = _confounded_rows()
+    pointwise = Ridge(alpha=1.0).fit(X, y).coef_[0]
+    Xw, yw = within_groups(X, y, g)
+    within = Ridge(alpha=1.0).fit(Xw, yw)
+    assert pointwise < 0  # the pairs' labels across music segments give the wrong sign
+    assert within.coef_[0] == pytest.approx(0.5, abs=0.03)
+    # every group's mean is the overall mean; the rows inside a group keep their differences
+    for k in (0, 7):
+        np.testing.assert_allclose(Xw[g == k].mean(axis=0), X.mean(axis=0), atol=1e-12)
+        assert yw[g == k].mean() == pytest.approx(y.mean(), abs=1e-12)
+        np.testing.assert_allclose(np.diff(yw[g == k]), np.diff(y[g == k]), atol=1e-12)
+    # predictions stay on the labels' scale: their mean over the rows is the labels' mean
+    assert within.predict(X).mean() == pytest.approx(y.mean(), abs=0.05)
+    # labels only (a learner that is not linear sees its descriptors as they are)
+    Xl, yl = within_groups(X, y, g, features=False)
+    np.testing.assert_array_equal(Xl, X)
+    np.testing.assert_allclose(yl, yw)
+    with pytest.raises(ArgumentError, match="groups"):
+        within_groups(X, y, g[:-1])
+
+
+def test_objective_rows_rank_and_label():
+    from dancekit.build import objective_rows
+    from dancekit_plugins.learners import BoostedLearner, RidgeLearner
+
+    X, y, g = _confounded_rows(n_groups=6, rows=5)
+    tr = {"X": X, "y": y, "row_reference": g}
+    Xo, yo = objective_rows(tr, RidgeLearner, "label")
+    assert Xo is X and yo is y
+    keep = g < 4
+    Xr, yr = objective_rows(tr, RidgeLearner, "rank", keep)
+    assert len(yr) == keep.sum()
+    np.testing.assert_allclose(Xr[g[keep] == 1].mean(axis=0), X[keep].mean(axis=0), atol=1e-12)
+    Xb, yb = objective_rows(tr, BoostedLearner, "rank", keep)  # not linear: labels only
+    np.testing.assert_array_equal(Xb, X[keep])
+    np.testing.assert_allclose(yb, yr)
+
+
+def test_build_and_eval_refuse_an_unknown_objective(tmp_path):
+    for cmd in (["build-pack", str(tmp_path), "--genre", "waltz", "--out", str(tmp_path / "p")],
+                ["eval", str(tmp_path), "--genre", "waltz"]):
+        assert main(cmd + ["--objective", "pairs"]) == 2
+        assert not (tmp_path / "p").exists()

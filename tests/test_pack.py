@@ -456,3 +456,24 @@ def test_one_take_with_music_and_a_motion_only_take_builds(tmp_path):
     m = json.loads((out / "pack.json").read_text())
     assert [t["name"] for t in m["takes"]] == ["DANCE_W_20", "DANCE_W_23"]
     assert m["training"]["references"] == summary["pairs"]  # only W_20's music is a reference
+
+
+
+def test_rank_objective_builds_a_rating_that_ranks_the_candidates_of_a_music_segment(small_pack, tmp_path):
+    """``--objective rank`` fits how the candidates for one music segment differ: the pack
+    says so, its coefficients are not the label fit's, and on the objective's own targets
+    it beats the constant predictor under take-grouped cross-validation."""
+    from dancekit.build import build_pack
+
+    label_dir, _ = small_pack
+    root = data_dir("tang2018")
+    out = tmp_path / "rank"
+    build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3, objective="rank")
+    m = json.loads((out / "pack.json").read_text())
+    jsonschema.validate(m, load_schema("pack.schema.json"))
+    assert m["rating"]["objective"] == "rank" and m["training"]["objective"] == "rank"
+    assert json.loads((label_dir / "pack.json").read_text())["rating"]["objective"] == "label"
+    assert m["accuracy"]["ridge"] > m["accuracy"]["constant"], m["accuracy"]
+    rank, label = load_pack(out, host()).model, load_pack(label_dir, host()).model
+    assert not np.allclose(rank.coef_, label.coef_)
+    assert main(["pack", "info", str(out)]) == 0
