@@ -674,6 +674,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              out: Path = typer.Option(Path("eval-out"), help="Folder for the table (markdown, JSON)."),
              plots: Optional[Path] = typer.Option(None, help="Folder for PNG plots."),
              seed: int = typer.Option(0, help="Random seed."),
+             seeds: int = typer.Option(1, "--seeds", help="Run the whole evaluation this many times, at --seed, --seed + 1, ..., and report each method's G and W over the runs (the table and plots are the first run's)."),
              rating: str = typer.Option("descriptors", help="Rating of the evaluation packs: descriptors or paper."),
              balance: str = typer.Option(DEFAULT_BALANCE, "--balance", help="Music weight of the evaluation packs: follow, w or energy (see build-pack)."),
              objective: str = typer.Option(DEFAULT_OBJECTIVE, "--objective", help="What the evaluation packs' rating fits: label or rank (see build-pack)."),
@@ -686,10 +687,11 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times ours dances one segment in a song (0: the paper's plain optimum); the evaluation packs' balance is chosen with it."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
-    from .evaluate import evaluate, format_table
+    from .evaluate import check_seeds, evaluate_seeds, format_table
     from .solve import check_max_uses
 
     check_max_uses(max_uses)  # before reading any take
+    check_seeds(seeds)
     from .build import check_build_args
 
     check_build_args(objective=objective)
@@ -714,11 +716,12 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
         if not takes:
             raise DancekitError(f"no takes of genre {genre!r} in {', '.join(map(str, data))}")
     with _progress(not as_json) as progress:
-        result = evaluate(takes, genre, [m.strip() for m in methods.split(",") if m.strip()], folds=folds,
-                          test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
-                          learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
-                          balance_rule=balance, max_uses=max_uses, objective=objective,
-                          unit=unit, foot_lock=not no_foot_lock)
+        result = evaluate_seeds(takes, genre, seeds=seeds,
+                                methods=[m.strip() for m in methods.split(",") if m.strip()], folds=folds,
+                                test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
+                                learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
+                                balance_rule=balance, max_uses=max_uses, objective=objective,
+                                unit=unit, foot_lock=not no_foot_lock)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
     from .clip import write_atomic

@@ -854,6 +854,45 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     return result
 
 
+#: Most seeds one ``eval --seeds`` call runs.
+MAX_SEEDS = 20
+
+
+def check_seeds(seeds) -> int:
+    """``seeds`` as an int in [1, :data:`MAX_SEEDS`], else :class:`ArgumentError`."""
+    if isinstance(seeds, bool) or not isinstance(seeds, (int, np.integer)) or not 1 <= seeds <= MAX_SEEDS:
+        raise ArgumentError(f"--seeds must be a whole number of runs from 1 to {MAX_SEEDS}, got {seeds!r}")
+    return int(seeds)
+
+
+def evaluate_seeds(data_paths, genre: str, seeds: int = 1, seed: int = 0, plots_dir=None, **kwargs) -> dict:
+    """:func:`evaluate` run ``seeds`` times, at ``seed``, ``seed + 1``, ...
+
+    Everything random in an evaluation follows its seed: the packs' training rows,
+    held-out takes and music metric, and the baselines' walks. Their effect on G is of
+    the size of the changes one measures (tang2018 waltz, ours: G 0.258 at seed 0, 0.231
+    at seed 1), so a change is judged over several seeds.
+
+    Returns the first run's result (its plots, if ``plots_dir``) with ``over_seeds``
+    added when ``seeds > 1``: ``seeds`` (list) and, per method, the runs' mean ``W``
+    and ``G`` (``runs``) with their mean and standard deviation.
+    """
+    seeds = check_seeds(seeds)
+    runs = [evaluate(data_paths, genre, seed=seed + k, plots_dir=plots_dir if k == 0 else None, **kwargs)
+            for k in range(seeds)]
+    result = runs[0]
+    if seeds > 1:
+        def spread(values):
+            v = np.asarray(values, dtype=float)
+            return {"runs": [float(x) for x in v], "mean": float(v.mean()), "std": float(v.std(ddof=1))}
+
+        result["over_seeds"] = {
+            "seeds": [seed + k for k in range(seeds)],
+            "methods": {m: {f: spread([r["summary"][m][f]["mean"] for r in runs]) for f in ("W", "G")}
+                        for m in result["methods"]}}
+    return result
+
+
 def aggregate(per_song: list[dict], extras: list[dict], method_names: list[str], accuracies: list[dict]) -> dict:
     """Mean/std tables, Wilcoxon p-values, diversity, pooled coverage and learner accuracy."""
     summary = {}
@@ -995,6 +1034,12 @@ def format_table(result: dict) -> str:
     ho = result.get("heldout_learner", {})
     if ho:
         lines += ["Held-out song: " + ", ".join(f"{k} {_fmt(v)}" for k, v in ho.items())]
+    over = result.get("over_seeds")
+    if over:
+        lines += ["", f"Over seeds {', '.join(map(str, over['seeds']))} (the table is seed {over['seeds'][0]}'s): "
+                  + "; ".join(f"{m} G " + " / ".join(f"{g:.3f}" for g in v["G"]["runs"])
+                              + f" ({v['G']['mean']:.3f} ± {v['G']['std']:.3f}), W {v['W']['mean']:.4f} ± "
+                              f"{v['W']['std']:.4f}" for m, v in over["methods"].items())]
     t = result.get("timings_s")
     if t:
         lines += ["Timings (s): " + ", ".join(f"{k} {v}" for k, v in t.items())]

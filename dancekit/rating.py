@@ -105,11 +105,13 @@ def training_set(n_pairs: int, pair_genre, dist_fn: Callable[[np.ndarray, np.nda
 #:
 #: Measured on tang2018, leave one song out (``dancekit eval --objective``), label -> rank:
 #: held-out Spearman of the rating with ``Dist_m`` waltz 0.424 -> 0.451, cha-cha
-#: 0.490 -> 0.498; but G waltz 0.258 -> 0.246 and cha-cha 0.143 -> 0.114, and the
-#: dance followed the waltz music's loudness far less (intensity correlation 0.180 ->
-#: 0.048, captures 0.057): the balance's cross-validation chose smaller music
-#: weights. Choosing the objective per pack by the balance's held-out ``W`` was
-#: no better (waltz G 0.254, cha-cha 0.135). So ``label`` stays the default.
+#: 0.490 -> 0.498, rumba 0.575 -> 0.578; G waltz 0.258 -> 0.246, cha-cha 0.143 -> 0.114,
+#: rumba 0.189 -> 0.210, and the dance followed the waltz music's loudness far less
+#: (intensity correlation 0.180 -> 0.048, captures 0.057): the balance's
+#: cross-validation chose smaller music weights. Choosing the objective per pack by
+#: the balance's held-out ``W`` was no better (waltz G 0.254, cha-cha 0.135, rumba
+#: 0.194). These G differences are within what the evaluation's seed alone moves
+#: (waltz, label: 0.258 at seed 0, 0.231 at seed 1). So ``label`` stays the default.
 OBJECTIVES = ("label", "rank")
 
 

@@ -306,3 +306,30 @@ def test_eval_refuses_a_bad_use_limit_before_any_work(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "--max-uses" in err, err
     assert not out.exists()
+
+
+def test_eval_over_seeds_reports_each_run_and_their_spread(tmp_path, capsys):
+    """``--seeds N`` runs the whole evaluation at seed, seed + 1, ...: each run's G is the
+    one a single evaluation at that seed gives, and the table shows them."""
+    from dancekit.starter.choreographer import starter_takes
+
+    takes = starter_takes(n_songs=3, seconds=20, seed=0)
+    res = ev.evaluate_seeds(takes, "starter", seeds=2, seed=4, methods=["dancekit"], walks=2)
+    over = res["over_seeds"]
+    assert over["seeds"] == [4, 5]
+    again = ev.evaluate(takes, "starter", ["dancekit"], seed=5, walks=2)
+    for m in ("dancekit", "random", "oracle"):
+        G = over["methods"][m]["G"]
+        assert G["runs"][0] == pytest.approx(res["summary"][m]["G"]["mean"])
+        assert G["runs"][1] == pytest.approx(again["summary"][m]["G"]["mean"])
+        assert G["mean"] == pytest.approx(np.mean(G["runs"])) and G["std"] >= 0
+    assert over["methods"]["dancekit"]["W"]["runs"][0] != over["methods"]["random"]["W"]["runs"][0]
+    assert "Over seeds 4, 5" in ev.format_table(res)
+    from dancekit.cli import main
+    from dancekit.errors import ArgumentError
+
+    for bad in (0, 21, 1.5, True):
+        with pytest.raises(ArgumentError, match="--seeds"):
+            ev.check_seeds(bad)
+    assert main(["eval", str(tmp_path), "--genre", "waltz", "--seeds", "0"]) == 2
+    assert "--seeds" in capsys.readouterr().err
