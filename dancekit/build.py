@@ -543,9 +543,11 @@ def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, r
                       seed: int, objective: str = "label") -> LearnedRating:
     """The descriptor rating (:mod:`dancekit.descriptors`): the motion prior against
     reference music segments, the learner on pair descriptors fitted to ``objective``
-    (``rank`` or ``label``, :func:`fit_descriptor_model`), and the takes held out for the
-    balance."""
+    (``label`` or ``rank``, :func:`objective_rows`), its accuracy against the constant
+    predictor and the prior alone (eq. 2 on the objective's own targets, cross-validated
+    over music takes), and the takes held out for the balance."""
     from .balance import HELDOUT_TAKES
+    from .rating import accuracy_table
 
     seg_take, has_music = corpus.segment_take, corpus.segment_has_music
     music_ids = np.unique(seg_take[has_music])
@@ -554,38 +556,24 @@ def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, r
         if len(music_ids) >= 2 else np.zeros(0, dtype=np.int64)
     with st.stage("prior"):
         tr = descriptor_training(corpus.library, dist_fn, seg_take, has_music, rng, heldout)
+    with st.stage("learner"):
+        X, y = objective_rows(tr, make, objective)
+        model = make().fit(X, y)
+        factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median")}
+        n_groups = len(np.unique(tr["row_music_take"]))
+        accuracy = accuracy_table(factories, X, y, folds=min(10, n_groups), seed=seed,
+                                  groups=tr["row_music_take"]) if n_groups >= 2 else {learner: None, "constant": None}
+        if n_groups >= 2:  # the motion prior alone, for comparison (not used by the rating)
+            accuracy["prior only"] = accuracy_table({"p": lambda: _FirstColumn(make)},
+                                                    *objective_rows(tr, make, objective, X=tr["X_all"]),
+                                                    folds=min(10, n_groups), seed=seed,
+                                                    groups=tr["row_music_take"])["p"]
     P = int(has_music.sum())
     training = {"pairs": P, "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
-                "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean())}
-    with st.stage("learner"):
-        return fit_descriptor_model(
-            LearnedRating(None, np.zeros(0, dtype=np.int64), [], "descriptors", {}, training, P, tr, heldout),
-            make, learner, objective, seed)
-
-
-def fit_descriptor_model(learned: LearnedRating, make, learner: str, objective: str, seed: int) -> LearnedRating:
-    """``learned`` with its learner fitted to ``objective`` (``rank`` or ``label``,
-    :func:`objective_rows`) on all its training rows, and the accuracy table: eq. 2 of
-    the learner, the constant predictor and the motion prior alone, cross-validated over
-    music takes on the objective's own targets."""
-    from dataclasses import replace
-
-    from .rating import accuracy_table
-
-    tr = learned.training_rows
-    X, y = objective_rows(tr, make, objective)
-    model = make().fit(X, y)
-    factories = {learner: make, "constant": lambda: DummyRegressor(strategy="median")}
-    n_groups = len(np.unique(tr["row_music_take"]))
-    accuracy = accuracy_table(factories, X, y, folds=min(10, n_groups), seed=seed,
-                              groups=tr["row_music_take"]) if n_groups >= 2 else {learner: None, "constant": None}
-    if n_groups >= 2:  # the motion prior alone, for comparison (not used by the rating)
-        accuracy["prior only"] = accuracy_table({"p": lambda: _FirstColumn(make)},
-                                                *objective_rows(tr, make, objective, X=tr["X_all"]),
-                                                folds=min(10, n_groups), seed=seed,
-                                                groups=tr["row_music_take"])["p"]
-    return replace(learned, model=model, accuracy=accuracy, objective=objective,
-                   training={**learned.training, "objective": objective})
+                "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean()),
+                "objective": objective}
+    return LearnedRating(model, np.zeros(0, dtype=np.int64), [], "descriptors", accuracy, training, P, tr, heldout,
+                         objective)
 
 
 @dataclass
