@@ -202,12 +202,11 @@ def make_learner(learner_cls, seed: int, params: dict | None = None):
 
 
 def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0,
-                     objective: str = DEFAULT_OBJECTIVE) -> None:
+                     objective: str = DEFAULT_OBJECTIVE, rating: str = "descriptors") -> None:
     """Raise :class:`ArgumentError` for out-of-range build options (cheap; before any work)."""
-    from .rating import OBJECTIVES
+    from .rating import check_objective
 
-    if objective not in OBJECTIVES:
-        raise ArgumentError(f"--objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    check_objective(objective, rating)
     if not (0 <= min_motion < 1):
         raise ArgumentError(f"--min-motion must be in [0, 1) (a fraction of the median segment speed), "
                             f"got {min_motion}")
@@ -281,7 +280,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     learner = learner or DEFAULT_LEARNERS[rating]
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
-    check_build_args(min_motion=min_motion, negative_ratio=negative_ratio, objective=objective)
+    check_build_args(min_motion=min_motion, negative_ratio=negative_ratio, objective=objective, rating=rating)
     check_out(out, name)
     created = created or build_time()  # a bad SOURCE_DATE_EPOCH fails before any work
     plugins = plugins or host()  # the flow resolves its providers here, once
@@ -484,8 +483,7 @@ class LearnedRating:
     per learner on held-out groups; training : the manifest's ``training`` entry;
     training_rows : the descriptor rating's training data
     (:func:`descriptor_training`; None for ``paper``); heldout : the takes the balance
-    is chosen on; pairs : motion-music pairs; objective : what the descriptor rating's
-    learner was fitted to (:data:`dancekit.rating.OBJECTIVES`; None for ``paper``).
+    is chosen on; pairs : motion-music pairs.
     """
 
     model: object
@@ -497,7 +495,6 @@ class LearnedRating:
     pairs: int
     training_rows: dict | None = None
     heldout: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    objective: str | None = None
 
 
 def paper_rating(feats: NormalisedFeatures, dist_fn, make, learner: str, learner_cls, plugins, st: Stages,
@@ -540,7 +537,7 @@ def paper_rating(feats: NormalisedFeatures, dist_fn, make, learner: str, learner
 
 
 def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, rng: np.random.Generator,
-                      seed: int, objective: str = "label") -> LearnedRating:
+                      seed: int, objective: str = DEFAULT_OBJECTIVE) -> LearnedRating:
     """The descriptor rating (:mod:`dancekit.descriptors`): the motion prior against
     reference music segments, the learner on pair descriptors fitted to ``objective``
     (``label`` or ``rank``, :func:`objective_rows`), its accuracy against the constant
@@ -572,8 +569,7 @@ def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, r
     training = {"pairs": P, "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
                 "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean()),
                 "objective": objective}
-    return LearnedRating(model, np.zeros(0, dtype=np.int64), [], "descriptors", accuracy, training, P, tr, heldout,
-                         objective)
+    return LearnedRating(model, np.zeros(0, dtype=np.int64), [], "descriptors", accuracy, training, P, tr, heldout)
 
 
 @dataclass
@@ -707,7 +703,8 @@ def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, bal
                   **({} if sparse else {"keep_quantile": keep_quantile}),
                   "min_motion": min_motion, "still_segments": int(built.still.sum()),
                   "median_segment_speed_mps": round(float(np.median(built.speed)), 4)},
-        "rating": rating_entry(rating, learned.training_rows, balance, max_uses, learned.objective or "label"),
+        "rating": rating_entry(rating, learned.training_rows, balance, max_uses,
+                               learned.training.get("objective", DEFAULT_OBJECTIVE)),
         "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in corpus.music_takes])),
         "takes": take_entries,
     }
@@ -824,7 +821,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
 
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
                        heldout: np.ndarray, solver, rule: str = DEFAULT_BALANCE, edges: EdgeList | None = None,
-                       jump: float | None = None, max_uses: int = 0, objective: str = "label") -> dict:
+                       jump: float | None = None, max_uses: int = 0, objective: str = DEFAULT_OBJECTIVE) -> dict:
     """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`)
     of the rating fitted to ``objective`` (:func:`objective_rows`).
 
@@ -950,7 +947,7 @@ class _FirstColumn:
 
 
 def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: int = DEFAULT_MAX_USES,
-                 objective: str = "label") -> dict:
+                 objective: str = DEFAULT_OBJECTIVE) -> dict:
     """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance and
     the use limit (``max_uses``) synth applies, with which the balance was chosen."""
     from .descriptors import DESCRIPTOR_NAMES

@@ -212,7 +212,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     """Learn a genre from captured dance and its music into a genre pack."""
     from .build import build_pack, check_build_args
 
-    check_build_args(min_motion=min_motion, negative_ratio=negatives, objective=objective)  # before reading any take
+    check_build_args(min_motion=min_motion, negative_ratio=negatives, objective=objective, rating=rating)  # before reading any take
     from .solve import check_max_uses
 
     check_max_uses(max_uses)
@@ -692,9 +692,9 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
 
     check_max_uses(max_uses)  # before reading any take
     check_seeds(seeds)
-    from .build import check_build_args
+    from .rating import check_objective
 
-    check_build_args(objective=objective)
+    check_objective(objective, rating)
     known = None
     if starter:
         if data or test:

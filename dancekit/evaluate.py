@@ -535,8 +535,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     capture["music_meter"] = analysis.info.get("beats_per_bar") if analysis.info.get("unit") != "bar" \
         else (analysis.info.get("beats_per_bar") if analysis.info.get("bar_source") == "music" else None)
     figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
-               "capture": capture, "methods": {},
-               "balance": dict(ctx.balance, objective=(pack.manifest.get("rating") or {}).get("objective"))}
+               "capture": capture, "methods": {}, "balance": dict(ctx.balance)}
     D = ctx.capture_distances
     pct = (np.argsort(np.argsort(D, axis=1), axis=1) / max(ctx.w - 1, 1)) * 100.0
 
@@ -722,9 +721,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     from .solve import check_max_uses
 
     max_uses = check_max_uses(max_uses)  # before the takes' analysis
-    from .build import check_build_args
+    from .rating import check_objective
 
-    check_build_args(objective=objective)
+    check_objective(objective, rating)
     if unit not in ("auto", "beat", "bar"):
         raise ArgumentError(f"--unit must be auto, beat or bar, got {unit!r}")
     rng = np.random.default_rng(seed)
@@ -865,20 +864,22 @@ def check_seeds(seeds) -> int:
     return int(seeds)
 
 
-def evaluate_seeds(data_paths, genre: str, seeds: int = 1, seed: int = 0, plots_dir=None, **kwargs) -> dict:
-    """:func:`evaluate` run ``seeds`` times, at ``seed``, ``seed + 1``, ...
+def evaluate_seeds(data_paths, genre: str, *args, seeds: int = 1, seed: int = 0, plots_dir=None, **kwargs) -> dict:
+    """:func:`evaluate` (its arguments as they are) run ``seeds`` times, at ``seed``, ``seed + 1``, ...
 
     Everything random in an evaluation follows its seed: the packs' training rows,
-    held-out takes and music metric, and the baselines' walks. Their effect on G is of
-    the size of the changes one measures (tang2018 waltz, ours: G 0.258 at seed 0, 0.231
-    at seed 1), so a change is judged over several seeds.
+    held-out takes and music metric, and the baselines' walks (and, with ``folds``, which
+    songs are held out). Their effect on G is of the size of the changes one measures
+    (tang2018 waltz, ours: G 0.258, 0.231, 0.247 at seeds 0, 1, 2), so a change is judged
+    over several seeds. Each run reads the takes again (through the analysis cache) and
+    computes the segment distances again.
 
     Returns the first run's result (its plots, if ``plots_dir``) with ``over_seeds``
     added when ``seeds > 1``: ``seeds`` (list) and, per method, the runs' mean ``W``
     and ``G`` (``runs``) with their mean and standard deviation.
     """
     seeds = check_seeds(seeds)
-    runs = [evaluate(data_paths, genre, seed=seed + k, plots_dir=plots_dir if k == 0 else None, **kwargs)
+    runs = [evaluate(data_paths, genre, *args, seed=seed + k, plots_dir=plots_dir if k == 0 else None, **kwargs)
             for k in range(seeds)]
     result = runs[0]
     if seeds > 1:
@@ -1037,9 +1038,10 @@ def format_table(result: dict) -> str:
     over = result.get("over_seeds")
     if over:
         lines += ["", f"Over seeds {', '.join(map(str, over['seeds']))} (the table is seed {over['seeds'][0]}'s): "
-                  + "; ".join(f"{m} G " + " / ".join(f"{g:.3f}" for g in v["G"]["runs"])
-                              + f" ({v['G']['mean']:.3f} ± {v['G']['std']:.3f}), W {v['W']['mean']:.4f} ± "
-                              f"{v['W']['std']:.4f}" for m, v in over["methods"].items())]
+                  + "; ".join(m + ("" if m in ("random", "oracle") else  # G 0 and 1 by definition
+                                   " G " + " / ".join(f"{g:.3f}" for g in v["G"]["runs"])
+                                   + f" ({v['G']['mean']:.3f} ± {v['G']['std']:.3f}),")
+                              + f" W {v['W']['mean']:.4f} ± {v['W']['std']:.4f}" for m, v in over["methods"].items())]
     t = result.get("timings_s")
     if t:
         lines += ["Timings (s): " + ", ".join(f"{k} {v}" for k, v in t.items())]

@@ -147,7 +147,9 @@ class Learner:
     linear: bool = False
 
     def fit(self, X, y):  # pragma: no cover - interface
-        """Fit on ``X (N, K)`` float, labels ``y (N,)`` in [0, 1]; return self."""
+        """Fit on ``X (N, K)`` float, labels ``y (N,)`` in [0, 1] (with the descriptor rating's
+        ``rank`` objective, each music segment's labels moved about the overall mean, which
+        can leave [0, 1] by as much as they spread); return self."""
         raise NotImplementedError
 
     def predict(self, X):  # pragma: no cover - interface

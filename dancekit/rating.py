@@ -115,6 +115,17 @@ def training_set(n_pairs: int, pair_genre, dist_fn: Callable[[np.ndarray, np.nda
 OBJECTIVES = ("label", "rank")
 
 
+def check_objective(objective: str, rating: str = "descriptors") -> str:
+    """``objective`` if it is one of :data:`OBJECTIVES` and ``rating`` can use it, else
+    :class:`ArgumentError` (the paper's rating has no objective to choose)."""
+    if objective not in OBJECTIVES:
+        raise ArgumentError(f"--objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    if rating == "paper" and objective != "label":
+        raise ArgumentError(f"--objective {objective} is for the descriptor rating; the paper's rating "
+                            f"(--rating paper) fits its labels as they are: leave --objective out")
+    return objective
+
+
 def within_groups(X, y, groups, features: bool = True):
     """Rows with each group's mean moved onto the overall mean (the *within* transform).
 

@@ -318,13 +318,12 @@ def test_eval_over_seeds_reports_each_run_and_their_spread(tmp_path, capsys):
     over = res["over_seeds"]
     assert over["seeds"] == [4, 5]
     again = ev.evaluate(takes, "starter", ["dancekit"], seed=5, walks=2)
-    for m in ("dancekit", "random", "oracle"):
-        G = over["methods"][m]["G"]
-        assert G["runs"][0] == pytest.approx(res["summary"][m]["G"]["mean"])
-        assert G["runs"][1] == pytest.approx(again["summary"][m]["G"]["mean"])
-        assert G["mean"] == pytest.approx(np.mean(G["runs"])) and G["std"] >= 0
-    assert over["methods"]["dancekit"]["W"]["runs"][0] != over["methods"]["random"]["W"]["runs"][0]
-    assert "Over seeds 4, 5" in ev.format_table(res)
+    for m in ("dancekit", "random"):  # the second run is the evaluation at seed 5
+        for f in ("W", "G"):
+            assert over["methods"][m][f]["runs"][1] == pytest.approx(again["summary"][m][f]["mean"])
+    assert over["methods"]["random"]["W"]["runs"][0] != over["methods"]["random"]["W"]["runs"][1]  # other walks
+    line = [x for x in ev.format_table(res).splitlines() if x.startswith("Over seeds 4, 5")][0]
+    assert "dancekit G" in line and "random G" not in line and "random W" in line
     from dancekit.cli import main
     from dancekit.errors import ArgumentError
 

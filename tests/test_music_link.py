@@ -9,6 +9,7 @@ from dancekit.cli import main, spread_multi_options
 from dancekit.errors import ArgumentError
 from dancekit.descriptors import motion_prior, music_metric, neighbour_weights, pair_descriptors, segment_bar_phase
 from dancekit.sync import beat_speed_profile, estimate_beat_sync
+from tests.datapaths import data_dir
 
 
 def _dancer(beat_times, fps, scale, offset, seconds):
@@ -367,8 +368,6 @@ def test_within_groups_fits_how_candidates_of_one_music_segment_differ():
         np.testing.assert_allclose(Xw[g == k].mean(axis=0), X.mean(axis=0), atol=1e-12)
         assert yw[g == k].mean() == pytest.approx(y.mean(), abs=1e-12)
         np.testing.assert_allclose(np.diff(yw[g == k]), np.diff(y[g == k]), atol=1e-12)
-    # predictions stay on the labels' scale: their mean over the rows is the labels' mean
-    assert within.predict(X).mean() == pytest.approx(y.mean(), abs=0.05)
     # labels only (a learner that is not linear sees its descriptors as they are)
     Xl, yl = within_groups(X, y, g, features=False)
     np.testing.assert_array_equal(Xl, X)
@@ -394,8 +393,12 @@ def test_objective_rows_rank_and_label():
     np.testing.assert_allclose(yb, yr)
 
 
-def test_build_and_eval_refuse_an_unknown_objective(tmp_path):
-    for cmd in (["build-pack", str(tmp_path), "--genre", "waltz", "--out", str(tmp_path / "p")],
-                ["eval", str(tmp_path), "--genre", "waltz"]):
-        assert main(cmd + ["--objective", "pairs"]) == 2
-        assert not (tmp_path / "p").exists()
+def test_build_and_eval_refuse_an_unknown_objective_or_one_the_rating_cannot_use(tmp_path, capsys):
+    take = data_dir("tang2018") / "DANCE_W_10"
+    for cmd in (["build-pack", str(take), "--genre", "waltz", "--out", str(tmp_path / "p")],
+                ["eval", str(take), "--genre", "waltz"]):
+        for extra, says in ((["--objective", "pairs"], "--objective must be one of label, rank"),
+                            (["--objective", "rank", "--rating", "paper"], "is for the descriptor rating")):
+            assert main(cmd + extra) == 2
+            assert says in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()

@@ -458,7 +458,6 @@ def test_one_take_with_music_and_a_motion_only_take_builds(tmp_path):
     assert m["training"]["references"] == summary["pairs"]  # only W_20's music is a reference
 
 
-
 def test_rank_objective_builds_a_rating_that_ranks_the_candidates_of_a_music_segment(small_pack, tmp_path):
     """``--objective rank`` fits how the candidates for one music segment differ: the pack
     says so, its coefficients are not the label fit's, and on the objective's own targets
