@@ -6,7 +6,7 @@ Default songs: the four shared songs (../shared/data/music/**/*.ogg). Each
 run times (a) one fresh ``dancekit synth SONG`` process per song, one after
 the other, as a build script without batch support would call it, (b) one
 ``dancekit synth SONG... `` batch process (``--jobs 1``), and (c) the batch
-with ``--jobs N`` worker processes, and (d) with ``--dask``, the batch on a Dask
+with ``--jobs N`` (this process and N - 1 worker processes), and (d) with ``--dask``, the batch on a Dask
 LocalCluster of N workers (``--scheduler local``). Outputs go to fresh
 temporary folders (nothing is skipped). Prints the median wall time of each
 over ``--runs`` runs, songs per hour, and the ratios against the separate
@@ -43,7 +43,7 @@ def _import_path(tree: Path) -> str:
     shim = Path(tempfile.gettempdir()) / f"dancekit-baseline-{hashlib.sha256(str(tree).encode()).hexdigest()[:12]}"
     shim.mkdir(exist_ok=True)
     link = shim / "dancekit_plugins"
-    if not link.exists():
+    if not link.is_symlink():
         link.symlink_to(tree / "plugins", target_is_directory=True)
     return os.pathsep.join([str(tree), str(shim)])
 
@@ -77,12 +77,14 @@ def main():
     print(f"{len(songs)} songs, pack {a.pack}, {a.runs} runs, {os.cpu_count()} CPUs")
     timed(CLI + ["synth", str(songs[0]), "--pack", a.pack, "--out", tempfile.mkdtemp()])  # warm the caches
     base = a.baseline.resolve() if a.baseline else None
+    if Path(a.pack).exists():  # a pack folder: the baseline runs from another folder
+        a.pack = str(Path(a.pack).resolve())
     if base is not None:
         timed(CLI + ["synth", str(songs[0]), "--pack", a.pack, "--out", tempfile.mkdtemp()], base)
     sep, one, many, dsk = [], [], [], []
     b_sep, b_many = [], []
 
-    def baseline_run(tmp: Path):
+    def baseline_run(tmp: Path, k: int):
         b_sep.append(sum(timed(CLI + ["synth", str(s), "--pack", a.pack, "--out", str(tmp / "b-sep")], base)
                          for s in songs))
         b_many.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "b-jobs"),
@@ -94,7 +96,7 @@ def main():
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             if base is not None and k % 2 == 0:
-                baseline_run(tmp)
+                baseline_run(tmp, k)
             sep.append(sum(timed(CLI + ["synth", str(s), "--pack", a.pack, "--out", str(tmp / "sep")]) for s in songs))
             one.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "batch")]))
             many.append(timed(CLI + ["synth", *map(str, songs), "--pack", a.pack, "--out", str(tmp / "jobs"),
@@ -111,7 +113,7 @@ def main():
             if not same:
                 sys.exit("the batch's clips differ from the separate calls'")
             if base is not None and k % 2 == 1:
-                baseline_run(tmp)
+                baseline_run(tmp, k)
     ms, mo, mm = statistics.median(sep), statistics.median(one), statistics.median(many)
     per_h = lambda t: 3600.0 * len(songs) / t  # noqa: E731
     print(f"median wall: separate calls {ms:.1f} s ({per_h(ms):.0f} songs/h), batch {mo:.1f} s ({per_h(mo):.0f} songs/h),"

@@ -168,11 +168,11 @@ def assemble(library: Library, skeleton: Skeleton, path: np.ndarray, bounds_seco
     report : dict with ``seam_frames`` and seam vs inside-segment joint speed
         and acceleration maxima (m/s, m/s^2)
 
-    Every segment's frames are sampled and its end velocities taken in one
+    Every segment's end poses are sampled and its end velocities taken in one
     batch; only the hand-over from one segment to the next (where it starts,
     its heading, the seam's jump and what is left of it at the segment's end)
-    runs segment by segment, on the end poses alone; the turns, shifts and
-    blends are then applied to all frames at once.
+    runs segment by segment, on the end poses alone; the frames are then
+    sampled, turned, shifted and blended :data:`FRAME_BLOCK` frames at a time.
     """
     path = np.asarray(path, dtype=np.int64)
     t0 = bounds_seconds[0, 0]

@@ -376,6 +376,10 @@ def run_batch(plan: list[dict], pack, pack_ref: str, out_dir, settings: SynthSet
             done(i, here(i, audio))
             i, audio = take(), None
         feeder.join()
+        # a song the feeder gave back after this loop found the queue empty (the pool broke
+        # between its take and its submit) is danced here too
+        while (i := take()) is not None:
+            done(i, here(i, None))
         if fault:
             raise fault[0]
     except BaseException:  # Ctrl-C: drop the queued songs rather than dance them all first

@@ -660,7 +660,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              unit: str = "auto", negative_ratio: float = 4.0, rating: str = "descriptors",
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
              foot_lock: bool = True, plugins=None, balance_rule: str = DEFAULT_BALANCE,
-             max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE) -> dict:
+             max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE,
+             cache: dict | None = None) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -686,6 +687,10 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     max_uses : ours' (and the packs' balance's) limit on the uses of one
         segment in a song (:func:`dancekit.solve.solve_varied`; 0: the plain optimum)
     objective : what the packs' descriptor rating fits (:data:`dancekit.rating.OBJECTIVES`)
+    cache : dict, optional: the part of the evaluation no seed changes (the takes analysed
+        and cut, the segment distances) is kept there by the first call and read by the
+        next ones, which must give the same takes and analysis settings
+        (:func:`evaluate_seeds`); their ``timings_s`` then count it as 0
     walks : independent walks averaged for the stochastic baselines
     known : the scripted answer of generated takes, name ->
         :func:`dancekit.starter.choreographer.beat_families` (``data_paths``
@@ -735,45 +740,56 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                                 + ", ".join(sorted(Path(o).name for o in overlap))
                                 + "; give each take once, either in DATA or after --test")
     learner = learner or DEFAULT_LEARNERS["descriptors"]
-    t = time.perf_counter()
     items = data_paths + test_paths
-    analysed = []
-    for k, p in enumerate(items):
-        if isinstance(p, Take):
-            from .corpus import analyse_take
-
-            got = [analyse_take(p, unit="beat", sync_method=sync_method)]
-            got[0].genre = genre
-        else:
-            got = analyse_path(p, plugins, unit="beat", genre=genre, sync_method=sync_method)
-        if len(got) != 1 or not got[0].has_music:
-            raise DancekitError(f"{p}: eval needs one take with music per path")
-        analysed.append(got[0])
-        tick("analyse takes", k + 1, len(items))
-    # takes whose clock is not trusted get the genre-median scale, as build-pack does
-    from .corpus import resync_outliers
-
-    analysed, _ = resync_outliers(analysed, items, "beat", genre, sync_method=sync_method, plugins=plugins)
-    from .corpus import align_bars
-
-    analysed, bar_clock = align_bars(analysed, items, genre, sync_method=sync_method, plugins=plugins)
     n_data = len(data_paths)
-    # bars: the training takes cut at their dancers' bar (as build-pack does, the genre's bar
-    # offset from all the data), the held-out takes at their music's own downbeats only
-    from .corpus import choose_unit, cut_bars
 
-    unit, meter = choose_unit(unit, analysed[:n_data], bar_clock)
-    if unit == "bar":
-        from .audio import load_audio
+    def analyse_items():
+        """The seed-independent part: every take analysed, on its clock, cut in the unit."""
+        analysed = []
+        for k, p in enumerate(items):
+            if isinstance(p, Take):
+                from .corpus import analyse_take
 
-        heldout, training = [], []
-        for a in analysed:  # each take's music decoded once for both cuts
-            audio = load_audio(a.info["audio_file"]) if a.has_music and a.info.get("audio_file") else None
-            heldout.append(cut_bars(a, meter["meter"], use_motion=False, audio=audio))
-            training.append(cut_bars(a, meter["meter"], meter["offset"], audio=audio))
-        analysed = training
+                got = [analyse_take(p, unit="beat", sync_method=sync_method)]
+                got[0].genre = genre
+            else:
+                got = analyse_path(p, plugins, unit="beat", genre=genre, sync_method=sync_method)
+            if len(got) != 1 or not got[0].has_music:
+                raise DancekitError(f"{p}: eval needs one take with music per path")
+            analysed.append(got[0])
+            tick("analyse takes", k + 1, len(items))
+        # takes whose clock is not trusted get the genre-median scale, as build-pack does
+        from .corpus import resync_outliers
+
+        analysed, _ = resync_outliers(analysed, items, "beat", genre, sync_method=sync_method, plugins=plugins)
+        from .corpus import align_bars
+
+        analysed, bar_clock = align_bars(analysed, items, genre, sync_method=sync_method, plugins=plugins)
+        # bars: the training takes cut at their dancers' bar (as build-pack does, the genre's bar
+        # offset from all the data), the held-out takes at their music's own downbeats only
+        from .corpus import choose_unit, cut_bars
+
+        unit_, meter = choose_unit(unit, analysed[:n_data], bar_clock)
+        if unit_ == "bar":
+            from .audio import load_audio
+
+            heldout, training = [], []
+            for a in analysed:  # each take's music decoded once for both cuts
+                audio = load_audio(a.info["audio_file"]) if a.has_music and a.info.get("audio_file") else None
+                heldout.append(cut_bars(a, meter["meter"], use_motion=False, audio=audio))
+                training.append(cut_bars(a, meter["meter"], meter["offset"], audio=audio))
+            analysed = training
+        else:
+            heldout = analysed
+        return analysed, heldout, unit_, meter
+
+    t = time.perf_counter()
+    if cache is not None and "takes" in cache:
+        analysed, heldout, unit, meter = cache["takes"]
     else:
-        heldout = analysed
+        analysed, heldout, unit, meter = analyse_items()
+        if cache is not None:
+            cache["takes"] = (analysed, heldout, unit, meter)
     t_analyse = time.perf_counter() - t
     if test_paths:
         protocol = "train/test"
@@ -793,7 +809,12 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
 
     t = time.perf_counter()
     tick("segment distances", 0, 1)
-    table = SegmentDistanceTable(analysed[:n_data], 30.0) if not test_paths else None
+    if cache is not None and "distances" in cache:
+        table = cache["distances"]
+    else:
+        table = SegmentDistanceTable(analysed[:n_data], 30.0) if not test_paths else None
+        if cache is not None:
+            cache["distances"] = table
     tick("segment distances", 1, 1)
     t_table = time.perf_counter() - t
     per_song, extras_all, accuracies, build_s = [], [], [], []
@@ -871,16 +892,17 @@ def evaluate_seeds(data_paths, genre: str, *args, seeds: int = 1, seed: int = 0,
     held-out takes and music metric, and the baselines' walks (and, with ``folds``, which
     songs are held out). Their effect on G is of the size of the changes one measures
     (tang2018 waltz, ours: G 0.258, 0.231, 0.247 at seeds 0, 1, 2), so a change is judged
-    over several seeds. Each run reads the takes again (through the analysis cache) and
-    computes the segment distances again.
+    over several seeds. The takes are analysed, and their segment distances computed,
+    once for all the runs (``evaluate``'s ``cache``).
 
     Returns the first run's result (its plots, if ``plots_dir``) with ``over_seeds``
     added when ``seeds > 1``: ``seeds`` (list) and, per method, the runs' mean ``W``
     and ``G`` (``runs``) with their mean and standard deviation.
     """
     seeds = check_seeds(seeds)
-    runs = [evaluate(data_paths, genre, *args, seed=seed + k, plots_dir=plots_dir if k == 0 else None, **kwargs)
-            for k in range(seeds)]
+    shared: dict = {}
+    runs = [evaluate(data_paths, genre, *args, seed=seed + k, plots_dir=plots_dir if k == 0 else None,
+                     cache=shared, **kwargs) for k in range(seeds)]
     result = runs[0]
     if seeds > 1:
         def spread(values):

@@ -176,15 +176,13 @@ def validate_markers(obj: dict) -> dict:
     dict
         ``obj`` unchanged, for chaining.
     """
-    from .resources import schema_accepts, schema_validator
+    from .resources import schema_problem
 
-    errors = [] if schema_accepts(SCHEMA_NAME, obj) else sorted(schema_validator(SCHEMA_NAME).iter_errors(obj),
-                                                                 key=lambda e: list(e.absolute_path))
-    if errors:
-        e = errors[0]
-        where = "/".join(str(p) for p in e.absolute_path) or "(top level)"
-        raise MarkersError(f"beat markers invalid at {where}: {e.message}"
-                           f" ({len(errors)} problem(s); see dancekit/schemas/beat-markers.schema.json)")
+    problem = schema_problem(SCHEMA_NAME, obj)
+    if problem is not None:
+        where, message, count = problem
+        raise MarkersError(f"beat markers invalid at {where}: {message}"
+                           f" ({count} problem(s); see dancekit/schemas/beat-markers.schema.json)")
     t = np.asarray(obj["beat_times"], dtype=float)
     B = t.size
     if np.any(np.diff(t) <= 0):

@@ -26,7 +26,7 @@ from . import __version__
 from .errors import ArgumentError, PackError, PackIntegrityError
 from .pack_arrays import (ARRAY_FILES, FeatureArrays, GraphArrays, LibraryArrays, check_pack_arrays, read_pack_arrays,
                           write_pack_arrays)
-from .resources import load_schema, schema_accepts, schema_validator  # noqa: F401 (load_schema, schema_validator: part of this module's API)
+from .resources import schema_problem
 from .storage import sha256_of
 
 FORMAT = "dancekit-pack"
@@ -123,14 +123,10 @@ class GenrePack:
 
 
 def _validate_manifest(manifest: dict, where: str):
-    if schema_accepts("pack.schema.json", manifest):
-        return
-    from jsonschema.exceptions import best_match
-
-    e = best_match(schema_validator("pack.schema.json").iter_errors(manifest))
-    if e is not None:
-        loc = "/".join(str(p) for p in e.absolute_path) or "(top)"
-        raise PackError(f"{where}: manifest is invalid at {loc}: {e.message}; rebuild the pack "
+    problem = schema_problem("pack.schema.json", manifest)
+    if problem is not None:
+        loc, message, _ = problem
+        raise PackError(f"{where}: manifest is invalid at {loc}: {message}; rebuild the pack "
                         "with `dancekit build-pack`") from None
 
 

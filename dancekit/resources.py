@@ -56,25 +56,40 @@ def schema_validator(name: str):
 
 @lru_cache(maxsize=8)
 def compiled_schema(name: str):
-    """jsonschema-rs's compiled validator of the shipped schema ``name``, or None where it
-    is not installed (:func:`schema_accepts`)."""
-    try:
-        import jsonschema_rs
-    except ImportError:
-        return None
+    """jsonschema-rs's compiled validator of the shipped schema ``name`` (:func:`schema_accepts`)."""
+    import jsonschema_rs
+
     return jsonschema_rs.validator_for(load_schema(name))
+
+
+def schema_problem(name: str, obj) -> tuple[str, str, int] | None:
+    """None when ``obj`` is valid against the shipped schema ``name``, else
+    ``(location, message, count)``: where the most telling problem is (a JSON path,
+    ``(top)`` for the object itself), what the schema expects there, and how many
+    problems there are. The compiled check first (:func:`schema_accepts`); jsonschema
+    only for an object it does not pass."""
+    if schema_accepts(name, obj):
+        return None
+    from jsonschema.exceptions import best_match
+
+    errors = list(schema_validator(name).iter_errors(obj))
+    e = best_match(errors)
+    if e is None:
+        return None
+    return "/".join(str(p) for p in e.absolute_path) or "(top)", e.message, len(errors)
 
 
 def schema_accepts(name: str, obj) -> bool:
     """True when ``obj`` is valid against the shipped schema ``name`` by the compiled check.
 
     Only a fast accept: False (not valid, a value that is not plain JSON such as a numpy
-    scalar, or jsonschema-rs missing) sends the caller to jsonschema, which names the
-    problem. A long song's markers (1,000 beats and segments) take it about 1 ms against
-    jsonschema's 0.2-0.35 s, and it spares a fresh process jsonschema's import (~0.1 s)."""
-    fast = compiled_schema(name)
-    if fast is None or not _plain_json(obj):
+    scalar) sends the caller to jsonschema, which names the
+    problem. It is tens of times faster than jsonschema on a long song's markers (1,000
+    beats and segments: 2.5 ms against 66 ms on one run here), and it spares a fresh
+    process jsonschema's import (~0.1 s)."""
+    if not _plain_json(obj):
         return False
+    fast = compiled_schema(name)
     try:
         return bool(fast.is_valid(obj))
     except (TypeError, ValueError):

@@ -463,18 +463,16 @@ def load_constraints(path) -> list[tuple[float, int]]:
     """Pins from a constraints file validated by ``dancekit/schemas/constraints.schema.json``."""
     import json
 
-    from jsonschema.exceptions import best_match
-
     from .errors import require_file
-    from .resources import schema_validator
+    from .resources import schema_problem
 
     p = require_file(path, "constraints file")
     try:
         doc = json.loads(p.read_text())
     except ValueError as e:
         raise ArgumentError(f"{p}: not valid JSON ({e})") from None
-    e = best_match(schema_validator("constraints.schema.json").iter_errors(doc))
-    if e is not None:
-        loc = "/".join(str(x) for x in e.absolute_path) or "(top)"
-        raise ArgumentError(f"{p}: invalid constraints at {loc}: {e.message}; see dancekit/schemas/constraints.schema.json") from None
+    problem = schema_problem("constraints.schema.json", doc)
+    if problem is not None:
+        loc, message, _ = problem
+        raise ArgumentError(f"{p}: invalid constraints at {loc}: {message}; see dancekit/schemas/constraints.schema.json") from None
     return [(float(x["time"]), int(x["segment"])) for x in doc["pins"]]

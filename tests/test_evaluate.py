@@ -308,13 +308,19 @@ def test_eval_refuses_a_bad_use_limit_before_any_work(tmp_path, capsys):
     assert not out.exists()
 
 
-def test_eval_over_seeds_reports_each_run_and_their_spread(tmp_path, capsys):
+def test_eval_over_seeds_reports_each_run_and_their_spread(tmp_path, capsys, monkeypatch):
     """``--seeds N`` runs the whole evaluation at seed, seed + 1, ...: each run's G is the
-    one a single evaluation at that seed gives, and the table shows them."""
+    one a single evaluation at that seed gives, the takes are analysed once for all the
+    runs, and the table shows them."""
+    from dancekit import corpus
     from dancekit.starter.choreographer import starter_takes
 
     takes = starter_takes(n_songs=3, seconds=20, seed=0)
+    analysed = []
+    real = corpus.analyse_take
+    monkeypatch.setattr(corpus, "analyse_take", lambda tk, **kw: analysed.append(tk.name) or real(tk, **kw))
     res = ev.evaluate_seeds(takes, "starter", seeds=2, seed=4, methods=["dancekit"], walks=2)
+    assert sorted(analysed) == sorted(tk.name for tk in takes)  # once each, not once per seed
     over = res["over_seeds"]
     assert over["seeds"] == [4, 5]
     again = ev.evaluate(takes, "starter", ["dancekit"], seed=5, walks=2)

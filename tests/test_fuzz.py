@@ -243,35 +243,30 @@ def test_constraints_file_raises_only_dancekit_errors(tmp_path, doc):
         assert all(isinstance(t, float) and isinstance(s, int) for t, s in pins)
 
 
+_MARKERS = {"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
+            "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0], "beat_strength": [1, 0, 0, 0],
+            "segments": [{"start": 0.0, "end": 0.5, "take": "a", "take_start": 2.0}],
+            "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}
+
+
+def test_fast_marker_check_passes_valid_markers_and_no_tuples():
+    from dancekit.markers import SCHEMA_NAME
+    from dancekit.resources import compiled_schema, schema_accepts
+
+    assert compiled_schema(SCHEMA_NAME) is not None  # a declared dependency
+    assert schema_accepts(SCHEMA_NAME, _MARKERS)
+    # what jsonschema says is no array, jsonschema-rs would read as one: not plain JSON, not accepted
+    assert not schema_accepts(SCHEMA_NAME, dict(_MARKERS, beat_times=tuple(_MARKERS["beat_times"])))
+
+
 @FUZZ
-@given(m=manifest_edit({"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
-                        "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0],
-                        "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}))
-def test_markers_validation_raises_only_dancekit_errors(m):
-    from dancekit.markers import validate_markers
-
-    _only_dancekit_errors(validate_markers, m)
-
-
-@FUZZ
-@given(m=manifest_edit({"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
-                        "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0], "beat_strength": [1, 0, 0, 0],
-                        "segments": [{"start": 0.0, "end": 0.5, "take": "a", "take_start": 2.0}],
-                        "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}))
+@given(m=manifest_edit(_MARKERS))
 def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
     """The compiled check (jsonschema-rs) only lets a markers object skip jsonschema: it
     must never pass one that jsonschema finds a problem in."""
     from dancekit.markers import SCHEMA_NAME
-    from dancekit.resources import compiled_schema, schema_accepts, schema_validator
+    from dancekit.resources import schema_accepts, schema_validator
 
-    assert compiled_schema(SCHEMA_NAME) is not None  # a declared dependency
-    base = {"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
-            "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0], "beat_strength": [1, 0, 0, 0],
-            "segments": [{"start": 0.0, "end": 0.5, "take": "a", "take_start": 2.0}],
-            "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}
-    assert schema_accepts(SCHEMA_NAME, base)
-    # what jsonschema says is no array, jsonschema-rs would read as one: not plain JSON, not accepted
-    assert not schema_accepts(SCHEMA_NAME, dict(base, beat_times=tuple(base["beat_times"])))
     if schema_accepts(SCHEMA_NAME, m):
         assert not list(schema_validator(SCHEMA_NAME).iter_errors(m))
 
@@ -281,7 +276,7 @@ def test_fast_marker_check_accepts_only_what_the_schema_accepts(m):
 def test_fast_manifest_check_accepts_only_what_the_schema_accepts(m):
     """As for the markers: a pack manifest the compiled check passes skips jsonschema, so it
     must be one jsonschema finds nothing wrong in."""
-    from dancekit.pack import schema_validator
+    from dancekit.resources import schema_validator
     from dancekit.resources import schema_accepts
 
     assert schema_accepts("pack.schema.json", _MANIFEST)

@@ -11,7 +11,8 @@ import pytest
 
 from dancekit.cli import main
 from dancekit.errors import PackError, PackIntegrityError
-from dancekit.pack import find_pack, list_packs, load_pack, load_schema
+from dancekit.pack import find_pack, list_packs, load_pack
+from dancekit.resources import load_schema
 from dancekit.plugins import host
 from tests.datapaths import data_dir
 
@@ -418,7 +419,7 @@ def test_shipped_pack_schema_is_a_valid_schema():
     """Loading validates against a cached validator that no longer re-checks the schema."""
     import jsonschema
 
-    from dancekit.pack import load_schema, schema_validator
+    from dancekit.resources import load_schema, schema_validator
 
     schema = load_schema("pack.schema.json")
     jsonschema.validators.validator_for(schema).check_schema(schema)

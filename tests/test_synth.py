@@ -10,7 +10,8 @@ import soundfile as sf
 from dancekit.cli import main
 from dancekit.defaults import DEFAULT_LAMBDA
 from dancekit.markers import validate_markers
-from dancekit.pack import load_pack, load_schema
+from dancekit.pack import load_pack
+from dancekit.resources import load_schema
 from dancekit.synth import synthesise
 from tests.datapaths import data_dir
 from dancekit.plugins import host
