@@ -243,6 +243,16 @@ def test_constraints_file_raises_only_dancekit_errors(tmp_path, doc):
         assert all(isinstance(t, float) and isinstance(s, int) for t, s in pins)
 
 
+@FUZZ
+@given(m=manifest_edit({"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
+                        "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0],
+                        "time_signature": {"beats_per_bar": 4, "beat_unit": 4}}))
+def test_markers_validation_raises_only_dancekit_errors(m):
+    from dancekit.markers import validate_markers
+
+    _only_dancekit_errors(validate_markers, m)
+
+
 _MARKERS = {"version": 1, "fps": 30.0, "bpm": 120.0, "beat_times": [0.0, 0.5, 1.0, 1.5],
             "beat_frames": [0, 15, 30, 45], "downbeat_indices": [0], "beat_strength": [1, 0, 0, 0],
             "segments": [{"start": 0.0, "end": 0.5, "take": "a", "take_start": 2.0}],
