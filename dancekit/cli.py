@@ -92,7 +92,8 @@ def inspect_cmd(path: Path = typer.Argument(..., help="A motion file/folder or a
     """Report fps, frames, joints and rig mapping of motion, or tempo and beats of audio."""
     from .describe import describe
 
-    opts = {"units": units} if path.suffix.lower() == ".bvh" else {}
+    # the importer's own default (auto) is left out: the clock's analysis is then the one build-pack caches
+    opts = {"units": units} if path.suffix.lower() == ".bvh" and units != "auto" else {}
     d = describe(path, host(), importer, **opts)
     if as_json:
         _emit(d, True)

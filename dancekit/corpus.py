@@ -456,17 +456,22 @@ def _load(path: Path) -> TakeAnalysis:
 
 def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre: str | None = None,
                  use_cache: bool = True, scale_prior: float | None = None,
-                 sync_method: str = "beats", beat_shift: int = 0, with_audio: bool = True) -> list[TakeAnalysis]:
+                 sync_method: str = "beats", beat_shift: int = 0, with_audio: bool = True,
+                 importer: str | None = None, read_options: dict | None = None) -> list[TakeAnalysis]:
     """Import ``path`` with its importer from ``plugins`` (a
-    :class:`dancekit.plugins.PluginHost`) and analyse each of its takes, through the cache.
-    ``with_audio=False``: as motion only (the importer leaves the music it would read out)."""
+    :class:`dancekit.plugins.PluginHost`; the one named ``importer``, else the one that
+    claims it) and analyse each of its takes, through the cache.
+    ``with_audio=False``: as motion only (the importer leaves the music it would read out).
+    ``read_options``: passed to the importer's ``read`` (a BVH's ``units``)."""
     from .take import find_importer
 
     path = Path(path)
-    importer = find_importer(path, plugins)
+    read_options = dict(read_options or {})
+    reader = find_importer(path, plugins, importer)
     key = _source_key(path, {"unit": unit, "fps": fps, "scale_prior": scale_prior, "sync": sync_method,
                              **({"beat_shift": int(beat_shift)} if beat_shift else {}),
-                             **({} if with_audio else {"audio": False})}, importer)
+                             **({} if with_audio else {"audio": False}),
+                             **({"read": read_options} if read_options else {})}, reader)
     cached = cache_dir() / f"{path.name}-{key}.npz"
     if use_cache and cached.exists():
         try:
@@ -475,7 +480,7 @@ def analyse_path(path, plugins, unit: str = "beat", fps: float = PACK_FPS, genre
             return [a]
         except Exception:  # a stale or broken cache entry is recomputed
             cached.unlink(missing_ok=True)
-    takes = importer.read(path) if with_audio else importer.read(path, with_audio=False)
+    takes = reader.read(path, **read_options) if with_audio else reader.read(path, with_audio=False, **read_options)
     out = []
     for take in takes:
         if not with_audio:  # motion only, also from an importer that does not know the option

@@ -72,12 +72,13 @@ def describe_motion(path, plugins, importer: str | None = None, **options) -> di
     return result
 
 
-def describe_sync(path, plugins) -> dict | None:
+def describe_sync(path, plugins, importer: str | None = None, **options) -> dict | None:
     """The motion-to-music clock of a take with music: scale, offset, confidence and the
-    capture's beat alignment under the raw clock and the chosen one (None without music)."""
+    capture's beat alignment under the raw clock and the chosen one (None without music);
+    the take read as :func:`describe_motion` reads it (``importer``, ``options``)."""
     from .corpus import analyse_path
 
-    got = analyse_path(path, plugins)
+    got = analyse_path(path, plugins, importer=importer, read_options=options)
     if len(got) != 1 or not got[0].has_music or not got[0].info.get("sync"):
         return None
     s = got[0].info["sync"]
@@ -96,7 +97,7 @@ def describe(path, plugins, importer: str | None = None, **options) -> dict:
     if len(d["takes"]) == 1 and (p.is_dir() and any(f.suffix.lower() in AUDIO_SUFFIXES for f in p.iterdir())
                                  or p.is_file() and audio_beside(p)):
         try:
-            d["sync"] = describe_sync(p, plugins)
+            d["sync"] = describe_sync(p, plugins, importer, **options)
         except MotionFormatError as e:  # the motion reads, its music does not (two candidates): say so
             d["sync"] = {"error": str(e)}
     return d

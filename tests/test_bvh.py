@@ -518,3 +518,29 @@ def test_music_beside_a_bvh_is_its_own_stem_only(tmp_path, capsys):
     assert main(["inspect", str(tmp_path / "salsa.bvh"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["frames"] == t.motion.n_frames and "more than one music file" in d["sync"]["error"]
+
+
+def test_inspect_reads_the_clocks_take_as_asked(tmp_path, capsys, monkeypatch):
+    """``inspect --units cm`` reads the take with those units for its clock as for its motion
+    report (the clock's analysis read it with the importer's defaults before)."""
+    import soundfile as sf
+
+    from dancekit.cli import main
+    from dancekit.starter.choreographer import starter_takes
+
+    t = starter_takes(n_songs=1, seconds=10, seed=0)[0]
+    BvhExporter().write(t.motion, tmp_path / "salsa.bvh")
+    sf.write(tmp_path / "salsa.wav", np.asarray(t.audio.samples, dtype=np.float32), t.audio.sample_rate)
+    units = []
+    read = BvhImporter.read
+
+    def spy(self, path, **options):
+        units.append(options.get("units", "auto"))
+        return read(self, path, **options)
+
+    monkeypatch.setattr(BvhImporter, "read", spy)
+    monkeypatch.setenv("DANCEKIT_CACHE", str(tmp_path / "cache"))
+    assert main(["inspect", str(tmp_path / "salsa.bvh"), "--units", "cm", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert "scale" in d["sync"], d["sync"]  # the clock was estimated ...
+    assert len(units) >= 2 and set(units) == {"cm"}  # ... from the take read as the motion report read it
