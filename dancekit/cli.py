@@ -686,6 +686,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Assemble every method's dance without pinning planted feet."),
              lam: Optional[float] = typer.Option(None, "--lambda", help="Smoothness weight (default: each pack's cross-validated value)."),
              max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times ours dances one segment in a song (0: the paper's plain optimum); the evaluation packs' balance is chosen with it."),
+             landscape: bool = typer.Option(False, "--landscape", help="Also solve each held-out song at every point of its pack's balance table and report how the pack's choice compares with the table's best and median point for that song (DP-level G)."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
     from .evaluate import check_seeds, evaluate_seeds, format_table
@@ -722,7 +723,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
                                 test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
                                 learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
                                 balance_rule=balance, max_uses=max_uses, objective=objective,
-                                unit=unit, foot_lock=not no_foot_lock)
+                                unit=unit, foot_lock=not no_foot_lock, landscape=landscape)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)
     from .clip import write_atomic

@@ -464,14 +464,82 @@ def heldout_music_descriptors(analysis, bounds: np.ndarray) -> dict:
             "bar_phase": phase, "music_vectors": song_music_vectors(analysis.music_raw)}
 
 
+def balance_landscape(ctx, path: np.ndarray, random_paths: list[np.ndarray]) -> dict | None:
+    """How well the pack's balance chose for this held-out song: the song's ``W`` at every
+    point of the pack's cross-validated balance table, solved as ours solves
+    (:meth:`ChoreographyContext.solve`: the use limit and the standing limit), against the
+    point the pack chose.
+
+    ``W`` here is the DP's (mean ``Dist_m`` between the captured segment and the chosen
+    library segment, :attr:`ChoreographyContext.capture_distances`), not the assembled
+    dance's, and so is each ``G``: against the random walks' (``random_paths``) and the
+    per-beat oracle's DP-level ``W``. ``path (n,)``: ours' choice. Returns None for a pack
+    without a balance table (the paper's rating).
+
+    Returns
+    -------
+    dict: ``points`` (one per table row: ``lambda``, ``successor_cost_rel``,
+    ``music_weight``, the balance's ``heldout_W`` and this song's ``test_W``, ``G``),
+    ``chosen``, ``best`` and ``median`` (the ``G`` of ours' path, of the table's best point
+    for this song and of its median point), ``chosen_point`` (the index of the pack's own
+    balance among ``points``; None when ``--lambda`` overrides it) and the DP-level
+    ``random_W`` and ``oracle_W``
+    """
+    from .graph import dense_transitions
+    from .score import pack_scores
+    from .solve import Transitions, solve_varied
+
+    b = ((ctx.pack.manifest.get("rating") or {}).get("balance") or {})
+    table = b.get("table")
+    if not table:
+        return None
+    D = ctx.capture_distances
+    rows = np.arange(ctx.n)
+
+    def w_of(p):
+        return float(D[rows, np.asarray(p, dtype=np.int64)].mean())
+
+    w_random = float(np.mean([w_of(p) for p in random_paths]))
+    w_oracle = float(D.min(axis=1).mean())
+
+    def g_of(w):
+        return gap_closed(w, w_random, w_oracle)
+
+    own = ctx.balance
+    own_rel = own["successor_cost"] / b["typical_jump"] if b.get("typical_jump") else None
+    ratings, graphs, points, own_point = {}, {}, [], None
+    for r in table:
+        lam, rel, mw = float(r["lambda"]), float(r["successor_cost_rel"]), float(r["music_weight"])
+        if mw not in ratings:
+            ratings[mw] = np.ascontiguousarray(pack_scores(ctx.pack, ctx.nodes, ctx.music_features,
+                                                           ctx.music_descriptors, music_weight=mw), dtype=np.float32)
+        if rel not in graphs:  # the pack's own successor cost exactly as ours has it (the table rounds it)
+            cost = own["successor_cost"] if own_rel is not None and abs(rel - own_rel) < 1e-4 else \
+                rel * float(b["typical_jump"])
+            graphs[rel] = Transitions.dense(dense_transitions(ctx.costs, ctx.pack.successor_nodes() if cost else None,
+                                                              cost))
+        res = solve_varied(ratings[mw], graphs[rel], lam=lam, max_uses=ctx.max_uses, standing=ctx.standing,
+                           pins={}, solver=ctx.solver, g=ctx.g)
+        w = w_of(res.path)
+        if own_rel is not None and abs(rel - own_rel) < 1e-4 and lam == own["lambda"] and mw == own["music_weight"]:
+            own_point = len(points)
+        points.append({"lambda": lam, "successor_cost_rel": rel, "music_weight": mw,
+                       "heldout_W": float(r["W"]), "test_W": w, "G": g_of(w)})
+    gs = np.array([q["G"] for q in points])
+    return {"points": points, "chosen": g_of(w_of(path)), "chosen_point": own_point, "best": float(gs.max()),
+            "median": float(np.median(gs)), "random_W": w_random, "oracle_W": w_oracle}
+
+
 def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = None, solver=None,
                   keep_beats: bool = False, walks: int = N_WALKS, known: dict | None = None,
-                  foot_lock: bool = True, max_uses: int = DEFAULT_MAX_USES) -> tuple[dict, dict]:
+                  foot_lock: bool = True, max_uses: int = DEFAULT_MAX_USES,
+                  landscape: bool = False) -> tuple[dict, dict]:
     """Every method on one held-out take.
 
     Stochastic methods (``random``, ``sms``) are run ``walks`` times with
     independent generators; their figures are the means over the walks
-    (``W_walk_std`` is the spread of W between walks).
+    (``W_walk_std`` is the spread of W between walks). ``landscape``: also
+    ``balance_landscape`` (:func:`balance_landscape`; needs ``dancekit`` and ``random``).
 
     Returns ``(figures, extras)``: figures is JSON-able per-method metrics
     (plus ``capture`` and ``heldout`` diagnostics); extras holds arrays
@@ -570,6 +638,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
             f.update(family_figures(ctx.answer, path))
         return f, spos, s_beats, energy
 
+    walk_paths: dict = {}
     for m in methods:
         n_walks = walks if getattr(m, "stochastic", False) else 1
         runs = []
@@ -582,6 +651,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
             f["choose_s"] = round(t_choose, 3)
             runs.append((f, path, spos, s_beats, energy))
         ctx.walk = 0
+        walk_paths[m.name] = [r[1] for r in runs]
         f = {k: float(np.mean([r[0][k] for r in runs])) for k in runs[0][0]}
         f["choose_s"] = round(f["choose_s"], 3)
         f["W_walk_std"] = float(np.std([r[0]["W"] for r in runs], ddof=1)) if n_walks > 1 else 0.0
@@ -614,6 +684,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
 
         heldout["spearman_rhythm_vs_dist"] = row_spearman(RhythmMethod().cost(ctx), D)
     figures["heldout"] = heldout
+    if landscape and "dancekit" in walk_paths and "random" in walk_paths:
+        figures["balance_landscape"] = balance_landscape(ctx, walk_paths["dancekit"][0], walk_paths["random"])
     return figures, extras
 
 
@@ -661,7 +733,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
              foot_lock: bool = True, plugins=None, balance_rule: str = DEFAULT_BALANCE,
              max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE,
-             cache: dict | None = None) -> dict:
+             cache: dict | None = None, landscape: bool = False) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -692,6 +764,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         next ones, which must give the same takes and analysis settings
         (:func:`evaluate_seeds`); their ``timings_s`` then count it as 0
     walks : independent walks averaged for the stochastic baselines
+    landscape : also solve every held-out song at every point of its pack's balance
+        table (:func:`balance_landscape`); ``balance_landscape`` in the result gives the
+        mean over songs of the DP-level G at the chosen, the best and the median point
     known : the scripted answer of generated takes, name ->
         :func:`dancekit.starter.choreographer.beat_families` (``data_paths``
         may then hold :class:`dancekit.take.Take` objects); adds the family
@@ -841,7 +916,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             t = time.perf_counter()
             figures, extras = evaluate_song(pack, heldout[test], methods, seed=seed + k, lam=lam, solver=solver_obj,
                                             keep_beats=(k == 0), walks=walks, known=known, foot_lock=foot_lock,
-                                            max_uses=max_uses)
+                                            max_uses=max_uses, landscape=landscape)
             figures["train_takes"] = [analysed[j].name for j in train]
             figures["build_s"] = round(b, 2)
             figures["eval_s"] = round(time.perf_counter() - t, 2)
@@ -853,6 +928,10 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                   train_takes=[str(p) if not isinstance(p, Take) else p.name for p in data_paths],
                   songs=[f["song"] for f in per_song],
                   test_takes=[analysed[tp].name for tp, _ in plans])
+    scapes = [f["balance_landscape"] for f in per_song if f.get("balance_landscape")]
+    if scapes:
+        result["balance_landscape"] = {k: _mean_std([x[k] for x in scapes]) for k in ("chosen", "best", "median")}
+        result["balance_landscape"]["songs"] = len(scapes)
     result["settings"] = {
         "rating": rating, "balance": balance_rule, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
         "max_uses": max_uses, "objective": objective,
@@ -1057,6 +1136,11 @@ def format_table(result: dict) -> str:
     ho = result.get("heldout_learner", {})
     if ho:
         lines += ["Held-out song: " + ", ".join(f"{k} {_fmt(v)}" for k, v in ho.items())]
+    scape = result.get("balance_landscape")
+    if scape:
+        lines += ["", f"Balance landscape ({scape['songs']} songs; DP-level G, each song solved at every point of its "
+                      f"pack's balance table): the pack's choice {_fmt(scape['chosen'])}, the table's best point for "
+                      f"the song {_fmt(scape['best'])}, its median point {_fmt(scape['median'])}"]
     over = result.get("over_seeds")
     if over:
         lines += ["", f"Over seeds {', '.join(map(str, over['seeds']))} (the table is seed {over['seeds'][0]}'s): "

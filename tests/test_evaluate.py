@@ -250,8 +250,17 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
 
 def test_real_leave_one_out_table_and_plots(waltz_takes, tmp_path):
     result = ev.evaluate(waltz_takes, "waltz", ["dancekit", "sms"], folds=1, seed=0,
-                         plots_dir=tmp_path / "plots", learner="ridge")
+                         plots_dir=tmp_path / "plots", learner="ridge", landscape=True)
     json.dumps(result)  # JSON-able
+    # the balance landscape solves the song as ours does: at the pack's own point it is ours' dance
+    scape = result["per_song"][0]["balance_landscape"]
+    own = scape["points"][scape["chosen_point"]]
+    assert own["G"] == pytest.approx(scape["chosen"], abs=1e-9)
+    bal = result["per_song"][0]["balance"]
+    assert (own["lambda"], own["music_weight"]) == (bal["lambda"], bal["music_weight"])
+    assert scape["best"] >= scape["chosen"] and scape["best"] >= scape["median"]
+    assert scape["oracle_W"] < scape["random_W"] and len(scape["points"]) > 10
+    assert "Balance landscape (1 songs" in ev.format_table(result)
     assert result["folds"] == 1 and len(result["per_song"]) == 1
     assert result["methods"] == ["dancekit", "sms", "random", "oracle"]
     table = ev.format_table(result)
