@@ -510,18 +510,18 @@ def balance_landscape(ctx, path: np.ndarray, random_paths: list[np.ndarray]) -> 
     ratings, graphs, points, own_point = {}, {}, [], None
     for r in table:
         lam, rel, mw = float(r["lambda"]), float(r["successor_cost_rel"]), float(r["music_weight"])
+        own_c = own_rel is not None and abs(rel - own_rel) < 1e-4  # the table rounds the relative cost
         if mw not in ratings:
             ratings[mw] = np.ascontiguousarray(pack_scores(ctx.pack, ctx.nodes, ctx.music_features,
                                                            ctx.music_descriptors, music_weight=mw), dtype=np.float32)
-        if rel not in graphs:  # the pack's own successor cost exactly as ours has it (the table rounds it)
-            cost = own["successor_cost"] if own_rel is not None and abs(rel - own_rel) < 1e-4 else \
-                rel * float(b["typical_jump"])
+        if rel not in graphs:  # the pack's own successor cost exactly as ours has it
+            cost = own["successor_cost"] if own_c else rel * float(b["typical_jump"])
             graphs[rel] = Transitions.dense(dense_transitions(ctx.costs, ctx.pack.successor_nodes() if cost else None,
                                                               cost))
         res = solve_varied(ratings[mw], graphs[rel], lam=lam, max_uses=ctx.max_uses, standing=ctx.standing,
                            pins={}, solver=ctx.solver, g=ctx.g)
         w = w_of(res.path)
-        if own_rel is not None and abs(rel - own_rel) < 1e-4 and lam == own["lambda"] and mw == own["music_weight"]:
+        if own_c and lam == own["lambda"] and mw == own["music_weight"]:
             own_point = len(points)
         points.append({"lambda": lam, "successor_cost_rel": rel, "music_weight": mw,
                        "heldout_W": float(r["W"]), "test_W": w, "G": g_of(w)})
