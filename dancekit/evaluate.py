@@ -467,8 +467,8 @@ def heldout_music_descriptors(analysis, bounds: np.ndarray) -> dict:
 def balance_landscape(ctx, path: np.ndarray, random_paths: list[np.ndarray]) -> dict | None:
     """How well the pack's balance chose for this held-out song: the song's ``W`` at every
     point of the pack's cross-validated balance table, solved as ours solves
-    (:meth:`ChoreographyContext.solve`: the use limit and the standing limit), against the
-    point the pack chose.
+    (:meth:`ChoreographyContext.solve` at that point's lambda and transitions: the use
+    limit and the standing limit), against the point the pack chose.
 
     ``W`` here is the DP's (mean ``Dist_m`` between the captured segment and the chosen
     library segment, :attr:`ChoreographyContext.capture_distances`), not the assembled
@@ -487,7 +487,7 @@ def balance_landscape(ctx, path: np.ndarray, random_paths: list[np.ndarray]) -> 
     """
     from .graph import dense_transitions
     from .score import pack_scores
-    from .solve import Transitions, solve_varied
+    from .solve import Transitions
 
     b = ((ctx.pack.manifest.get("rating") or {}).get("balance") or {})
     table = b.get("table")
@@ -511,16 +511,15 @@ def balance_landscape(ctx, path: np.ndarray, random_paths: list[np.ndarray]) -> 
     for r in table:
         lam, rel, mw = float(r["lambda"]), float(r["successor_cost_rel"]), float(r["music_weight"])
         own_c = own_rel is not None and abs(rel - own_rel) < 1e-4  # the table rounds the relative cost
-        if mw not in ratings:
-            ratings[mw] = np.ascontiguousarray(pack_scores(ctx.pack, ctx.nodes, ctx.music_features,
-                                                           ctx.music_descriptors, music_weight=mw), dtype=np.float32)
-        if rel not in graphs:  # the pack's own successor cost exactly as ours has it
-            cost = own["successor_cost"] if own_c else rel * float(b["typical_jump"])
-            graphs[rel] = Transitions.dense(dense_transitions(ctx.costs, ctx.pack.successor_nodes() if cost else None,
-                                                              cost))
-        res = solve_varied(ratings[mw], graphs[rel], lam=lam, max_uses=ctx.max_uses, standing=ctx.standing,
-                           pins={}, solver=ctx.solver, g=ctx.g)
-        w = w_of(res.path)
+        if mw not in ratings:  # the pack's own music weight: ours' rating itself
+            ratings[mw] = ctx.scores if mw == own["music_weight"] else \
+                pack_scores(ctx.pack, ctx.nodes, ctx.music_features, ctx.music_descriptors, music_weight=mw)
+        if rel not in graphs:  # the pack's own successor cost: ours' transitions themselves
+            cost = rel * float(b["typical_jump"])
+            graphs[rel] = ctx.transitions if own_c else Transitions.dense(
+                dense_transitions(ctx.costs, ctx.pack.successor_nodes() if cost else None, cost))
+        w = w_of(ctx.solve(ratings[mw], max_uses=ctx.max_uses, standing=ctx.standing, lam=lam,
+                           transitions=graphs[rel]))
         if own_c and lam == own["lambda"] and mw == own["music_weight"]:
             own_point = len(points)
         points.append({"lambda": lam, "successor_cost_rel": rel, "music_weight": mw,

@@ -305,13 +305,18 @@ class ChoreographyContext:
         """A generator seeded by the context's seed and a method name."""
         return np.random.default_rng([int(self.seed), int(self.walk), *map(ord, salt)])
 
-    def solve(self, R: np.ndarray, max_uses: int = 0, standing=None) -> np.ndarray:
+    def solve(self, R: np.ndarray, max_uses: int = 0, standing=None, lam: float | None = None,
+              transitions=None) -> np.ndarray:
         """Path ``(n,)`` minimising eq. 3 with rating ``R (n, w)``, no segment used more than
         ``max_uses`` times and, with ``standing`` (:attr:`standing`), a foot planted no more
-        than that limit (:func:`dancekit.solve.solve_varied`; 0: no limit)."""
+        than that limit (:func:`dancekit.solve.solve_varied`; 0: no limit). ``lam`` and
+        ``transitions`` (a :class:`dancekit.solve.Transitions`) replace the balance's
+        lambda and :attr:`transitions` (another point of the balance's grid)."""
         from .solve import solve_varied
 
-        res = solve_varied(np.ascontiguousarray(R, dtype=np.float32), self.transitions, lam=self.balance["lambda"],
+        res = solve_varied(np.ascontiguousarray(R, dtype=np.float32),
+                           self.transitions if transitions is None else transitions,
+                           lam=self.balance["lambda"] if lam is None else lam,
                            max_uses=max_uses, standing=standing, pins={}, solver=self.solver, g=self.g)
         return np.asarray(res.path, dtype=np.int64)
 
