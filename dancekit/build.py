@@ -332,7 +332,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                                  name=name or Path(out).resolve().name, created=created, description=description,
                                  learner=learner, rating=rating, graph_velocity_weight=graph_velocity_weight,
                                  keep_quantile=keep_quantile, min_motion=min_motion, negative_ratio=negative_ratio,
-                                 seed=seed, max_uses=max_uses)
+                                 seed=seed, max_uses=max_uses, objective=objective)
         write_pack(out, manifest, library, features, GraphArrays.from_graph(built.graph, built.sparse), params,
                    model_arrays)
     music_takes = corpus.music_takes
@@ -567,8 +567,7 @@ def descriptor_rating(corpus: Corpus, dist_fn, make, learner: str, st: Stages, r
                                                     groups=tr["row_music_take"])["p"]
     P = int(has_music.sum())
     training = {"pairs": P, "rows": int(len(tr["y"])), "rows_per_reference": ROWS_PER_REFERENCE,
-                "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean()),
-                "objective": objective}
+                "references": int(len(tr["refs"])), "seed": seed, "label_mean": float(tr["y"].mean())}
     return LearnedRating(model, np.zeros(0, dtype=np.int64), [], "descriptors", accuracy, training, P, tr, heldout)
 
 
@@ -663,8 +662,10 @@ def feature_arrays(feats: NormalisedFeatures, tr: dict | None) -> FeatureArrays:
 def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, balance: dict | None,
                   genres: list[str], genre: str, name: str, created: str, description: str | None, learner: str,
                   rating: str, graph_velocity_weight: float, keep_quantile: float, min_motion: float,
-                  negative_ratio: float, seed: int, max_uses: int = DEFAULT_MAX_USES) -> dict:
-    """pack.json without its files table and digest (:func:`dancekit.pack.write_pack` adds them)."""
+                  negative_ratio: float, seed: int, max_uses: int = DEFAULT_MAX_USES,
+                  objective: str = DEFAULT_OBJECTIVE) -> dict:
+    """pack.json without its files table and digest (:func:`dancekit.pack.write_pack` adds them);
+    ``objective``: what the descriptor rating was fitted to (``rating.objective``)."""
     names = correlation_names()
     meter = corpus.meter
     take_entries = [{
@@ -703,8 +704,7 @@ def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, bal
                   **({} if sparse else {"keep_quantile": keep_quantile}),
                   "min_motion": min_motion, "still_segments": int(built.still.sum()),
                   "median_segment_speed_mps": round(float(np.median(built.speed)), 4)},
-        "rating": rating_entry(rating, learned.training_rows, balance, max_uses,
-                               learned.training.get("objective", DEFAULT_OBJECTIVE)),
+        "rating": rating_entry(rating, learned.training_rows, balance, max_uses, objective),
         "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in corpus.music_takes])),
         "takes": take_entries,
     }

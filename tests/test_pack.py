@@ -471,7 +471,7 @@ def test_rank_objective_builds_a_rating_that_ranks_the_candidates_of_a_music_seg
     build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3, objective="rank")
     m = json.loads((out / "pack.json").read_text())
     jsonschema.validate(m, load_schema("pack.schema.json"))
-    assert m["rating"]["objective"] == "rank" and m["training"]["objective"] == "rank"
+    assert m["rating"]["objective"] == "rank" and "objective" not in m["training"]  # recorded once
     assert json.loads((label_dir / "pack.json").read_text())["rating"]["objective"] == "label"
     assert m["accuracy"]["ridge"] > m["accuracy"]["constant"], m["accuracy"]
     rank, label = load_pack(out, host()).model, load_pack(label_dir, host()).model
