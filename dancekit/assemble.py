@@ -45,10 +45,14 @@ class Library:
 
     @classmethod
     def from_pack(cls, pack) -> "Library":
-        L = pack.library
+        return cls.from_arrays(pack.library, float(pack.manifest["fps"]))
+
+    @classmethod
+    def from_arrays(cls, L, fps: float) -> "Library":
+        """From a pack's :class:`dancekit.pack_arrays.LibraryArrays` ``L`` at ``fps``."""
         fc = L.foot_contacts.astype(bool) if L.foot_contacts is not None else None
         # kept as stored: a float64 copy of a 20,000-segment library is ~0.5 GB and 0.3 s
-        return cls(L.rotations, L.root_translation, L.take_frame_start, L.segment_take, L.segment_frames, float(pack.manifest["fps"]), fc)
+        return cls(L.rotations, L.root_translation, L.take_frame_start, L.segment_take, L.segment_frames, fps, fc)
 
     def frame_index(self, segment: int, u: np.ndarray) -> np.ndarray:
         """Nearest library frame ``(T,)`` (global row) at fractions ``u`` of a segment."""

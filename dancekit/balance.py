@@ -43,7 +43,24 @@ not replays (share of natural-successor transitions at most
   ``lambda`` and the next larger ones (:data:`FOLLOW_LAMBDA_STEPS`), since the
   music term costs smoothness.
 
-A music weight whose dance is not smooth or is a replay is not chosen.
+Last, at the chosen ``lambda``, successor cost and music weight, the weight of the
+rating's beat term (:data:`dancekit.descriptors.BEAT_WEIGHT`, the grid's own) is chosen
+from :data:`BEAT_WEIGHT_GRID` (``beat`` given): the smallest weight whose dance lands on
+the music's beats as the held-out dancers do, i.e. whose assembled dances' mean beat
+alignment (BAS, :func:`dancekit.evaluate.dance_beat_alignment`) reaches the held-out
+captures' own mean BAS (else the weight whose dances are best aligned). The smallest, not
+the lowest held-out ``W``: the term knows nothing of ``Dist_m``, so it costs ``W`` in
+expectation, and between its weights the held-out ``W`` differs by less than its noise
+(cha-cha, three takes: the lowest-``W`` weight was 0.02-0.05 and G 0.144 at seed 0). What
+the term buys differs by genre: at a fixed weight of 0.05, leave one song
+out on tang2018 (seed 0), cha-cha danced far above its dancers' BAS (0.432 against 0.199)
+at G 0.143, and at 0.02 BAS 0.329 and G 0.156 (seeds 0-2: mean G 0.136 -> 0.150); waltz
+at 0.05 danced BAS 0.153 against its dancers' 0.137, and at 0.02 fell below them (0.132)
+with G 0.258 -> 0.249. A weight chosen from the mean boundary alignment of the chosen
+segments (cheap, no assembly) was no good: its need, the held-out takes' own segments'
+mean, is not what BAS sees after the seams are blended (cha-cha kept 0.02-0.05, G 0.144).
+
+A music or beat weight whose dance is not smooth or is a replay is not chosen.
 The music weights are tried at that ``lambda`` and successor cost only (rule
 ``follow``: also at the next larger lambdas).
 
@@ -62,6 +79,9 @@ LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
 #: transitions that are not natural successors, :data:`dancekit.graph.JUMP_QUANTILE`).
 SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
 MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
+#: Weights of the rating's beat term tried last (``beat`` given to :func:`choose_balance`),
+#: in label units; the grid itself is solved at :data:`dancekit.descriptors.BEAT_WEIGHT`.
+BEAT_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.03, 0.05)
 #: The rule ``energy`` also tries these larger music weights. (Rule ``w`` with them
 #: took weights up to 0.5 within its W tolerance: waltz G 0.233 -> 0.218.)
 ENERGY_MUSIC_WEIGHTS = (0.2, 0.3, 0.5)
@@ -138,13 +158,14 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
 
 def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor: np.ndarray,
                    threshold: float, solver, lambdas=LAMBDA_GRID, successor_costs=SUCCESSOR_COST_GRID,
-                   music_weights=MUSIC_WEIGHT_GRID, intensity=None, max_uses: int = 0, follow=None) -> dict:
-    """Choose ``lambda``, the successor cost and the music weight on held-out takes.
+                   music_weights=MUSIC_WEIGHT_GRID, intensity=None, max_uses: int = 0, follow=None,
+                   beat=None, beat_weight: float = 0.0, beat_weights=BEAT_WEIGHT_GRID) -> dict:
+    """Choose ``lambda``, the successor cost, the music weight (and the beat weight) on held-out takes.
 
     Parameters
     ----------
-    rate : callable ``(k, music_weight) -> R (n_k, W)``, the rating of held-out take ``k``
-        (its own nodes already made unreachable)
+    rate : callable ``(k, music_weight, beat_weight) -> R (n_k, W)``, the rating of held-out
+        take ``k`` (its own nodes already made unreachable)
     truths : list of ``truth_distances (n_k, W)`` metres per held-out take
     costs : (W, W) float32 dense transition costs (diagonal inf), successors at 0;
         or a sparse graph's :class:`dancekit.graph.EdgeList`
@@ -164,13 +185,19 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     follow : ``(node_rank (W,), music_ranks [(n_k,)], capture_corrs (K,))``, optional (rule
         ``follow``): each node's motion-intensity rank, each held-out take's music-loudness
         rank per music segment, and each held-out dancer's own correlation of the two
+    beat : ``(dance_bas, capture_bas (K,))``, optional: ``dance_bas(k, path) -> float``, the BAS
+        of held-out take ``k``'s music danced by graph nodes ``path (n_k,)``, and each
+        held-out capture's own BAS; the beat weight is then chosen among ``beat_weights``
+        (see the module), else it stays ``beat_weight``
+    beat_weight : float, the beat weight the grid is solved at (label units)
 
     Returns
     -------
     dict: ``lambda``, ``successor_cost`` (absolute), ``successor_cost_rel``,
-    ``music_weight``, ``table`` (a row per grid point: mean W, transition,
-    replay and, with ``intensity``, ``intensity_gap`` (captures' mean rank
-    minus the dance's; > 0 is calmer) over the held-out takes).
+    ``music_weight``, ``beat_weight``, ``table`` (a row per grid point: its weights, mean W,
+    transition, replay and, with ``intensity``, ``intensity_gap`` (captures' mean rank
+    minus the dance's; > 0 is calmer) over the held-out takes; with ``beat``, the rows of
+    the beat step also hold ``bas``, the held-out dances' mean BAS).
     """
     from .solve import Transitions, solve_varied
 
@@ -180,10 +207,11 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     node_rank, capture_rank = (None, None) if intensity is None else intensity
     ratings: dict = {}
     graphs: dict = {}
+    paths_at: dict = {}  # each point's held-out paths, for the beat step
 
     from .graph import EdgeList
 
-    def point(c, lam, mw) -> dict:
+    def point(c, lam, mw, bw=beat_weight) -> dict:
         if c not in graphs:
             if isinstance(costs, EdgeList):
                 graphs[c] = costs.transitions(c * scale)
@@ -193,14 +221,15 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
                 graphs[c] = Transitions.dense(C)
         figs, paths = [], []
         for k, D in enumerate(truths):
-            if (k, mw) not in ratings:
-                ratings[(k, mw)] = np.ascontiguousarray(rate(k, mw), dtype=np.float32)
-            res = solve_varied(ratings[(k, mw)], graphs[c], lam=lam, max_uses=max_uses, pins={}, solver=solver, g=None,
+            if (k, mw, bw) not in ratings:
+                ratings[(k, mw, bw)] = np.ascontiguousarray(rate(k, mw, bw), dtype=np.float32)
+            res = solve_varied(ratings[(k, mw, bw)], graphs[c], lam=lam, max_uses=max_uses, pins={}, solver=solver, g=None,
                                rounds=BALANCE_ROUNDS, repair=False)
             figs.append(path_figures(np.asarray(res.path), D, costs, successor, node_rank))
             paths.append(np.asarray(res.path))
-        row = {"lambda": lam, "successor_cost_rel": c, "music_weight": mw,
+        row = {"lambda": lam, "successor_cost_rel": c, "music_weight": mw, "beat_weight": bw,
                **{f: float(np.mean([x[f] for x in figs])) for f in ("W", "transition", "replay")}}
+        paths_at[(c, lam, mw, bw)] = paths
         if node_rank is not None:
             row["intensity_gap"] = float(np.mean([cap - x["intensity"] for cap, x in zip(capture_rank, figs)]))
         if follow is not None:
@@ -240,7 +269,24 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     else:
         within = [r for r in same if r["W"] <= base["W"] * (1 + MUSIC_TOLERANCE)]
         pick = max(within, key=lambda r: r["music_weight"])  # base is among them
+    if beat is not None:  # the beat weight last, at the chosen point, from the smallest up
+        c, lam, mw = pick["successor_cost_rel"], pick["lambda"], pick["music_weight"]
+        need_beat = float(np.mean(beat[1]))
+        fit = []
+        for bw in sorted(set(beat_weights) | {beat_weight}):
+            r = pick if bw == beat_weight else point(c, lam, mw, bw)
+            if r is not pick:
+                rows.append(r)
+            if not (ok(r) or r is pick):
+                continue
+            r["bas"] = float(np.mean([beat[0](k, p) for k, p in enumerate(paths_at[(c, lam, mw, bw)])]))
+            fit.append(r)
+            if r["bas"] >= need_beat:
+                break
+        pick = fit[-1] if fit[-1]["bas"] >= need_beat else max(fit, key=lambda r: r["bas"])
     return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
+            "beat_weight": float(pick["beat_weight"]),
+            **({"bas": pick["bas"], "bas_needed": need_beat} if beat is not None else {}),
             **({"intensity_corr": pick["intensity_corr"], "intensity_corr_needed": need} if follow is not None else {}),
             "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
             "W": pick["W"], "table": rows}

@@ -7,7 +7,8 @@ Data flows one way, one named stage after another (:func:`build_pack`):
 3. the rating: :func:`descriptor_rating` (default) or :func:`paper_rating` (eq.-1
    labels, correlation coefficients, mRMR selection, learner);
 4. :func:`motion_graph_of`: the motion graph, dense or kNN;
-5. :func:`descriptor_balance`: lambda, successor cost and music weight on held-out takes;
+5. :func:`descriptor_balance`: lambda, successor cost, music weight and beat weight on held-out
+   takes (the beat weight from the held-out dances assembled, :class:`HeldoutDances`);
 6. :func:`pack_manifest` and the arrays (:mod:`dancekit.pack_arrays`), written by
    :func:`dancekit.pack.write_pack`.
 """
@@ -314,18 +315,22 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     with st.stage("graph"):
         built = motion_graph_of(corpus.library, graph, min_motion=min_motion, velocity_weight=graph_velocity_weight,
                                 keep_quantile=keep_quantile, seed=seed)
+    genres = sorted({a.genre or genre for a in corpus.library})
+    library = LibraryArrays.from_takes(
+        corpus.library, [genres.index(a.genre or genre) for a in corpus.library],
+        [foot_contacts(a.motion.positions, a.motion.skeleton.names, a.motion.fps) for a in corpus.library])
     balance = None
     if rating == "descriptors" and len(learned.heldout):
         with st.stage("balance"):
+            from .assemble import Library
+
+            dances = HeldoutDances(corpus.library, Library.from_arrays(library, PACK_FPS),
+                                   pack_skeleton(corpus.library))
             balance = descriptor_balance(learned.training_rows, make, built.graph, built.successors,
                                          corpus.segment_take, learned.heldout, plugins.get("solver", solver),
                                          rule=balance_rule, edges=built.edges, jump=built.jump,
-                                         max_uses=max_uses, objective=objective)
+                                         max_uses=max_uses, objective=objective, dance=dances)
     with st.stage("write"):
-        genres = sorted({a.genre or genre for a in corpus.library})
-        library = LibraryArrays.from_takes(
-            corpus.library, [genres.index(a.genre or genre) for a in corpus.library],
-            [foot_contacts(a.motion.positions, a.motion.skeleton.names, a.motion.fps) for a in corpus.library])
         features = feature_arrays(feats, learned.training_rows)
         params, model_arrays = learned.model.to_state()
         manifest = pack_manifest(corpus, learned, built, balance, genres, genre=genre,
@@ -819,11 +824,53 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
             "row_motion_take": seg_take[u], "row_reference": r_of_k}
 
 
+class HeldoutDances:
+    """The balance's held-out takes danced by library segments, as synth assembles them, for
+    their beat alignment (BAS) against their music and their captures' own.
+
+    ``takes``: the corpus's library (pack order); ``library``: it as a
+    :class:`dancekit.assemble.Library`; ``skeleton``: the pack's rig.
+    """
+
+    def __init__(self, takes: list, library, skeleton):
+        self.takes, self.library, self.skeleton = takes, library, skeleton
+        self._beats: dict = {}
+
+    def _music(self, t: int):
+        if t not in self._beats:
+            from .evaluate import beat_alignment, capture_on_music, music_bounds_of
+
+            a = self.takes[t]
+            bounds = music_bounds_of(a)
+            music_beats, _, c_beats, _ = capture_on_music(a, bounds, a.motion.fps)
+            self._beats[t] = (bounds, music_beats, beat_alignment(music_beats, c_beats))
+        return self._beats[t]
+
+    def fits(self, t: int, n: int) -> bool:
+        """Take ``t`` has music and ``n`` segments (one path step per segment)."""
+        a = self.takes[t]
+        return bool(a.has_music and (a.info.get("sync") or {}) and len(a.segment_frames) == n)
+
+    def capture_bas(self, t: int) -> float:
+        """BAS of take ``t``'s capture on its music (as ``dancekit eval`` reports it)."""
+        return float(self._music(t)[2])
+
+    def bas(self, t: int, segments: np.ndarray) -> float:
+        """BAS of take ``t``'s music danced by library ``segments (n,)`` (one per segment of ``t``)."""
+        from .evaluate import dance_beat_alignment
+
+        bounds, music_beats, _ = self._music(t)
+        return dance_beat_alignment(self.library, self.skeleton, np.asarray(segments, dtype=np.int64), bounds,
+                                    music_beats, PACK_FPS)[0]
+
+
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
                        heldout: np.ndarray, solver, rule: str = DEFAULT_BALANCE, edges: EdgeList | None = None,
-                       jump: float | None = None, max_uses: int = 0, objective: str = DEFAULT_OBJECTIVE) -> dict:
-    """Cross-validated lambda, successor cost and music weight (:func:`dancekit.balance.choose_balance`)
-    of the rating fitted to ``objective`` (:func:`objective_rows`).
+                       jump: float | None = None, max_uses: int = 0, objective: str = DEFAULT_OBJECTIVE,
+                       dance: "HeldoutDances | None" = None) -> dict:
+    """Cross-validated lambda, successor cost, music weight and (with ``dance``) beat weight
+    (:func:`dancekit.balance.choose_balance`) of the rating fitted to ``objective``
+    (:func:`objective_rows`).
 
     Each held-out take gets a model fitted without it and a motion prior that
     leaves it out; its own segments are not candidates. With two takes no row
@@ -878,11 +925,11 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
 
     from .descriptors import BEAT_WEIGHT
 
-    off_beat = BEAT_WEIGHT * (1.0 - tr["beat_alignment"][nodes])[None, :]
+    off_beat = (1.0 - tr["beat_alignment"][nodes])[None, :]
 
-    def rate(k, mw):
+    def rate(k, mw, bw):
         base, mis, own, _ = cases[k]
-        R = np.clip(base + mw * mis + off_beat, 0.0, 1.0)
+        R = np.clip(base + mw * mis + bw * off_beat, 0.0, 1.0)
         R[:, own] = np.inf
         return R
 
@@ -900,8 +947,12 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         music = [ref_music[sel] for sel in of_take]
         own = [intensity_correlation(ref_music[sel], ref_motion[sel]) for sel in of_take]
         follow = (tr["intensity_rank"][nodes], music, own)
+    beat = None
+    if dance is not None:  # the beat weight: held-out dances assembled, their BAS against the captures'
+        if all(dance.fits(t, int((tr["ref_take"] == t).sum())) for t in kept):
+            beat = (lambda k, path: dance.bas(kept[k], nodes[path]), [dance.capture_bas(t) for t in kept])
     out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity,
-                         max_uses=max_uses, follow=follow)
+                         max_uses=max_uses, follow=follow, beat=beat, beat_weight=BEAT_WEIGHT)
     out["rule"] = rule
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]
@@ -958,7 +1009,8 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
                 "max_uses": int(max_uses)}
     from .descriptors import BEAT_WEIGHT, MUSIC_CONTEXT, RATING_DESCRIPTORS
 
-    entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES), "beat_weight": BEAT_WEIGHT,
+    entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES),
+             "beat_weight": BEAT_WEIGHT if balance is None else balance["beat_weight"],
              "objective": objective,
              "music_context": MUSIC_CONTEXT,
              "descriptors_used": list(RATING_DESCRIPTORS),
@@ -975,6 +1027,8 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
                                   "successor_cost_rel": balance["successor_cost_rel"],
                                   "typical_jump": round(balance["typical_jump"], 6),
                                   "heldout_W_m": round(balance["W"], 5), "rule": balance["rule"],
+                                  **({"bas": round(balance["bas"], 5), "bas_needed": round(balance["bas_needed"], 5)}
+                                     if "bas_needed" in balance else {}),
                                   "heldout_spearman": {str(k): round(v, 4) for k, v in balance["heldout_spearman"].items()},
                                   "heldout_spearman_prior": {str(k): round(v, 4) for k, v in
                                                              balance["heldout_spearman_prior"].items()},

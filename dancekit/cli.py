@@ -305,6 +305,10 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
         typer.echo(f"  rating descriptors ({', '.join(r.get('descriptors_used') or r.get('descriptors') or [])}), "
                    f"learner {m['learner']['name']} fitted to {r.get('objective', 'label')}; lambda {r.get('lambda')}, successor cost "
                    f"{r.get('successor_cost')}, music weight {r.get('music_weight')}, beat weight {r.get('beat_weight')}")
+        b = r.get("balance") if isinstance(r.get("balance"), dict) else {}
+        if "bas_needed" in b:
+            typer.echo(f"  beat weight chosen on the held-out takes: their dances' BAS {b.get('bas')} "
+                       f"against their dancers' {b.get('bas_needed')}")
     else:
         typer.echo(f"  rating paper, learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
     on = " (eq. 2 on the rank objective's targets)" if r.get("objective") == "rank" else ""

@@ -375,6 +375,48 @@ def music_bounds_of(analysis) -> np.ndarray:
     return sync["offset_s"] + sync["scale"] * np.asarray(analysis.segment_frames, float) / analysis.motion.fps
 
 
+def capture_on_music(analysis, bounds: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A take's music beats and its capture's motion beats over its danced span, on the music clock.
+
+    ``bounds (P, 2)``: the take's segments in music seconds (:func:`music_bounds_of`); ``fps``:
+    the capture's frame rate. Returns ``music_beats (B,)`` seconds inside the span, the
+    capture's positions ``(F', J, 3)`` inside it, their ``motion beats (M,)`` in music
+    seconds (:func:`motion_beats` mapped by the take's clock; ``beat_alignment(music_beats,
+    motion_beats)`` is the capture's BAS) and the capture frame that ``F'`` starts at.
+    """
+    music_beats = np.asarray(analysis.beat_times, float)
+    span = (bounds[0, 0], bounds[-1, 1])
+    music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
+    cpos = analysis.motion.positions
+    sync = analysis.info["sync"]
+    c_frames = np.arange(len(cpos))
+    c_music_t = sync["offset_s"] + sync["scale"] * c_frames / fps
+    inside = (c_music_t >= span[0]) & (c_music_t <= span[1])
+    c_pos = cpos[inside]
+    first = int(c_frames[inside][0])
+    c_beats = sync["offset_s"] + sync["scale"] * (motion_beats(c_pos, fps) + first / fps)
+    return music_beats, c_pos, c_beats, first
+
+
+def dance_beat_alignment(library, skeleton, segments: np.ndarray, bounds: np.ndarray, music_beats: np.ndarray,
+                         fps: float, foot_lock: bool = True) -> tuple[float, object, np.ndarray | None]:
+    """BAS of the dance that plays library ``segments (n,)`` on music segments ``bounds (n, 2)``
+    (music seconds), assembled as synth assembles it (:func:`dancekit.assemble.assemble`, feet
+    pinned with ``foot_lock``), against ``music_beats (B,)`` seconds.
+
+    Returns ``(bas, motion, contacts)``: the score in [0, 1], the assembled
+    :class:`dancekit.motion.Motion` and its foot contacts ``(F, 2)`` (None without labels).
+    """
+    from .assemble import assemble, assembled_contacts
+    from .feet import lock_feet
+
+    motion, _ = assemble(library, skeleton, segments, bounds, fps=fps)
+    contacts = assembled_contacts(library, segments, bounds, fps, motion.n_frames)
+    if foot_lock and contacts is not None:
+        motion, _ = lock_feet(motion, contacts)
+    return beat_alignment(music_beats, bounds[0, 0] + motion_beats(motion.positions, fps)), motion, contacts
+
+
 def synth_segment_frames(bounds: np.ndarray, fps: float, n_frames: int) -> np.ndarray:
     """``(n, 2)`` int frame ranges [start, stop) of each music segment in an assembled motion."""
     t0 = bounds[0, 0]
@@ -510,19 +552,21 @@ def balance_landscape(ctx, path: np.ndarray, random_paths: list[np.ndarray]) -> 
     ratings, graphs, points, own_point = {}, {}, [], None
     for r in table:
         lam, rel, mw = float(r["lambda"]), float(r["successor_cost_rel"]), float(r["music_weight"])
+        bw = float(r.get("beat_weight", own["beat_weight"]))  # tables before the beat weight: the pack's
         own_c = own_rel is not None and abs(rel - own_rel) < 1e-4  # the table rounds the relative cost
-        if mw not in ratings:  # the pack's own music weight: ours' rating itself
-            ratings[mw] = ctx.scores if mw == own["music_weight"] else \
-                pack_scores(ctx.pack, ctx.nodes, ctx.music_features, ctx.music_descriptors, music_weight=mw)
+        if (mw, bw) not in ratings:  # the pack's own weights: ours' rating itself
+            ratings[(mw, bw)] = ctx.scores if (mw, bw) == (own["music_weight"], own["beat_weight"]) else \
+                pack_scores(ctx.pack, ctx.nodes, ctx.music_features, ctx.music_descriptors, music_weight=mw,
+                            beat_weight=bw)
         if rel not in graphs:  # the pack's own successor cost: ours' transitions themselves
             cost = rel * float(b["typical_jump"])
             graphs[rel] = ctx.transitions if own_c else Transitions.dense(
                 dense_transitions(ctx.costs, ctx.pack.successor_nodes() if cost else None, cost))
-        w = w_of(ctx.solve(ratings[mw], max_uses=ctx.max_uses, standing=ctx.standing, lam=lam,
+        w = w_of(ctx.solve(ratings[(mw, bw)], max_uses=ctx.max_uses, standing=ctx.standing, lam=lam,
                            transitions=graphs[rel]))
-        if own_c and lam == own["lambda"] and mw == own["music_weight"]:
+        if own_c and lam == own["lambda"] and (mw, bw) == (own["music_weight"], own["beat_weight"]):
             own_point = len(points)
-        points.append({"lambda": lam, "successor_cost_rel": rel, "music_weight": mw,
+        points.append({"lambda": lam, "successor_cost_rel": rel, "music_weight": mw, "beat_weight": bw,
                        "heldout_W": float(r["W"]), "test_W": w, "G": g_of(w)})
     gs = np.array([q["G"] for q in points])
     return {"points": points, "chosen": g_of(w_of(path)), "chosen_point": own_point, "best": float(gs.max()),
@@ -544,8 +588,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     (plus ``capture`` and ``heldout`` diagnostics); extras holds arrays
     (paths, kinetic feature vectors, beats) for the aggregate figures.
     """
-    from .assemble import Library, assemble, assembled_contacts
-    from .feet import foot_contacts, foot_figures, lock_feet
+    from .assemble import Library
+    from .feet import foot_contacts, foot_figures
     from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_key_positions
     fps = float(pack.manifest["fps"])
     bounds = music_bounds_of(analysis)
@@ -563,9 +607,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     mirror = key_mirror_indices(KEY_JOINTS)
     names = skeleton.names
     foot = [names.index(j) for j in FOOT_JOINTS]
-    music_beats = np.asarray(analysis.beat_times, float)
-    span = (bounds[0, 0], bounds[-1, 1])
-    music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
+    music_beats, c_pos, c_beats, first = capture_on_music(analysis, bounds, fps)
     music_int = ctx.music_intensity
     music_vec = np.asarray(analysis.music_raw, float).mean(axis=1)
     bar_phase = heldout_bar_phase(analysis)
@@ -573,14 +615,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     # the capture, on the music clock
     cpos = analysis.motion.positions
     names_c = analysis.motion.skeleton.names
-    sync = analysis.info["sync"]
-    c_frames = np.arange(len(cpos))
-    c_music_t = sync["offset_s"] + sync["scale"] * c_frames / fps
-    inside = (c_music_t >= span[0]) & (c_music_t <= span[1])
-    c_pos = cpos[inside]
-    c_beats = sync["offset_s"] + sync["scale"] * motion_beats(c_pos, fps) + sync["scale"] * c_frames[inside][0] / fps
     c_acc_p99 = float(np.percentile(peak_accelerations(c_pos, fps), 99))
-    c_seams = np.rint(analysis.segment_frames[1:, 0] - c_frames[inside][0]).astype(int)
+    c_seams = np.rint(analysis.segment_frames[1:, 0] - first).astype(int)
     c_seg = np.stack([np.floor(analysis.segment_frames[:, 0]), np.ceil(analysis.segment_frames[:, 1]) + 1],
                      axis=1).astype(int)
     capture = {"bas": beat_alignment(music_beats, c_beats), "bas_fact": beat_alignment(c_beats, music_beats),
@@ -611,10 +647,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
         if path.shape != (ctx.n,) or path.min() < 0 or path.max() >= ctx.w:
             raise DancekitError(f"method {m.name!r} returned an invalid path; it must give one graph "
                                 f"node in [0, {ctx.w}) per music segment ({ctx.n})")
-        motion, _ = assemble(library, skeleton, ctx.nodes[path], bounds, fps=fps)
-        contacts = assembled_contacts(library, ctx.nodes[path], bounds, fps, motion.n_frames)
-        if foot_lock and contacts is not None:
-            motion, _ = lock_feet(motion, contacts)
+        bas, motion, contacts = dance_beat_alignment(library, skeleton, ctx.nodes[path], bounds, music_beats, fps,
+                                                     foot_lock=foot_lock)
         spos = motion.positions
         feet = foot_figures(spos, names, fps, contacts) if contacts is not None else {}
         fr = synth_segment_frames(bounds, fps, len(spos))
@@ -623,7 +657,7 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
         s_beats = bounds[0, 0] + motion_beats(spos, fps)
         energy = segment_kinetic_energy(spos, fps, fr)
         f = {"W": float(dist.mean()),
-             "bas": beat_alignment(music_beats, s_beats), "bas_fact": beat_alignment(s_beats, music_beats),
+             "bas": bas, "bas_fact": beat_alignment(s_beats, music_beats),
              "skating_height": foot_skating_ratio(spos[:, foot], fps), **feet,
              **seam_figures(spos, fps, fr[1:, 0], c_acc_p99),
              "coverage": coverage(path, ctx.w),

@@ -65,13 +65,15 @@ def music_descriptors(music_raw: np.ndarray, bounds: np.ndarray, beat_times=None
 
 
 def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | None = None,
-                music_weight: float | None = None, backend: str = "numpy") -> np.ndarray:
+                music_weight: float | None = None, backend: str = "numpy",
+                beat_weight: float | None = None) -> np.ndarray:
     """The rating ``R (n, W)`` of a pack's graph nodes, by the pack's kind of rating.
 
     ``paper`` packs: :func:`score_matrix` over the selected correlation
     coefficients. ``descriptors`` packs: :func:`dancekit.descriptors.descriptor_scores`
     with the music descriptors ``music`` (:func:`music_descriptors`) and the
-    pack's cross-validated music weight unless ``music_weight`` is given.
+    pack's cross-validated music weight and beat weight unless ``music_weight`` or
+    ``beat_weight`` is given.
     """
     from .pack import rating_kind, synthesis_defaults
 
@@ -101,7 +103,7 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
     from .descriptors import descriptor_columns
 
     names = pack.manifest["rating"].get("descriptors_used") or list(pack.manifest["rating"]["descriptors"])
-    bw = synthesis_defaults(pack.manifest)["beat_weight"]
+    bw = synthesis_defaults(pack.manifest)["beat_weight"] if beat_weight is None else float(beat_weight)
     return descriptor_scores(pack.model, motion, music, music_weight=mw, columns=descriptor_columns(tuple(names)),
                              beat_weight=bw)
 

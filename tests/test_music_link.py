@@ -221,7 +221,7 @@ def test_balance_prefers_low_w_among_smooth_non_replay_paths():
         succ[a, a + 1] = True
     succ[7, 4] = True
     costs[succ] = 0.0
-    out = choose_balance(lambda k, mw: R.copy(), [truth], costs, succ, 1.0, host().get("solver", "numpy"),
+    out = choose_balance(lambda k, mw, bw: R.copy(), [truth], costs, succ, 1.0, host().get("solver", "numpy"),
                          lambdas=(0.01, 10.0), successor_costs=(0.0,), music_weights=(0.0, 0.05))
     rows = {(r["lambda"], r["music_weight"]): r for r in out["table"]}
     assert rows[(10.0, 0.0)]["replay"] == 1.0 and rows[(10.0, 0.0)]["W"] == pytest.approx(0.5)
@@ -233,7 +233,7 @@ def _calm_nodes_balance(rng, n, w):
     """A held-out take of ``n`` music segments over ``w`` nodes whose calm nodes lie nearer
     every captured segment (lower W), rated by that truth plus ``mw`` times the music-loudness
     vs node-intensity mismatch; free-ish transitions, no successors. Returns node ranks,
-    music ranks, truth, costs, successors and ``rate(k, mw)``."""
+    music ranks, truth, costs, successors and ``rate(k, mw, bw)`` (no beat term)."""
     node_rank = np.linspace(0.0, 1.0, w)
     music_rank = rng.random(n)
     truth = 0.5 + 0.1 * node_rank[None, :] + 0.05 * rng.random((n, w))
@@ -241,7 +241,7 @@ def _calm_nodes_balance(rng, n, w):
     costs = np.full((w, w), 0.1, dtype=np.float32)
     np.fill_diagonal(costs, np.inf)
 
-    def rate(k, mw):
+    def rate(k, mw, bw):
         return (truth + mw * mismatch).astype(np.float32)
 
     return node_rank, music_rank, truth, costs, np.zeros((w, w), dtype=bool), rate
@@ -265,6 +265,51 @@ def test_balance_picks_the_music_weight_that_dances_as_energetically_as_the_danc
     assert faithful["music_weight"] > 0 and abs(rows[faithful["music_weight"]]["intensity_gap"]) <= INTENSITY_TOLERANCE
     lower = [m for m in rows if abs(rows[m]["intensity_gap"]) <= INTENSITY_TOLERANCE]
     assert faithful["W"] == min(rows[m]["W"] for m in lower)
+
+
+def test_balance_takes_the_smallest_beat_weight_whose_dances_land_on_the_beats_as_the_dancers_do():
+    """Off-beat nodes lie a little nearer every captured segment. The beat weight is chosen
+    last, at the chosen point, from the smallest up: the smallest weight whose held-out dances' BAS reaches the
+    held-out captures'; a capture no better aligned than the W-best dance gets weight 0, one
+    better aligned than any weight can make the dance the best-aligned weight."""
+    from dancekit.balance import choose_balance
+    from dancekit.plugins import host
+
+    rng = np.random.default_rng(5)
+    n, w = 50, 24
+    alignment = np.linspace(0.0, 1.0, w)  # node u's boundary alignment
+    truth = 0.5 + 0.1 * alignment[None, :] + 0.05 * rng.random((n, w))  # off-beat nodes are nearer
+    costs = np.full((w, w), 0.1, dtype=np.float32)
+    np.fill_diagonal(costs, np.inf)
+    succ = np.zeros((w, w), dtype=bool)
+    seen = []
+
+    def rate(k, mw, bw):
+        return (truth + bw * (1.0 - alignment)[None, :]).astype(np.float32)
+
+    def dance_bas(k, path):  # stands in for the assembled dance's BAS
+        seen.append(k)
+        return float(alignment[np.asarray(path)].mean())
+
+    kw = dict(lambdas=(0.01,), successor_costs=(0.0,), music_weights=(0.0,), beat_weight=0.05,
+              beat_weights=(0.0, 0.02, 0.05, 0.1, 0.3))
+    solver = host().get("solver", "numpy")
+    out = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.6]), **kw)
+    rows = {r["beat_weight"]: r for r in out["table"]}
+    assert set(rows) == {0.0, 0.02, 0.05, 0.1, 0.3} and set(seen) == {0} and len(seen) == 5
+    assert rows[0.0]["bas"] < 0.6 <= rows[0.3]["bas"]  # the W-best dance is off the beat
+    landing = [b for b in rows if rows[b]["bas"] >= 0.6]
+    assert out["beat_weight"] == min(landing) and min(landing) > 0
+    assert out["beat_weight"] > 0 and out["bas_needed"] == pytest.approx(0.6)
+    before = len(seen)
+    loose = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.0]), **kw)
+    assert loose["beat_weight"] == 0.0 and loose["W"] == min(r["W"] for r in loose["table"])
+    # from the smallest weight up: the first that lands ends the search (one dance judged)
+    assert len(seen) == before + 1 and sorted(r["beat_weight"] for r in loose["table"]) == [0.0, 0.05]
+    strict = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [1.5]), **kw)
+    assert strict["beat_weight"] == 0.3
+    plain = choose_balance(rate, [truth], costs, succ, 1.0, solver, **kw)  # no beat: the grid's own weight
+    assert plain["beat_weight"] == 0.05 and {r["beat_weight"] for r in plain["table"]} == {0.05}
 
 
 def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_the_dancers_do():
@@ -333,8 +378,8 @@ def test_balance_solves_every_grid_point_under_the_use_limit():
     succ = np.zeros((w, w), dtype=bool)
     kw = dict(lambdas=(0.01, 0.1), successor_costs=(0.0,), music_weights=(0.0,))
     solver = host().get("solver", "cpu")
-    plain = choose_balance(lambda k, mw: R.copy(), [truth], costs, succ, 1.0, solver, **kw)
-    varied = choose_balance(lambda k, mw: R.copy(), [truth], costs, succ, 1.0, solver, max_uses=2, **kw)
+    plain = choose_balance(lambda k, mw, bw: R.copy(), [truth], costs, succ, 1.0, solver, **kw)
+    varied = choose_balance(lambda k, mw, bw: R.copy(), [truth], costs, succ, 1.0, solver, max_uses=2, **kw)
     assert all(r["W"] == pytest.approx(0.2) for r in plain["table"])
     assert all(r["W"] > 0.3 for r in varied["table"])
 

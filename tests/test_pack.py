@@ -163,6 +163,16 @@ def test_discovery_and_cli(small_pack, tmp_path, monkeypatch, capsys):
     assert main(["pack", "info", "waltz-mini", "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     jsonschema.validate({k: v for k, v in info.items() if k != "path"}, load_schema("pack.schema.json"))
+    # the beat weight: the smallest whose held-out dances reach their dancers' BAS (else the best aligned)
+    from dancekit.balance import BEAT_WEIGHT_GRID
+
+    r, b = info["rating"], info["rating"]["balance"]
+    tried = [x for x in b["table"] if "bas" in x]
+    assert tried and {x["beat_weight"] for x in tried} <= set(BEAT_WEIGHT_GRID) and 0 < b["bas_needed"] < 1
+    landing = [x["beat_weight"] for x in tried if x["bas"] >= b["bas_needed"]]
+    assert r["beat_weight"] == (min(landing) if landing else max(tried, key=lambda x: x["bas"])["beat_weight"])
+    assert main(["pack", "info", "waltz-mini"]) == 0
+    assert f"their dances' BAS {b['bas']} against their dancers' {b['bas_needed']}" in capsys.readouterr().out
     assert main(["pack", "info", "no-such"]) == 2
     assert "unknown pack" in capsys.readouterr().err
 
