@@ -43,22 +43,24 @@ not replays (share of natural-successor transitions at most
   ``lambda`` and the next larger ones (:data:`FOLLOW_LAMBDA_STEPS`), since the
   music term costs smoothness.
 
-Last, at the chosen ``lambda``, successor cost and music weight, the weight of the
-rating's beat term (:data:`dancekit.descriptors.BEAT_WEIGHT`, the grid's own) is chosen
-from :data:`BEAT_WEIGHT_GRID` (``beat`` given): the smallest weight whose dance lands on
+Last (``build-pack --beat-weight auto``), at the chosen ``lambda``, successor cost and
+music weight, the weight of the rating's beat term (the grid's own is
+:data:`dancekit.descriptors.BEAT_WEIGHT`) is chosen from :data:`BEAT_WEIGHT_GRID` (``beat``
+given): the smallest weight whose dance lands on
 the music's beats as the held-out dancers do, i.e. whose assembled dances' mean beat
-alignment (BAS, :func:`dancekit.evaluate.dance_beat_alignment`) reaches the held-out
+alignment (BAS, :func:`dancekit.alignment.dance_beat_alignment`) reaches the held-out
 captures' own mean BAS (else the weight whose dances are best aligned). The smallest, not
-the lowest held-out ``W``: the term knows nothing of ``Dist_m``, so it costs ``W`` in
-expectation, and between its weights the held-out ``W`` differs by less than its noise
-(cha-cha, three takes: the lowest-``W`` weight was 0.02-0.05 and G 0.144 at seed 0). What
-the term buys differs by genre: at a fixed weight of 0.05, leave one song
-out on tang2018 (seed 0), cha-cha danced far above its dancers' BAS (0.432 against 0.199)
-at G 0.143, and at 0.02 BAS 0.329 and G 0.156 (seeds 0-2: mean G 0.136 -> 0.150); waltz
-at 0.05 danced BAS 0.153 against its dancers' 0.137, and at 0.02 fell below them (0.132)
-with G 0.258 -> 0.249. A weight chosen from the mean boundary alignment of the chosen
-segments (cheap, no assembly) was no good: its need, the held-out takes' own segments'
-mean, is not what BAS sees after the seams are blended (cha-cha kept 0.02-0.05, G 0.144).
+the lowest held-out ``W``: between these weights the held-out ``W`` differs by less than
+its noise (cha-cha, three takes: the lowest-``W`` weight was 0.02-0.05 and G 0.144 at
+seed 0, against 0.156 for the smallest). Leave one song out on tang2018, seeds 0-2, fixed
+0.05 -> ``auto``: cha-cha G 0.143 / 0.139 / 0.127 -> 0.156 / 0.152 / 0.159 with rougher
+seams (share over the captures' 99th-percentile acceleration 0.09 -> 0.13); waltz 0.258 /
+0.231 / 0.247 -> 0.239 / 0.228 / 0.242 (the folds that took less than 0.05 danced further
+from the captures); rumba level. Hence not the default. Tried and not kept: a weight
+whose held-out seams must also be no rougher than at 0.05 (cha-cha G 0.156 / 0.147 /
+0.160, seams 0.13 / 0.12 / 0.08 against 0.09 / 0.09 / 0.09), and one chosen from the
+chosen segments' mean boundary alignment against the held-out takes' own (no assembly;
+its need is not what BAS sees once the seams are blended: cha-cha G 0.144 at seed 0).
 
 A music or beat weight whose dance is not smooth or is a replay is not chosen.
 The music weights are tried at that ``lambda`` and successor cost only (rule
@@ -82,6 +84,21 @@ MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
 #: Weights of the rating's beat term tried last (``beat`` given to :func:`choose_balance`),
 #: in label units; the grid itself is solved at :data:`dancekit.descriptors.BEAT_WEIGHT`.
 BEAT_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.03, 0.05)
+
+
+def check_beat_weight(value) -> float | str:
+    """``--beat-weight``: ``auto`` (chosen by the balance, :func:`choose_balance`'s ``beat``)
+    or a fixed weight in [0, 1] (label units). Raises :class:`ArgumentError` otherwise."""
+    if isinstance(value, str) and value.strip().lower() == "auto":
+        return "auto"
+    try:
+        w = float(value)
+    except (TypeError, ValueError):
+        w = float("nan")
+    if not 0.0 <= w <= 1.0:  # NaN fails too
+        raise ArgumentError(f"--beat-weight must be 'auto' or a number in [0, 1] (label units; the default "
+                            f"0.05), got {value!r}")
+    return w
 #: The rule ``energy`` also tries these larger music weights. (Rule ``w`` with them
 #: took weights up to 0.5 within its W tolerance: waltz G 0.233 -> 0.218.)
 ENERGY_MUSIC_WEIGHTS = (0.2, 0.3, 0.5)
@@ -229,7 +246,8 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
             paths.append(np.asarray(res.path))
         row = {"lambda": lam, "successor_cost_rel": c, "music_weight": mw, "beat_weight": bw,
                **{f: float(np.mean([x[f] for x in figs])) for f in ("W", "transition", "replay")}}
-        paths_at[(c, lam, mw, bw)] = paths
+        if beat is not None:
+            paths_at[(c, lam, mw, bw)] = paths
         if node_rank is not None:
             row["intensity_gap"] = float(np.mean([cap - x["intensity"] for cap, x in zip(capture_rank, figs)]))
         if follow is not None:

@@ -203,11 +203,15 @@ def make_learner(learner_cls, seed: int, params: dict | None = None):
 
 
 def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0,
-                     objective: str = DEFAULT_OBJECTIVE, rating: str = "descriptors") -> None:
+                     objective: str = DEFAULT_OBJECTIVE, rating: str = "descriptors",
+                     beat_weight=None) -> None:
     """Raise :class:`ArgumentError` for out-of-range build options (cheap; before any work)."""
+    from .balance import check_beat_weight
     from .rating import check_objective
 
     check_objective(objective, rating)
+    if beat_weight is not None:
+        check_beat_weight(beat_weight)
     if not (0 <= min_motion < 1):
         raise ArgumentError(f"--min-motion must be in [0, 1) (a fraction of the median segment speed), "
                             f"got {min_motion}")
@@ -223,7 +227,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                description: str | None = None, rating: str = "descriptors",
                sync_method: str = "beats", solver: str = DEFAULT_SOLVER, segment_distances=None, plugins=None,
                balance_rule: str = DEFAULT_BALANCE, graph: str = "auto", client=None,
-               max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE) -> dict:
+               max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE,
+               beat_weight: float | str | None = None) -> dict:
     """Build a genre pack from takes with music (and optional motion-only takes).
 
     Parameters
@@ -260,6 +265,10 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         recorded in the pack, synth's default)
     objective : what the descriptor rating's learner fits (:data:`dancekit.rating.OBJECTIVES`):
         ``rank`` (how the candidates for one music segment differ) or ``label`` (eq. 1 as is)
+    beat_weight : the descriptor rating's beat term: a fixed weight (label units; default
+        :data:`dancekit.descriptors.BEAT_WEIGHT`) or ``auto``, the smallest of
+        :data:`dancekit.balance.BEAT_WEIGHT_GRID` whose held-out dances reach their dancers'
+        beat alignment (:class:`HeldoutDances`)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -281,7 +290,12 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     learner = learner or DEFAULT_LEARNERS[rating]
     if not paths:
         raise ArgumentError("build-pack needs at least one take with music")
-    check_build_args(min_motion=min_motion, negative_ratio=negative_ratio, objective=objective, rating=rating)
+    check_build_args(min_motion=min_motion, negative_ratio=negative_ratio, objective=objective, rating=rating,
+                     beat_weight=beat_weight)
+    from .balance import check_beat_weight
+    from .descriptors import BEAT_WEIGHT
+
+    beat_weight = BEAT_WEIGHT if beat_weight is None else check_beat_weight(beat_weight)
     check_out(out, name)
     created = created or build_time()  # a bad SOURCE_DATE_EPOCH fails before any work
     plugins = plugins or host()  # the flow resolves its providers here, once
@@ -325,15 +339,16 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
             from .assemble import Library
 
             dances = HeldoutDances(corpus.library, Library.from_arrays(library, PACK_FPS),
-                                   pack_skeleton(corpus.library))
+                                   pack_skeleton(corpus.library)) if beat_weight == "auto" else None
             balance = descriptor_balance(learned.training_rows, make, built.graph, built.successors,
                                          corpus.segment_take, learned.heldout, plugins.get("solver", solver),
                                          rule=balance_rule, edges=built.edges, jump=built.jump,
-                                         max_uses=max_uses, objective=objective, dance=dances)
+                                         max_uses=max_uses, objective=objective, dance=dances,
+                                         beat_weight=BEAT_WEIGHT if dances else beat_weight)
     with st.stage("write"):
         features = feature_arrays(feats, learned.training_rows)
         params, model_arrays = learned.model.to_state()
-        manifest = pack_manifest(corpus, learned, built, balance, genres, genre=genre,
+        manifest = pack_manifest(corpus, learned, built, balance, genres, genre=genre, beat_weight=beat_weight,
                                  name=name or Path(out).resolve().name, created=created, description=description,
                                  learner=learner, rating=rating, graph_velocity_weight=graph_velocity_weight,
                                  keep_quantile=keep_quantile, min_motion=min_motion, negative_ratio=negative_ratio,
@@ -668,9 +683,10 @@ def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, bal
                   genres: list[str], genre: str, name: str, created: str, description: str | None, learner: str,
                   rating: str, graph_velocity_weight: float, keep_quantile: float, min_motion: float,
                   negative_ratio: float, seed: int, max_uses: int = DEFAULT_MAX_USES,
-                  objective: str = DEFAULT_OBJECTIVE) -> dict:
+                  objective: str = DEFAULT_OBJECTIVE, beat_weight: float | str | None = None) -> dict:
     """pack.json without its files table and digest (:func:`dancekit.pack.write_pack` adds them);
-    ``objective``: what the descriptor rating was fitted to (``rating.objective``)."""
+    ``objective``: what the descriptor rating was fitted to (``rating.objective``);
+    ``beat_weight``: the build's fixed beat weight, or ``auto`` (the balance's choice)."""
     names = correlation_names()
     meter = corpus.meter
     take_entries = [{
@@ -709,7 +725,7 @@ def pack_manifest(corpus: Corpus, learned: LearnedRating, built: BuiltGraph, bal
                   **({} if sparse else {"keep_quantile": keep_quantile}),
                   "min_motion": min_motion, "still_segments": int(built.still.sum()),
                   "median_segment_speed_mps": round(float(np.median(built.speed)), 4)},
-        "rating": rating_entry(rating, learned.training_rows, balance, max_uses, objective),
+        "rating": rating_entry(rating, learned.training_rows, balance, max_uses, objective, beat_weight),
         "tempo_bpm_median": float(np.median([a.info["tempo_bpm"] for a in corpus.music_takes])),
         "takes": take_entries,
     }
@@ -838,7 +854,7 @@ class HeldoutDances:
 
     def _music(self, t: int):
         if t not in self._beats:
-            from .evaluate import beat_alignment, capture_on_music, music_bounds_of
+            from .alignment import beat_alignment, capture_on_music, music_bounds_of
 
             a = self.takes[t]
             bounds = music_bounds_of(a)
@@ -857,7 +873,7 @@ class HeldoutDances:
 
     def bas(self, t: int, segments: np.ndarray) -> float:
         """BAS of take ``t``'s music danced by library ``segments (n,)`` (one per segment of ``t``)."""
-        from .evaluate import dance_beat_alignment
+        from .alignment import dance_beat_alignment
 
         bounds, music_beats, _ = self._music(t)
         return dance_beat_alignment(self.library, self.skeleton, np.asarray(segments, dtype=np.int64), bounds,
@@ -867,10 +883,11 @@ class HeldoutDances:
 def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: np.ndarray,
                        heldout: np.ndarray, solver, rule: str = DEFAULT_BALANCE, edges: EdgeList | None = None,
                        jump: float | None = None, max_uses: int = 0, objective: str = DEFAULT_OBJECTIVE,
-                       dance: "HeldoutDances | None" = None) -> dict:
+                       dance: "HeldoutDances | None" = None, beat_weight: float | None = None) -> dict:
     """Cross-validated lambda, successor cost, music weight and (with ``dance``) beat weight
     (:func:`dancekit.balance.choose_balance`) of the rating fitted to ``objective``
-    (:func:`objective_rows`).
+    (:func:`objective_rows`). ``beat_weight``: the beat term's weight of the grid (default
+    :data:`dancekit.descriptors.BEAT_WEIGHT`), kept unless ``dance`` is given.
 
     Each held-out take gets a model fitted without it and a motion prior that
     leaves it out; its own segments are not candidates. With two takes no row
@@ -952,7 +969,8 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         if all(dance.fits(t, int((tr["ref_take"] == t).sum())) for t in kept):
             beat = (lambda k, path: dance.bas(kept[k], nodes[path]), [dance.capture_bas(t) for t in kept])
     out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity,
-                         max_uses=max_uses, follow=follow, beat=beat, beat_weight=BEAT_WEIGHT)
+                         max_uses=max_uses, follow=follow, beat=beat,
+                         beat_weight=BEAT_WEIGHT if beat_weight is None else float(beat_weight))
     out["rule"] = rule
     out["typical_jump"] = jump
     out["heldout_takes"] = [int(t) for t in heldout]
@@ -998,7 +1016,7 @@ class _FirstColumn:
 
 
 def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: int = DEFAULT_MAX_USES,
-                 objective: str = DEFAULT_OBJECTIVE) -> dict:
+                 objective: str = DEFAULT_OBJECTIVE, beat_weight: float | str | None = None) -> dict:
     """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance and
     the use limit (``max_uses``) synth applies, with which the balance was chosen."""
     from .descriptors import DESCRIPTOR_NAMES
@@ -1010,7 +1028,8 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
     from .descriptors import BEAT_WEIGHT, MUSIC_CONTEXT, RATING_DESCRIPTORS
 
     entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES),
-             "beat_weight": BEAT_WEIGHT if balance is None else balance["beat_weight"],
+             "beat_weight": balance["beat_weight"] if balance is not None else
+             (BEAT_WEIGHT if beat_weight in (None, "auto") else float(beat_weight)),
              "objective": objective,
              "music_context": MUSIC_CONTEXT,
              "descriptors_used": list(RATING_DESCRIPTORS),

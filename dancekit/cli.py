@@ -202,6 +202,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
                    max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times synth dances one captured segment in a song (0: no limit, the paper's plain optimum); the balance is cross-validated with it and the pack keeps it as synth's default."),
+                   beat_weight: str = typer.Option("0.05", "--beat-weight", help="Weight of the descriptor rating's beat term (label units; segments cut away from their dancer's kinetic minima rate worse): a number, or auto: the smallest of 0-0.05 whose held-out dances reach their dancers' beat alignment (BAS). On tang2018 auto raised cha-cha's G and lowered waltz's, and made cha-cha's seams rougher (see README)."),
                    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of max(--jobs, 2) workers)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
@@ -213,7 +214,8 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
     """Learn a genre from captured dance and its music into a genre pack."""
     from .build import build_pack, check_build_args
 
-    check_build_args(min_motion=min_motion, negative_ratio=negatives, objective=objective, rating=rating)  # before reading any take
+    check_build_args(min_motion=min_motion, negative_ratio=negatives, objective=objective, rating=rating,
+                     beat_weight=beat_weight)  # before reading any take
     from .solve import check_max_uses
 
     check_max_uses(max_uses)
@@ -229,7 +231,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                              negative_ratio=negatives, motion_only=tuple(motion_only),
                              min_motion=min_motion, use_cache=not no_cache, progress=progress,
                              rating=rating, sync_method=sync, balance_rule=balance, graph=graph,
-                             client=client, max_uses=max_uses, objective=objective)
+                             client=client, max_uses=max_uses, objective=objective, beat_weight=beat_weight)
     summary["skipped_other_genres"] = skipped
     if as_json:
         _emit(summary, True)
@@ -690,6 +692,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Assemble every method's dance without pinning planted feet."),
              lam: Optional[float] = typer.Option(None, "--lambda", help="Smoothness weight (default: each pack's cross-validated value)."),
              max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times ours dances one segment in a song (0: the paper's plain optimum); the evaluation packs' balance is chosen with it."),
+             beat_weight: str = typer.Option("0.05", "--beat-weight", help="Beat-term weight of the evaluation packs: a number or auto (see build-pack)."),
              landscape: bool = typer.Option(False, "--landscape", help="Also solve each held-out song at every point of its pack's balance table and report how the pack's choice compares with the table's best and median point for that song (DP-level G)."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
@@ -698,6 +701,9 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
 
     check_max_uses(max_uses)  # before reading any take
     check_seeds(seeds)
+    from .balance import check_beat_weight
+
+    beat_weight = check_beat_weight(beat_weight)
     from .rating import check_objective
 
     check_objective(objective, rating)
@@ -726,7 +732,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
                                 methods=[m.strip() for m in methods.split(",") if m.strip()], folds=folds,
                                 test_paths=test_takes, plots_dir=plots, seed=seed, progress=progress,
                                 learner=learner, lam=lam, rating=rating, sync_method=sync, walks=walks, known=known,
-                                balance_rule=balance, max_uses=max_uses, objective=objective,
+                                balance_rule=balance, max_uses=max_uses, objective=objective, beat_weight=beat_weight,
                                 unit=unit, foot_lock=not no_foot_lock, landscape=landscape)
     out.mkdir(parents=True, exist_ok=True)
     table = format_table(result)

@@ -381,11 +381,13 @@ def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict
 #: dancer does not slow at its boundaries puts no motion beat on the music's beat.
 #: Measured on 6 held-out waltz songs: weight 0 -> BAS 0.064, G 0.229; 0.02 ->
 #: 0.105, 0.224; 0.05 -> 0.224, 0.212 (the captures' BAS on those songs 0.149).
-#: A pack's own weight is chosen by its balance (:data:`dancekit.balance.BEAT_WEIGHT_GRID`,
-#: the smallest whose held-out dances are on the beat as their dancers are); this one is
-#: the weight the balance grid is solved at, and a pack's without a balance. On tang2018
-#: the term does not predict ``Dist_m`` (its coefficient beside the motion prior in a fit
-#: of the label: cha-cha 0.001, waltz -0.007 label units).
+#: ``build-pack --beat-weight`` fixes another, or (``auto``) has the balance choose it
+#: (:data:`dancekit.balance.BEAT_WEIGHT_GRID`, the smallest whose held-out dances are on the
+#: beat as their dancers are; the grid is then solved at this weight). Over random pairs
+#: on tang2018 the term does not predict ``Dist_m`` (its coefficient beside the motion
+#: prior in a fit of the label: cha-cha 0.001, waltz -0.007 label units), but in the
+#: solved dance it does on waltz: leave one song out at seed 0, the 12 folds whose
+#: ``auto`` weight was below 0.05 danced 0.027 m further from the captures.
 BEAT_WEIGHT = 0.05
 BEAT_ALIGN_SIGMA_S = 0.1
 

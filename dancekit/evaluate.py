@@ -82,16 +82,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from .filters import gaussian_filter1d
 from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER
 
 from .errors import ArgumentError, DancekitError
+from .alignment import (BAS_SIGMA_S, BAS_SMOOTH_S, beat_alignment, capture_on_music, dance_beat_alignment,
+                        music_bounds_of)
 from .balance import intensity_correlation
-from .methods import ChoreographyContext, kinetic_speed, local_minima
+from .methods import ChoreographyContext
 from .rating import row_spearman
 
-BAS_SIGMA_S = 3.0 / 60.0
-BAS_SMOOTH_S = 5.0 / 60.0
 CONTACT_HEIGHT_M = 0.05
 CONTACT_VERTICAL_MPS = 0.1
 SLIDE_MPS = 0.1
@@ -110,36 +109,6 @@ N_WALKS = 10
 
 
 # -- metrics -------------------------------------------------------------------
-def motion_beats(positions: np.ndarray, fps: float, smooth_s: float = BAS_SMOOTH_S) -> np.ndarray:
-    """Motion beats, seconds from frame 0: local minima of the smoothed kinetic velocity.
-
-    Parameters
-    ----------
-    positions : (F, J, 3) metres
-    fps : frames per second
-    smooth_s : Gaussian smoothing sigma of the velocity, seconds (0 = none)
-    """
-    v = kinetic_speed(positions, fps)
-    if smooth_s > 0 and len(v) > 2:
-        v = gaussian_filter1d(v, smooth_s * fps)
-    return local_minima(v) / float(fps)
-
-
-def beat_alignment(reference_beats, other_beats, sigma_s: float = BAS_SIGMA_S) -> float:
-    """Mean over ``reference_beats`` of ``exp(-d^2 / (2 sigma^2))``, ``d`` to the nearest of ``other_beats``.
-
-    With music beats as reference this is Bailando's BAS; with motion beats
-    as reference, FACT's. Seconds in, score in [0, 1]; 0 when either is empty.
-    """
-    r = np.asarray(reference_beats, dtype=float).ravel()
-    o = np.sort(np.asarray(other_beats, dtype=float).ravel())
-    if r.size == 0 or o.size == 0:
-        return 0.0
-    i = np.clip(np.searchsorted(o, r), 1, max(o.size - 1, 1))
-    d = np.minimum(np.abs(r - o[i - 1]), np.abs(r - o[np.minimum(i, o.size - 1)]))
-    return float(np.exp(-0.5 * (d / sigma_s) ** 2).mean())
-
-
 def foot_skating_ratio(foot_positions: np.ndarray, fps: float, height_m: float = CONTACT_HEIGHT_M,
                        vertical_mps: float = CONTACT_VERTICAL_MPS, slide_mps: float = SLIDE_MPS) -> float:
     """Share of foot-frames in contact yet sliding.
@@ -365,56 +334,6 @@ def capture_segments_of(analysis) -> list[np.ndarray]:
         i0, i1 = int(np.floor(f0)), int(np.ceil(f1)) + 1
         out.append(segment_key_positions(pos[i0:min(i1, len(pos))], names))
     return out
-
-
-def music_bounds_of(analysis) -> np.ndarray:
-    """Music seconds ``(P, 2)`` of a take's segments: ``offset + scale * frames / fps``."""
-    sync = analysis.info.get("sync") or {}
-    if not sync:
-        raise DancekitError(f"take {analysis.name} has no music sync; evaluate takes danced to music")
-    return sync["offset_s"] + sync["scale"] * np.asarray(analysis.segment_frames, float) / analysis.motion.fps
-
-
-def capture_on_music(analysis, bounds: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """A take's music beats and its capture's motion beats over its danced span, on the music clock.
-
-    ``bounds (P, 2)``: the take's segments in music seconds (:func:`music_bounds_of`); ``fps``:
-    the capture's frame rate. Returns ``music_beats (B,)`` seconds inside the span, the
-    capture's positions ``(F', J, 3)`` inside it, their ``motion beats (M,)`` in music
-    seconds (:func:`motion_beats` mapped by the take's clock; ``beat_alignment(music_beats,
-    motion_beats)`` is the capture's BAS) and the capture frame that ``F'`` starts at.
-    """
-    music_beats = np.asarray(analysis.beat_times, float)
-    span = (bounds[0, 0], bounds[-1, 1])
-    music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
-    cpos = analysis.motion.positions
-    sync = analysis.info["sync"]
-    c_frames = np.arange(len(cpos))
-    c_music_t = sync["offset_s"] + sync["scale"] * c_frames / fps
-    inside = (c_music_t >= span[0]) & (c_music_t <= span[1])
-    c_pos = cpos[inside]
-    first = int(c_frames[inside][0])
-    c_beats = sync["offset_s"] + sync["scale"] * (motion_beats(c_pos, fps) + first / fps)
-    return music_beats, c_pos, c_beats, first
-
-
-def dance_beat_alignment(library, skeleton, segments: np.ndarray, bounds: np.ndarray, music_beats: np.ndarray,
-                         fps: float, foot_lock: bool = True) -> tuple[float, object, np.ndarray | None]:
-    """BAS of the dance that plays library ``segments (n,)`` on music segments ``bounds (n, 2)``
-    (music seconds), assembled as synth assembles it (:func:`dancekit.assemble.assemble`, feet
-    pinned with ``foot_lock``), against ``music_beats (B,)`` seconds.
-
-    Returns ``(bas, motion, contacts)``: the score in [0, 1], the assembled
-    :class:`dancekit.motion.Motion` and its foot contacts ``(F, 2)`` (None without labels).
-    """
-    from .assemble import assemble, assembled_contacts
-    from .feet import lock_feet
-
-    motion, _ = assemble(library, skeleton, segments, bounds, fps=fps)
-    contacts = assembled_contacts(library, segments, bounds, fps, motion.n_frames)
-    if foot_lock and contacts is not None:
-        motion, _ = lock_feet(motion, contacts)
-    return beat_alignment(music_beats, bounds[0, 0] + motion_beats(motion.positions, fps)), motion, contacts
 
 
 def synth_segment_frames(bounds: np.ndarray, fps: float, n_frames: int) -> np.ndarray:
@@ -647,14 +566,13 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
         if path.shape != (ctx.n,) or path.min() < 0 or path.max() >= ctx.w:
             raise DancekitError(f"method {m.name!r} returned an invalid path; it must give one graph "
                                 f"node in [0, {ctx.w}) per music segment ({ctx.n})")
-        bas, motion, contacts = dance_beat_alignment(library, skeleton, ctx.nodes[path], bounds, music_beats, fps,
-                                                     foot_lock=foot_lock)
+        bas, motion, contacts, s_beats = dance_beat_alignment(library, skeleton, ctx.nodes[path], bounds,
+                                                              music_beats, fps, foot_lock=foot_lock)
         spos = motion.positions
         feet = foot_figures(spos, names, fps, contacts) if contacts is not None else {}
         fr = synth_segment_frames(bounds, fps, len(spos))
         s_segs = [segment_key_positions(spos[a:b], names) for a, b in fr]
         dist = pair_distances(cap_segs, s_segs, np.arange(ctx.n), np.arange(ctx.n), fps, mirror_indices=mirror)
-        s_beats = bounds[0, 0] + motion_beats(spos, fps)
         energy = segment_kinetic_energy(spos, fps, fr)
         f = {"W": float(dist.mean()),
              "bas": bas, "bas_fact": beat_alignment(s_beats, music_beats),
@@ -766,7 +684,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
              sync_method: str = "beats", walks: int = N_WALKS, known: dict | None = None,
              foot_lock: bool = True, plugins=None, balance_rule: str = DEFAULT_BALANCE,
              max_uses: int = DEFAULT_MAX_USES, objective: str = DEFAULT_OBJECTIVE,
-             cache: dict | None = None, landscape: bool = False) -> dict:
+             cache: dict | None = None, landscape: bool = False, beat_weight: float | str | None = None) -> dict:
     """Evaluate choreography methods on held-out real dances.
 
     Parameters
@@ -792,6 +710,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     max_uses : ours' (and the packs' balance's) limit on the uses of one
         segment in a song (:func:`dancekit.solve.solve_varied`; 0: the plain optimum)
     objective : what the packs' descriptor rating fits (:data:`dancekit.rating.OBJECTIVES`)
+    beat_weight : the packs' beat-term weight, a number or ``auto`` (:func:`dancekit.build.build_pack`)
     cache : dict, optional: the part of the evaluation no seed changes (the takes analysed
         and cut, the segment distances) is kept there by the first call and read by the
         next ones, which must give the same takes and analysis settings
@@ -937,7 +856,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
                                      unit=unit, negative_ratio=negative_ratio, learner_params=learner_params,
                                      rating=rating, sync_method=sync_method, solver=solver,
                                      segment_distances=table, plugins=plugins, balance_rule=balance_rule,
-                                     max_uses=max_uses, objective=objective)
+                                     max_uses=max_uses, objective=objective, beat_weight=beat_weight)
                 pack = load_pack(out, plugins)
                 accuracies.append(summary["accuracy"])
                 if test_paths:
@@ -967,7 +886,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         result["balance_landscape"]["songs"] = len(scapes)
     result["settings"] = {
         "rating": rating, "balance": balance_rule, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
-        "max_uses": max_uses, "objective": objective,
+        "max_uses": max_uses, "objective": objective, "beat_weight": beat_weight,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
         "unit": unit, "meter": meter, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,

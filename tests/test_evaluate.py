@@ -7,6 +7,7 @@ import types
 import numpy as np
 import pytest
 
+from dancekit import alignment as al
 from dancekit import evaluate as ev
 from dancekit import methods as me
 from tests.datapaths import data_dir
@@ -29,20 +30,20 @@ def test_bas_is_one_on_beats_and_lower_when_shifted():
     period = 0.6
     pos = beat_motion(period, 12.0)
     beats = np.arange(1, 20) * period  # 0.6 .. 11.4 s
-    mb = ev.motion_beats(pos, FPS)
-    assert ev.beat_alignment(beats, mb) > 0.95
-    assert ev.beat_alignment(mb[(mb > 0.3) & (mb < 11.5)], beats) > 0.95  # FACT direction
-    shifted = ev.beat_alignment(beats + 0.05, mb)
+    mb = al.motion_beats(pos, FPS)
+    assert al.beat_alignment(beats, mb) > 0.95
+    assert al.beat_alignment(mb[(mb > 0.3) & (mb < 11.5)], beats) > 0.95  # FACT direction
+    shifted = al.beat_alignment(beats + 0.05, mb)
     assert abs(shifted - np.exp(-0.5)) < 0.1  # one sigma off
-    assert ev.beat_alignment(beats + period / 2, mb) < 0.01
+    assert al.beat_alignment(beats + period / 2, mb) < 0.01
 
 
 def test_beat_alignment_matches_brute_force():
     rng = np.random.default_rng(3)
     ref, other = np.sort(rng.uniform(0, 10, 40)), np.sort(rng.uniform(0, 10, 25))
-    brute = np.mean([np.exp(-np.min((other - r) ** 2) / (2 * ev.BAS_SIGMA_S ** 2)) for r in ref])
-    assert ev.beat_alignment(ref, other) == pytest.approx(brute, rel=1e-12)
-    assert ev.beat_alignment(ref, []) == 0.0
+    brute = np.mean([np.exp(-np.min((other - r) ** 2) / (2 * al.BAS_SIGMA_S ** 2)) for r in ref])
+    assert al.beat_alignment(ref, other) == pytest.approx(brute, rel=1e-12)
+    assert al.beat_alignment(ref, []) == 0.0
 
 
 def test_foot_skating_planted_sliding_lifted():
@@ -235,7 +236,7 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
         assert extras["paths"][name].shape == (figures["n_segments"],)
     assert figures["n_segments"] == len(held.segment_frames)
     # ours is optimal for its own objective: no other path scores lower
-    bounds = ev.music_bounds_of(held)
+    bounds = al.music_bounds_of(held)
     ctx = me.ChoreographyContext(pack, bounds, ev._normalised_music(pack, held), held.music_raw,
                                  music_descriptors=ev.heldout_music_descriptors(held, bounds))
     own = [objective(ctx.scores, ctx.transitions, ctx.balance["lambda"], extras["paths"][n]) for n in ms

@@ -163,18 +163,39 @@ def test_discovery_and_cli(small_pack, tmp_path, monkeypatch, capsys):
     assert main(["pack", "info", "waltz-mini", "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     jsonschema.validate({k: v for k, v in info.items() if k != "path"}, load_schema("pack.schema.json"))
-    # the beat weight: the smallest whose held-out dances reach their dancers' BAS (else the best aligned)
-    from dancekit.balance import BEAT_WEIGHT_GRID
+    from dancekit.descriptors import BEAT_WEIGHT
 
-    r, b = info["rating"], info["rating"]["balance"]
-    tried = [x for x in b["table"] if "bas" in x]
-    assert tried and {x["beat_weight"] for x in tried} <= set(BEAT_WEIGHT_GRID) and 0 < b["bas_needed"] < 1
-    landing = [x["beat_weight"] for x in tried if x["bas"] >= b["bas_needed"]]
-    assert r["beat_weight"] == (min(landing) if landing else max(tried, key=lambda x: x["bas"])["beat_weight"])
-    assert main(["pack", "info", "waltz-mini"]) == 0
-    assert f"their dances' BAS {b['bas']} against their dancers' {b['bas_needed']}" in capsys.readouterr().out
+    assert info["rating"]["beat_weight"] == BEAT_WEIGHT and "bas_needed" not in info["rating"]["balance"]
     assert main(["pack", "info", "no-such"]) == 2
     assert "unknown pack" in capsys.readouterr().err
+
+
+def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats(small_pack, tmp_path, capsys):
+    """--beat-weight auto: the balance's grid is the fixed build's (same lambda, successor cost
+    and music weight), then the smallest beat weight whose held-out dances, assembled, reach
+    their dancers' BAS (else the best aligned); pack info shows both BAS."""
+    from dancekit.balance import BEAT_WEIGHT_GRID
+    from dancekit.build import build_pack
+
+    fixed, _ = small_pack
+    root = data_dir("tang2018")
+    out = tmp_path / "auto"
+    build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3, beat_weight="auto")
+    a, f = load_pack(out, host()).manifest["rating"], load_pack(fixed, host()).manifest["rating"]
+    assert {k: a[k] for k in ("lambda", "successor_cost", "music_weight")} == \
+        {k: f[k] for k in ("lambda", "successor_cost", "music_weight")}
+    b = a["balance"]
+    tried = [x for x in b["table"] if "bas" in x]
+    assert tried and {x["beat_weight"] for x in tried} <= set(BEAT_WEIGHT_GRID) and 0 < b["bas_needed"] < 1
+    landing = sorted(x["beat_weight"] for x in tried if x["bas"] >= b["bas_needed"])
+    assert a["beat_weight"] == (landing[0] if landing else max(tried, key=lambda x: x["bas"])["beat_weight"])
+    assert main(["pack", "info", str(out)]) == 0
+    assert f"their dances' BAS {b['bas']} against their dancers' {b['bas_needed']}" in capsys.readouterr().out
+    for bad in ("often", "-0.1", "nan", "2"):
+        assert main(["build-pack", str(root / "DANCE_W_10"), "--genre", "waltz", "--out", str(tmp_path / "x"),
+                     "--beat-weight", bad]) == 2
+        assert "--beat-weight must be 'auto' or a number" in capsys.readouterr().err
+        assert not (tmp_path / "x").exists()
 
 
 def test_cached_analysis_equals_fresh(tmp_path, monkeypatch):

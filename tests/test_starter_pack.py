@@ -39,8 +39,11 @@ def test_rebuild_matches_the_committed_pack(rebuilt):
     for part in ("library", "features", "graph"):
         A, B = getattr(committed, part).to_arrays(), getattr(fresh, part).to_arrays()
         assert set(A) == set(B)
+        # features are unit-scale (standardised): another CPU's FFT and BLAS paths move them by
+        # a few 1e-6 (seen: 3.8e-6 on an AVX-512 machine); any change of method moves them far more
+        atol = 5e-5 if part == "features" else 1e-6
         for k in A:
-            np.testing.assert_allclose(A[k], B[k], rtol=1e-5, atol=1e-6, err_msg=f"{part}:{k}")
+            np.testing.assert_allclose(A[k], B[k], rtol=1e-5, atol=atol, err_msg=f"{part}:{k}")
     assert committed.manifest["rating"] == fresh.manifest["rating"]
     n_in = committed.model.n_features_in_
     assert n_in == fresh.model.n_features_in_

@@ -1,0 +1,101 @@
+"""Beat alignment of motion to music: motion beats, the beat alignment score (BAS), and a
+take's capture or an assembled dance put on its music's clock.
+
+Shared by ``dancekit eval`` (:mod:`dancekit.evaluate`) and the build's balance
+(:class:`dancekit.build.HeldoutDances`), so both score a dance the same way. Times are
+seconds; positions ``(F, J, 3)`` metres.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import DancekitError
+from .filters import gaussian_filter1d
+from .methods import kinetic_speed, local_minima
+
+#: Bailando's BAS: Gaussian of the beat distance, sigma 3 frames at 60 fps.
+BAS_SIGMA_S = 3.0 / 60.0
+#: smoothing sigma of the kinetic velocity before its minima are read (5 frames at 60 fps).
+BAS_SMOOTH_S = 5.0 / 60.0
+
+
+def motion_beats(positions: np.ndarray, fps: float, smooth_s: float = BAS_SMOOTH_S) -> np.ndarray:
+    """Motion beats, seconds from frame 0: local minima of the smoothed kinetic velocity.
+
+    Parameters
+    ----------
+    positions : (F, J, 3) metres
+    fps : frames per second
+    smooth_s : Gaussian smoothing sigma of the velocity, seconds (0 = none)
+    """
+    v = kinetic_speed(positions, fps)
+    if smooth_s > 0 and len(v) > 2:
+        v = gaussian_filter1d(v, smooth_s * fps)
+    return local_minima(v) / float(fps)
+
+
+def beat_alignment(reference_beats, other_beats, sigma_s: float = BAS_SIGMA_S) -> float:
+    """Mean over ``reference_beats`` of ``exp(-d^2 / (2 sigma^2))``, ``d`` to the nearest of ``other_beats``.
+
+    With music beats as reference this is Bailando's BAS; with motion beats
+    as reference, FACT's. Seconds in, score in [0, 1]; 0 when either is empty.
+    """
+    r = np.asarray(reference_beats, dtype=float).ravel()
+    o = np.sort(np.asarray(other_beats, dtype=float).ravel())
+    if r.size == 0 or o.size == 0:
+        return 0.0
+    i = np.clip(np.searchsorted(o, r), 1, max(o.size - 1, 1))
+    d = np.minimum(np.abs(r - o[i - 1]), np.abs(r - o[np.minimum(i, o.size - 1)]))
+    return float(np.exp(-0.5 * (d / sigma_s) ** 2).mean())
+
+
+def music_bounds_of(analysis) -> np.ndarray:
+    """Music seconds ``(P, 2)`` of a take's segments: ``offset + scale * frames / fps``."""
+    sync = analysis.info.get("sync") or {}
+    if not sync:
+        raise DancekitError(f"take {analysis.name} has no music sync; evaluate takes danced to music")
+    return sync["offset_s"] + sync["scale"] * np.asarray(analysis.segment_frames, float) / analysis.motion.fps
+
+
+def capture_on_music(analysis, bounds: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A take's music beats and its capture's motion beats over its danced span, on the music clock.
+
+    ``bounds (P, 2)``: the take's segments in music seconds (:func:`music_bounds_of`); ``fps``:
+    the capture's frame rate. Returns ``music_beats (B,)`` seconds inside the span, the
+    capture's positions ``(F', J, 3)`` inside it, their ``motion beats (M,)`` in music
+    seconds (:func:`motion_beats` mapped by the take's clock; ``beat_alignment(music_beats,
+    motion_beats)`` is the capture's BAS) and the capture frame that ``F'`` starts at.
+    """
+    music_beats = np.asarray(analysis.beat_times, float)
+    span = (bounds[0, 0], bounds[-1, 1])
+    music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
+    cpos = analysis.motion.positions
+    sync = analysis.info["sync"]
+    c_frames = np.arange(len(cpos))
+    c_music_t = sync["offset_s"] + sync["scale"] * c_frames / fps
+    inside = (c_music_t >= span[0]) & (c_music_t <= span[1])
+    c_pos = cpos[inside]
+    first = int(c_frames[inside][0])
+    c_beats = sync["offset_s"] + sync["scale"] * (motion_beats(c_pos, fps) + first / fps)
+    return music_beats, c_pos, c_beats, first
+
+
+def dance_beat_alignment(library, skeleton, segments: np.ndarray, bounds: np.ndarray, music_beats: np.ndarray,
+                         fps: float, foot_lock: bool = True) -> tuple[float, object, np.ndarray | None, np.ndarray]:
+    """BAS of the dance that plays library ``segments (n,)`` on music segments ``bounds (n, 2)``
+    (music seconds), assembled as synth assembles it (:func:`dancekit.assemble.assemble`, feet
+    pinned with ``foot_lock``), against ``music_beats (B,)`` seconds.
+
+    Returns ``(bas, motion, contacts, beats)``: the score in [0, 1], the assembled
+    :class:`dancekit.motion.Motion`, its foot contacts ``(F, 2)`` (None without labels) and its
+    motion beats ``(M,)`` in music seconds.
+    """
+    from .assemble import assemble, assembled_contacts
+    from .feet import lock_feet
+
+    motion, _ = assemble(library, skeleton, segments, bounds, fps=fps)
+    contacts = assembled_contacts(library, segments, bounds, fps, motion.n_frames)
+    if foot_lock and contacts is not None:
+        motion, _ = lock_feet(motion, contacts)
+    beats = bounds[0, 0] + motion_beats(motion.positions, fps)
+    return beat_alignment(music_beats, beats), motion, contacts, beats
