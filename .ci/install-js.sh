@@ -4,6 +4,9 @@
 #   - Debian chromium (driven headless by playwright-core; no browser download)
 #   - Debian blender + python3-numpy (Blender 3.4's glTF importer needs numpy)
 #   - node packages pinned in tests/js/package.json: gltf-validator, three, playwright-core
+#   - Debian pocl-opencl-icd (PoCL 3.1, LLVM 15): the pip PoCL (3.0, LLVM 14) fails every
+#     kernel build on CPUs newer than its LLVM ("unknown target CPU 'generic'", AMD Zen 5);
+#     dancekit uses the first OpenCL device that builds its kernels (dancekit/opencl.py)
 # Run as root from the repository root: .ci/install-js.sh
 # Set DANCEKIT_SKIP_BLENDER=1 to leave the (large) blender package out.
 set -eu
@@ -13,7 +16,7 @@ missing=""
 # node and npm may come from Debian or from another source (NodeSource bundles npm)
 command -v node >/dev/null 2>&1 || missing="$missing nodejs"
 command -v npm >/dev/null 2>&1 || missing="$missing npm"
-pkgs="chromium"
+pkgs="chromium pocl-opencl-icd"
 if [ "${DANCEKIT_SKIP_BLENDER:-0}" != "1" ]; then
     pkgs="$pkgs blender python3-numpy"
 fi

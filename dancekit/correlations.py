@@ -26,7 +26,8 @@ from typing import Iterator
 
 import numpy as np
 
-from dancekit.errors import ArgumentError, DancekitError
+from dancekit.errors import ArgumentError
+from dancekit.opencl import build_on_usable_device, import_pyopencl
 
 __all__ = [
     "N_MOTION", "N_MUSIC", "N_COEFFICIENTS", "standardise", "correlation_names", "correlations",
@@ -233,27 +234,16 @@ _PROGRAMS: dict = {}
 
 
 def _opencl():
-    try:
-        import pyopencl as cl
-    except ImportError as exc:
-        raise DancekitError(
-            "the OpenCL correlation path needs pyopencl and an OpenCL device: "
-            "pip install 'dancekit[opencl]'") from exc
-    return cl
+    return import_pyopencl("the OpenCL correlation path")
 
 
 def opencl_context():
-    """An OpenCL context chosen without prompting.
-
-    ``PYOPENCL_CTX`` selects the device when set (pyopencl's own rule), else the
-    first available one (``create_some_context(interactive=False)``).
-    """
-    cl = _opencl()
-    try:
-        return cl.create_some_context(interactive=False)
-    except Exception as exc:  # pyopencl raises its own error types
-        raise DancekitError(f"no usable OpenCL device ({exc}); install one with "
-                            "pip install 'dancekit[opencl]' or set PYOPENCL_CTX") from exc
+    """An OpenCL context chosen without prompting: ``PYOPENCL_CTX`` when set (pyopencl's
+    own rule), else the first device that builds the correlation kernel
+    (:func:`dancekit.opencl.build_on_usable_device`)."""
+    ctx, _ = build_on_usable_device(_opencl(), _KERNEL_SOURCE, ["-DNWIN=1"],
+                                    what="the OpenCL correlation path")
+    return ctx
 
 
 def _program(ctx, n_windows: int):

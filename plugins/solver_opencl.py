@@ -9,8 +9,8 @@ addresses); sparse kernel: work-item ``b`` scans its CSR in-edges. Kernels only
 add and compare float32 (no multiply, so no contraction to FMA), strict ``<``:
 same path and cost as the numpy solver.
 
-Device: ``PYOPENCL_CTX`` if set, else ``cl.create_some_context(interactive=False)``.
-Programs are built once per context and cached. Without pyopencl or a device,
+Device: ``PYOPENCL_CTX`` if set, else the first device that builds the kernels
+(:func:`dancekit.opencl.build_on_usable_device`). Built once per process. Without pyopencl or a device,
 :meth:`OpenCLSolver.solve_chain` raises a :class:`~dancekit.errors.DancekitError`
 (this module still imports).
 """
@@ -20,13 +20,11 @@ import threading
 
 import numpy as np
 
-from dancekit.errors import DancekitError
 from dancekit.hookspecs import hookimpl
+from dancekit.opencl import build_on_usable_device, import_pyopencl
 from dancekit.plugins import ForwardPassSolver
 
 cl = None  # pyopencl, imported by device() on first use (0.1 s a process that never asks for it saves)
-
-INSTALL_HINT = "pip install 'dancekit[opencl]'"
 
 KERNELS = r"""
 __kernel void relax_dense(__global const float *H, __global const float *L,
@@ -69,10 +67,8 @@ class _Device:
     """A context, queue and built program (one per process)."""
 
     def __init__(self):
-        # create_some_context reads PYOPENCL_CTX when set; never prompts
-        self.ctx = cl.create_some_context(interactive=False)
+        self.ctx, self.program = build_on_usable_device(cl, KERNELS, what="the opencl solver")
         self.queue = cl.CommandQueue(self.ctx)
-        self.program = cl.Program(self.ctx, KERNELS).build()
         self.dense = cl.Kernel(self.program, "relax_dense")
         self.sparse = cl.Kernel(self.program, "relax_sparse")
         self.name = ", ".join(d.name for d in self.ctx.devices)
@@ -87,16 +83,8 @@ def device() -> _Device:
     global _device, cl
     if _device is None:
         if cl is None:
-            try:
-                import pyopencl
-            except Exception:
-                raise DancekitError(f"the opencl solver needs pyopencl and an OpenCL device: {INSTALL_HINT}") from None
-            cl = pyopencl
-        try:
-            _device = _Device()
-        except Exception as e:
-            raise DancekitError(f"no usable OpenCL device ({type(e).__name__}: {e}); {INSTALL_HINT} "
-                                f"(adds a CPU device) or set PYOPENCL_CTX") from None
+            cl = import_pyopencl("the opencl solver")
+        _device = _Device()
     return _device
 
 
