@@ -57,27 +57,49 @@ def music_bounds_of(analysis) -> np.ndarray:
     return sync["offset_s"] + sync["scale"] * np.asarray(analysis.segment_frames, float) / analysis.motion.fps
 
 
-def capture_on_music(analysis, bounds: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """A take's music beats and its capture's motion beats over its danced span, on the music clock.
+def capture_on_clock(positions: np.ndarray, fps: float, beat_times, scale: float, offset: float,
+                     span: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A capture's music beats and motion beats over ``span`` (music seconds) under the clock
+    ``music_seconds = offset + scale * frame / fps``.
 
-    ``bounds (P, 2)``: the take's segments in music seconds (:func:`music_bounds_of`); ``fps``:
-    the capture's frame rate. Returns ``music_beats (B,)`` seconds inside the span, the
-    capture's positions ``(F', J, 3)`` inside it, their ``motion beats (M,)`` in music
-    seconds (:func:`motion_beats` mapped by the take's clock; ``beat_alignment(music_beats,
-    motion_beats)`` is the capture's BAS) and the capture frame that ``F'`` starts at.
+    ``positions (F, J, 3)`` metres; ``beat_times (B,)`` music seconds. Returns ``music_beats
+    (B',)`` inside the span, the positions ``(F', J, 3)`` whose music time is inside it, their
+    motion beats ``(M,)`` in music seconds (:func:`motion_beats` mapped by the clock;
+    ``beat_alignment(music_beats, motion_beats)`` is the capture's BAS) and the frame that
+    ``F'`` starts at. No frame inside: ``F' = 0``, no motion beats, start frame 0.
     """
-    music_beats = np.asarray(analysis.beat_times, float)
-    span = (bounds[0, 0], bounds[-1, 1])
+    music_beats = np.asarray(beat_times, float).ravel()
     music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
-    cpos = analysis.motion.positions
-    sync = analysis.info["sync"]
-    c_frames = np.arange(len(cpos))
-    c_music_t = sync["offset_s"] + sync["scale"] * c_frames / fps
+    c_frames = np.arange(len(positions))
+    c_music_t = offset + scale * c_frames / fps
     inside = (c_music_t >= span[0]) & (c_music_t <= span[1])
-    c_pos = cpos[inside]
+    c_pos = positions[inside]
+    if not inside.any():
+        return music_beats, c_pos, np.zeros(0), 0
     first = int(c_frames[inside][0])
-    c_beats = sync["offset_s"] + sync["scale"] * (motion_beats(c_pos, fps) + first / fps)
+    c_beats = offset + scale * (motion_beats(c_pos, fps) + first / fps)
     return music_beats, c_pos, c_beats, first
+
+
+def capture_bas(positions: np.ndarray, fps: float, beat_times, scale: float, offset: float,
+                segment_frames: np.ndarray) -> float:
+    """The capture's BAS under a clock, over the span its segments ``(P, 2)`` (frames) cover on
+    that clock: what ``dancekit eval`` reports for the capture when the clock is the take's."""
+    seg = np.asarray(segment_frames, float)
+    if seg.size == 0:
+        return 0.0
+    span = (offset + scale * seg[0, 0] / fps, offset + scale * seg[-1, 1] / fps)
+    music_beats, _, c_beats, _ = capture_on_clock(positions, fps, beat_times, scale, offset, span)
+    return beat_alignment(music_beats, c_beats)
+
+
+def capture_on_music(analysis, bounds: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """:func:`capture_on_clock` for a take's analysis on its own clock (``info["sync"]``) over the
+    span of its segments ``bounds (P, 2)`` (music seconds, :func:`music_bounds_of`); ``fps``: the
+    capture's frame rate."""
+    sync = analysis.info["sync"]
+    return capture_on_clock(analysis.motion.positions, fps, analysis.beat_times, sync["scale"], sync["offset_s"],
+                            (bounds[0, 0], bounds[-1, 1]))
 
 
 def dance_beat_alignment(library, skeleton, segments: np.ndarray, bounds: np.ndarray, music_beats: np.ndarray,

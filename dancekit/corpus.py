@@ -27,7 +27,7 @@ from .storage import one_blas_thread
 from .take import Take
 
 PACK_FPS = 30.0
-ANALYSIS_VERSION = 5
+ANALYSIS_VERSION = 6
 
 
 @dataclass
@@ -170,7 +170,8 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
     """
     from .beat import onset_envelope, track_beats
     from .pairs import motion_frames_for, pairs_from_beats, windows
-    from .sync import (SyncResult, beat_speed_profile, capture_beat_alignment, estimate_beat_sync,
+    from .alignment import capture_bas
+    from .sync import (SyncResult, beat_speed_profile, estimate_beat_sync,
                        estimate_sync, kinetic_envelope, motion_periods)
 
     if sync_method not in SYNC_METHODS:
@@ -241,8 +242,8 @@ def analyse_take(take: Take, unit: str = "beat", fps: float = PACK_FPS,
                       "at_limit": bool(sync.at_limit), "method": sync_method if estimated else "known",
                       "scale_prior": None if scale_prior is None else float(scale_prior),
                       "fallback": scale_prior is not None, "beat_shift": int(beat_shift),
-                      "bas_raw": capture_beat_alignment(pos, fps, beats.times, 1.0, float(take.time_offset)),
-                      "bas": capture_beat_alignment(pos, fps, beats.times, scale, offset),
+                      "bas_raw": capture_bas(pos, fps, beats.times, 1.0, float(take.time_offset), seg),
+                      "bas": capture_bas(pos, fps, beats.times, scale, offset, seg),
                       "estimated": estimated})
     source = str(Path(audio.path).resolve().parent) if audio.path else str(take.motion.source.get("file", take.name))
     return TakeAnalysis(take.name, take.genre, source, motion,

@@ -417,46 +417,6 @@ def estimate_beat_sync(profile: np.ndarray, fps: float, beat_times, initial_offs
                       confidence=confidence)
 
 
-def capture_beat_alignment(positions: np.ndarray, fps: float, beat_times, scale: float, offset: float,
-                           sigma_s: float = 3.0 / 60.0) -> float:
-    """Beat alignment score (Bailando) of a capture on its music under a clock.
-
-    Mean over the music beats inside the danced span of
-    ``exp(-d^2 / (2 sigma^2))``, ``d`` the distance to the nearest motion
-    beat (local minimum of the smoothed kinetic velocity, found on a 60 fps
-    grid), motion beats mapped to music time by ``offset + scale * t``.
-
-    Parameters
-    ----------
-    positions : ndarray, (F, J, 3) metres
-    fps : float
-    beat_times : array_like, (B,) music seconds
-    scale, offset : the clock
-
-    Returns
-    -------
-    float in [0, 1]
-    """
-    if len(positions) < 3:
-        return 0.0
-    v = kinetic_envelope(positions, fps, 0.0)  # minima are the same for the sum and the mean
-    t = np.arange(len(v)) / fps
-    t60 = np.arange(0.0, t[-1], 1.0 / 60.0)
-    v60 = gaussian_filter1d(np.interp(t60, t, v), BEAT_SMOOTH_S * 60.0)
-    m = np.flatnonzero((v60[1:-1] < v60[:-2]) & (v60[1:-1] <= v60[2:])) + 1
-    if m.size == 0:
-        return 0.0
-    motion = offset + scale * t60[m]
-    bt = np.asarray(beat_times, dtype=np.float64).ravel()
-    bt = bt[(bt >= offset) & (bt <= offset + scale * t[-1])]
-    if bt.size == 0:
-        return 0.0
-    motion = np.sort(motion)
-    k = np.clip(np.searchsorted(motion, bt), 1, max(len(motion) - 1, 1))
-    d = np.minimum(np.abs(bt - motion[k - 1]), np.abs(bt - motion[np.minimum(k, len(motion) - 1)]))
-    return float(np.exp(-0.5 * (d / sigma_s) ** 2).mean())
-
-
 def motion_bar_phase(positions: np.ndarray, fps: float, beat_frames: np.ndarray, beats_per_bar: int):
     """Which beat of the bar the dancer's own motion marks.
 

@@ -348,3 +348,19 @@ def test_eval_over_seeds_reports_each_run_and_their_spread(tmp_path, capsys, mon
             ev.check_seeds(bad)
     assert main(["eval", str(tmp_path), "--genre", "waltz", "--seeds", "0"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("take", ["DANCE_C_2", "DANCE_W_1"])
+def test_the_capture_bas_build_and_inspect_report_is_evals(take):
+    """One BAS: the take report's ``sync.bas`` (inspect, build-pack) is the capture BAS eval
+    computes for the same take, and ``bas_raw`` the same measure under the raw clock."""
+    from dancekit.corpus import analyse_path
+
+    (a,) = analyse_path(data_dir("tang2018", take), host(), use_cache=False)
+    s = a.info["sync"]
+    music_beats, _, c_beats, _ = al.capture_on_music(a, al.music_bounds_of(a), a.motion.fps)
+    assert s["bas"] == pytest.approx(al.beat_alignment(music_beats, c_beats), abs=1e-12)
+    raw = al.capture_bas(a.motion.positions, a.motion.fps, a.beat_times, 1.0, s["offset_s"] - 0.3,
+                         a.segment_frames)
+    assert raw != pytest.approx(s["bas"])  # a 0.3 s shift off the chosen clock scores differently
+    assert 0 < s["bas_raw"] < 1 and 0 < s["bas"] < 1
