@@ -1,8 +1,9 @@
 """Beat alignment of motion to music: motion beats, the beat alignment score (BAS), and a
 take's capture or an assembled dance put on its music's clock.
 
-Shared by ``dancekit eval`` (:mod:`dancekit.evaluate`) and the build's balance
-(:class:`dancekit.build.HeldoutDances`), so both score a dance the same way. Times are
+Shared by ``dancekit eval`` (:mod:`dancekit.evaluate`), the build's balance
+(:class:`dancekit.build.HeldoutDances`) and the take report's clock figures (``sync.bas``,
+``sync.bas_raw``: :func:`capture_bas`), so all of them score a dance the same way. Times are
 seconds; positions ``(F, J, 3)`` metres.
 """
 from __future__ import annotations
