@@ -74,6 +74,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .defaults import DEFAULT_BEAT_WEIGHT
 from .errors import ArgumentError
 
 LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
@@ -84,21 +85,6 @@ MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
 #: Weights of the rating's beat term tried last (``beat`` given to :func:`choose_balance`),
 #: in label units; the grid itself is solved at :data:`dancekit.descriptors.BEAT_WEIGHT`.
 BEAT_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.03, 0.05)
-
-
-def check_beat_weight(value) -> float | str:
-    """``--beat-weight``: ``auto`` (chosen by the balance, :func:`choose_balance`'s ``beat``)
-    or a fixed weight in [0, 1] (label units). Raises :class:`ArgumentError` otherwise."""
-    if isinstance(value, str) and value.strip().lower() == "auto":
-        return "auto"
-    try:
-        w = float(value)
-    except (TypeError, ValueError):
-        w = float("nan")
-    if not 0.0 <= w <= 1.0:  # NaN fails too
-        raise ArgumentError(f"--beat-weight must be 'auto' or a number in [0, 1] (label units; the default "
-                            f"0.05), got {value!r}")
-    return w
 #: The rule ``energy`` also tries these larger music weights. (Rule ``w`` with them
 #: took weights up to 0.5 within its W tolerance: waltz G 0.233 -> 0.218.)
 ENERGY_MUSIC_WEIGHTS = (0.2, 0.3, 0.5)
@@ -134,6 +120,21 @@ FOLLOW_LAMBDA_STEPS = 3
 #: on tang2018 went: cha-cha G 0.142 -> 0.122, its intensity correlation 0.29 -> -0.03;
 #: rumba G 0.157 -> 0.225 but intensity 0.21 -> 0.03; waltz G 0.256 -> 0.249.
 BALANCE_ROUNDS = 24
+
+
+def check_beat_weight(value) -> float | str:
+    """``--beat-weight``: ``auto`` (chosen by the balance, :func:`choose_balance`'s ``beat``)
+    or a fixed weight in [0, 1] (label units). Raises :class:`ArgumentError` otherwise."""
+    if isinstance(value, str) and value.strip().lower() == "auto":
+        return "auto"
+    try:
+        w = float(value)
+    except (TypeError, ValueError):
+        w = float("nan")
+    if not 0.0 <= w <= 1.0:  # NaN fails too
+        raise ArgumentError(f"--beat-weight must be 'auto' or a number in [0, 1] (label units; the default "
+                            f"{DEFAULT_BEAT_WEIGHT}), got {value!r}")
+    return w
 
 
 def intensity_correlation(a, b) -> float:

@@ -345,6 +345,12 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                                          rule=balance_rule, edges=built.edges, jump=built.jump,
                                          max_uses=max_uses, objective=objective, dance=dances,
                                          beat_weight=BEAT_WEIGHT if dances else beat_weight)
+    if beat_weight == "auto" and "bas_needed" not in (balance or {}):
+        import warnings
+
+        warnings.warn(f"--beat-weight auto: no held-out takes with music to choose it on (it needs "
+                      f"--rating descriptors and held-out takes with a music clock); the fixed "
+                      f"{BEAT_WEIGHT} is used and the pack says so (rating.beat_weight_rule)")
     with st.stage("write"):
         features = feature_arrays(feats, learned.training_rows)
         params, model_arrays = learned.model.to_state()
@@ -1027,9 +1033,12 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
                 "max_uses": int(max_uses)}
     from .descriptors import BEAT_WEIGHT, MUSIC_CONTEXT, RATING_DESCRIPTORS
 
+    chosen = balance is not None and "bas_needed" in balance
     entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES),
              "beat_weight": balance["beat_weight"] if balance is not None else
              (BEAT_WEIGHT if beat_weight in (None, "auto") else float(beat_weight)),
+             # "auto": chosen by the balance; "fixed": as given (or auto that had no held-out takes)
+             "beat_weight_rule": "auto" if chosen else "fixed",
              "objective": objective,
              "music_context": MUSIC_CONTEXT,
              "descriptors_used": list(RATING_DESCRIPTORS),

@@ -23,6 +23,10 @@ DEFAULT_BALANCE = "follow"
 #: :data:`dancekit.rating.OBJECTIVES`): ``label``, the eq.-1 label of every training pair.
 #: ``rank`` was measured against it on tang2018 leave-one-song-out (the rating module).
 DEFAULT_OBJECTIVE = "label"
+#: Weight of the descriptor rating's beat term, label units (``build-pack --beat-weight``;
+#: ``auto`` has the balance choose it, :data:`dancekit.balance.BEAT_WEIGHT_GRID`). Measured in
+#: :data:`dancekit.descriptors.BEAT_WEIGHT`'s comment.
+DEFAULT_BEAT_WEIGHT = 0.05
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
 #: The rating's learner per rating kind (``build-pack --rating``).

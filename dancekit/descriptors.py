@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .defaults import DEFAULT_BEAT_WEIGHT
 from .errors import ArgumentError
 
 DESCRIPTOR_NAMES = ("motion_prior", "intensity_mismatch", "tempo_mismatch", "bar_phase_mismatch",
@@ -388,7 +389,7 @@ def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict
 #: prior in a fit of the label: cha-cha 0.001, waltz -0.007 label units), but in the
 #: solved dance it does on waltz: leave one song out at seed 0, the 12 folds whose
 #: ``auto`` weight was below 0.05 danced 0.027 m further from the captures.
-BEAT_WEIGHT = 0.05
+BEAT_WEIGHT = DEFAULT_BEAT_WEIGHT
 BEAT_ALIGN_SIGMA_S = 0.1
 
 

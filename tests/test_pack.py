@@ -166,6 +166,7 @@ def test_discovery_and_cli(small_pack, tmp_path, monkeypatch, capsys):
     from dancekit.descriptors import BEAT_WEIGHT
 
     assert info["rating"]["beat_weight"] == BEAT_WEIGHT and "bas_needed" not in info["rating"]["balance"]
+    assert info["rating"]["beat_weight_rule"] == "fixed"
     assert main(["pack", "info", "no-such"]) == 2
     assert "unknown pack" in capsys.readouterr().err
 
@@ -184,6 +185,7 @@ def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats
     a, f = load_pack(out, host()).manifest["rating"], load_pack(fixed, host()).manifest["rating"]
     assert {k: a[k] for k in ("lambda", "successor_cost", "music_weight")} == \
         {k: f[k] for k in ("lambda", "successor_cost", "music_weight")}
+    assert a["beat_weight_rule"] == "auto" and f["beat_weight_rule"] == "fixed"
     b = a["balance"]
     tried = [x for x in b["table"] if "bas" in x]
     assert tried and {x["beat_weight"] for x in tried} <= set(BEAT_WEIGHT_GRID) and 0 < b["bas_needed"] < 1
@@ -404,8 +406,9 @@ def test_paper_rating_stays_selectable(tmp_path):
 
     root = data_dir("tang2018")
     out = tmp_path / "paper"
-    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3,
-                         rating="paper")
+    with pytest.warns(UserWarning, match="--beat-weight auto: no held-out takes"):  # the paper rating has no beat term
+        summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3,
+                             rating="paper", beat_weight="auto")
     m = json.loads((out / "pack.json").read_text())
     assert m["rating"]["kind"] == "paper" and len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
     pack = load_pack(out, host())
