@@ -43,24 +43,30 @@ not replays (share of natural-successor transitions at most
   ``lambda`` and the next larger ones (:data:`FOLLOW_LAMBDA_STEPS`), since the
   music term costs smoothness.
 
-Last (``build-pack --beat-weight auto``), at the chosen ``lambda``, successor cost and
+Last (``build-pack --beat-weight auto``, the default), at the chosen ``lambda``, successor cost and
 music weight, the weight of the rating's beat term (the grid's own is
 :data:`dancekit.descriptors.BEAT_WEIGHT`) is chosen from :data:`BEAT_WEIGHT_GRID` (``beat``
-given): the smallest weight whose dance lands on
-the music's beats as the held-out dancers do, i.e. whose assembled dances' mean beat
-alignment (BAS, :func:`dancekit.alignment.dance_beat_alignment`) reaches the held-out
-captures' own mean BAS (else the weight whose dances are best aligned). The smallest, not
-the lowest held-out ``W``: between these weights the held-out ``W`` differs by less than
-its noise (cha-cha, three takes: the lowest-``W`` weight was 0.02-0.05 and G 0.144 at
-seed 0, against 0.156 for the smallest). Leave one song out on tang2018, seeds 0-2, fixed
-0.05 -> ``auto``: cha-cha G 0.143 / 0.139 / 0.127 -> 0.156 / 0.152 / 0.159 with rougher
-seams (share over the captures' 99th-percentile acceleration 0.09 -> 0.13); waltz 0.258 /
-0.231 / 0.247 -> 0.239 / 0.228 / 0.242 (the folds that took less than 0.05 danced further
-from the captures); rumba level. Hence not the default. Tried and not kept: a weight
-whose held-out seams must also be no rougher than at 0.05 (cha-cha G 0.156 / 0.147 /
-0.160, seams 0.13 / 0.12 / 0.08 against 0.09 / 0.09 / 0.09), and one chosen from the
-chosen segments' mean boundary alignment against the held-out takes' own (no assembly;
-its need is not what BAS sees once the seams are blended: cha-cha G 0.144 at seed 0).
+given): the smallest weight whose dance lands on the music's beats as the held-out dancers
+do, i.e. whose assembled dances' mean beat alignment (BAS,
+:func:`dancekit.alignment.dance_beat_alignment`) reaches the held-out captures' own mean BAS
+(else the weight whose dances are best aligned), among the weights whose held-out ``W`` is
+within :data:`BEAT_TOLERANCE` of the ``W`` at the grid's own weight. The smallest, not the
+lowest held-out ``W``: between these weights the held-out ``W`` differs by less than its
+noise (cha-cha, three takes: the lowest-``W`` weight was 0.02-0.05 and G 0.144 at seed 0,
+against 0.156 for the smallest). The tolerance, because the smallest alone cost waltz: on the
+whole waltz pack the held-out ``W`` is 0.6166 at 0.05 and 0.6407 at 0 (3.9 % further), on
+cha-cha 0.3296 and 0.3347 (1.5 %). Leave one song out on tang2018 (this machine: AMD Zen 5),
+seeds 0-2, fixed 0.05 -> auto without the tolerance -> auto: cha-cha G 0.129 / 0.121 / 0.160
+-> 0.155 / 0.151 / 0.183 -> 0.154 / 0.151 / 0.186; waltz 0.257 / 0.231 / 0.247 -> 0.239 /
+0.228 / 0.242 (another machine) -> 0.251 / 0.242 / 0.236; rumba 0.195 / 0.209 / 0.213 ->
+0.194 / 0.202 / 0.215 (with the tolerance). Cha-cha's seams are rougher with it (share
+over the captures' 99th-percentile acceleration 0.09 -> 0.14; the median seam's
+acceleration 0.52 -> 0.53 of that percentile). Tried and not kept: a weight
+whose held-out seams must also be no rougher than at 0.05 (cha-cha G 0.156 / 0.147 / 0.160,
+seams 0.13 / 0.12 / 0.08 against 0.09 / 0.09 / 0.09), one chosen from the chosen segments'
+mean boundary alignment against the held-out takes' own (no assembly; its need is not what
+BAS sees once the seams are blended: cha-cha G 0.144 at seed 0), a margin (BAS >= 1.2 x the
+dancers') and a cap (BAS <= 1.5 x the dancers'; README).
 
 A music or beat weight whose dance is not smooth or is a replay is not chosen.
 The music weights are tried at that ``lambda`` and successor cost only (rule
@@ -85,6 +91,9 @@ MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
 #: Weights of the rating's beat term tried last (``beat`` given to :func:`choose_balance`),
 #: in label units; the grid itself is solved at :data:`dancekit.descriptors.BEAT_WEIGHT`.
 BEAT_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.03, 0.05)
+#: A beat weight is chosen only if its held-out W is within this share of the W at the
+#: grid's own beat weight (the dance must not move further from the captures to land on beats).
+BEAT_TOLERANCE = 0.02
 #: The rule ``energy`` also tries these larger music weights. (Rule ``w`` with them
 #: took weights up to 0.5 within its W tolerance: waltz G 0.233 -> 0.218.)
 ENERGY_MUSIC_WEIGHTS = (0.2, 0.3, 0.5)
@@ -132,8 +141,8 @@ def check_beat_weight(value) -> float | str:
     except (TypeError, ValueError):
         w = float("nan")
     if not 0.0 <= w <= 1.0:  # NaN fails too
-        raise ArgumentError(f"--beat-weight must be 'auto' or a number in [0, 1] (label units; the default "
-                            f"{DEFAULT_BEAT_WEIGHT}), got {value!r}")
+        raise ArgumentError(f"--beat-weight must be 'auto' (the default) or a number in [0, 1] (label units; "
+                            f"the grid's own is {DEFAULT_BEAT_WEIGHT}), got {value!r}")
     return w
 
 
@@ -296,7 +305,7 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
             r = pick if bw == beat_weight else point(c, lam, mw, bw)
             if r is not pick:
                 rows.append(r)
-            if not (ok(r) or r is pick):
+            if not (ok(r) or r is pick) or r["W"] > pick["W"] * (1 + BEAT_TOLERANCE):
                 continue
             r["bas"] = float(np.mean([beat[0](k, p) for k, p in enumerate(paths_at[(c, lam, mw, bw)])]))
             fit.append(r)

@@ -265,10 +265,12 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         recorded in the pack, synth's default)
     objective : what the descriptor rating's learner fits (:data:`dancekit.rating.OBJECTIVES`):
         ``rank`` (how the candidates for one music segment differ) or ``label`` (eq. 1 as is)
-    beat_weight : the descriptor rating's beat term: a fixed weight (label units; default
-        :data:`dancekit.descriptors.BEAT_WEIGHT`) or ``auto``, the smallest of
+    beat_weight : the descriptor rating's beat term: a fixed weight (label units) or ``auto``
+        (default, :data:`dancekit.defaults.DEFAULT_BEAT_RULE`), the smallest of
         :data:`dancekit.balance.BEAT_WEIGHT_GRID` whose held-out dances reach their dancers'
-        beat alignment (:class:`HeldoutDances`)
+        beat alignment (:class:`HeldoutDances`) within :data:`dancekit.balance.BEAT_TOLERANCE`
+        of the held-out ``W`` at :data:`dancekit.descriptors.BEAT_WEIGHT`; that fixed weight where
+        there are no held-out takes to choose on (warned when ``auto`` was asked for)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).
     """
@@ -293,9 +295,11 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     check_build_args(min_motion=min_motion, negative_ratio=negative_ratio, objective=objective, rating=rating,
                      beat_weight=beat_weight)
     from .balance import check_beat_weight
+    from .defaults import DEFAULT_BEAT_RULE
     from .descriptors import BEAT_WEIGHT
 
-    beat_weight = BEAT_WEIGHT if beat_weight is None else check_beat_weight(beat_weight)
+    asked = beat_weight is not None  # the default falls back to the fixed weight without a warning
+    beat_weight = check_beat_weight(DEFAULT_BEAT_RULE if beat_weight is None else beat_weight)
     check_out(out, name)
     created = created or build_time()  # a bad SOURCE_DATE_EPOCH fails before any work
     plugins = plugins or host()  # the flow resolves its providers here, once
@@ -345,7 +349,7 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
                                          rule=balance_rule, edges=built.edges, jump=built.jump,
                                          max_uses=max_uses, objective=objective, dance=dances,
                                          beat_weight=BEAT_WEIGHT if dances else beat_weight)
-    if beat_weight == "auto" and "bas_needed" not in (balance or {}):
+    if asked and beat_weight == "auto" and "bas_needed" not in (balance or {}):
         import warnings
 
         warnings.warn(f"--beat-weight auto: no held-out takes with music to choose it on (it needs "

@@ -203,7 +203,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
                    max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times synth dances one captured segment in a song (0: no limit, the paper's plain optimum); the balance is cross-validated with it and the pack keeps it as synth's default."),
-                   beat_weight: str = typer.Option(str(DEFAULT_BEAT_WEIGHT), "--beat-weight", help="Weight of the descriptor rating's beat term (label units; segments cut away from their dancer's kinetic minima rate worse): a number, or auto: the smallest of 0-0.05 whose held-out dances reach their dancers' beat alignment (BAS). On tang2018 auto raised cha-cha's G and lowered waltz's, and made cha-cha's seams rougher (see README)."),
+                   beat_weight: Optional[str] = typer.Option(None, "--beat-weight", show_default=False, help=f"Weight of the descriptor rating's beat term (label units; segments cut away from their dancer's kinetic minima rate worse): a number, or auto (the default): the smallest of 0-{DEFAULT_BEAT_WEIGHT} whose held-out dances reach their dancers' beat alignment (BAS) without dancing more than 2 % further from them than at {DEFAULT_BEAT_WEIGHT} ({DEFAULT_BEAT_WEIGHT} where there are no held-out takes to choose on). On tang2018 auto raised cha-cha's G, left waltz's and rumba's level, and made cha-cha's seams rougher (see README)."),
                    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of max(--jobs, 2) workers)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
@@ -693,7 +693,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              no_foot_lock: bool = typer.Option(False, "--no-foot-lock", help="Assemble every method's dance without pinning planted feet."),
              lam: Optional[float] = typer.Option(None, "--lambda", help="Smoothness weight (default: each pack's cross-validated value)."),
              max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times ours dances one segment in a song (0: the paper's plain optimum); the evaluation packs' balance is chosen with it."),
-             beat_weight: str = typer.Option(str(DEFAULT_BEAT_WEIGHT), "--beat-weight", help="Beat-term weight of the evaluation packs: a number or auto (see build-pack)."),
+             beat_weight: Optional[str] = typer.Option(None, "--beat-weight", show_default=False, help="Beat-term weight of the evaluation packs: a number or auto (the default; see build-pack)."),
              landscape: bool = typer.Option(False, "--landscape", help="Also solve each held-out song at every point of its pack's balance table and report how the pack's choice compares with the table's best and median point for that song (DP-level G)."),
              as_json: bool = typer.Option(False, "--json", help="Print the result as JSON.")):
     """Leave-one-song-out evaluation against SMS, rhythm-matching and random baselines."""
@@ -704,7 +704,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
     check_seeds(seeds)
     from .balance import check_beat_weight
 
-    beat_weight = check_beat_weight(beat_weight)
+    beat_weight = None if beat_weight is None else check_beat_weight(beat_weight)  # None: build-pack's default
     from .rating import check_objective
 
     check_objective(objective, rating)

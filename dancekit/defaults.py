@@ -23,10 +23,18 @@ DEFAULT_BALANCE = "follow"
 #: :data:`dancekit.rating.OBJECTIVES`): ``label``, the eq.-1 label of every training pair.
 #: ``rank`` was measured against it on tang2018 leave-one-song-out (the rating module).
 DEFAULT_OBJECTIVE = "label"
-#: Weight of the descriptor rating's beat term, label units (``build-pack --beat-weight``;
-#: ``auto`` has the balance choose it, :data:`dancekit.balance.BEAT_WEIGHT_GRID`). Measured in
+#: Weight of the descriptor rating's beat term, label units, at which the balance's grid is
+#: solved and which ``build-pack --beat-weight`` falls back to where ``auto`` has nothing to
+#: choose on (a number there fixes another). Measured in
 #: :data:`dancekit.descriptors.BEAT_WEIGHT`'s comment.
 DEFAULT_BEAT_WEIGHT = 0.05
+#: How the beat term's weight is set unless ``--beat-weight`` says: ``auto``, chosen by the
+#: balance (:func:`dancekit.balance.choose_balance`'s ``beat``; :data:`DEFAULT_BEAT_WEIGHT` where it
+#: has no held-out takes to choose on). Leave one song out on tang2018, seeds 0-2, the fixed
+#: 0.05 -> auto, means: cha-cha G 0.137 -> 0.164 (seeds 0-5: 0.140 -> 0.167), waltz 0.245 ->
+#: 0.243, rumba 0.206 -> 0.204; cha-cha's seams rougher (share over the captures' 99th-percentile
+#: acceleration 0.09 -> 0.14).
+DEFAULT_BEAT_RULE = "auto"
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
 #: The rating's learner per rating kind (``build-pack --rating``).

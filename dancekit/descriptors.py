@@ -382,9 +382,10 @@ def _linear_descriptor_scores(linear, use: np.ndarray, motion: dict, music: dict
 #: dancer does not slow at its boundaries puts no motion beat on the music's beat.
 #: Measured on 6 held-out waltz songs: weight 0 -> BAS 0.064, G 0.229; 0.02 ->
 #: 0.105, 0.224; 0.05 -> 0.224, 0.212 (the captures' BAS on those songs 0.149).
-#: ``build-pack --beat-weight`` fixes another, or (``auto``) has the balance choose it
-#: (:data:`dancekit.balance.BEAT_WEIGHT_GRID`, the smallest whose held-out dances are on the
-#: beat as their dancers are; the grid is then solved at this weight). Over random pairs
+#: ``build-pack --beat-weight`` fixes another, or (``auto``, the default) has the balance choose
+#: it (:data:`dancekit.balance.BEAT_WEIGHT_GRID`, the smallest whose held-out dances are on the
+#: beat as their dancers are, within :data:`dancekit.balance.BEAT_TOLERANCE` of the held-out W
+#: at this weight; the grid is solved at this weight). Over random pairs
 #: on tang2018 the term does not predict ``Dist_m`` (its coefficient beside the motion
 #: prior in a fit of the label: cha-cha 0.001, waltz -0.007 label units), but in the
 #: solved dance it does on waltz: leave one song out at seed 0, the 12 folds whose

@@ -82,7 +82,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from .defaults import DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER
+from .defaults import (DEFAULT_BALANCE, DEFAULT_BEAT_RULE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE,
+                       DEFAULT_SOLVER)
 
 from .errors import ArgumentError, DancekitError
 from .alignment import (BAS_SIGMA_S, BAS_SMOOTH_S, beat_alignment, capture_on_music, dance_beat_alignment,
@@ -886,7 +887,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
         result["balance_landscape"]["songs"] = len(scapes)
     result["settings"] = {
         "rating": rating, "balance": balance_rule, "sync": sync_method, "walks": walks, "foot_lock": foot_lock,
-        "max_uses": max_uses, "objective": objective, "beat_weight": beat_weight,
+        "max_uses": max_uses, "objective": objective,
+        "beat_weight": DEFAULT_BEAT_RULE if beat_weight is None else beat_weight,
         "learner": learner, "learner_params": learner_params or {}, "lambda": lam, "solver": solver,
         "unit": unit, "meter": meter, "negative_ratio": negative_ratio, "seed": seed, "fps": 30.0,
         "bas_sigma_s": BAS_SIGMA_S, "bas_smooth_s": BAS_SMOOTH_S,

@@ -33,11 +33,12 @@ def cpu_solver_runs_its_kernels(monkeypatch):
 
 @pytest.fixture(scope="session")
 def small_pack(tmp_path_factory):
-    """A waltz pack from two Tang takes (ridge learner, quick), and its build summary."""
+    """A waltz pack from two Tang takes (ridge learner, quick, the fixed beat weight), and its build summary."""
     from dancekit.build import build_pack
     from tests.datapaths import data_dir
 
     root = data_dir("tang2018")
     out = tmp_path_factory.mktemp("packs") / "waltz-mini"
-    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3)
+    summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3,
+                         beat_weight=0.05)
     return out, summary

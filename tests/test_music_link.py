@@ -271,8 +271,10 @@ def test_balance_takes_the_smallest_beat_weight_whose_dances_land_on_the_beats_a
     """Off-beat nodes lie a little nearer every captured segment. The beat weight is chosen
     last, at the chosen point, from the smallest up: the smallest weight whose held-out dances' BAS reaches the
     held-out captures'; a capture no better aligned than the W-best dance gets weight 0, one
-    better aligned than any weight can make the dance the best-aligned weight."""
-    from dancekit.balance import choose_balance
+    better aligned than any weight can make the dance the best-aligned weight. A weight whose
+    held-out W is more than BEAT_TOLERANCE above the W at the grid's own weight is not chosen,
+    however well its dances land."""
+    from dancekit.balance import BEAT_TOLERANCE, choose_balance
     from dancekit.plugins import host
 
     rng = np.random.default_rng(5)
@@ -291,12 +293,13 @@ def test_balance_takes_the_smallest_beat_weight_whose_dances_land_on_the_beats_a
         seen.append(k)
         return float(alignment[np.asarray(path)].mean())
 
-    kw = dict(lambdas=(0.01,), successor_costs=(0.0,), music_weights=(0.0,), beat_weight=0.05,
-              beat_weights=(0.0, 0.02, 0.05, 0.1, 0.3))
+    grid = (0.0, 0.02, 0.05, 0.1, 0.3)
+    # the grid solved at the largest weight: every smaller one is within the W tolerance
+    kw = dict(lambdas=(0.01,), successor_costs=(0.0,), music_weights=(0.0,), beat_weight=0.3, beat_weights=grid)
     solver = host().get("solver", "numpy")
     out = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.6]), **kw)
     rows = {r["beat_weight"]: r for r in out["table"]}
-    assert set(rows) == {0.0, 0.02, 0.05, 0.1, 0.3} and set(seen) == {0} and len(seen) == 5
+    assert set(rows) == set(grid) and set(seen) == {0} and len(seen) == 5
     assert rows[0.0]["bas"] < 0.6 <= rows[0.3]["bas"]  # the W-best dance is off the beat
     landing = [b for b in rows if rows[b]["bas"] >= 0.6]
     assert out["beat_weight"] == min(landing) and min(landing) > 0
@@ -305,11 +308,20 @@ def test_balance_takes_the_smallest_beat_weight_whose_dances_land_on_the_beats_a
     loose = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.0]), **kw)
     assert loose["beat_weight"] == 0.0 and loose["W"] == min(r["W"] for r in loose["table"])
     # from the smallest weight up: the first that lands ends the search (one dance judged)
-    assert len(seen) == before + 1 and sorted(r["beat_weight"] for r in loose["table"]) == [0.0, 0.05]
+    assert len(seen) == before + 1 and sorted(r["beat_weight"] for r in loose["table"]) == [0.0, 0.3]
     strict = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [1.5]), **kw)
     assert strict["beat_weight"] == 0.3
     plain = choose_balance(rate, [truth], costs, succ, 1.0, solver, **kw)  # no beat: the grid's own weight
-    assert plain["beat_weight"] == 0.05 and {r["beat_weight"] for r in plain["table"]} == {0.05}
+    assert plain["beat_weight"] == 0.3 and {r["beat_weight"] for r in plain["table"]} == {0.3}
+    # the grid at 0.05: the weights that land (0.1, 0.3) dance further from the captures than
+    # the tolerance allows, so the best-aligned weight within it is kept
+    near = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.6]),
+                          **dict(kw, beat_weight=0.05))
+    rows = {r["beat_weight"]: r for r in near["table"]}
+    assert all(rows[b]["W"] > rows[0.05]["W"] * (1 + BEAT_TOLERANCE) for b in (0.1, 0.3))
+    judged = [b for b in rows if "bas" in rows[b]]
+    assert sorted(judged) == [0.0, 0.02, 0.05] and near["beat_weight"] == max(judged, key=lambda b: rows[b]["bas"])
+    assert near["bas"] < 0.6
 
 
 def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_the_dancers_do():

@@ -83,7 +83,7 @@ def test_same_inputs_same_pack(small_pack, tmp_path, monkeypatch):
     again = tmp_path / "waltz-mini"
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", again, learner="ridge", seed=3,
-               use_cache=False)  # the fixture's build filled the cache: this one analyses afresh
+               use_cache=False, beat_weight=0.05)  # the fixture's build filled the cache: this one analyses afresh
     a = json.loads((out / "pack.json").read_text())
     b = json.loads((again / "pack.json").read_text())
     for k in ("library.npz", "features.npz", "graph.npz", "model.npz", "model.json"):
@@ -172,16 +172,17 @@ def test_discovery_and_cli(small_pack, tmp_path, monkeypatch, capsys):
 
 
 def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats(small_pack, tmp_path, capsys):
-    """--beat-weight auto: the balance's grid is the fixed build's (same lambda, successor cost
-    and music weight), then the smallest beat weight whose held-out dances, assembled, reach
-    their dancers' BAS (else the best aligned); pack info shows both BAS."""
-    from dancekit.balance import BEAT_WEIGHT_GRID
+    """--beat-weight auto (the default): the balance's grid is the fixed build's (same lambda,
+    successor cost and music weight), then the smallest beat weight whose held-out dances,
+    assembled, reach their dancers' BAS (else the best aligned) among those that dance no more
+    than BEAT_TOLERANCE further from them than the fixed weight; pack info shows both BAS."""
+    from dancekit.balance import BEAT_TOLERANCE, BEAT_WEIGHT_GRID
     from dancekit.build import build_pack
 
     fixed, _ = small_pack
     root = data_dir("tang2018")
     out = tmp_path / "auto"
-    build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3, beat_weight="auto")
+    build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3)  # the default
     a, f = load_pack(out, host()).manifest["rating"], load_pack(fixed, host()).manifest["rating"]
     assert {k: a[k] for k in ("lambda", "successor_cost", "music_weight")} == \
         {k: f[k] for k in ("lambda", "successor_cost", "music_weight")}
@@ -189,6 +190,9 @@ def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats
     b = a["balance"]
     tried = [x for x in b["table"] if "bas" in x]
     assert tried and {x["beat_weight"] for x in tried} <= set(BEAT_WEIGHT_GRID) and 0 < b["bas_needed"] < 1
+    at_fixed = [x["W"] for x in b["table"] if x["beat_weight"] == f["beat_weight"] and x["lambda"] == a["lambda"]
+                and x["music_weight"] == a["music_weight"] and x["successor_cost_rel"] == b["successor_cost_rel"]]
+    assert len(at_fixed) == 1 and all(x["W"] <= at_fixed[0] * (1 + BEAT_TOLERANCE) + 1e-5 for x in tried)
     landing = sorted(x["beat_weight"] for x in tried if x["bas"] >= b["bas_needed"])
     assert a["beat_weight"] == (landing[0] if landing else max(tried, key=lambda x: x["bas"])["beat_weight"])
     assert main(["pack", "info", str(out)]) == 0
@@ -196,7 +200,7 @@ def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats
     for bad in ("often", "-0.1", "nan", "2"):
         assert main(["build-pack", str(root / "DANCE_W_10"), "--genre", "waltz", "--out", str(tmp_path / "x"),
                      "--beat-weight", bad]) == 2
-        assert "--beat-weight must be 'auto' or a number" in capsys.readouterr().err
+        assert "--beat-weight must be 'auto' (the default) or a number" in capsys.readouterr().err
         assert not (tmp_path / "x").exists()
 
 
@@ -409,6 +413,14 @@ def test_paper_rating_stays_selectable(tmp_path):
     with pytest.warns(UserWarning, match="--beat-weight auto: no held-out takes"):  # the paper rating has no beat term
         summary = build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", out, learner="ridge", seed=3,
                              rating="paper", beat_weight="auto")
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:  # the default auto falls back without a word
+        warnings.simplefilter("always")
+        build_pack([root / "DANCE_W_10", root / "DANCE_W_23"], "waltz", tmp_path / "paper-default",
+                   learner="ridge", seed=3, rating="paper")
+    assert not [w for w in caught if "--beat-weight" in str(w.message)]
+    assert json.loads((tmp_path / "paper-default" / "pack.json").read_text())["rating"]["kind"] == "paper"
     m = json.loads((out / "pack.json").read_text())
     assert m["rating"]["kind"] == "paper" and len(m["selected_coefficients"]) == summary["selected_coefficients"] >= 1
     pack = load_pack(out, host())

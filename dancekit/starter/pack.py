@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..build import build_pack
-from ..defaults import DEFAULT_LEARNERS
+from ..defaults import DEFAULT_BEAT_WEIGHT, DEFAULT_LEARNERS
 from .choreographer import starter_takes
 
 STARTER_DIR = Path(__file__).resolve().parent.parent / "genres" / "starter"
@@ -23,7 +23,10 @@ def build_starter_pack(out=STARTER_DIR, progress=None) -> dict:
     takes = starter_takes(seed=SEED)
     for take in takes:
         take.report["time_mapping_known"] = True
+    # the fixed beat weight, not build-pack's default (auto): auto chooses on assembled held-out
+    # dances' beat alignment, whose near-ties can fall another way on another CPU, and the
+    # committed pack must rebuild the same everywhere
     return build_pack(takes, "starter", Path(out), name="starter", learner=DEFAULT_LEARNERS["descriptors"], seed=SEED,
-                      negative_ratio=3.0, use_cache=False, progress=progress, created=CREATED,
+                      negative_ratio=3.0, beat_weight=DEFAULT_BEAT_WEIGHT, use_cache=False, progress=progress, created=CREATED,
                       description="dancekit's own starter pack: keyed moves danced by a scripted "
                                   "choreographer to synthesised music (no captured data).")
