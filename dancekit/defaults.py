@@ -32,8 +32,8 @@ DEFAULT_BEAT_WEIGHT = 0.05
 #: balance (:func:`dancekit.balance.choose_balance`'s ``beat``; :data:`DEFAULT_BEAT_WEIGHT` where it
 #: has no held-out takes to choose on). Leave one song out on tang2018, seeds 0-2, the fixed
 #: 0.05 -> auto, means: cha-cha G 0.137 -> 0.164 (seeds 0-5: 0.140 -> 0.167), waltz 0.245 ->
-#: 0.243, rumba 0.206 -> 0.204; cha-cha's seams rougher (share over the captures' 99th-percentile
-#: acceleration 0.09 -> 0.14).
+#: 0.243 (seeds 0-4: 0.245 -> 0.245), rumba 0.206 -> 0.204; cha-cha's seams rougher (share over
+#: the captures' 99th-percentile acceleration 0.09 -> 0.14).
 DEFAULT_BEAT_RULE = "auto"
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
