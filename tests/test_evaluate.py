@@ -355,9 +355,13 @@ def test_the_capture_bas_build_and_inspect_report_is_evals(take):
     """One BAS: the take report's ``sync.bas`` (inspect, build-pack) is the capture BAS eval
     computes for the same take, and ``bas_raw`` the same measure under the raw clock."""
     from dancekit.corpus import analyse_path
+    from dancekit.take import read_takes
 
     (a,) = analyse_path(data_dir("tang2018", take), host(), use_cache=False)
     s = a.info["sync"]
+    (t,) = read_takes(data_dir("tang2018", take), host(), with_audio=False)
+    assert s["bas_raw"] == pytest.approx(al.capture_bas(a.motion.positions, a.motion.fps, a.beat_times, 1.0,
+                                                        float(t.time_offset), a.segment_frames), abs=1e-12)
     music_beats, _, c_beats, _ = al.capture_on_music(a, al.music_bounds_of(a), a.motion.fps)
     assert s["bas"] == pytest.approx(al.beat_alignment(music_beats, c_beats), abs=1e-12)
     raw = al.capture_bas(a.motion.positions, a.motion.fps, a.beat_times, 1.0, s["offset_s"] - 0.3,

@@ -27,6 +27,11 @@ def test_committed_pack_loads_and_is_small():
     assert len(takes) == 6
     assert all(t["name"].startswith("starter_") and t["source"] == t["name"] and t["genre"] == "starter"
                for t in takes)
+    # the fixed beat weight, not build-pack's default: it rebuilds the same on every CPU
+    from dancekit.defaults import DEFAULT_BEAT_WEIGHT
+
+    rating = pack.manifest["rating"]
+    assert rating["beat_weight_rule"] == "fixed" and rating["beat_weight"] == DEFAULT_BEAT_WEIGHT
 
 
 def test_rebuild_matches_the_committed_pack(rebuilt):
