@@ -244,7 +244,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         phase descriptors, :mod:`dancekit.descriptors`, with lambda, successor
         cost and music weight chosen by cross-validation, :mod:`dancekit.balance`)
         or ``paper`` (the paper's correlation coefficients, mRMR and learner)
-    learner : the regressor (default ``ridge`` for descriptors, ``boosted`` for paper)
+    learner : the regressor (default ``ridge_nonneg`` for descriptors, ``boosted`` for paper;
+        :data:`dancekit.defaults.DEFAULT_LEARNERS`)
     sync_method : the motion-to-music clock (:data:`dancekit.corpus.SYNC_METHODS`)
     segment_distances : callable ``(library, idx_a, idx_b) -> Dist_m (N,)`` metres
         between the library's segments, or None to compute them

@@ -37,7 +37,12 @@ DEFAULT_BEAT_WEIGHT = 0.05
 DEFAULT_BEAT_RULE = "auto"
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
-#: The rating's learner per rating kind (``build-pack --rating``).
-DEFAULT_LEARNERS = {"descriptors": "ridge", "paper": "boosted"}
+#: The rating's learner per rating kind (``build-pack --rating``). The descriptor rating's is a
+#: ridge regression with no negative weight (``ridge_nonneg``): each descriptor is a distance or
+#: a mismatch, and the free fit (``--learner ridge``) gave some of them negative weights from
+#: differences between songs (tang2018 waltz: tempo mismatch -0.059, intensity mismatch -0.012;
+#: cha-cha: bar-phase mismatch -0.011), so that it preferred segments that must be time-warped most.
+#: Leave one song out on tang2018, ridge -> ridge_nonneg: see README ("The rating's learner").
+DEFAULT_LEARNERS = {"descriptors": "ridge_nonneg", "paper": "boosted"}
 #: The quick learner that scores candidate coefficient subsets during the paper's mRMR selection.
 SELECTION_LEARNER = "ridge"

@@ -29,7 +29,9 @@ The rating here is a regression of the eq.-1 label on a few descriptors of a
     :func:`music_metric`), standardised like the prior: music that sounds
     alike asks for motion alike.
 
-A learner plugin (ridge by default) fits the label on these; the synthesis
+A learner plugin fits the label on these (by default ``ridge_nonneg``, a ridge regression
+whose weights are all at least zero: each descriptor is a distance or a mismatch, so none may
+rate a pair better the further apart it lies; :data:`dancekit.defaults.DEFAULT_LEARNERS`); the synthesis
 rating adds ``music_weight * intensity_mismatch`` on top (chosen at build
 time, see :mod:`dancekit.balance`), so the dance's intensity follows the
 music's even where the captures' own per-beat link is weak.

@@ -701,9 +701,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     plots_dir : write PNG plots there (:mod:`dancekit.plots`)
     seed : seeds the pack builds, the song choice and every method
     progress : callable ``(stage: str, done: int, total: int)`` or None
-    learner, learner_params : the packs' learner (default ``ridge``: the
-        fastest, and for the paper's rating as accurate as ``boosted`` under
-        eq. 2 on tang2018)
+    learner, learner_params : the packs' learner (default: the descriptor rating's,
+        :data:`dancekit.defaults.DEFAULT_LEARNERS`; ``ridge`` with ``rating="paper"``: the
+        fastest, and for the paper's rating as accurate as ``boosted`` under eq. 2 on tang2018)
     rating : the packs' rating, ``descriptors`` or ``paper`` (:func:`dancekit.build.build_pack`)
     sync_method : the motion-to-music clock of every take
     lam, solver : the synthesis objective's settings (``lam`` None: each
@@ -767,7 +767,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             raise ArgumentError("these takes are both training and test data: "
                                 + ", ".join(sorted(Path(o).name for o in overlap))
                                 + "; give each take once, either in DATA or after --test")
-    learner = learner or DEFAULT_LEARNERS["descriptors"]
+    # the paper's correlation coefficients carry no sign to constrain: the free ridge there
+    learner = learner or (DEFAULT_LEARNERS["descriptors"] if rating == "descriptors" else "ridge")
     items = data_paths + test_paths
     n_data = len(data_paths)
 

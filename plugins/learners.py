@@ -746,6 +746,43 @@ class RidgeLearner(_Estimator, Learner):
         return self
 
 
+class NonNegativeRidgeLearner(RidgeLearner):
+    """A ridge regression whose coefficients are all at least zero, saved as its coefficients
+    (the optimum ``sklearn``'s ``Ridge(positive=True)`` approaches iteratively).
+
+    The descriptor rating's default (:data:`dancekit.defaults.DEFAULT_LEARNERS`): each of
+    its descriptors is a distance or a mismatch, so none may rate a pair *better* the
+    further its music and motion lie apart. Fitted freely (``ridge``), pointwise labels
+    that differ between songs gave two of them negative weights (tang2018 waltz: tempo
+    mismatch -0.059, intensity mismatch -0.012, against the motion prior's 0.054): the
+    rating then preferred library segments that must be time-warped most.
+
+    Parameters
+    ----------
+    alpha : float
+        L2 penalty.
+    """
+
+    name = "ridge_nonneg"
+
+    def fit(self, X, y):
+        """The exact constrained optimum: ``X`` and ``y`` centred (the intercept is free, as
+        in ``Ridge``), then non-negative least squares (``scipy.optimize.nnls``, an active-set
+        method: no iteration tolerance, so a pack rebuilds the same) on ``X`` stacked over
+        ``sqrt(alpha) I``."""
+        X, y = _check_xy(X, y)
+        from scipy.optimize import nnls
+
+        x_mean, y_mean = X.mean(axis=0), float(y.mean())
+        k = X.shape[1]
+        A = np.vstack([X - x_mean, np.sqrt(float(self.alpha)) * np.eye(k)])
+        coef, _ = nnls(A, np.concatenate([y - y_mean, np.zeros(k)]))
+        self.coef_ = np.asarray(coef, dtype=np.float64)
+        self.intercept_ = float(y_mean - x_mean @ self.coef_)
+        self.n_features_in_ = k
+        return self
+
+
 @hookimpl
 def dancekit_learners():
-    return [BoostedLearner, RidgeLearner]
+    return [BoostedLearner, RidgeLearner, NonNegativeRidgeLearner]

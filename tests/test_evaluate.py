@@ -218,8 +218,9 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
     from dancekit.pack import load_pack
     from dancekit.solve import objective
 
-    build_pack(waltz_takes[1:], "waltz", tmp_path / "pack", learner="ridge")
+    build_pack(waltz_takes[1:], "waltz", tmp_path / "pack")  # the default learner (ridge_nonneg)
     pack = load_pack(tmp_path / "pack", host())
+    assert pack.manifest["learner"]["name"] == "ridge_nonneg" and np.all(pack.model.coef_ >= 0)
     held = analyse_path(waltz_takes[0], host(), genre="waltz")[0]
     methods = ev.resolve_methods(["dancekit", "sms", "rhythm"], host())
     figures, extras = ev.evaluate_song(pack, held, methods, seed=0, walks=3, solver=host().get("solver", "cpu"))

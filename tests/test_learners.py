@@ -37,8 +37,33 @@ def test_learners_registered_as_plugins():
 
     assert host().get("learner", "boosted") is L.BoostedLearner
     assert host().get("learner", "ridge") is L.RidgeLearner
+    assert host().get("learner", "ridge_nonneg") is L.NonNegativeRidgeLearner
     names = {c.name for c in L.dancekit_learners()}
-    assert names == {"boosted", "ridge"}
+    assert names == {"boosted", "ridge", "ridge_nonneg"}
+
+
+def test_nonnegative_ridge_gives_no_descriptor_a_negative_weight():
+    """A descriptor whose free ridge weight comes out negative (a mismatch that would rate a
+    pair better) gets weight 0; the others keep their sign and the fit still beats the mean."""
+    rng = np.random.default_rng(7)
+    X = rng.uniform(0, 1, (800, 3))
+    y = 0.3 + 0.4 * X[:, 0] - 0.2 * X[:, 1] + 0.1 * X[:, 2] + 0.02 * rng.normal(size=800)
+    free = L.RidgeLearner(alpha=0.1).fit(X, y)
+    signed = L.NonNegativeRidgeLearner(alpha=0.1).fit(X, y)
+    assert free.coef_[1] < -0.1  # the free fit follows the data
+    assert signed.coef_[1] == 0.0 and np.all(signed.coef_ >= 0)
+    assert signed.coef_[0] > 0.3 and signed.coef_[2] > 0.05
+    assert np.mean(np.abs(signed.predict(X) - y)) < 0.9 * np.mean(np.abs(y - y.mean()))
+    # where every true weight is positive the constraint changes nothing that matters
+    y2 = 0.3 + 0.4 * X[:, 0] + 0.2 * X[:, 1] + 0.02 * rng.normal(size=800)
+    np.testing.assert_allclose(L.NonNegativeRidgeLearner(alpha=0.1).fit(X, y2).coef_,
+                               L.RidgeLearner(alpha=0.1).fit(X, y2).coef_, atol=0.02)
+    from sklearn.linear_model import Ridge  # the same optimum as sklearn's iterative fit
+
+    np.testing.assert_allclose(signed.coef_, Ridge(alpha=0.1, positive=True).fit(X, y).coef_, atol=1e-4)
+    back = round_trip(signed)
+    assert type(back) is L.NonNegativeRidgeLearner
+    np.testing.assert_array_equal(back.predict(X), signed.predict(X))
 
 
 @pytest.mark.parametrize("make", [lambda: L.RidgeLearner(), lambda: L.BoostedLearner(n_rounds=3)]
