@@ -974,6 +974,7 @@ def _span_beats(env: np.ndarray, rate: float, tmap: TempoMap, tightness: float) 
     seam = int(round(TEMPO_SEAM_S * rate))
     last = len(edges) - 2
     out: list[int] = []
+    prev_period = 0.0  # the last span with beats; read only once ``out`` holds some
     for k, (a, b, span_bpm) in enumerate(zip(edges[:-1], edges[1:], tmap.bpm)):
         period = rate * 60.0 / float(span_bpm)
         cut_a, cut_b = (seam if k > 0 else 0), (seam if k < last else 0)

@@ -1,8 +1,6 @@
 """What `dancekit inspect` reports about a motion or audio file."""
 from __future__ import annotations
 
-from pathlib import Path
-
 from .errors import MotionFormatError, require_file
 from .audio import AUDIO_SUFFIXES, audio_beside
 from .take import read_takes

@@ -61,8 +61,6 @@ def test_loads_agree_and_graph_keeps_successors(small_pack):
     pack = load_pack(out, host())
     W = pack.n_segments
     assert pack.graph.costs.shape == (W, W)
-    from dancekit.descriptors import DESCRIPTOR_NAMES
-
     X = np.random.default_rng(0).uniform(-1, 1, size=(50, pack.model.n_features_in_))
     again = load_pack(out, host())
     np.testing.assert_array_equal(pack.model.predict(X), again.model.predict(X))
