@@ -686,7 +686,7 @@ def eval_cmd(data: Optional[List[Path]] = typer.Argument(None, help="Takes with 
              rating: str = typer.Option("descriptors", help="Rating of the evaluation packs: descriptors or paper."),
              balance: str = typer.Option(DEFAULT_BALANCE, "--balance", help="Music weight of the evaluation packs: follow, w or energy (see build-pack)."),
              objective: str = typer.Option(DEFAULT_OBJECTIVE, "--objective", help="What the evaluation packs' rating fits: label or rank (see build-pack)."),
-             learner: Optional[str] = typer.Option(None, help="Learner for the evaluation packs (default: ridge_nonneg; ridge: the free fit)."),
+             learner: Optional[str] = typer.Option(None, help="Learner for the evaluation packs (default: ridge_nonneg, a ridge regression with no negative weight; ridge, the free fit, with --rating paper)."),
              sync: str = typer.Option("beats", help="Motion-to-music clock: beats or envelope."),
              walks: int = typer.Option(10, help="Independent walks averaged for random and sms."),
              unit: str = typer.Option("auto", help="Segment unit of the evaluation packs: auto, beat or bar."),
