@@ -42,7 +42,7 @@ DEFAULT_SOLVER = "cpu"
 #: a mismatch, and the free fit (``--learner ridge``) gave some of them negative weights from
 #: differences between songs (tang2018 waltz: tempo mismatch -0.059, intensity mismatch -0.012;
 #: cha-cha: bar-phase mismatch -0.011), so that it preferred segments that must be time-warped most.
-#: Leave one song out on tang2018, ridge -> ridge_nonneg: see README ("The rating's learner").
+#: Leave one song out on tang2018, ridge -> ridge_nonneg: see README (the descriptor rating, "The learner is").
 DEFAULT_LEARNERS = {"descriptors": "ridge_nonneg", "paper": "boosted"}
 #: The quick learner that scores candidate coefficient subsets during the paper's mRMR selection.
 SELECTION_LEARNER = "ridge"
