@@ -28,7 +28,7 @@ from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_t
                      pack_skeleton, resync_outliers)
 from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
-from .defaults import (DEFAULT_BALANCE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER,
+from .defaults import (DEFAULT_BALANCE, DEFAULT_BEAT_RULE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER,
                        SELECTION_LEARNER)
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
@@ -209,6 +209,8 @@ def check_build_args(min_motion: float = 0.15, negative_ratio: float = 4.0,
     from .balance import check_beat_weight
     from .rating import check_objective
 
+    if rating not in RATINGS:
+        raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
     check_objective(objective, rating)
     if beat_weight is not None:
         check_beat_weight(beat_weight)
@@ -284,8 +286,6 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     from .solve import check_max_uses
 
     max_uses = check_max_uses(max_uses)
-    if rating not in RATINGS:
-        raise ArgumentError(f"--rating must be one of {', '.join(RATINGS)}, got {rating!r}")
     if graph not in GRAPHS:
         raise ArgumentError(f"--graph must be one of {', '.join(GRAPHS)}, got {graph!r}")
     if graph == "knn":
@@ -296,7 +296,6 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     check_build_args(min_motion=min_motion, negative_ratio=negative_ratio, objective=objective, rating=rating,
                      beat_weight=beat_weight)
     from .balance import check_beat_weight
-    from .defaults import DEFAULT_BEAT_RULE
     from .descriptors import BEAT_WEIGHT
 
     asked = beat_weight is not None  # the default falls back to the fixed weight without a warning

@@ -38,11 +38,11 @@ DEFAULT_BEAT_RULE = "auto"
 #: The solver plugin used unless one is named (threaded CPU kernels; identical results to opencl).
 DEFAULT_SOLVER = "cpu"
 #: The rating's learner per rating kind (``build-pack --rating``). The descriptor rating's is a
-#: ridge regression with no negative weight (``ridge_nonneg``): each descriptor is a distance or
-#: a mismatch, and the free fit (``--learner ridge``) gave some of them negative weights from
-#: differences between songs (tang2018 waltz: tempo mismatch -0.059, intensity mismatch -0.012;
-#: cha-cha: bar-phase mismatch -0.011), so that it preferred segments that must be time-warped most.
-#: Leave one song out on tang2018, ridge -> ridge_nonneg: see README (the descriptor rating, "The learner is").
+#: ridge regression with no negative weight (``ridge_nonneg``; why, and its figures:
+#: :class:`dancekit_plugins.learners.NonNegativeRidgeLearner` and the README); ``ridge`` is the free fit.
 DEFAULT_LEARNERS = {"descriptors": "ridge_nonneg", "paper": "boosted"}
+#: ``dancekit eval``'s learner per rating kind: the paper's is the free ridge (its correlation
+#: coefficients have no sign to constrain; fast, and under eq. 2 on tang2018 as accurate as boosted).
+EVAL_LEARNERS = {"descriptors": DEFAULT_LEARNERS["descriptors"], "paper": "ridge"}
 #: The quick learner that scores candidate coefficient subsets during the paper's mRMR selection.
 SELECTION_LEARNER = "ridge"

@@ -82,7 +82,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from .defaults import (DEFAULT_BALANCE, DEFAULT_BEAT_RULE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE,
+from .defaults import (DEFAULT_BALANCE, DEFAULT_BEAT_RULE, EVAL_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE,
                        DEFAULT_SOLVER)
 
 from .errors import ArgumentError, DancekitError
@@ -701,9 +701,8 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     plots_dir : write PNG plots there (:mod:`dancekit.plots`)
     seed : seeds the pack builds, the song choice and every method
     progress : callable ``(stage: str, done: int, total: int)`` or None
-    learner, learner_params : the packs' learner (default: the descriptor rating's,
-        :data:`dancekit.defaults.DEFAULT_LEARNERS`; ``ridge`` with ``rating="paper"``: the
-        fastest, and for the paper's rating as accurate as ``boosted`` under eq. 2 on tang2018)
+    learner, learner_params : the packs' learner (default :data:`dancekit.defaults.EVAL_LEARNERS`
+        of ``rating``: ``ridge_nonneg``, or ``ridge`` for the paper's rating)
     rating : the packs' rating, ``descriptors`` or ``paper`` (:func:`dancekit.build.build_pack`)
     sync_method : the motion-to-music clock of every take
     lam, solver : the synthesis objective's settings (``lam`` None: each
@@ -754,9 +753,9 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
     from .solve import check_max_uses
 
     max_uses = check_max_uses(max_uses)  # before the takes' analysis
-    from .rating import check_objective
+    from .build import check_build_args
 
-    check_objective(objective, rating)
+    check_build_args(negative_ratio=negative_ratio, objective=objective, rating=rating)  # --rating, --objective
     if unit not in ("auto", "beat", "bar"):
         raise ArgumentError(f"--unit must be auto, beat or bar, got {unit!r}")
     rng = np.random.default_rng(seed)
@@ -767,8 +766,7 @@ def evaluate(data_paths, genre: str, methods=("dancekit", "sms", "rhythm", "rand
             raise ArgumentError("these takes are both training and test data: "
                                 + ", ".join(sorted(Path(o).name for o in overlap))
                                 + "; give each take once, either in DATA or after --test")
-    # the paper's correlation coefficients carry no sign to constrain: the free ridge there
-    learner = learner or (DEFAULT_LEARNERS["descriptors"] if rating == "descriptors" else "ridge")
+    learner = learner or EVAL_LEARNERS[rating]
     items = data_paths + test_paths
     n_data = len(data_paths)
 

@@ -369,3 +369,21 @@ def test_the_capture_bas_build_and_inspect_report_is_evals(take):
                          a.segment_frames)
     assert raw != pytest.approx(s["bas"])  # a 0.3 s shift off the chosen clock scores differently
     assert 0 < s["bas_raw"] < 1 and 0 < s["bas"] < 1
+
+
+def test_eval_refuses_an_unknown_rating_before_any_work(tmp_path, capsys, monkeypatch):
+    """An unknown --rating is named, exit 2, before a take is read (it had reached the
+    learner table as a KeyError); the paper's rating gets eval's own learner, the free ridge."""
+    from dancekit.cli import main
+    from dancekit.defaults import EVAL_LEARNERS
+    from dancekit.errors import ArgumentError
+
+    def no_analysis(*a, **k):
+        raise AssertionError("takes were analysed before the arguments were checked")
+
+    monkeypatch.setattr(ev, "analyse_path", no_analysis, raising=False)
+    with pytest.raises(ArgumentError, match="--rating must be one of descriptors, paper"):
+        ev.evaluate([data_dir("tang2018", "DANCE_W_1")], "waltz", rating="bogus")
+    assert main(["eval", str(data_dir("tang2018", "DANCE_W_1")), "--genre", "waltz", "--rating", "bogus"]) == 2
+    assert "--rating" in capsys.readouterr().err
+    assert EVAL_LEARNERS == {"descriptors": "ridge_nonneg", "paper": "ridge"}
