@@ -117,8 +117,12 @@ HELDOUT_TAKES = 12
 #: held-out dancers).
 BALANCE_RULES = ("w", "energy", "follow")
 #: Rule ``follow``: the dance's per-segment correlation of music loudness and motion
-#: intensity must reach the held-out dancers' own, and at least this.
-MIN_FOLLOW = 0.0
+#: intensity must reach the held-out dancers' own, and at least this. With 0, a genre
+#: whose dancers do not follow the loudness (tang2018 cha-cha: -0.04) asked for nothing,
+#: music weight 0 met it on the held-out takes, and on test songs the dance went against
+#: the music at two seeds of three (-0.05, -0.06); 0.1 is about two standard errors of a
+#: mean correlation over three held-out takes of ~150 segments.
+MIN_FOLLOW = 0.1
 #: Rule ``follow`` tries the music weights at the chosen lambda and at this many grid
 #: lambdas in all, from it upward: the music term raises the transition cost (waltz,
 #: tang2018: a music weight of 0.02 at lambda 0.01 went over the smoothness limit).

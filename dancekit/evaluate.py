@@ -68,7 +68,10 @@ folds) and, on the held-out song, ``accuracy_eq2 = 1 - mean |R - L|`` with
 ``L`` the eq.-1 labels of the true ``Dist_m`` of every (music segment,
 library segment) pair, beside ``accuracy_constant``, the same for the best
 constant prediction (the median label), the mean per-segment Spearman
-correlation between ``R`` and ``Dist_m`` (also for the ``rhythm`` cost) and
+correlation between ``R`` and ``Dist_m`` (also for the ``rhythm`` cost, and
+``spearman_learned_vs_dist`` and ``accuracy_learned_eq2`` for a descriptor
+rating without its music and beat terms, which trade ranking for following
+the music) and
 ``score_spread``, the mean per-segment standard deviation of ``R``.
 
 Statistics: mean and standard deviation over songs; paired Wilcoxon
@@ -630,6 +633,16 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
         heldout["accuracy_eq2"] = float(1.0 - np.abs(R - L).mean())
         heldout["accuracy_constant"] = float(1.0 - np.abs(np.median(L) - L).mean())
         heldout["spearman_R_vs_dist"] = row_spearman(R, D)
+        from .pack import rating_kind
+
+        if ctx.music_descriptors is not None and rating_kind(ctx.pack.manifest) == "descriptors":
+            from .score import pack_scores
+
+            # the learned part alone: the music and beat terms trade ranking for following
+            learned = pack_scores(ctx.pack, ctx.nodes, ctx.music_features, ctx.music_descriptors,
+                                  music_weight=0.0, beat_weight=0.0)
+            heldout["accuracy_learned_eq2"] = float(1.0 - np.abs(learned - L).mean())
+            heldout["spearman_learned_vs_dist"] = row_spearman(learned, D)
         heldout["score_spread"] = float(np.mean(R.std(axis=1)))
     if any(m.name == "rhythm" for m in methods):
         from .methods import RhythmMethod

@@ -229,7 +229,9 @@ def test_real_waltz_evaluation(waltz_takes, tmp_path):
     # the claim: on a song the pack never saw, ours is closer to the real dance than random walks
     assert ms["dancekit"]["G"] > 0.05, ms["dancekit"]
     assert ms["random"]["walks"] == 3 and ms["random"]["W_walk_std"] > 0
-    assert figures["heldout"]["spearman_R_vs_dist"] > 0.3  # the rating ranks the library by the true Dist_m
+    ho = figures["heldout"]
+    assert ho["spearman_learned_vs_dist"] > 0.3  # the learned rating ranks the library by the true Dist_m
+    assert ho["accuracy_learned_eq2"] > ho["accuracy_constant"]  # and predicts the labels better than a constant
     assert ms["oracle"]["W"] < ms["random"]["W"]
     assert ms["oracle"]["choice_pct"] == 0.0
     for name, f in ms.items():

@@ -358,7 +358,7 @@ def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_t
     fits = [r for r in wide["table"] if r["lambda"] in up and r["intensity_corr"] >= own
             and r["transition"] <= 1.0 and r["replay"] <= 0.6]
     assert wide["W"] == min(r["W"] for r in fits)
-    # a dancer who does not follow the music asks only for a dance that does not go against it
+    # a dancer who does not follow the music asks only for the floor MIN_FOLLOW (0.1)
     free = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [-0.5]), **kw)
     assert free["intensity_corr_needed"] == MIN_FOLLOW
     assert free["W"] == min(r["W"] for r in free["table"] if r["intensity_corr"] >= MIN_FOLLOW)
