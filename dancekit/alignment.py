@@ -50,12 +50,18 @@ def beat_alignment(reference_beats, other_beats, sigma_s: float = BAS_SIGMA_S) -
     return float(np.exp(-0.5 * (d / sigma_s) ** 2).mean())
 
 
+def on_clock(frames, fps: float, scale: float, offset: float) -> np.ndarray:
+    """Music seconds of capture ``frames`` (any shape) under the clock
+    ``music_seconds = offset + scale * frame / fps``."""
+    return offset + scale * np.asarray(frames, float) / fps
+
+
 def music_bounds_of(analysis) -> np.ndarray:
-    """Music seconds ``(P, 2)`` of a take's segments: ``offset + scale * frames / fps``."""
+    """Music seconds ``(P, 2)`` of a take's segments on its own clock (:func:`on_clock`)."""
     sync = analysis.info.get("sync") or {}
     if not sync:
         raise DancekitError(f"take {analysis.name} has no music sync; evaluate takes danced to music")
-    return sync["offset_s"] + sync["scale"] * np.asarray(analysis.segment_frames, float) / analysis.motion.fps
+    return on_clock(analysis.segment_frames, analysis.motion.fps, sync["scale"], sync["offset_s"])
 
 
 def capture_on_clock(positions: np.ndarray, fps: float, beat_times, scale: float, offset: float,
@@ -72,13 +78,13 @@ def capture_on_clock(positions: np.ndarray, fps: float, beat_times, scale: float
     music_beats = np.asarray(beat_times, float).ravel()
     music_beats = music_beats[(music_beats >= span[0] - 1e-6) & (music_beats <= span[1] + 1e-6)]
     c_frames = np.arange(len(positions))
-    c_music_t = offset + scale * c_frames / fps
+    c_music_t = on_clock(c_frames, fps, scale, offset)
     inside = (c_music_t >= span[0]) & (c_music_t <= span[1])
     c_pos = positions[inside]
     if not inside.any():
         return music_beats, c_pos, np.zeros(0), 0
     first = int(c_frames[inside][0])
-    c_beats = offset + scale * (motion_beats(c_pos, fps) + first / fps)
+    c_beats = offset + scale * (motion_beats(c_pos, fps) + first / fps)  # on_clock, in seconds
     return music_beats, c_pos, c_beats, first
 
 
@@ -89,7 +95,7 @@ def capture_bas(positions: np.ndarray, fps: float, beat_times, scale: float, off
     seg = np.asarray(segment_frames, float)
     if seg.size == 0:
         return 0.0
-    span = (offset + scale * seg[0, 0] / fps, offset + scale * seg[-1, 1] / fps)
+    span = tuple(on_clock([seg[0, 0], seg[-1, 1]], fps, scale, offset))
     music_beats, _, c_beats, _ = capture_on_clock(positions, fps, beat_times, scale, offset, span)
     return beat_alignment(music_beats, c_beats)
 
