@@ -1059,7 +1059,7 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
                                   "successor_cost_rel": balance["successor_cost_rel"],
                                   "typical_jump": round(balance["typical_jump"], 6),
                                   "heldout_W_m": round(balance["W"], 5), "rule": balance["rule"],
-                                  **({"bas": round(balance["bas"], 5), "bas_needed": round(balance["bas_needed"], 5)}
+                                  **({k: round(balance[k], 5) for k in ("bas", "bas_dancers", "bas_needed")}
                                      if "bas_needed" in balance else {}),
                                   "heldout_spearman": {str(k): round(v, 4) for k, v in balance["heldout_spearman"].items()},
                                   "heldout_spearman_prior": {str(k): round(v, 4) for k, v in

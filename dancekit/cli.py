@@ -18,7 +18,7 @@ from .errors import DancekitError
 from .defaults import (DEFAULT_BALANCE, DEFAULT_BEAT_WEIGHT, DEFAULT_GAP, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE,
                        DEFAULT_SOLVER)
 from .storage import build_time
-from .balance import BEAT_TOLERANCE, MIN_FOLLOW, MUSIC_TOLERANCE
+from .balance import BEAT_MARGIN, BEAT_TOLERANCE, MIN_FOLLOW, MUSIC_TOLERANCE
 from .plugins import host
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -204,7 +204,7 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    unit: str = typer.Option("auto", help="Segment unit: beat, bar (the genre's metre), or auto (bars when the dancers' motion repeats every one or two bars)."),
                    graph: str = typer.Option("auto", help="Transition graph: dense (every pair's cost), knn (each segment's nearest transitions from a faiss index; pip install 'dancekit[scale]'), or auto (knn above 5000 segments when faiss is installed)."),
                    max_uses: int = typer.Option(DEFAULT_MAX_USES, "--max-uses", help="Most times synth dances one captured segment in a song (0: no limit, the paper's plain optimum); the balance is cross-validated with it and the pack keeps it as synth's default."),
-                   beat_weight: Optional[str] = typer.Option(None, "--beat-weight", show_default=False, help=f"Weight of the descriptor rating's beat term (label units; segments cut away from their dancer's kinetic minima rate worse): a number, or auto (the default): the smallest of 0-{DEFAULT_BEAT_WEIGHT} whose held-out dances reach their dancers' beat alignment (BAS) without dancing more than {BEAT_TOLERANCE:.0%} further from them than at {DEFAULT_BEAT_WEIGHT} ({DEFAULT_BEAT_WEIGHT} where there are no held-out takes to choose on). On tang2018 auto raised cha-cha's G, left waltz's and rumba's level, and made cha-cha's seams rougher (see README)."),
+                   beat_weight: Optional[str] = typer.Option(None, "--beat-weight", show_default=False, help=f"Weight of the descriptor rating's beat term (label units; segments cut away from their dancer's kinetic minima rate worse): a number, or auto (the default): the smallest of 0-{DEFAULT_BEAT_WEIGHT} whose held-out dances exceed their dancers' beat alignment (BAS) by {BEAT_MARGIN:.0%} without dancing more than {BEAT_TOLERANCE:.0%} further from them than at {DEFAULT_BEAT_WEIGHT} ({DEFAULT_BEAT_WEIGHT} where there are no held-out takes to choose on). On tang2018 auto raised cha-cha's G, left waltz's and rumba's level, and made cha-cha's seams rougher (see README)."),
                    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Analyse the takes on Dask: a scheduler address (tcp://HOST:PORT) or 'local' (a LocalCluster of max(--jobs, 2) workers)."),
                    motion_only: List[Path] = typer.Option([], "--motion-only", help="Capture without music (BVH) to add as graph nodes."),
                    negatives: float = typer.Option(4.0, help="Negative examples per positive."),
@@ -312,7 +312,7 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
         b = r.get("balance") if isinstance(r.get("balance"), dict) else {}
         if "bas_needed" in b:
             typer.echo(f"  beat weight chosen on the held-out takes: their dances' BAS {b.get('bas')} "
-                       f"against their dancers' {b.get('bas_needed')}")
+                       f"against their dancers' {b.get('bas_dancers', '?')} (needed {b.get('bas_needed')})")
     else:
         typer.echo(f"  rating paper, learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
     on = " (eq. 2 on the rank objective's targets)" if r.get("objective") == "rank" else ""

@@ -269,12 +269,12 @@ def test_balance_picks_the_music_weight_that_dances_as_energetically_as_the_danc
 
 def test_balance_takes_the_smallest_beat_weight_whose_dances_land_on_the_beats_as_the_dancers_do():
     """Off-beat nodes lie a little nearer every captured segment. The beat weight is chosen
-    last, at the chosen point, from the smallest up: the smallest weight whose held-out dances' BAS reaches the
-    held-out captures'; a capture no better aligned than the W-best dance gets weight 0, one
+    last, at the chosen point, from the smallest up: the smallest weight whose held-out dances' BAS exceeds the
+    held-out captures' by BEAT_MARGIN; a capture no better aligned than the W-best dance gets weight 0, one
     better aligned than any weight can make the dance the best-aligned weight. A weight whose
     held-out W is more than BEAT_TOLERANCE above the W at the grid's own weight is not chosen,
     however well its dances land."""
-    from dancekit.balance import BEAT_TOLERANCE, choose_balance
+    from dancekit.balance import BEAT_MARGIN, BEAT_TOLERANCE, choose_balance
     from dancekit.plugins import host
 
     rng = np.random.default_rng(5)
@@ -300,10 +300,12 @@ def test_balance_takes_the_smallest_beat_weight_whose_dances_land_on_the_beats_a
     out = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.6]), **kw)
     rows = {r["beat_weight"]: r for r in out["table"]}
     assert set(rows) == set(grid) and set(seen) == {0} and len(seen) == 5
-    assert rows[0.0]["bas"] < 0.6 <= rows[0.3]["bas"]  # the W-best dance is off the beat
-    landing = [b for b in rows if rows[b]["bas"] >= 0.6]
+    need = 0.6 * (1 + BEAT_MARGIN)  # the dancers' BAS and a margin
+    assert rows[0.0]["bas"] < need <= rows[0.3]["bas"]  # the W-best dance is off the beat
+    landing = [b for b in rows if rows[b]["bas"] >= need]
     assert out["beat_weight"] == min(landing) and min(landing) > 0
-    assert out["beat_weight"] > 0 and out["bas_needed"] == pytest.approx(0.6)
+    assert out["beat_weight"] > 0 and out["bas_needed"] == pytest.approx(need)
+    assert rows[max(b for b in rows if b < min(landing))]["bas"] < need  # the smaller weight fell short
     before = len(seen)
     loose = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.0]), **kw)
     assert loose["beat_weight"] == 0.0 and loose["W"] == min(r["W"] for r in loose["table"])

@@ -172,9 +172,9 @@ def test_discovery_and_cli(small_pack, tmp_path, monkeypatch, capsys):
 def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats(small_pack, tmp_path, capsys):
     """--beat-weight auto (the default): the balance's grid is the fixed build's (same lambda,
     successor cost and music weight), then the smallest beat weight whose held-out dances,
-    assembled, reach their dancers' BAS (else the best aligned) among those that dance no more
+    assembled, exceed their dancers' BAS by BEAT_MARGIN (else the best aligned) among those that dance no more
     than BEAT_TOLERANCE further from them than the fixed weight; pack info shows both BAS."""
-    from dancekit.balance import BEAT_TOLERANCE, BEAT_WEIGHT_GRID
+    from dancekit.balance import BEAT_MARGIN, BEAT_TOLERANCE, BEAT_WEIGHT_GRID
     from dancekit.build import build_pack
 
     fixed, _ = small_pack
@@ -194,7 +194,9 @@ def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats
     landing = sorted(x["beat_weight"] for x in tried if x["bas"] >= b["bas_needed"])
     assert a["beat_weight"] == (landing[0] if landing else max(tried, key=lambda x: x["bas"])["beat_weight"])
     assert main(["pack", "info", str(out)]) == 0
-    assert f"their dances' BAS {b['bas']} against their dancers' {b['bas_needed']}" in capsys.readouterr().out
+    assert b["bas_needed"] == pytest.approx(b["bas_dancers"] * (1 + BEAT_MARGIN), abs=2e-5)
+    out_text = capsys.readouterr().out
+    assert f"their dances' BAS {b['bas']} against their dancers' {b['bas_dancers']} (needed {b['bas_needed']})" in out_text
     for bad in ("often", "-0.1", "nan", "2"):
         assert main(["build-pack", str(root / "DANCE_W_10"), "--genre", "waltz", "--out", str(tmp_path / "x"),
                      "--beat-weight", bad]) == 2
