@@ -99,8 +99,9 @@ BEAT_TOLERANCE = 0.02
 #: The held-out dances' beat alignment must exceed the held-out dancers' own by this share:
 #: the smallest weight that only reaches it on the held-out takes fell short on test songs
 #: (tang2018 rumba, leave one song out, MIN_FOLLOW 0.1, margin 0 -> 0.1: BAS 0.115 / 0.128
-#: -> 0.124 / 0.151 at seeds 0-1, captures 0.121; G 0.224 / 0.212 -> 0.225 / 0.216; waltz
-#: G 0.282 / 0.275 -> 0.283 / 0.269; cha-cha, already above it, unchanged).
+#: -> 0.124 / 0.151 at seeds 0-1, captures 0.121; G 0.224 / 0.212 -> 0.225 / 0.216, seed 2
+#: unchanged; waltz G 0.282 / 0.275 / 0.255 -> 0.283 / 0.269 / 0.263; cha-cha, already above
+#: it, unchanged).
 BEAT_MARGIN = 0.1
 #: The rule ``energy`` also tries these larger music weights. (Rule ``w`` with them
 #: took weights up to 0.5 within its W tolerance: waltz G 0.233 -> 0.218.)
