@@ -50,10 +50,10 @@ given): the smallest weight whose dance lands on the music's beats as the held-o
 do, i.e. whose assembled dances' mean beat alignment (BAS,
 :func:`dancekit.alignment.dance_beat_alignment`) exceeds the held-out captures' own mean BAS
 by :data:`BEAT_MARGIN` (else the weight whose dances are best aligned), among the weights
-whose held-out ``W`` is within :data:`BEAT_TOLERANCE` of the ``W`` at the grid's own weight. The smallest, not the
-lowest held-out ``W``: between these weights the held-out ``W`` differs by less than its
-noise (cha-cha, three takes: the lowest-``W`` weight was 0.02-0.05 and G 0.144 at seed 0,
-against 0.156 for the smallest). The tolerance, because the smallest alone cost waltz: on the
+whose held-out ``W`` is within :data:`BEAT_TOLERANCE` of the ``W`` at the grid's own weight.
+The smallest, not the lowest held-out ``W``: between these weights the held-out ``W``
+differs by less than its noise (cha-cha, three takes: the lowest-``W`` weight was 0.02-0.05
+and G 0.144 at seed 0, against 0.156 for the smallest). The tolerance, because the smallest alone cost waltz: on the
 whole waltz pack the held-out ``W`` is 0.6166 at 0.05 and 0.6407 at 0 (3.9 % further), on
 cha-cha 0.3296 and 0.3347 (1.5 %). Leave one song out on tang2018 (this machine: AMD Zen 5),
 seeds 0-2, fixed 0.05 -> auto without the tolerance -> auto: cha-cha G 0.129 / 0.121 / 0.160
@@ -237,9 +237,9 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     ``music_weight``, ``beat_weight``, ``table`` (a row per grid point: its weights, mean W,
     transition, replay and, with ``intensity``, ``intensity_gap`` (captures' mean rank
     minus the dance's; > 0 is calmer) over the held-out takes; with ``beat``, the rows of
-    the beat step also hold ``bas``, the held-out dances' mean BAS); with ``beat`` also
-    ``bas`` (the chosen weight's), ``bas_dancers`` (the held-out captures' mean BAS) and
-    ``bas_needed`` (that times ``1 + BEAT_MARGIN``).
+    the beat step also hold ``bas``, the held-out dances' mean BAS); with ``beat``, also
+    ``bas`` (the chosen row's), ``bas_dancers`` (the held-out captures' mean BAS) and
+    ``bas_needed`` (``bas_dancers * (1 + BEAT_MARGIN)``).
     """
     from .solve import Transitions, solve_varied
 
