@@ -270,8 +270,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
         ``rank`` (how the candidates for one music segment differ) or ``label`` (eq. 1 as is)
     beat_weight : the descriptor rating's beat term: a fixed weight (label units) or ``auto``
         (default, :data:`dancekit.defaults.DEFAULT_BEAT_RULE`), the smallest of
-        :data:`dancekit.balance.BEAT_WEIGHT_GRID` whose held-out dances reach their dancers'
-        beat alignment (:class:`HeldoutDances`) within :data:`dancekit.balance.BEAT_TOLERANCE`
+        :data:`dancekit.balance.BEAT_WEIGHT_GRID` whose held-out dances exceed their dancers'
+        beat alignment (:class:`HeldoutDances`) by :data:`dancekit.balance.BEAT_MARGIN` within :data:`dancekit.balance.BEAT_TOLERANCE`
         of the held-out ``W`` at :data:`dancekit.descriptors.BEAT_WEIGHT`; that fixed weight where
         there are no held-out takes to choose on (warned when ``auto`` was asked for)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
