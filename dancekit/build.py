@@ -28,8 +28,8 @@ from .corpus import (PACK_FPS, TakeAnalysis, align_bars, analyse_path, analyse_t
                      pack_skeleton, resync_outliers)
 from .feet import foot_contacts
 from .distance import KEY_JOINTS, key_mirror_indices, labels, pair_distances, segment_positions
-from .defaults import (DEFAULT_BALANCE, DEFAULT_BEAT_RULE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE, DEFAULT_SOLVER,
-                       SELECTION_LEARNER)
+from .defaults import (DEFAULT_BALANCE, DEFAULT_BEAT_RULE, DEFAULT_LEARNERS, DEFAULT_MAX_USES, DEFAULT_OBJECTIVE,
+                       DEFAULT_SOLVER, SELECTION_LEARNER)
 from .errors import ArgumentError, DancekitError
 from .feature.motion import FEATURE_JOINTS, MOTION_FEATURE_NAMES
 from .feature.music import MUSIC_FEATURE_NAMES
@@ -271,8 +271,8 @@ def build_pack(paths, genre: str, out, name: str | None = None, learner: str | N
     beat_weight : the descriptor rating's beat term: a fixed weight (label units) or ``auto``
         (default, :data:`dancekit.defaults.DEFAULT_BEAT_RULE`), the smallest of
         :data:`dancekit.balance.BEAT_WEIGHT_GRID` whose held-out dances exceed their dancers'
-        beat alignment (:class:`HeldoutDances`) by :data:`dancekit.balance.BEAT_MARGIN` within :data:`dancekit.balance.BEAT_TOLERANCE`
-        of the held-out ``W`` at :data:`dancekit.descriptors.BEAT_WEIGHT`; that fixed weight where
+        beat alignment (:class:`HeldoutDances`) by :data:`dancekit.balance.BEAT_MARGIN`, within
+        :data:`dancekit.balance.BEAT_TOLERANCE` of the held-out ``W`` at :data:`dancekit.descriptors.BEAT_WEIGHT`; that fixed weight where
         there are no held-out takes to choose on (warned when ``auto`` was asked for)
     Returns the summary dict (takes, beats, pairs, sync per take, selected
     coefficients, accuracy per learner, stage timings).

@@ -305,7 +305,11 @@ def test_balance_takes_the_smallest_beat_weight_whose_dances_land_on_the_beats_a
     landing = [b for b in rows if rows[b]["bas"] >= need]
     assert out["beat_weight"] == min(landing) and min(landing) > 0
     assert out["beat_weight"] > 0 and out["bas_needed"] == pytest.approx(need)
-    assert rows[max(b for b in rows if b < min(landing))]["bas"] < need  # the smaller weight fell short
+    # the margin decides: dancers at 0.45 are reached by weight 0.1 (0.47) but not exceeded by
+    # 10 %, so the next weight up is taken
+    mid = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.45]), **kw)
+    assert 0.45 <= rows[0.1]["bas"] < 0.45 * (1 + BEAT_MARGIN) and mid["beat_weight"] == 0.3
+    assert mid["bas_dancers"] == pytest.approx(0.45) and mid["bas_needed"] == pytest.approx(0.45 * (1 + BEAT_MARGIN))
     before = len(seen)
     loose = choose_balance(rate, [truth], costs, succ, 1.0, solver, beat=(dance_bas, [0.0]), **kw)
     assert loose["beat_weight"] == 0.0 and loose["W"] == min(r["W"] for r in loose["table"])

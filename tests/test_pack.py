@@ -196,7 +196,8 @@ def test_auto_beat_weight_is_the_smallest_whose_heldout_dances_land_on_the_beats
     assert main(["pack", "info", str(out)]) == 0
     assert b["bas_needed"] == pytest.approx(b["bas_dancers"] * (1 + BEAT_MARGIN), abs=2e-5)
     out_text = capsys.readouterr().out
-    assert f"their dances' BAS {b['bas']} against their dancers' {b['bas_dancers']} (needed {b['bas_needed']})" in out_text
+    assert (f"their dances' BAS {b['bas']} against their dancers' {b['bas_dancers']} "
+            f"(needed {b['bas_needed']})") in out_text
     for bad in ("often", "-0.1", "nan", "2"):
         assert main(["build-pack", str(root / "DANCE_W_10"), "--genre", "waltz", "--out", str(tmp_path / "x"),
                      "--beat-weight", bad]) == 2
