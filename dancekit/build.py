@@ -793,7 +793,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     ``row_music_take``, ``row_motion_take``, ``row_reference`` (the row's reference
     music segment, an index into ``refs``).
     """
-    from .descriptors import (MUSIC_CONTEXT, motion_prior, music_context, music_intensity, music_metric,
+    from .descriptors import (MUSIC_CONTEXT, choose_music_metric, motion_prior, music_context, music_intensity,
                               neighbour_weights, normalised_rank, pair_descriptors, song_music_vectors)
     from .pack_arrays import N_MUSIC_FEATURES
 
@@ -822,7 +822,8 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     width = N_MUSIC_FEATURES * (1 + MUSIC_CONTEXT)
     ref_music = np.concatenate([music_context(song_music_vectors(a.music_raw)) if a.has_music else
                                 np.zeros((len(a.segment_frames), width)) for a in library])[refs]
-    metric = music_metric(ref_music, D[refs], ref_take, rng.spawn(1)[0])  # leaves rng's stream as it was
+    metric, metric_choice = choose_music_metric(ref_music, D, refs, ref_take, seg_take,
+                                                rng.spawn(1)[0])  # leaves rng's stream as it was
     scaled = ref_music * np.sqrt(metric)
     nb = neighbour_weights(scaled, scaled, exclude=ref_take[:, None] == ref_take[None, :])
     nbr_z = ((nb @ D.T) - mu) / sd  # (R, S)
@@ -846,7 +847,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
             "per_take_n": per_take_n, "prior_mean_m": mu, "prior_std_m": sd, "prior_z": (prior - mu) / sd,
             "intensity_rank": intensity_rank, "duration_s": duration, "bar_phase": phase,
             "music_intensity": m_int, "X": X, "y": y, "row_music_take": seg_take[k],
-            "ref_music": ref_music, "music_metric": metric, "neighbours_z": nbr_z.astype(np.float32), "beat_alignment": beat_align,
+            "ref_music": ref_music, "music_metric": metric, "music_metric_choice": metric_choice, "neighbours_z": nbr_z.astype(np.float32), "beat_alignment": beat_align,
             "row_motion_take": seg_take[u], "row_reference": r_of_k}
 
 
@@ -1045,6 +1046,10 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
              "beat_weight_rule": "auto" if chosen else "fixed",
              "objective": objective,
              "music_context": MUSIC_CONTEXT,
+             # the music distance the neighbours are found with, and each candidate's held-out ranking
+             "music_metric": {k: (round(v, 4) if isinstance(v, float) and np.isfinite(v) else
+                                  (None if isinstance(v, float) else v))
+                              for k, v in tr.get("music_metric_choice", {}).items()} or None,
              "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
                        "std_m": round(tr["prior_std_m"], 6)},

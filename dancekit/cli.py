@@ -265,6 +265,10 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    f"successor cost {r['successor_cost']:.4f}, music weight {r['music_weight']} "
                    f"(held-out W {b['heldout_W_m']:.4f} m, each segment danced at most "
                    f"{r.get('max_uses', 0) or 'any number of'} times a song)")
+    mm = r.get("music_metric") or {}
+    if mm.get("chosen"):
+        typer.echo(f"music distance: {mm['chosen']} (neighbours' held-out ranking, Spearman: fitted "
+                   f"{mm.get('fitted')}, euclidean {mm.get('euclidean')})")
     typer.echo("stage timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in summary["timings_s"].items()))
 
 
@@ -313,6 +317,10 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
         if "bas_needed" in b:
             typer.echo(f"  beat weight chosen on the held-out takes: their dances' BAS {b.get('bas')} "
                        f"against their dancers' {b.get('bas_dancers', '?')} (needed {b.get('bas_needed')})")
+        mm = r.get("music_metric") if isinstance(r.get("music_metric"), dict) else {}
+        if mm.get("chosen"):
+            typer.echo(f"  music neighbours found under the {mm['chosen']} music distance (held-out ranking "
+                       f"Spearman: fitted {mm.get('fitted')}, euclidean {mm.get('euclidean')})")
     else:
         typer.echo(f"  rating paper, learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
     on = " (eq. 2 on the rank objective's targets)" if r.get("objective") == "rank" else ""

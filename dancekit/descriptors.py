@@ -209,6 +209,85 @@ def music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, take: 
     return w / w.mean() if w.sum() > 0 else flat
 
 
+#: References whose neighbour ranking :func:`choose_music_metric` checks (a seeded sample beyond it).
+METRIC_CHECK_REFERENCES = 600
+
+
+def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarray, take: np.ndarray,
+                           segment_take: np.ndarray, weights: np.ndarray, rng: np.random.Generator,
+                           k: int = NEIGHBOURS, check: int = METRIC_CHECK_REFERENCES) -> float:
+    """How well music neighbours found under ``weights`` rank the library for a reference's music.
+
+    For each checked reference ``r`` (all, or a seeded sample of ``check``): its ``k``
+    nearest references of other takes under the weighted music distance, their mean
+    ``Dist_m`` to every library segment of another take than ``r``'s (the
+    ``music_neighbours`` descriptor, :func:`neighbour_weights`), and the Spearman
+    correlation of that with the library segments' true ``Dist_m`` to ``r``'s own
+    motion. Returns the mean over the checked references (NaN when none has two
+    library segments of other takes).
+
+    Parameters
+    ----------
+    music_vectors : (R, F) the references' music vectors
+    motion_distances : (S, R) metres, ``Dist_m`` of each library segment to each reference
+    take : (R,) int, take of each reference; segment_take : (S,) int, take of each library segment
+    weights : (F,) >= 0, per-feature weights of the squared music distance
+    """
+    from scipy.stats import rankdata
+
+    x = np.asarray(music_vectors, dtype=float) * np.sqrt(np.asarray(weights, dtype=float))
+    D = np.asarray(motion_distances, dtype=float)
+    t = np.asarray(take)
+    st = np.asarray(segment_take)
+    R = len(x)
+    rows = np.arange(R) if R <= check else np.sort(rng.choice(R, size=check, replace=False))
+    nb = neighbour_weights(x[rows], x, k=k, exclude=t[rows][:, None] == t[None, :])
+    pred = nb @ D.T  # (r, S)
+    out = []
+    for i, r in enumerate(rows):
+        other = st != t[r]
+        if other.sum() < 2 or not nb[i].any():
+            continue
+        a, b = rankdata(pred[i, other]), rankdata(D[other, r])
+        sa, sb = a.std(), b.std()
+        if sa > 0 and sb > 0:
+            out.append(float(((a - a.mean()) * (b - b.mean())).mean() / (sa * sb)))
+    return float(np.mean(out)) if out else float("nan")
+
+
+def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, refs: np.ndarray,
+                        take: np.ndarray, segment_take: np.ndarray, rng: np.random.Generator,
+                        check_seed: int = 0) -> tuple[np.ndarray, dict]:
+    """The music distance's weights ``(F,)``, chosen between :func:`music_metric`'s fit and the
+    plain Euclidean distance by :func:`neighbour_rank_quality` (leave one take out).
+
+    The fit regresses motion distance on per-feature music differences over random
+    pairs, a linear model that can miss a cue which decides the dance only where it
+    matches (the starter songs' bar cues: on one leave-one-song-out fold the fitted
+    distance's neighbours chose a segment of the scripted family for 0.54 of the
+    held-out beats, the plain distance's for 0.65). Returns the weights and a report
+    ``{"fitted": q, "euclidean": q, "chosen": "fitted"|"euclidean"}``; the fit is
+    kept unless the plain distance ranks strictly better.
+
+    Parameters
+    ----------
+    music_vectors : (R, F) the references' music vectors
+    motion_distances : (S, R) metres, ``Dist_m`` of each library segment to each reference
+    refs : (R,) int, the library segment each reference is
+    take : (R,) int, take of each reference; segment_take : (S,) int, take of each library segment
+    rng : the fit's generator (:func:`music_metric`); check_seed : the checked references' sample
+    """
+    x = np.asarray(music_vectors, dtype=float)
+    D = np.asarray(motion_distances, dtype=float)
+    fitted = music_metric(x, D[np.asarray(refs)], take, rng)
+    flat = np.ones(x.shape[1])
+    q_fit, q_flat = (neighbour_rank_quality(x, D, take, segment_take, w, np.random.default_rng(check_seed))
+                     for w in (fitted, flat))
+    keep_fit = not (q_flat > q_fit)  # NaN keeps the fit
+    return (fitted if keep_fit else flat), {"fitted": q_fit, "euclidean": q_flat,
+                                             "chosen": "fitted" if keep_fit else "euclidean"}
+
+
 def euclidean_distances(a: np.ndarray, b: np.ndarray, block_bytes: int = 1 << 26) -> np.ndarray:
     """``(n, m)`` Euclidean distances between the rows of ``a (n, d)`` and ``b (m, d)``, from
     the differences themselves (``scipy.spatial.distance.cdist``'s arithmetic, not the

@@ -7,7 +7,8 @@ import pytest
 from dancekit import evaluate as ev
 from dancekit.cli import main, spread_multi_options
 from dancekit.errors import ArgumentError
-from dancekit.descriptors import motion_prior, music_metric, neighbour_weights, pair_descriptors, segment_bar_phase
+from dancekit.descriptors import (choose_music_metric, motion_prior, music_metric, neighbour_rank_quality,
+                                  neighbour_weights, pair_descriptors, segment_bar_phase)
 from dancekit.sync import beat_speed_profile, estimate_beat_sync
 from tests.datapaths import data_dir
 
@@ -147,6 +148,45 @@ def test_music_context_appends_the_mean_of_the_segments_around():
     np.testing.assert_array_equal(c[1, 6:], 0.5 * (v[0] + v[3]))   # two: the first stands in before the start
     np.testing.assert_array_equal(c[3, 3:6], 0.5 * (v[2] + v[3]))  # the last stands in after the end
     np.testing.assert_array_equal(music_context(v, 0), v)
+
+
+def test_neighbour_rank_quality_sees_whether_the_music_tells_the_dance():
+    """Dances decided by the music: the neighbours rank the library well; the same
+    dances on music that tells nothing of them: only as well as the library's typical
+    segments do (a random neighbour's dance is still nearer the typical ones)."""
+    rng = np.random.default_rng(5)
+    R, F = 240, 6
+    x = rng.standard_normal((R, F))
+    take = np.arange(R) % 4
+    D = np.abs(x[:, None, 0] - x[None, :, 0]) + 0.5 * np.abs(x[:, None, 1] - x[None, :, 1])
+    told = neighbour_rank_quality(x, D, take, take, np.ones(F), np.random.default_rng(0), k=8)
+    mute = neighbour_rank_quality(rng.standard_normal((R, F)), D, take, take, np.ones(F), np.random.default_rng(0), k=8)
+    assert told > 0.8 and told > mute + 0.3
+    # a weight on the features that carry the dance ranks better than on those that do not
+    assert neighbour_rank_quality(x, D, take, take, np.r_[1.0, 1.0, np.zeros(F - 2)], np.random.default_rng(0), k=8) \
+        > neighbour_rank_quality(x, D, take, take, np.r_[0.0, 0.0, np.ones(F - 2)], np.random.default_rng(0), k=8) + 0.3
+
+
+def test_choose_music_metric_keeps_the_distance_whose_neighbours_rank_better():
+    rng = np.random.default_rng(4)
+    R, F = 300, 8
+    take = np.arange(R) % 6
+    # the fit finds the two features that carry the dance
+    x = rng.standard_normal((R, F))
+    D = 0.2 + 0.5 * (x[:, None, 0] - x[None, :, 0]) ** 2 + 0.2 * (x[:, None, 3] - x[None, :, 3]) ** 2
+    w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0))
+    assert rep["chosen"] == "fitted" and rep["fitted"] > rep["euclidean"]
+    np.testing.assert_array_equal(w, music_metric(x, D, take, np.random.default_rng(0)))
+    # a section heard loudly but noisily and a bar cue heard in three features: the fit weights the
+    # section so heavily that its noise hides the cue from the neighbours; the plain distance does not
+    sec, cue = rng.integers(0, 2, R), rng.integers(0, 6, R)
+    codes = 2.0 * rng.standard_normal((6, 3))
+    x = np.c_[3.0 * sec + 0.5 * rng.standard_normal(R), codes[cue] + 0.3 * rng.standard_normal((R, 3)),
+              rng.standard_normal((R, 2))]
+    D = 2.0 * (sec[:, None] != sec[None, :]) + 1.0 * (cue[:, None] != cue[None, :])
+    w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0))
+    assert rep["chosen"] == "euclidean" and rep["euclidean"] > rep["fitted"]
+    np.testing.assert_array_equal(w, np.ones(x.shape[1]))
 
 
 def test_music_metric_weights_the_features_that_carry_the_dance():
