@@ -356,13 +356,13 @@ def _mean_std(x) -> dict:
     return {"mean": float(x.mean()), "std": float(x.std(ddof=1)) if x.size > 1 else 0.0, "n": int(x.size)}
 
 
-def _families_at(answer: dict, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Family and section of the scripted beat nearest to each time ``(n,)`` seconds."""
+def _families_at(answer: dict, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Family, section and bar cue of the scripted beat nearest to each time ``(n,)`` seconds."""
     bt = answer["beat_times"]
     i = np.clip(np.searchsorted(bt, np.asarray(times) - 1e-6), 0, len(bt) - 1)
     j = np.clip(i - 1, 0, len(bt) - 1)
     i = np.where(np.abs(bt[j] - times) < np.abs(bt[i] - times), j, i)
-    return answer["family"][i], answer["section"][i]
+    return answer["family"][i], answer["section"][i], answer["cue"][i]
 
 
 def library_families(known: dict, pack, nodes: np.ndarray) -> np.ndarray:
@@ -382,15 +382,15 @@ def library_families(known: dict, pack, nodes: np.ndarray) -> np.ndarray:
 def scripted_answer(known: dict, song: str, bounds: np.ndarray, pack, nodes: np.ndarray) -> dict:
     """The known choreography of a generated song, per music segment and graph node.
 
-    Returns ``family (n,)``, ``section (n,)`` (object) and ``beat_in_bar (n,)``
-    of each music segment's first beat (starter songs are 4/4 from beat 0),
-    and ``library_family (w,)`` (:func:`library_families`).
+    Returns ``family (n,)``, ``section (n,)`` (object), ``cue (n,)`` and
+    ``beat_in_bar (n,)`` of each music segment's first beat (starter songs
+    are 4/4 from beat 0), and ``library_family (w,)`` (:func:`library_families`).
     """
     a = known[song]
-    family, section = _families_at(a, bounds[:, 0])
+    family, section, cue = _families_at(a, bounds[:, 0])
     beat = np.clip(np.searchsorted(a["beat_times"], bounds[:, 0] - 0.5 * np.median(np.diff(a["beat_times"]))),
                    0, len(a["beat_times"]) - 1)
-    return {"family": family, "section": section, "beat_in_bar": beat % 4,
+    return {"family": family, "section": section, "cue": cue, "beat_in_bar": beat % 4,
             "library_family": library_families(known, pack, nodes)}
 
 
@@ -561,7 +561,8 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     capture["music_meter"] = analysis.info.get("beats_per_bar") if analysis.info.get("unit") != "bar" \
         else (analysis.info.get("beats_per_bar") if analysis.info.get("bar_source") == "music" else None)
     figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
-               "capture": capture, "methods": {}, "balance": dict(ctx.balance)}
+               "capture": capture, "methods": {}, "balance": dict(ctx.balance),
+               "music_metric": (pack.manifest.get("rating") or {}).get("music_metric")}
     D = ctx.capture_distances
     pct = (np.argsort(np.argsort(D, axis=1), axis=1) / max(ctx.w - 1, 1)) * 100.0
 
@@ -1080,8 +1081,8 @@ def format_table(result: dict) -> str:
         ceiling = s.get("section_oracle", {}).get("G", {}).get("mean")
         ours = s["dancekit"].get("G", {}).get("mean")
         if ceiling is not None and ours is not None:
-            lines += ["", f"Ceiling of a choice from the music alone (section_oracle: section kind and beat in bar "
-                          f"known, the move within the family is the script's random draw): G {ceiling:.2f}; "
+            lines += ["", f"Ceiling of a choice from the music alone (section_oracle: section kind, bar cue and "
+                          f"beat in bar known): G {ceiling:.2f}; "
                           f"dancekit G {ours:.2f}" + (f", {ours / ceiling:.0%} of it" if ceiling > 0 else "")]
     mt = settings.get("meter") or {}
     if mt.get("meter"):

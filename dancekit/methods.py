@@ -44,12 +44,11 @@ Methods
     (``context.answer``): the ceilings of a choice that follows the music.
     ``family_oracle`` knows the scripted move family of every beat (rating 0
     for a library segment of that family, 1 otherwise, same DP).
-    ``section_oracle`` knows only what the music decides, the section kind
-    and the beat in the bar; its rating is the mean ``Dist_m`` of a library
-    segment to the song's captured segments of the same kind and beat in the
-    bar (scaled to [0, 1] per music segment; same DP). The script draws the
-    move within a family at random, so no rating of the music alone can
-    expect to do better than it.
+    ``section_oracle`` knows only what the music decides, the section kind,
+    the bar's cue and the beat in the bar; its rating is the mean ``Dist_m``
+    of a library segment to the song's captured segments of the same kind,
+    cue and beat in the bar (scaled to [0, 1] per music segment; same DP):
+    the ceiling of a choice from the music alone.
 
 Every method is deterministic given ``context.seed``.
 """
@@ -447,16 +446,16 @@ class FamilyOracleMethod(Method):
 
 
 class SectionOracleMethod(Method):
-    """Reference on starter songs: knows the section kind and the beat in the bar."""
+    """Reference on starter songs: knows the section kind, the bar's cue and the beat in the bar."""
 
     name = "section_oracle"
-    description = "reference: mean Dist_m given the section kind and beat in bar (starter songs), same DP"
+    description = "reference: mean Dist_m given the section kind, bar cue and beat in bar (starter songs), same DP"
     respects_graph = False
     needs_capture = True
 
     def choose(self, ctx: ChoreographyContext) -> np.ndarray:
         a = _answer(ctx, self.name)
-        key = np.array([f"{s}/{b}" for s, b in zip(a["section"], a["beat_in_bar"])])
+        key = np.array([f"{s}/{c}/{b}" for s, c, b in zip(a["section"], a["cue"], a["beat_in_bar"])])
         D = ctx.capture_distances
         R = np.empty_like(D)
         for k in np.unique(key):

@@ -186,8 +186,9 @@ def test_answer_references_only_with_a_known_answer():
 @pytest.mark.slow
 def test_starter_known_answer_is_learned():
     """The whole chain on generated songs whose choreography is known: the
-    family the music asks for is chosen above chance, and the references
-    bound what a music-only choice can reach."""
+    family the music asks for is chosen well above chance, ours closes a good
+    part of the gap, and a choice that knows what the music decides reaches
+    the oracle."""
     from dancekit.starter.choreographer import beat_families, starter_takes
 
     takes = starter_takes(n_songs=4, seconds=30, seed=0)
@@ -198,10 +199,12 @@ def test_starter_known_answer_is_learned():
     s = res["summary"]
     assert s["family_oracle"]["family_match"]["mean"] > 0.9  # it knows the family; the DP keeps it
     ours = s["dancekit"]
-    assert ours["family_match"]["mean"] > ours["family_chance"]["mean"] + 0.05
-    assert ours["G"]["mean"] > 0.1
-    # the section oracle knows only what the music decides: better than random, far below the oracle
-    assert 0.1 < s["section_oracle"]["G"]["mean"] < 0.8
+    assert ours["family_match"]["mean"] > ours["family_chance"]["mean"] + 0.1
+    assert ours["G"]["mean"] > 0.2  # three training songs a fold (0.32); twelve songs give 0.70
+    # the section oracle knows what the music decides (section, bar cue, beat in the bar), which
+    # decides the script's move: about the oracle's choice
+    assert s["section_oracle"]["G"]["mean"] > 0.8
+    assert all(f["music_metric"]["chosen"] in ("fitted", "euclidean") for f in res["per_song"])
     assert "Ceiling of a choice from the music alone" in ev.format_table(res)
 
 

@@ -211,7 +211,7 @@ def test_demo_song_is_new_music_of_about_thirty_seconds():
 
 def test_moves_change_exactly_on_beats_and_chain():
     song = make_song(132.0, ["intro", "verse", "chorus", "breakdown"], 5, bars_per_section=3)
-    motion, plan = choreograph(song, seed=5)
+    motion, plan = choreograph(song)
     starts = np.array([s.start_s for s in plan])
     ends = np.array([s.end_s for s in plan])
     np.testing.assert_array_equal(starts, song.beat_times[[s.start_beat for s in plan]])
@@ -237,13 +237,48 @@ def test_moves_change_exactly_on_beats_and_chain():
 
 def test_section_decides_the_family():
     song = make_song(110.0, ["breakdown", "chorus"], 2, bars_per_section=8)
-    _, plan = choreograph(song, seed=2)
+    _, plan = choreograph(song)
     fam = {k: [MOVES[s.move].family for s in plan if s.section == k] for k in ("breakdown", "chorus")}
-    assert fam["breakdown"].count("groove") > 0.6 * len(fam["breakdown"])
-    assert "groove" not in fam["chorus"]
-    assert fam["chorus"].count("power") + fam["chorus"].count("travel") > 0.5 * len(fam["chorus"])
+    assert set(fam["breakdown"]) == {"groove"}
+    assert set(fam["chorus"]) <= {"power", "travel"} and len(set(fam["chorus"])) == 2
     e = {k: np.mean([s.energy for s in plan if s.section == k]) for k in fam}
     assert e["chorus"] > e["breakdown"] + 0.4
+
+
+def test_the_bar_cue_decides_the_move():
+    """Each bar's move is the one CUE_MOVES names for its section and cue: the same
+    (section, cue) is danced the same way in every song, different cues differently."""
+    from dancekit.starter.choreographer import CUE_MOVES
+    from dancekit.starter.music import N_CUES
+
+    seen = {}
+    for seed, tempo in ((2, 100.0), (7, 124.0)):
+        song = make_song(tempo, ["verse", "chorus", "breakdown"], seed, bars_per_section=6)
+        assert song.bar_cues.shape == (18,) and set(song.bar_cues) <= set(range(N_CUES))
+        assert np.all(np.diff(song.bar_cues) != 0)  # no cue twice running
+        _, plan = choreograph(song)
+        for st in plan:
+            bar = st.start_beat // 4
+            kind, cue = ["verse", "chorus", "breakdown"][bar // 6], int(song.bar_cues[bar])
+            base = CUE_MOVES[kind][cue]
+            assert st.move in (base, base.replace("_L", "_R"), "step_back" if base == "step_forward" else base)
+            seen.setdefault((kind, cue), set()).add(st.move)
+    assert len({m for ms in seen.values() for m in ms}) >= 10
+    # the cue is in the music: under the music features, bars of one cue sound more alike
+    # than bars of different cues, within a section and across songs
+    from dancekit.feature.music import music_features
+
+    vec, cue = [], []
+    for seed in (4, 9):
+        song = make_song(120.0, ["verse"], seed, bars_per_section=12)
+        bt = song.beat_times
+        f = music_features(song.samples, 22050, np.c_[bt[:-1], bt[1:]][:, None, :]).reshape(12, 4, -1).mean(1)
+        vec.append((f - f.mean(0)) / np.maximum(f.std(0), 1e-9))
+        cue.append(song.bar_cues)
+    vec, cue = np.concatenate(vec), np.concatenate(cue)
+    d = np.linalg.norm(vec[:, None] - vec[None], axis=-1)
+    same = (cue[:, None] == cue[None]) & ~np.eye(len(cue), dtype=bool)
+    assert d[same].mean() < 0.7 * d[cue[:, None] != cue[None]].mean()
 
 
 def test_starter_takes_are_deterministic_takes():

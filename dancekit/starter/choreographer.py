@@ -1,14 +1,18 @@
 """A scripted choreographer: dances the starter moves to a starter song.
 
-The plan is made beat by beat. At each beat the section's kind decides the
-odds of each move family (:data:`FAMILY_ODDS`: breakdown -> groove, chorus
--> power and travel, verse -> arms and groove, ...), a seeded generator draws
-a family and then a move of it that fits before the section ends; moves of
-four beats start only on a bar line, the same move is not drawn three times
-running, on fast music (beats under :data:`HALF_TIME_BELOW_S`) a short move
-is often danced half-time over twice its beats, and of a left/right (or forward/back) pair the one that ends nearer
-the centre of the floor is taken. The move's energy is the section's energy
-with a little jitter and an accent on bar lines.
+The music decides the dance. Every bar of a starter song carries a cue
+(:data:`dancekit.starter.music.N_CUES` of them: a lead voice's register and
+rhythm), and the bar's move is the one :data:`CUE_MOVES` names for the
+section kind and the cue: breakdown -> grooves, chorus -> power and travel,
+verse -> arms, grooves and travel, intro and outro -> grooves and arms
+(:data:`FAMILY_ODDS` is the share of the cues that name each family). The
+move fills the bar: a four-beat move once, a two-beat move twice (left then
+right of a left/right pair, forward then back), a one-beat move four times
+(on fast music, beats under :data:`HALF_TIME_BELOW_S`, half-time: twice over
+two beats each). Of a four-beat left/right pair the one that ends nearer the
+centre of the floor is taken (the only choice the music does not make). The
+move's energy is the section's energy with an accent on the bar line.
+Nothing is drawn at random: the same song is always danced the same way.
 
 Each move is then performed on its own beats: its beat position at time t is
 the linear interpolation of t over the true beat times of its span, so a move
@@ -28,18 +32,24 @@ from ..errors import ArgumentError
 from ..motion import Motion
 from ..skeleton import canonical_skeleton
 from ..take import Take
-from .moves import FAMILIES, MOVES, moves_in
-from .music import TRAINING_PROGRESSIONS, Song, make_song, section_bars
+from .moves import FAMILIES, MOVES
+from .music import N_CUES, TRAINING_PROGRESSIONS, Song, make_song, section_bars
 
-#: Odds of each move family per section kind.
-FAMILY_ODDS = {
-    "intro": {"groove": 0.7, "arms": 0.3},
-    "verse": {"groove": 0.35, "arms": 0.4, "travel": 0.25},
-    "chorus": {"power": 0.45, "travel": 0.35, "arms": 0.2},
-    "breakdown": {"groove": 0.85, "arms": 0.15},
-    "outro": {"groove": 0.75, "arms": 0.25},
+#: The move of a bar, by section kind and bar cue (index 0 .. N_CUES - 1). A move of a
+#: left/right pair is named by its left one.
+CUE_MOVES = {
+    "intro": ("bounce", "arm_wave_L", "sway", "clap", "nod_groove", "point_up_L"),
+    "verse": ("arm_roll", "march", "side_step_L", "clap_high", "step_touch_L", "quarter_turn_L"),
+    "chorus": ("jump", "grapevine_L", "kick_L", "step_forward", "shimmy", "half_turn_L"),
+    "breakdown": ("sway", "hip_roll", "bounce", "march", "nod_groove", "step_touch_L"),
+    "outro": ("bounce", "arm_wave_L", "sway", "clap", "nod_groove", "point_up_L"),
 }
-#: Moves that come in pairs; the choreographer takes the one ending nearer the centre.
+assert all(len(v) == N_CUES for v in CUE_MOVES.values())
+#: Share of the cues that name each move family, per section kind.
+FAMILY_ODDS = {kind: {f: sum(MOVES[n].family == f for n in names) / N_CUES for f in FAMILIES
+                      if any(MOVES[n].family == f for n in names)}
+               for kind, names in CUE_MOVES.items()}
+#: Moves that come in pairs: danced one then the other within a bar.
 PAIRS = {"step_forward": "step_back", "step_back": "step_forward"}
 #: Layouts of the training songs' sections.
 SONG_LAYOUTS = (
@@ -48,7 +58,7 @@ SONG_LAYOUTS = (
     ("intro", "verse", "breakdown", "chorus", "outro"),
 )
 FPS = 30.0
-#: Beats shorter than this (faster than ~136 BPM) invite half-time moves.
+#: Beats shorter than this (faster than ~136 BPM) dance one-beat moves half-time.
 HALF_TIME_BELOW_S = 0.44
 
 
@@ -81,66 +91,54 @@ def _end_placement(name: str, energy: float, pos: np.ndarray, heading: float):
     return pos + np.array([c * dx + s * dz, -s * dx + c * dz]), heading + turn
 
 
-def plan_dance(beat_times: np.ndarray, section_spans: list, seed: int) -> list[Step]:
-    """Which move on which beats.
+def bar_moves(name: str, beat_s: float) -> list[tuple[str, int]]:
+    """The (move, beats) steps that dance the cue's move ``name`` over one 4-beat bar of beats ``beat_s`` seconds."""
+    n = MOVES[name].beats
+    if n == 1 and beat_s < HALF_TIME_BELOW_S:
+        n = 2  # fast music: a one-beat move half-time
+    twin = _twin(name)
+    names = [name if i % 2 == 0 or twin is None else twin for i in range(4 // n)]
+    return [(m, n) for m in names]
+
+
+def plan_dance(beat_times: np.ndarray, section_spans: list, bar_cues) -> list[Step]:
+    """Which move on which beats: each bar the move its section kind and cue name (:data:`CUE_MOVES`).
 
     Parameters
     ----------
-    beat_times : (B,) seconds, increasing; the dance runs from the first to the last
-    section_spans : list of (name, start_s, end_s, energy)
-    seed : int
+    beat_times : (B,) seconds, increasing; 4/4 from beat 0, B - 1 a multiple of 4
+    section_spans : list of (name, start_s, end_s, energy), whole bars
+    bar_cues : ((B - 1) / 4,) int in [0, N_CUES)
 
     Returns
     -------
     list of Step, consecutive, covering beats 0 .. B-1
     """
     beat_times = np.asarray(beat_times, dtype=float)
-    if len(beat_times) < 2 or np.any(np.diff(beat_times) <= 0):
-        raise ArgumentError("beat times must be at least two increasing values")
-    rng = np.random.default_rng(seed)
+    if len(beat_times) < 5 or np.any(np.diff(beat_times) <= 0) or (len(beat_times) - 1) % 4:
+        raise ArgumentError("beat times must be increasing and cover whole 4-beat bars (4 k + 1 values)")
+    cues = np.asarray(bar_cues, dtype=int)
+    n_bars = (len(beat_times) - 1) // 4
+    if cues.shape != (n_bars,) or cues.min() < 0 or cues.max() >= N_CUES:
+        raise ArgumentError(f"need one cue in 0..{N_CUES - 1} per bar ({n_bars}), got {cues.shape}")
     beat_s = float(np.median(np.diff(beat_times)))
-    mids = beat_times[:-1] + 1e-6
-    sec_idx = np.zeros(len(mids), dtype=int)
-    for i, (_, a, b, _) in enumerate(section_spans):
-        sec_idx[(mids >= a - 1e-6) & (mids < b - 1e-6)] = i
-    last = len(beat_times) - 1
     plan: list[Step] = []
     pos, heading = np.zeros(2), 0.0
-    b = 0
-    while b < last:
-        kind, _, _, sec_energy = section_spans[sec_idx[b]]
-        sec_end = b
-        while sec_end < last and sec_idx[sec_end] == sec_idx[b]:
-            sec_end += 1
-        room = sec_end - b
-        odds = FAMILY_ODDS.get(kind, {"groove": 1.0})
-        fams = [f for f in FAMILIES if f in odds]
-        p = np.array([odds[f] for f in fams])
-        energy = float(np.clip(sec_energy + rng.normal(0.0, 0.07) + (0.05 if b % 4 == 0 else 0.0), 0.0, 1.0))
-        name = None
-        for _ in range(8):
-            fam = fams[int(rng.choice(len(fams), p=p / p.sum()))]
-            options = [n for n in moves_in(fam) if MOVES[n].beats <= room
-                       and (MOVES[n].beats < 4 or b % 4 == 0)
-                       and not (len(plan) >= 2 and plan[-1].move == plan[-2].move == n)]
-            if options:
-                name = options[int(rng.integers(len(options)))]
-                break
-        if name is None:  # nothing of the drawn families fits: one-beat groove
-            name = "bounce"
+    for bar in range(n_bars):
+        b = 4 * bar
+        mid = 0.5 * (beat_times[b] + beat_times[b + 1])
+        kind, sec_energy = next(((k, e) for k, a, z, e in section_spans if a - 1e-6 <= mid < z), section_spans[-1][::3])
+        name = CUE_MOVES.get(kind, CUE_MOVES["breakdown"])[cues[bar]]
         twin = _twin(name)
-        if twin is not None and MOVES[twin].beats == MOVES[name].beats:
-            ends = [_end_placement(n, energy, pos, heading) for n in (name, twin)]
-            near = [float(np.linalg.norm(e[0])) for e in ends]
-            if near[1] < near[0] - 1e-9 and rng.random() < 0.85:
-                name = twin
-        n = MOVES[name].beats
-        # fast music: often dance a short move half-time, over twice its beats
-        if beat_s < HALF_TIME_BELOW_S and n <= 2 and 2 * n <= room and rng.random() < 0.6:
-            n *= 2
-        plan.append(Step(name, b, n, energy, float(beat_times[b]), float(beat_times[b + n]), kind))
-        pos, heading = _end_placement(name, energy, pos, heading)
-        b += n
+        if MOVES[name].beats == 4 and twin is not None:  # the one that ends nearer the centre
+            energy = float(np.clip(sec_energy + 0.05, 0.0, 1.0))
+            near = [float(np.linalg.norm(_end_placement(n, energy, pos, heading)[0])) for n in (name, twin)]
+            name = twin if near[1] < near[0] - 1e-9 else name
+        for m, n in bar_moves(name, beat_s):
+            energy = float(np.clip(sec_energy + (0.05 if b == 4 * bar else 0.0), 0.0, 1.0))
+            plan.append(Step(m, b, n, energy, float(beat_times[b]), float(beat_times[b + n]), kind))
+            pos, heading = _end_placement(m, energy, pos, heading)
+            b += n
     return plan
 
 
@@ -183,9 +181,9 @@ def perform(plan: list[Step], beat_times: np.ndarray, fps: float = FPS) -> Motio
     return Motion(sk, fps, q, root, {"generator": "dancekit.starter", "moves": len(plan)})
 
 
-def choreograph(song: Song, seed: int, fps: float = FPS) -> tuple[Motion, list[Step]]:
-    """Dance the starter moves to ``song``; returns the Motion and its plan."""
-    plan = plan_dance(song.beat_times, song.section_spans, seed)
+def choreograph(song: Song, fps: float = FPS) -> tuple[Motion, list[Step]]:
+    """Dance the starter moves to ``song`` (its sections and bar cues); returns the Motion and its plan."""
+    plan = plan_dance(song.beat_times, song.section_spans, song.bar_cues)
     return perform(plan, song.beat_times, fps), plan
 
 
@@ -220,7 +218,7 @@ def starter_takes(n_songs: int = 6, seconds: float = 45.0, seed: int = 0,
         song_seed = 1000 * seed + i
         song = make_song(float(tempo), layout, song_seed, sample_rate, section_bars(seconds, tempo, layout),
                          progression=TRAINING_PROGRESSIONS[(i + seed) % len(TRAINING_PROGRESSIONS)])
-        motion, plan = choreograph(song, song_seed)
+        motion, plan = choreograph(song)
         name = f"starter_{i + 1:02d}_{int(tempo)}bpm"
         motion = motion.replace(source=dict(motion.source, take=name, seed=song_seed))
         report = {
@@ -228,6 +226,7 @@ def starter_takes(n_songs: int = 6, seconds: float = 45.0, seed: int = 0,
             "beat_times": song.beat_times.tolist(),
             "downbeats": song.downbeats.tolist(),
             "sections": [list(s) for s in song.section_spans],
+            "bar_cues": song.bar_cues.tolist(),
             "moves": [(s.move, s.start_beat, s.beats, round(s.energy, 3)) for s in plan],
         }
         takes.append(Take(name, motion, Audio(song.samples, sample_rate, path=None), genre="starter",
@@ -240,8 +239,9 @@ def beat_families(report: dict) -> dict:
 
     ``report`` is a starter take's report (:func:`starter_takes`). Returns
     ``beat_times (B,)`` seconds, ``family (B,)`` the move family danced from
-    each beat (``""`` after the last step) and ``section (B,)`` the section
-    kind each beat lies in.
+    each beat (``""`` after the last step), ``section (B,)`` the section
+    kind each beat lies in and ``cue (B,)`` int the cue of its bar (-1 for
+    the final hit).
     """
     bt = np.asarray(report["beat_times"], dtype=float)
     family = np.full(len(bt), "", dtype=object)
@@ -250,4 +250,7 @@ def beat_families(report: dict) -> dict:
     section = np.full(len(bt), "", dtype=object)
     for kind, t0, t1, *_ in report["sections"]:
         section[(bt >= float(t0) - 1e-6) & (bt < float(t1) - 1e-6)] = kind
-    return {"beat_times": bt, "family": family, "section": section}
+    cue = np.full(len(bt), -1, dtype=int)
+    bars = np.asarray(report["bar_cues"], dtype=int)
+    cue[:4 * len(bars)] = np.repeat(bars, 4)[:len(bt)]
+    return {"beat_times": bt, "family": family, "section": section, "cue": cue}

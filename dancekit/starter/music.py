@@ -21,6 +21,15 @@ last bar, which counts as the last beat. Sounds are one-shots placed by
 convolving velocity impulse trains with them; pitched voices are rendered
 note by note with vectorised envelopes. Everything is deterministic for a
 seed (the noise of the drums and the velocity jitter come from it).
+
+Every bar also carries a *cue*, one of :data:`N_CUES`: a lead voice (a
+bright plucked saw, :data:`CUE_LEVEL` in the mix) repeating one of three
+fixed notes (:data:`CUE_NOTES`, a low, a middle and a high register, the same
+in every key) on the quarters or on the sixteenths (:data:`CUE_NOTES_PER_BEAT`). The cues are drawn from the seed (no
+cue twice running) and returned with the song; the scripted choreographer
+dances the move the section kind and the cue name
+(:data:`dancekit.starter.choreographer.CUE_MOVES`), so the starter material
+ties each bar's move to something in its music.
 """
 from __future__ import annotations
 
@@ -48,6 +57,14 @@ DEMO_TEMPO_BPM = 118.0
 _TRIAD = {"maj": (0, 4, 7), "min": (0, 3, 7)}
 _LOUDNESS = {"intro": 0.7, "verse": 0.85, "chorus": 1.0, "breakdown": 0.6, "outro": 0.65}
 TAIL_SECONDS = 0.8
+#: MIDI notes of the cue voice by register (330, 880 and 2349 Hz, whatever the song's key).
+CUE_NOTES = (64, 81, 98)
+#: Notes per beat of the cue voice, by rhythm.
+CUE_NOTES_PER_BEAT = (1, 4)
+#: Distinct bar cues: a register and a rhythm, cue ``c`` = register ``c % 3``, rhythm ``c // 3``.
+N_CUES = len(CUE_NOTES) * len(CUE_NOTES_PER_BEAT)
+#: Level of the cue voice in the mix (the drums' kick is 0.9, the bass 0.32).
+CUE_LEVEL = 0.5
 
 
 class Song(NamedTuple):
@@ -57,12 +74,14 @@ class Song(NamedTuple):
     beat_times : (B,) seconds, every beat including the final hit
     downbeats : (D,) int, indices into ``beat_times`` of each bar's first beat
     section_spans : list of (name, start_s, end_s, energy)
+    bar_cues : (D - 1,) int in [0, N_CUES), the cue of each bar (the final hit has none)
     """
 
     samples: np.ndarray
     beat_times: np.ndarray
     downbeats: np.ndarray
     section_spans: list
+    bar_cues: np.ndarray
 
 
 def _hz(midi):
@@ -194,7 +213,7 @@ def make_song(tempo_bpm: float, sections: list[str], seed: int, sample_rate: int
 
     Returns
     -------
-    Song (samples, beat_times, downbeats, section_spans)
+    Song (samples, beat_times, downbeats, section_spans, bar_cues)
     """
     if not 40.0 <= float(tempo_bpm) <= 240.0:
         raise ArgumentError(f"tempo {tempo_bpm} BPM is outside 40-240; give a dance tempo")
@@ -289,11 +308,36 @@ def make_song(tempo_bpm: float, sections: list[str], seed: int, sample_rate: int
     mix += 0.32 * _filtered(render_voice(n_samples, sr, b_t, b_d, b_n, b_v, attack_s=0.004, release_s=0.03,
                                          decay_s=0.6, harmonics=8), sr, "lowpass", 500.0)
 
+    # cue: the key's root in the bar's register, on its quarters or eighths
+    cues = bar_cues(n_bars, seed)
+    c_t, c_n, c_v, c_d = [], [], [], []
+    for i in range(n_bars):
+        per = CUE_NOTES_PER_BEAT[cues[i] // len(CUE_NOTES)]
+        step = beat / per
+        for j in range(4 * per):
+            c_t.append(bar_t[i] + j * step)
+            c_n.append(CUE_NOTES[cues[i] % len(CUE_NOTES)])
+            c_v.append(bar_loud[i] * (1.0 if j % per == 0 else 0.7))
+            c_d.append(0.6 * step)
+    mix += CUE_LEVEL * render_voice(n_samples, sr, c_t, c_d, c_n, c_v,
+                              attack_s=0.003, release_s=0.03, decay_s=0.15, harmonics=8)
+
     mix *= 0.89 / max(np.max(np.abs(mix)), 1e-9)
     down = np.arange(0, n_beats + 1, 4)
     ends = np.cumsum(bars) * 4 * beat
     spans = [(s, float(e - 4 * b * beat), float(e), SECTION_ENERGY[s]) for s, b, e in zip(sections, bars, ends)]
-    return Song(mix.astype(np.float32), beat_times, down, spans)
+    return Song(mix.astype(np.float32), beat_times, down, spans, cues)
+
+
+def bar_cues(n_bars: int, seed: int) -> np.ndarray:
+    """``(n_bars,)`` int cues in [0, :data:`N_CUES`), none twice running, from a generator of its
+    own (``seed`` and 1) so the song's other sounds do not depend on them."""
+    rng = np.random.default_rng([int(seed), 1])
+    cues = np.empty(n_bars, dtype=int)
+    for i in range(n_bars):
+        c = int(rng.integers(N_CUES - (i > 0)))
+        cues[i] = c + (i > 0 and c >= cues[i - 1])
+    return cues
 
 
 def demo_song(seconds: float = 30.0, seed: int = 2012, sample_rate: int = 22050) -> Song:
