@@ -251,6 +251,7 @@ def test_the_bar_cue_decides_the_move():
     from dancekit.starter.choreographer import CUE_MOVES
     from dancekit.starter.music import N_CUES
 
+    assert all(len(names) == N_CUES and set(names) <= set(MOVES) for names in CUE_MOVES.values())
     seen = {}
     for seed, tempo in ((2, 100.0), (7, 124.0)):
         song = make_song(tempo, ["verse", "chorus", "breakdown"], seed, bars_per_section=6)

@@ -32,6 +32,10 @@ def test_committed_pack_loads_and_is_small():
 
     rating = pack.manifest["rating"]
     assert rating["beat_weight_rule"] == "fixed" and rating["beat_weight"] == DEFAULT_BEAT_WEIGHT
+    # the music distance the neighbours ranked the held-out music better with (the bar cues)
+    mm = rating["music_metric"]
+    assert mm["chosen"] == ("euclidean" if mm["euclidean"] > mm["fitted"] else "fitted")
+    assert (pack.features.music_metric == 1).all() == (mm["chosen"] == "euclidean")
 
 
 def test_rebuild_matches_the_committed_pack(rebuilt):

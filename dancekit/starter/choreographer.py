@@ -44,7 +44,6 @@ CUE_MOVES = {
     "breakdown": ("sway", "hip_roll", "bounce", "march", "nod_groove", "step_touch_L"),
     "outro": ("bounce", "arm_wave_L", "sway", "clap", "nod_groove", "point_up_L"),
 }
-assert all(len(v) == N_CUES for v in CUE_MOVES.values())
 #: Share of the cues that name each move family, per section kind.
 FAMILY_ODDS = {kind: {f: sum(MOVES[n].family == f for n in names) / N_CUES for f in FAMILIES
                       if any(MOVES[n].family == f for n in names)}
@@ -127,7 +126,8 @@ def plan_dance(beat_times: np.ndarray, section_spans: list, bar_cues) -> list[St
     for bar in range(n_bars):
         b = 4 * bar
         mid = 0.5 * (beat_times[b] + beat_times[b + 1])
-        kind, sec_energy = next(((k, e) for k, a, z, e in section_spans if a - 1e-6 <= mid < z), section_spans[-1][::3])
+        span = next((sp for sp in section_spans if sp[1] - 1e-6 <= mid < sp[2]), section_spans[-1])
+        kind, sec_energy = span[0], span[3]
         name = CUE_MOVES.get(kind, CUE_MOVES["breakdown"])[cues[bar]]
         twin = _twin(name)
         if MOVES[name].beats == 4 and twin is not None:  # the one that ends nearer the centre
