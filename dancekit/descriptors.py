@@ -211,6 +211,12 @@ def music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, take: 
 
 #: References whose neighbour ranking :func:`choose_music_metric` checks (a seeded sample beyond it).
 METRIC_CHECK_REFERENCES = 600
+#: How much better (Spearman) the plain distance's neighbours must rank the held-out music for
+#: :func:`choose_music_metric` to leave the fit. On tang2018's leave-one-song-out folds the
+#: difference lies between -0.022 and +0.015 with no steady sign within a genre (taking the plain
+#: distance wherever it was ahead cost rumba seed 0 G 0.225 -> 0.217 and gave cha-cha seed 1
+#: 0.144 -> 0.167); on the starter songs, where a bar cue decides the move, it is +0.019.
+METRIC_MARGIN = 0.01
 
 
 def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarray, take: np.ndarray,
@@ -257,7 +263,7 @@ def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarr
 
 def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, refs: np.ndarray,
                         take: np.ndarray, segment_take: np.ndarray, rng: np.random.Generator,
-                        check_seed: int = 0) -> tuple[np.ndarray, dict]:
+                        check_seed: int = 0, margin: float = METRIC_MARGIN) -> tuple[np.ndarray, dict]:
     """The music distance's weights ``(F,)``, chosen between :func:`music_metric`'s fit and the
     plain Euclidean distance by :func:`neighbour_rank_quality` (leave one take out).
 
@@ -267,7 +273,8 @@ def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray,
     distance's neighbours chose a segment of the scripted family for 0.54 of the
     held-out beats, the plain distance's for 0.65). Returns the weights and a report
     ``{"fitted": q, "euclidean": q, "chosen": "fitted"|"euclidean"}``; the fit is
-    kept unless the plain distance ranks strictly better.
+    kept unless the plain distance ranks better by more than ``margin``
+    (:data:`METRIC_MARGIN`).
 
     Parameters
     ----------
@@ -276,6 +283,7 @@ def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray,
     refs : (R,) int, the library segment each reference is
     take : (R,) int, take of each reference; segment_take : (S,) int, take of each library segment
     rng : the fit's generator (:func:`music_metric`); check_seed : the checked references' sample
+    margin : Spearman by which the plain distance must rank better
     """
     x = np.asarray(music_vectors, dtype=float)
     D = np.asarray(motion_distances, dtype=float)
@@ -283,7 +291,7 @@ def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray,
     flat = np.ones(x.shape[1])
     q_fit, q_flat = (neighbour_rank_quality(x, D, take, segment_take, w, np.random.default_rng(check_seed))
                      for w in (fitted, flat))
-    keep_fit = not (q_flat > q_fit)  # NaN keeps the fit
+    keep_fit = not (q_flat > q_fit + margin)  # NaN keeps the fit
     return (fitted if keep_fit else flat), {"fitted": q_fit, "euclidean": q_flat,
                                              "chosen": "fitted" if keep_fit else "euclidean"}
 

@@ -7,7 +7,7 @@ import pytest
 from dancekit import evaluate as ev
 from dancekit.cli import main, spread_multi_options
 from dancekit.errors import ArgumentError
-from dancekit.descriptors import (choose_music_metric, motion_prior, music_metric, neighbour_rank_quality,
+from dancekit.descriptors import (METRIC_MARGIN, choose_music_metric, motion_prior, music_metric, neighbour_rank_quality,
                                   neighbour_weights, pair_descriptors, segment_bar_phase)
 from dancekit.sync import beat_speed_profile, estimate_beat_sync
 from tests.datapaths import data_dir
@@ -184,9 +184,14 @@ def test_choose_music_metric_keeps_the_distance_whose_neighbours_rank_better():
     x = np.c_[3.0 * sec + 0.5 * rng.standard_normal(R), codes[cue] + 0.3 * rng.standard_normal((R, 3)),
               rng.standard_normal((R, 2))]
     D = 2.0 * (sec[:, None] != sec[None, :]) + 1.0 * (cue[:, None] != cue[None, :])
-    w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0))
+    w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0), margin=0.0)
     assert rep["chosen"] == "euclidean" and rep["euclidean"] > rep["fitted"]
     np.testing.assert_array_equal(w, np.ones(x.shape[1]))
+    # ... but only just: by less than the default margin, so the fit is kept
+    assert rep["euclidean"] - rep["fitted"] < METRIC_MARGIN
+    w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0))
+    assert rep["chosen"] == "fitted"
+    np.testing.assert_array_equal(w, music_metric(x, D, take, np.random.default_rng(0)))
 
 
 def test_music_metric_weights_the_features_that_carry_the_dance():
