@@ -1039,6 +1039,7 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
     from .descriptors import BEAT_WEIGHT, MUSIC_CONTEXT, RATING_DESCRIPTORS
 
     chosen = balance is not None and "bas_needed" in balance
+    mc = tr.get("music_metric_choice")
     entry = {"kind": "descriptors", "descriptors": list(DESCRIPTOR_NAMES),
              "beat_weight": balance["beat_weight"] if balance is not None else
              (BEAT_WEIGHT if beat_weight in (None, "auto") else float(beat_weight)),
@@ -1047,9 +1048,8 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
              "objective": objective,
              "music_context": MUSIC_CONTEXT,
              # the music distance the neighbours are found with, and each candidate's held-out ranking
-             "music_metric": {k: (round(v, 4) if isinstance(v, float) and np.isfinite(v) else
-                                  (None if isinstance(v, float) else v))
-                              for k, v in tr.get("music_metric_choice", {}).items()} or None,
+             "music_metric": {"chosen": mc["chosen"], **{k: round(mc[k], 4) if np.isfinite(mc[k]) else None
+                                                          for k in ("fitted", "euclidean")}} if mc else None,
              "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
                        "std_m": round(tr["prior_std_m"], 6)},

@@ -265,11 +265,19 @@ def build_pack_cmd(data: List[Path] = typer.Argument(..., help="Takes with music
                    f"successor cost {r['successor_cost']:.4f}, music weight {r['music_weight']} "
                    f"(held-out W {b['heldout_W_m']:.4f} m, each segment danced at most "
                    f"{r.get('max_uses', 0) or 'any number of'} times a song)")
-    mm = r.get("music_metric") or {}
-    if mm.get("chosen"):
-        typer.echo(f"music distance: {mm['chosen']} (neighbours' held-out ranking, Spearman: fitted "
-                   f"{mm.get('fitted')}, euclidean {mm.get('euclidean')})")
+    line = music_metric_line(r)
+    if line:
+        typer.echo(line)
     typer.echo("stage timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in summary["timings_s"].items()))
+
+
+def music_metric_line(rating: dict) -> str | None:
+    """The pack rating's music-distance choice in words (None for packs without one)."""
+    mm = rating.get("music_metric") if isinstance(rating.get("music_metric"), dict) else {}
+    if not mm.get("chosen"):
+        return None
+    return (f"music distance: {mm['chosen']} (the music neighbours' held-out ranking, Spearman: fitted "
+            f"{mm.get('fitted')}, euclidean {mm.get('euclidean')})")
 
 
 @app.command("packs")
@@ -317,10 +325,9 @@ def pack_info_cmd(name: str = typer.Argument(..., help="Pack name or folder."),
         if "bas_needed" in b:
             typer.echo(f"  beat weight chosen on the held-out takes: their dances' BAS {b.get('bas')} "
                        f"against their dancers' {b.get('bas_dancers', '?')} (needed {b.get('bas_needed')})")
-        mm = r.get("music_metric") if isinstance(r.get("music_metric"), dict) else {}
-        if mm.get("chosen"):
-            typer.echo(f"  music neighbours found under the {mm['chosen']} music distance (held-out ranking "
-                       f"Spearman: fitted {mm.get('fitted')}, euclidean {mm.get('euclidean')})")
+        line = music_metric_line(r)
+        if line:
+            typer.echo("  " + line)
     else:
         typer.echo(f"  rating paper, learner {m['learner']['name']}, {len(m['selected_coefficients'])} selected coefficients")
     on = " (eq. 2 on the rank objective's targets)" if r.get("objective") == "rank" else ""

@@ -229,8 +229,8 @@ def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarr
     ``Dist_m`` to every library segment of another take than ``r``'s (the
     ``music_neighbours`` descriptor, :func:`neighbour_weights`), and the Spearman
     correlation of that with the library segments' true ``Dist_m`` to ``r``'s own
-    motion. Returns the mean over the checked references (NaN when none has two
-    library segments of other takes).
+    motion (:func:`dancekit.rating.row_spearman`). Returns the mean over the checked
+    references (NaN when none has two library segments of other takes).
 
     Parameters
     ----------
@@ -239,26 +239,24 @@ def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarr
     take : (R,) int, take of each reference; segment_take : (S,) int, take of each library segment
     weights : (F,) >= 0, per-feature weights of the squared music distance
     """
-    from scipy.stats import rankdata
+    from .rating import row_spearman
 
     x = np.asarray(music_vectors, dtype=float) * np.sqrt(np.asarray(weights, dtype=float))
-    D = np.asarray(motion_distances, dtype=float)
+    D = np.asarray(motion_distances)
     t = np.asarray(take)
     st = np.asarray(segment_take)
     R = len(x)
     rows = np.arange(R) if R <= check else np.sort(rng.choice(R, size=check, replace=False))
     nb = neighbour_weights(x[rows], x, k=k, exclude=t[rows][:, None] == t[None, :])
-    pred = nb @ D.T  # (r, S)
-    out = []
-    for i, r in enumerate(rows):
-        other = st != t[r]
-        if other.sum() < 2 or not nb[i].any():
+    total, n = 0.0, 0
+    for tk in np.unique(t[rows]):  # a reference is ranked over the library segments of other takes
+        mine, other = np.flatnonzero(t[rows] == tk), np.flatnonzero(st != tk)
+        if len(other) < 2:
             continue
-        a, b = rankdata(pred[i, other]), rankdata(D[other, r])
-        sa, sb = a.std(), b.std()
-        if sa > 0 and sb > 0:
-            out.append(float(((a - a.mean()) * (b - b.mean())).mean() / (sa * sb)))
-    return float(np.mean(out)) if out else float("nan")
+        truth = np.asarray(D[np.ix_(other, rows[mine])], dtype=float).T
+        total += row_spearman(neighbour_means(nb[mine], D, other), truth) * len(mine)
+        n += len(mine)
+    return total / n if n else float("nan")
 
 
 def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, refs: np.ndarray,
@@ -326,6 +324,33 @@ def neighbour_weights(query: np.ndarray, references: np.ndarray, k: int = NEIGHB
     ok = np.isfinite(d[rows, idx])
     W[rows, idx] = ok
     return W / np.maximum(W.sum(axis=1, keepdims=True), 1)
+
+
+def neighbour_means(weights: np.ndarray, reference_distances: np.ndarray, nodes: np.ndarray,
+                    block: int = 2048) -> np.ndarray:
+    """``(n, W)`` float64: ``weights @ reference_distances[nodes].T``, from each row's non-zero weights.
+
+    Parameters
+    ----------
+    weights : (n, R) averaging weights of each music segment over the references
+        (:func:`dancekit.descriptors.neighbour_weights`: ``k`` non-zero per row)
+    reference_distances : (S, R) metres, the pack's ``Dist_m`` of each library
+        segment to each reference (float16 or float32 in a pack)
+    nodes : (W,) library segment of each graph node
+
+    Works on blocks of ``block`` nodes, each cast to float64 and laid out
+    reference by reference, and sums only the ``k`` references a row uses:
+    at W = 20,000 and R = 1,200 that is ``n * k * W`` products instead of the
+    dense product's ``n * R * W``, and no float64 copy of the whole table.
+    """
+    weights = np.asarray(weights, dtype=np.float64)
+    out = np.empty((len(weights), len(nodes)))
+    used = [np.flatnonzero(w) for w in weights]
+    for s in range(0, len(nodes), block):
+        by_reference = np.ascontiguousarray(reference_distances[nodes[s:s + block]].T, dtype=np.float64)  # (R, b)
+        for j, cols in enumerate(used):
+            out[j, s:s + block] = weights[j, cols] @ by_reference[cols]
+    return out
 
 
 def pair_descriptors(motion_prior_z: np.ndarray, motion_intensity_rank: np.ndarray,

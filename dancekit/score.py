@@ -87,7 +87,7 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
         raise ArgumentError("a descriptor-rating pack needs the music's descriptors")
     F = pack.features
     if "neighbours_z" not in music and "music_vectors" in music:
-        from .descriptors import music_context, neighbour_weights
+        from .descriptors import music_context, neighbour_means, neighbour_weights
 
         prior = pack.manifest["rating"]["prior"]
         scale = np.sqrt(F.music_metric) if F.music_metric is not None else 1.0  # older packs: Euclidean
@@ -106,33 +106,6 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
     bw = synthesis_defaults(pack.manifest)["beat_weight"] if beat_weight is None else float(beat_weight)
     return descriptor_scores(pack.model, motion, music, music_weight=mw, columns=descriptor_columns(tuple(names)),
                              beat_weight=bw)
-
-
-def neighbour_means(weights: np.ndarray, reference_distances: np.ndarray, nodes: np.ndarray,
-                    block: int = 2048) -> np.ndarray:
-    """``(n, W)`` float64: ``weights @ reference_distances[nodes].T``, from each row's non-zero weights.
-
-    Parameters
-    ----------
-    weights : (n, R) averaging weights of each music segment over the references
-        (:func:`dancekit.descriptors.neighbour_weights`: ``k`` non-zero per row)
-    reference_distances : (S, R) metres, the pack's ``Dist_m`` of each library
-        segment to each reference (float16 or float32 in a pack)
-    nodes : (W,) library segment of each graph node
-
-    Works on blocks of ``block`` nodes, each cast to float64 and laid out
-    reference by reference, and sums only the ``k`` references a row uses:
-    at W = 20,000 and R = 1,200 that is ``n * k * W`` products instead of the
-    dense product's ``n * R * W``, and no float64 copy of the whole table.
-    """
-    weights = np.asarray(weights, dtype=np.float64)
-    out = np.empty((len(weights), len(nodes)))
-    used = [np.flatnonzero(w) for w in weights]
-    for s in range(0, len(nodes), block):
-        by_reference = np.ascontiguousarray(reference_distances[nodes[s:s + block]].T, dtype=np.float64)  # (R, b)
-        for j, cols in enumerate(used):
-            out[j, s:s + block] = weights[j, cols] @ by_reference[cols]
-    return out
 
 
 def idle_scores(R: np.ndarray, idle: np.ndarray, pack, nodes: np.ndarray) -> np.ndarray:

@@ -120,7 +120,7 @@ def test_linear_rating_in_closed_form_equals_the_descriptor_table(columns):
 
 
 def test_neighbour_means_in_blocks_equal_one_product():
-    from dancekit.score import neighbour_means
+    from dancekit.descriptors import neighbour_means
 
     rng = np.random.default_rng(4)
     D = rng.random((50, 9)).astype(np.float32)

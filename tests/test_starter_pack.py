@@ -16,7 +16,7 @@ def rebuilt(tmp_path_factory):
     return out
 
 
-def test_committed_pack_loads_and_is_small():
+def test_committed_pack_loads_and_is_small(capsys):
     pack = load_pack("starter", host())
     assert pack.path.resolve() == STARTER_DIR.resolve()
     total = sum(f.stat().st_size for f in STARTER_DIR.iterdir())
@@ -32,10 +32,18 @@ def test_committed_pack_loads_and_is_small():
 
     rating = pack.manifest["rating"]
     assert rating["beat_weight_rule"] == "fixed" and rating["beat_weight"] == DEFAULT_BEAT_WEIGHT
-    # the music distance the neighbours ranked the held-out music better with (the bar cues)
+    # the music distance whose neighbours ranked the held-out music better, by the margin (the bar cues)
+    from dancekit.descriptors import METRIC_MARGIN
+
     mm = rating["music_metric"]
-    assert mm["chosen"] == ("euclidean" if mm["euclidean"] > mm["fitted"] else "fitted")
+    assert mm["chosen"] == ("euclidean" if mm["euclidean"] > mm["fitted"] + METRIC_MARGIN else "fitted")
     assert (pack.features.music_metric == 1).all() == (mm["chosen"] == "euclidean")
+    # and pack info says which
+    from dancekit.cli import main
+
+    capsys.readouterr()
+    assert main(["pack", "info", "starter"]) == 0
+    assert f"music distance: {mm['chosen']}" in capsys.readouterr().out
 
 
 def test_rebuild_matches_the_committed_pack(rebuilt):

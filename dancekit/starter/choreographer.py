@@ -128,14 +128,14 @@ def plan_dance(beat_times: np.ndarray, section_spans: list, bar_cues) -> list[St
         mid = 0.5 * (beat_times[b] + beat_times[b + 1])
         span = next((sp for sp in section_spans if sp[1] - 1e-6 <= mid < sp[2]), section_spans[-1])
         kind, sec_energy = span[0], span[3]
+        on_bar_line = float(np.clip(sec_energy + 0.05, 0.0, 1.0))  # the accent; later steps sec_energy
         name = CUE_MOVES.get(kind, CUE_MOVES["breakdown"])[cues[bar]]
         twin = _twin(name)
         if MOVES[name].beats == 4 and twin is not None:  # the one that ends nearer the centre
-            energy = float(np.clip(sec_energy + 0.05, 0.0, 1.0))
-            near = [float(np.linalg.norm(_end_placement(n, energy, pos, heading)[0])) for n in (name, twin)]
+            near = [float(np.linalg.norm(_end_placement(n, on_bar_line, pos, heading)[0])) for n in (name, twin)]
             name = twin if near[1] < near[0] - 1e-9 else name
         for m, n in bar_moves(name, beat_s):
-            energy = float(np.clip(sec_energy + (0.05 if b == 4 * bar else 0.0), 0.0, 1.0))
+            energy = on_bar_line if b == 4 * bar else float(np.clip(sec_energy, 0.0, 1.0))
             plan.append(Step(m, b, n, energy, float(beat_times[b]), float(beat_times[b + n]), kind))
             pos, heading = _end_placement(m, energy, pos, heading)
             b += n

@@ -25,9 +25,9 @@ seed (the noise of the drums and the velocity jitter come from it).
 Every bar also carries a *cue*, one of :data:`N_CUES`: a lead voice (a
 bright plucked saw, :data:`CUE_LEVEL` in the mix) repeating one of three
 fixed notes (:data:`CUE_NOTES`, a low, a middle and a high register, the same
-in every key) on the quarters or on the sixteenths (:data:`CUE_NOTES_PER_BEAT`). The cues are drawn from the seed (no
-cue twice running) and returned with the song; the scripted choreographer
-dances the move the section kind and the cue name
+in every key) on the quarters or on the sixteenths (:data:`CUE_NOTES_PER_BEAT`).
+The cues are drawn from the seed (no cue twice running) and returned with the
+song; the scripted choreographer dances the move the section kind and the cue name
 (:data:`dancekit.starter.choreographer.CUE_MOVES`), so the starter material
 ties each bar's move to something in its music.
 """
@@ -308,7 +308,7 @@ def make_song(tempo_bpm: float, sections: list[str], seed: int, sample_rate: int
     mix += 0.32 * _filtered(render_voice(n_samples, sr, b_t, b_d, b_n, b_v, attack_s=0.004, release_s=0.03,
                                          decay_s=0.6, harmonics=8), sr, "lowpass", 500.0)
 
-    # cue: the key's root in the bar's register, on its quarters or eighths
+    # cue: the bar's fixed note (register), on its quarters or sixteenths (rhythm)
     cues = bar_cues(n_bars, seed)
     c_t, c_n, c_v, c_d = [], [], [], []
     for i in range(n_bars):
@@ -320,7 +320,7 @@ def make_song(tempo_bpm: float, sections: list[str], seed: int, sample_rate: int
             c_v.append(bar_loud[i] * (1.0 if j % per == 0 else 0.7))
             c_d.append(0.6 * step)
     mix += CUE_LEVEL * render_voice(n_samples, sr, c_t, c_d, c_n, c_v,
-                              attack_s=0.003, release_s=0.03, decay_s=0.15, harmonics=8)
+                                    attack_s=0.003, release_s=0.03, decay_s=0.15, harmonics=8)
 
     mix *= 0.89 / max(np.max(np.abs(mix)), 1e-9)
     down = np.arange(0, n_beats + 1, 4)
