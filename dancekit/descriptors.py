@@ -213,9 +213,10 @@ def music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, take: 
 METRIC_CHECK_REFERENCES = 600
 #: How much better (Spearman) the plain distance's neighbours must rank the held-out music for
 #: :func:`choose_music_metric` to leave the fit. On tang2018's leave-one-song-out folds the
-#: difference lies between -0.022 and +0.015 with no steady sign within a genre (taking the plain
+#: difference lies between -0.025 and +0.015 with no steady sign within a genre (taking the plain
 #: distance wherever it was ahead cost rumba seed 0 G 0.225 -> 0.217 and gave cha-cha seed 1
-#: 0.144 -> 0.167); on the starter songs, where a bar cue decides the move, it is +0.019.
+#: 0.144 -> 0.167); on the starter songs, where a bar cue decides the move, it is +0.032 to +0.045
+#: on the folds and +0.019 on the built-in pack.
 METRIC_MARGIN = 0.01
 
 
