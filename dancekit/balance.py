@@ -37,8 +37,8 @@ not replays (share of natural-successor transitions at most
   ``follow`` given): the lowest-``W`` music weight whose
   dance follows the music as closely as the held-out dancers do: the Pearson
   correlation, over a held-out take's music segments, of the music's loudness
-  rank and the chosen segments' motion-intensity rank reaches the dancers'
-  own (mean over the held-out takes, and at least :data:`MIN_FOLLOW`); else
+  rank and the chosen segments' motion-intensity rank exceeds the dancers'
+  own (mean over the held-out takes) by :data:`FOLLOW_MARGIN`, and at least :data:`MIN_FOLLOW`; else
   the weight whose dance follows it most. The weights are tried at the chosen
   ``lambda`` and the next larger ones (:data:`FOLLOW_LAMBDA_STEPS`), since the
   music term costs smoothness.
@@ -86,13 +86,20 @@ from .defaults import DEFAULT_BEAT_WEIGHT
 from .errors import ArgumentError
 
 LAMBDA_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)
+#: Rule ``follow`` also tries the music weights at these larger lambdas (within
+#: :data:`FOLLOW_LAMBDA_STEPS` of the chosen one), but the first choice, with no music weight,
+#: is made on :data:`LAMBDA_GRID` alone. With 1.0 in both, on four tang2018 waltz takes (one held
+#: out) that first choice took 1.0 on its lowest held-out ``W``, where no music weight steers the
+#: dance (G 0.284 -> 0.045); on the starter songs every fold's music weight takes it (leave one
+#: song out: G 0.779 -> 0.783, intensity link 0.421 -> 0.448, BAS 0.557 -> 0.575).
+FOLLOW_LAMBDA_GRID = LAMBDA_GRID + (1.0,)
 #: Successor costs, in units of a good jump (the 1 % quantile of the costs of
 #: transitions that are not natural successors, :data:`dancekit.graph.JUMP_QUANTILE`).
 SUCCESSOR_COST_GRID = (0.0, 0.1, 0.25, 0.5, 1.0)
 MUSIC_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.05, 0.1)
 #: Weights of the rating's beat term tried last (``beat`` given to :func:`choose_balance`),
 #: in label units; the grid itself is solved at :data:`dancekit.descriptors.BEAT_WEIGHT`.
-BEAT_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.03, 0.05)
+BEAT_WEIGHT_GRID = (0.0, 0.01, 0.02, 0.03, 0.05, 0.1, 0.2)
 #: A beat weight is chosen only if its held-out W is within this share of the W at the
 #: grid's own beat weight (the dance must not move further from the captures to land on beats).
 BEAT_TOLERANCE = 0.02
@@ -132,6 +139,14 @@ BALANCE_RULES = ("w", "energy", "follow")
 #: the music at two seeds of three (-0.05, -0.06); 0.1 is about two standard errors of a
 #: mean correlation over three held-out takes of ~150 segments.
 MIN_FOLLOW = 0.1
+#: Rule ``follow``: the dance's correlation must exceed the held-out dancers' own by this share
+#: (:data:`BEAT_MARGIN`'s reason: what only reaches the dancers on the held-out takes falls short on
+#: test songs). Starter songs, leave one song out, lambda 1.0 in the whole grid: without it the held-out dances
+#: reached 0.61-0.72 against their dancers' 0.62-0.65, and the test songs 0.435 against the
+#: captures' 0.457 (BAS 0.562 against 0.571, G 0.784); with it 0.455 (BAS 0.573, G 0.789). Where
+#: the dancers follow the music less than :data:`MIN_FOLLOW` (every tang2018 fold) the floor
+#: decides and the margin changes nothing.
+FOLLOW_MARGIN = 0.1
 #: Rule ``follow`` tries the music weights at the chosen lambda and at this many grid
 #: lambdas in all, from it upward: the music term raises the transition cost (waltz,
 #: tang2018: a music weight of 0.02 at lambda 0.01 went over the smoothness limit).
@@ -199,7 +214,7 @@ def path_figures(path_nodes: np.ndarray, truth_distances: np.ndarray, costs: np.
 def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor: np.ndarray,
                    threshold: float, solver, lambdas=LAMBDA_GRID, successor_costs=SUCCESSOR_COST_GRID,
                    music_weights=MUSIC_WEIGHT_GRID, intensity=None, max_uses: int = 0, follow=None,
-                   beat=None, beat_weight: float = 0.0, beat_weights=BEAT_WEIGHT_GRID) -> dict:
+                   beat=None, beat_weight: float = 0.0, beat_weights=BEAT_WEIGHT_GRID, follow_lambdas=None) -> dict:
     """Choose ``lambda``, the successor cost, the music weight (and the beat weight) on held-out takes.
 
     Parameters
@@ -230,6 +245,8 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
         held-out capture's own BAS; the beat weight is then chosen among ``beat_weights``
         (see the module), else it stays ``beat_weight``
     beat_weight : float, the beat weight the grid is solved at (label units)
+    follow_lambdas : larger lambdas rule ``follow`` may also try the music weights at (beside
+        ``lambdas``; :data:`FOLLOW_LAMBDA_GRID` in a build)
 
     Returns
     -------
@@ -239,7 +256,9 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     minus the dance's; > 0 is calmer) over the held-out takes; with ``beat``, the rows of
     the beat step also hold ``bas``, the held-out dances' mean BAS); with ``beat``, also
     ``bas`` (the chosen row's), ``bas_dancers`` (the held-out captures' mean BAS) and
-    ``bas_needed`` (``bas_dancers * (1 + BEAT_MARGIN)``).
+    ``bas_needed`` (``bas_dancers * (1 + BEAT_MARGIN)``); with ``follow``, ``intensity_corr`` (the
+    chosen row's), ``intensity_corr_dancers`` (the held-out dancers' mean) and
+    ``intensity_corr_needed`` (``max(intensity_corr_dancers * (1 + FOLLOW_MARGIN), MIN_FOLLOW)``).
     """
     from .solve import Transitions, solve_varied
 
@@ -295,13 +314,14 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     tried = [point(c0, base["lambda"], mw) for mw in weights if mw != mw0]
     if follow is not None:  # the music term costs smoothness: a larger lambda may win it back
         done = {(r["lambda"], r["music_weight"]) for r in rows + tried if r["successor_cost_rel"] == c0}
-        lams = [lam for lam in sorted(lambdas) if lam > base["lambda"]][:FOLLOW_LAMBDA_STEPS - 1]
+        lams = [lam for lam in sorted(set(lambdas) | set(follow_lambdas or ())) if lam > base["lambda"]]
+        lams = lams[:FOLLOW_LAMBDA_STEPS - 1]
         tried += [point(c0, lam, mw) for lam in lams for mw in weights if (lam, mw) not in done]
         tried += [r for r in rows if r["successor_cost_rel"] == c0 and r["lambda"] in lams]
     rows += [r for r in tried if r not in rows]
     same = [base] + [r for r in tried if ok(r)]  # a weight that makes the dance a replay is not chosen
     if follow is not None:
-        need = max(float(np.mean(follow[2])), MIN_FOLLOW)
+        need = max(float(np.mean(follow[2])) * (1.0 + FOLLOW_MARGIN), MIN_FOLLOW)
         following = [r for r in same if r["intensity_corr"] >= need]
         pick = min(following, key=lambda r: r["W"]) if following else max(same, key=lambda r: r["intensity_corr"])
     elif node_rank is not None:
@@ -331,6 +351,7 @@ def choose_balance(rate, truths: list[np.ndarray], costs: np.ndarray, successor:
     return {"lambda": float(pick["lambda"]), "successor_cost_rel": float(pick["successor_cost_rel"]),
             "beat_weight": float(pick["beat_weight"]),
             **({"bas": pick["bas"], "bas_dancers": dancers_bas, "bas_needed": need_beat} if beat is not None else {}),
-            **({"intensity_corr": pick["intensity_corr"], "intensity_corr_needed": need} if follow is not None else {}),
+            **({"intensity_corr": pick["intensity_corr"], "intensity_corr_needed": need,
+                "intensity_corr_dancers": float(np.mean(follow[2]))} if follow is not None else {}),
             "successor_cost": float(pick["successor_cost_rel"] * scale), "music_weight": float(pick["music_weight"]),
             "W": pick["W"], "table": rows}

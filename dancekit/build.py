@@ -825,7 +825,7 @@ def descriptor_training(library: list, dist_fn, seg_take: np.ndarray, has_music:
     metric, metric_choice = choose_music_metric(ref_music, D, refs, ref_take, seg_take,
                                                 rng.spawn(1)[0])  # leaves rng's stream as it was
     scaled = ref_music * np.sqrt(metric)
-    nb = neighbour_weights(scaled, scaled, exclude=ref_take[:, None] == ref_take[None, :])
+    nb = neighbour_weights(scaled, scaled, k=metric_choice["neighbours"], exclude=ref_take[:, None] == ref_take[None, :])
     nbr_z = ((nb @ D.T) - mu) / sd  # (R, S)
     # training rows: each reference music segment k against library segments of other takes
     k = np.repeat(refs, ROWS_PER_REFERENCE)
@@ -912,7 +912,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
     (:class:`dancekit.graph.EdgeList`) with its good-jump cost ``jump``
     (:func:`dancekit.graph.sampled_good_jump_cost`); a dense one is read from ``graph``.
     """
-    from .balance import choose_balance
+    from .balance import FOLLOW_LAMBDA_GRID, choose_balance
     from .descriptors import pair_descriptors
     from .rating import row_spearman
 
@@ -980,6 +980,7 @@ def descriptor_balance(tr: dict, make, graph, successors: np.ndarray, seg_take: 
         if all(dance.fits(t, int((tr["ref_take"] == t).sum())) for t in kept):
             beat = (lambda k, path: dance.bas(kept[k], nodes[path]), [dance.capture_bas(t) for t in kept])
     out = choose_balance(rate, [c[3] for c in cases], costs, succ, jump, solver, intensity=intensity,
+                         follow_lambdas=FOLLOW_LAMBDA_GRID,
                          max_uses=max_uses, follow=follow, beat=beat,
                          beat_weight=BEAT_WEIGHT if beat_weight is None else float(beat_weight))
     out["rule"] = rule
@@ -1026,6 +1027,11 @@ class _FirstColumn:
         return self.model_.predict(np.asarray(X)[:, :1])
 
 
+def _rounded(q: float) -> float | None:
+    """A held-out Spearman for the manifest: 4 places, None when it could not be measured."""
+    return round(float(q), 4) if np.isfinite(q) else None
+
+
 def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: int = DEFAULT_MAX_USES,
                  objective: str = DEFAULT_OBJECTIVE, beat_weight: float | str | None = None) -> dict:
     """The manifest's ``rating`` entry: kind, descriptors, prior scale, synthesis balance and
@@ -1048,8 +1054,11 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
              "objective": objective,
              "music_context": MUSIC_CONTEXT,
              # the music distance the neighbours are found with, and each candidate's held-out ranking
-             "music_metric": {"chosen": mc["chosen"], **{k: round(mc[k], 4) if np.isfinite(mc[k]) else None
-                                                          for k in ("fitted", "euclidean")}} if mc else None,
+             "music_metric": {"chosen": mc["chosen"], **{k: _rounded(mc[k]) for k in ("fitted", "euclidean")},
+                              # the music neighbours' count, and each count's held-out ranking under the distance
+                              "neighbours": mc["neighbours"],
+                              "by_neighbours": {str(k): _rounded(q) for k, q in mc["by_neighbours"].items()}}
+             if mc else None,
              "descriptors_used": list(RATING_DESCRIPTORS),
              "prior": {"references": int(len(tr["refs"])), "mean_m": round(tr["prior_mean_m"], 6),
                        "std_m": round(tr["prior_std_m"], 6)},
@@ -1066,6 +1075,10 @@ def rating_entry(rating: str, tr: dict | None, balance: dict | None, max_uses: i
                                   "heldout_W_m": round(balance["W"], 5), "rule": balance["rule"],
                                   **({k: round(balance[k], 5) for k in ("bas", "bas_dancers", "bas_needed")}
                                      if "bas_needed" in balance else {}),
+                                  # rule follow: the held-out dances' loudness-to-intensity link and the need
+                                  **({k: round(balance[k], 5) for k in ("intensity_corr", "intensity_corr_needed",
+                                                                         "intensity_corr_dancers")}
+                                     if "intensity_corr_needed" in balance else {}),
                                   "heldout_spearman": {str(k): round(v, 4) for k, v in balance["heldout_spearman"].items()},
                                   "heldout_spearman_prior": {str(k): round(v, 4) for k, v in
                                                              balance["heldout_spearman_prior"].items()},

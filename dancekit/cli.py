@@ -276,8 +276,13 @@ def music_metric_line(rating: dict) -> str | None:
     mm = rating.get("music_metric") if isinstance(rating.get("music_metric"), dict) else {}
     if not mm.get("chosen"):
         return None
-    return (f"music distance: {mm['chosen']} (the music neighbours' held-out ranking, Spearman: fitted "
+    line = (f"music distance: {mm['chosen']} (the music neighbours' held-out ranking, Spearman: fitted "
             f"{mm.get('fitted')}, euclidean {mm.get('euclidean')})")
+    by_k = mm.get("by_neighbours") if isinstance(mm.get("by_neighbours"), dict) else {}
+    if "neighbours" in mm:  # packs built before the count was chosen have 24 and no line
+        line += (f"; music neighbours: {mm['neighbours']}"
+                 + (" (" + ", ".join(f"{k}: {q}" for k, q in by_k.items()) + ")" if by_k else ""))
+    return line
 
 
 @app.command("packs")

@@ -24,10 +24,10 @@ The rating here is a regression of the eq.-1 label on a few descriptors of a
     they agree, 0.5 when either is unknown.
 ``music_neighbours``
     The library segment's mean ``Dist_m`` to the motions that were danced to
-    the :data:`NEIGHBOURS` training music segments most like this one (music
-    features, standardised within each song, compared under the pack's
-    :func:`music_metric`), standardised like the prior: music that sounds
-    alike asks for motion alike.
+    the :data:`NEIGHBOURS` (or the pack's chosen number, :func:`choose_music_metric`)
+    training music segments most like this one (music features, standardised within
+    each song, compared under the pack's :func:`music_metric`), standardised like the
+    prior: music that sounds alike asks for motion alike.
 
 A learner plugin fits the label on these (by default ``ridge_nonneg``, a ridge regression
 whose weights are all at least zero: each descriptor is a distance or a mismatch, so none may
@@ -260,20 +260,34 @@ def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarr
     return total / n if n else float("nan")
 
 
+#: Numbers of music neighbours :func:`choose_music_metric` tries, under the chosen distance;
+#: :data:`NEIGHBOURS` is kept unless another ranks the held-out music better by more than
+#: :data:`METRIC_MARGIN`. Fewer neighbours follow a cue that decides the dance where it
+#: matches (one starter fold, plain distance, Spearman k 24 / 8 / 3: 0.893 / 0.928 / 0.937; the
+#: segment the neighbours alone rate best was of the scripted family for 0.65 / 0.83 / 0.81 of the
+#: held-out beats); more average out music that only loosely predicts the dance (tang2018
+#: cha-cha, seed 0, the four folds: k 4 / 8 / 16 / 24: 0.44 / 0.49 / 0.52 / 0.54).
+NEIGHBOUR_CHOICES = (4, 8, 16, NEIGHBOURS)
+
+
 def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray, refs: np.ndarray,
                         take: np.ndarray, segment_take: np.ndarray, rng: np.random.Generator,
-                        check_seed: int = 0, margin: float = METRIC_MARGIN) -> tuple[np.ndarray, dict]:
+                        check_seed: int = 0, margin: float = METRIC_MARGIN,
+                        neighbour_choices=NEIGHBOUR_CHOICES) -> tuple[np.ndarray, dict]:
     """The music distance's weights ``(F,)``, chosen between :func:`music_metric`'s fit and the
-    plain Euclidean distance by :func:`neighbour_rank_quality` (leave one take out).
+    plain Euclidean distance by :func:`neighbour_rank_quality` (leave one take out), and the
+    number of music neighbours, chosen under that distance from ``neighbour_choices``.
 
     The fit regresses motion distance on per-feature music differences over random
     pairs, a linear model that can miss a cue which decides the dance only where it
     matches (the starter songs' bar cues: on one leave-one-song-out fold the fitted
     distance's neighbours chose a segment of the scripted family for 0.54 of the
-    held-out beats, the plain distance's for 0.65). Returns the weights and a report
-    ``{"fitted": q, "euclidean": q, "chosen": "fitted"|"euclidean"}``; the fit is
-    kept unless the plain distance ranks better by more than ``margin``
-    (:data:`METRIC_MARGIN`).
+    held-out beats, the plain distance's for 0.65). The fit is kept unless the plain
+    distance ranks better by more than ``margin`` (:data:`METRIC_MARGIN`); then
+    :data:`NEIGHBOURS` is kept unless another count ranks better by more than ``margin``
+    (the best such count). Returns the weights and a report ``{"fitted": q, "euclidean": q,
+    "chosen": "fitted"|"euclidean", "neighbours": k, "by_neighbours": {k: q}}`` (the
+    first two at :data:`NEIGHBOURS`).
 
     Parameters
     ----------
@@ -282,17 +296,27 @@ def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray,
     refs : (R,) int, the library segment each reference is
     take : (R,) int, take of each reference; segment_take : (S,) int, take of each library segment
     rng : the fit's generator (:func:`music_metric`); check_seed : the checked references' sample
-    margin : Spearman by which the plain distance must rank better
+    margin : Spearman by which the plain distance (another count) must rank better
+    neighbour_choices : the counts tried (each >= 1)
     """
     x = np.asarray(music_vectors, dtype=float)
     D = np.asarray(motion_distances, dtype=float)
     fitted = music_metric(x, D[np.asarray(refs)], take, rng)
     flat = np.ones(x.shape[1])
-    q_fit, q_flat = (neighbour_rank_quality(x, D, take, segment_take, w, np.random.default_rng(check_seed))
-                     for w in (fitted, flat))
+
+    def quality(w, k=NEIGHBOURS):
+        return neighbour_rank_quality(x, D, take, segment_take, w, np.random.default_rng(check_seed), k=k)
+
+    q_fit, q_flat = quality(fitted), quality(flat)
     keep_fit = not (q_flat > q_fit + margin)  # NaN keeps the fit
-    return (fitted if keep_fit else flat), {"fitted": q_fit, "euclidean": q_flat,
-                                             "chosen": "fitted" if keep_fit else "euclidean"}
+    weights = fitted if keep_fit else flat
+    by_k = {NEIGHBOURS: q_fit if keep_fit else q_flat}
+    for k in sorted(set(int(k) for k in neighbour_choices) - {NEIGHBOURS}):
+        by_k[k] = quality(weights, k)
+    better = [k for k, q in by_k.items() if q > by_k[NEIGHBOURS] + margin]  # NaN is never better
+    k_chosen = max(better, key=lambda k: by_k[k]) if better else NEIGHBOURS
+    return weights, {"fitted": q_fit, "euclidean": q_flat, "chosen": "fitted" if keep_fit else "euclidean",
+                     "neighbours": int(k_chosen), "by_neighbours": {int(k): by_k[k] for k in sorted(by_k)}}
 
 
 def euclidean_distances(a: np.ndarray, b: np.ndarray, block_bytes: int = 1 << 26) -> np.ndarray:
@@ -307,6 +331,13 @@ def euclidean_distances(a: np.ndarray, b: np.ndarray, block_bytes: int = 1 << 26
         diff = a[s:s + step, None, :] - b[None, :, :]
         out[s:s + step] = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
     return out
+
+
+def music_neighbours(manifest: dict) -> int:
+    """The number of music neighbours a descriptor pack's rating uses (chosen at build time,
+    :func:`choose_music_metric`; packs built before the choice: :data:`NEIGHBOURS`)."""
+    mm = (manifest.get("rating") or {}).get("music_metric")
+    return int(mm.get("neighbours", NEIGHBOURS)) if isinstance(mm, dict) else NEIGHBOURS
 
 
 def neighbour_weights(query: np.ndarray, references: np.ndarray, k: int = NEIGHBOURS,

@@ -110,6 +110,10 @@ PER_SONG_METRICS = ("W", "G", "bas", "bas_fact", *FEET_METRICS, "seam_over_p99",
                     "family_odds_chance")
 #: Independent walks averaged for a stochastic method (random, sms).
 N_WALKS = 10
+#: The pack balance's held-out figures each fold's result repeats (``per_song[].balance_choice``).
+BALANCE_CHOICE_FIGURES = ("heldout_W_m", "bas", "bas_dancers", "bas_needed", "intensity_corr", "intensity_corr_needed",
+                          "intensity_corr_dancers")
+
 
 
 # -- metrics -------------------------------------------------------------------
@@ -562,7 +566,10 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
         else (analysis.info.get("beats_per_bar") if analysis.info.get("bar_source") == "music" else None)
     figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
                "capture": capture, "methods": {}, "balance": dict(ctx.balance),
-               "music_metric": (pack.manifest.get("rating") or {}).get("music_metric")}
+               "music_metric": (pack.manifest.get("rating") or {}).get("music_metric"),
+               # what the pack's balance measured on its held-out takes when it chose (no table)
+               "balance_choice": {k: v for k, v in (((pack.manifest.get("rating") or {}).get("balance") or {}).items())
+                                  if k in BALANCE_CHOICE_FIGURES}}
     D = ctx.capture_distances
     pct = (np.argsort(np.argsort(D, axis=1), axis=1) / max(ctx.w - 1, 1)) * 100.0
 

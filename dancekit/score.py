@@ -87,12 +87,12 @@ def pack_scores(pack, nodes: np.ndarray, music_feats: np.ndarray, music: dict | 
         raise ArgumentError("a descriptor-rating pack needs the music's descriptors")
     F = pack.features
     if "neighbours_z" not in music and "music_vectors" in music:
-        from .descriptors import music_context, neighbour_means, neighbour_weights
+        from .descriptors import music_context, music_neighbours, neighbour_means, neighbour_weights
 
         prior = pack.manifest["rating"]["prior"]
         scale = np.sqrt(F.music_metric) if F.music_metric is not None else 1.0  # older packs: Euclidean
         query = music_context(music["music_vectors"], int(pack.manifest["rating"].get("music_context", 0)))
-        nb = neighbour_weights(query * scale, F.reference_music * scale)
+        nb = neighbour_weights(query * scale, F.reference_music * scale, k=music_neighbours(pack.manifest))
         music = dict(music, neighbours_z=(neighbour_means(nb, F.reference_distances, nodes) - prior["mean_m"])
                      / prior["std_m"])
     motion = {"prior_z": F.motion_prior_z[nodes], "intensity_rank": F.motion_intensity_rank[nodes],

@@ -200,11 +200,16 @@ def test_starter_known_answer_is_learned():
     assert s["family_oracle"]["family_match"]["mean"] > 0.9  # it knows the family; the DP keeps it
     ours = s["dancekit"]
     assert ours["family_match"]["mean"] > ours["family_chance"]["mean"] + 0.1
-    assert ours["G"]["mean"] > 0.2  # three training songs a fold (0.32); twelve songs give 0.70
+    assert ours["G"]["mean"] > 0.2  # three training songs a fold: 0.26 (0.27 before lambda 1.0); twelve: 0.78
     # the section oracle knows what the music decides (section, bar cue, beat in the bar), which
     # decides the script's move: about the oracle's choice
     assert s["section_oracle"]["G"]["mean"] > 0.8
     assert all(f["music_metric"]["chosen"] in ("fitted", "euclidean") for f in res["per_song"])
+    # each fold repeats what its pack's balance measured on the held-out takes when it chose
+    for f in res["per_song"]:
+        c = f["balance_choice"]
+        assert set(c) <= set(ev.BALANCE_CHOICE_FIGURES) and c["heldout_W_m"] > 0
+        assert c["intensity_corr_needed"] >= 0.1 and -1 <= c["intensity_corr"] <= 1
     assert "Ceiling of a choice from the music alone" in ev.format_table(res)
 
 

@@ -7,7 +7,7 @@ import pytest
 from dancekit import evaluate as ev
 from dancekit.cli import main, spread_multi_options
 from dancekit.errors import ArgumentError
-from dancekit.descriptors import (METRIC_MARGIN, choose_music_metric, motion_prior, music_metric, neighbour_rank_quality,
+from dancekit.descriptors import (METRIC_MARGIN, NEIGHBOUR_CHOICES, NEIGHBOURS, music_neighbours, choose_music_metric, motion_prior, music_metric, neighbour_rank_quality,
                                   neighbour_weights, pair_descriptors, segment_bar_phase)
 from dancekit.sync import beat_speed_profile, estimate_beat_sync
 from tests.datapaths import data_dir
@@ -192,6 +192,34 @@ def test_choose_music_metric_keeps_the_distance_whose_neighbours_rank_better():
     w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0))
     assert rep["chosen"] == "fitted"
     np.testing.assert_array_equal(w, music_metric(x, D, take, np.random.default_rng(0)))
+
+
+def test_choose_music_metric_takes_another_neighbour_count_only_where_it_ranks_better():
+    rng = np.random.default_rng(7)
+    R, F = 360, 4
+    take = np.arange(R) % 6
+    pos = rng.uniform(0.0, 1.0, R)  # where in the song the music is
+    # a dance that turns ten times over the song, music that tells the position exactly: only
+    # the nearest few neighbours dance alike, 24 span most of a turn
+    step = np.sin(2 * np.pi * 10 * pos)
+    x = np.c_[pos, np.zeros((R, F - 1))]
+    D = np.abs(step[:, None] - step[None, :])
+    w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0))
+    by = rep["by_neighbours"]
+    assert set(by) == set(NEIGHBOUR_CHOICES) and rep["neighbours"] in NEIGHBOUR_CHOICES
+    assert rep["neighbours"] < NEIGHBOURS and by[rep["neighbours"]] == max(by.values())
+    assert by[rep["neighbours"]] > by[NEIGHBOURS] + METRIC_MARGIN
+    # a dance that follows the position slowly, music that tells it through noise: many
+    # neighbours average the noise out, no fewer than the default is taken
+    D = np.abs(pos[:, None] - pos[None, :])
+    x = np.c_[pos + 0.3 * rng.standard_normal(R), rng.standard_normal((R, F - 1))]
+    w, rep = choose_music_metric(x, D, np.arange(R), take, take, np.random.default_rng(0))
+    assert rep["neighbours"] > NEIGHBOURS or \
+        all(q <= rep["by_neighbours"][NEIGHBOURS] + METRIC_MARGIN for q in rep["by_neighbours"].values())
+    assert all(rep["by_neighbours"][k] < rep["by_neighbours"][NEIGHBOURS] for k in NEIGHBOUR_CHOICES if k < NEIGHBOURS)
+    # the pack records the count and synth's rating reads it (older packs: the default)
+    assert music_neighbours({"rating": {"music_metric": {"chosen": "fitted", "neighbours": 8}}}) == 8
+    assert music_neighbours({"rating": {"music_metric": None}}) == NEIGHBOURS
 
 
 def test_music_metric_weights_the_features_that_carry_the_dance():
@@ -379,7 +407,7 @@ def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_t
     """The dancers' intensity follows the music's loudness (correlation ~0.6); calm nodes lie
     nearer every captured segment. The W-only rule keeps a dance that ignores the music; the
     follow rule takes the lowest-W music weight whose dance follows it at least as closely."""
-    from dancekit.balance import FOLLOW_LAMBDA_STEPS, MIN_FOLLOW, choose_balance, intensity_correlation
+    from dancekit.balance import FOLLOW_LAMBDA_STEPS, FOLLOW_MARGIN, MIN_FOLLOW, choose_balance, intensity_correlation
     from dancekit.plugins import host
 
     rng = np.random.default_rng(4)
@@ -392,8 +420,10 @@ def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_t
     out = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [own]), **kw)
     rows = {r["music_weight"]: r for r in out["table"]}
     assert 0.3 < own and rows[0.0]["intensity_corr"] < own  # the W-best dance does not follow the music
-    assert out["music_weight"] > w_only["music_weight"] and out["intensity_corr_needed"] == pytest.approx(own)
-    following = [m for m in rows if rows[m]["intensity_corr"] >= own]
+    need = own * (1 + FOLLOW_MARGIN)  # the dancers' own, with the margin
+    assert out["music_weight"] > w_only["music_weight"] and out["intensity_corr_needed"] == pytest.approx(need)
+    assert out["intensity_corr_dancers"] == pytest.approx(own)
+    following = [m for m in rows if rows[m]["intensity_corr"] >= need]
     assert out["music_weight"] in following and out["W"] == min(rows[m]["W"] for m in following)
     # with more lambdas, the weights are tried at the chosen lambda and the next larger ones
     # too, and the pick is the lowest W over all of them that is smooth, no replay and follows
@@ -406,9 +436,20 @@ def test_follow_rule_takes_the_lowest_w_music_weight_that_follows_the_music_as_t
     weighted = {(r["lambda"], r["music_weight"]) for r in wide["table"] if r["music_weight"] > 0}
     assert {(lam, mw) for lam in up for mw in (0.02, 0.05)} <= weighted
     assert not any(lam not in up for lam, _ in weighted)
-    fits = [r for r in wide["table"] if r["lambda"] in up and r["intensity_corr"] >= own
+    fits = [r for r in wide["table"] if r["lambda"] in up and r["intensity_corr"] >= need
             and r["transition"] <= 1.0 and r["replay"] <= 0.6]
     assert wide["W"] == min(r["W"] for r in fits)
+    # larger lambdas only for the music weights: the first choice (no music weight) is made
+    # on ``lambdas`` alone, the follow step may go on into ``follow_lambdas``
+    ext = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [own]),
+                         **dict(kw, lambdas=(0.001, 0.01)), follow_lambdas=(0.01, 100.0))
+    assert {r["lambda"] for r in ext["table"]} == {0.001, 0.01, 100.0}
+    n_base = 2  # one successor cost, two lambdas: the first rows are the first choice's
+    assert {r["lambda"] for r in ext["table"][:n_base]} == {0.001, 0.01}
+    assert all(r["music_weight"] == 0.0 for r in ext["table"][:n_base])
+    plain = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [own]),
+                           **dict(kw, lambdas=(0.001, 0.01)))
+    assert {r["lambda"] for r in plain["table"]} == {0.001, 0.01}
     # a dancer who does not follow the music asks only for the floor MIN_FOLLOW (0.1)
     free = choose_balance(rate, [truth], costs, succ, 1.0, solver, follow=(node_rank, [music_rank], [-0.5]), **kw)
     assert free["intensity_corr_needed"] == MIN_FOLLOW

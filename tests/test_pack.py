@@ -133,6 +133,16 @@ def test_manifest_that_breaks_the_schema_fails(small_pack, tmp_path):
         load_pack(d, host())
 
 
+@pytest.mark.parametrize("neighbours", [0, -3, 2.5, "eight"])
+def test_a_resigned_manifest_with_an_absurd_number_of_music_neighbours_is_refused(small_pack, tmp_path, neighbours):
+    d = copy_pack(small_pack[0], tmp_path)
+    m = json.loads((d / "pack.json").read_text())
+    assert m["rating"]["music_metric"]["neighbours"] >= 1  # the build records its choice
+    resign(d, rating=dict(m["rating"], music_metric=dict(m["rating"]["music_metric"], neighbours=neighbours)))
+    with pytest.raises(PackError, match="invalid"):
+        load_pack(d, host())
+
+
 class Boom:
     def __reduce__(self):
         return (os.system, (f"touch {os.environ.get('DANCEKIT_BOOM', '/tmp/dancekit-boom')}",))

@@ -41,9 +41,31 @@ def test_committed_pack_loads_and_is_small(capsys):
     # and pack info says which
     from dancekit.cli import main
 
+    # the number of music neighbours: 24 unless another count ranked better by the margin
+    by = {int(k): q for k, q in mm["by_neighbours"].items()}
+    best = max(by, key=by.get)
+    assert mm["neighbours"] == (best if by[best] > by[24] + METRIC_MARGIN else 24)
     capsys.readouterr()
     assert main(["pack", "info", "starter"]) == 0
-    assert f"music distance: {mm['chosen']}" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert f"music distance: {mm['chosen']}" in out and f"music neighbours: {mm['neighbours']} (" in out
+
+
+def test_the_rating_uses_the_packs_number_of_music_neighbours():
+    from dancekit.descriptors import NEIGHBOURS
+    from dancekit.score import music_descriptors, pack_scores
+
+    pack = load_pack("starter", host())
+    k = pack.manifest["rating"]["music_metric"]["neighbours"]
+    assert k != NEIGHBOURS  # the bar cues want fewer (the test below would not tell them apart)
+    rng = np.random.default_rng(0)
+    n = 16  # beats of random music, half a second each
+    music = music_descriptors(rng.standard_normal((n, 6, 38)), np.c_[np.arange(n), np.arange(n) + 1.0] * 0.5)
+    nodes = np.arange(50)  # graph nodes (the pack has more than 100)
+    R = pack_scores(pack, nodes, None, music=music)
+    pack.manifest["rating"]["music_metric"]["neighbours"] = NEIGHBOURS
+    R24 = pack_scores(pack, nodes, None, music=music)
+    assert R.shape == R24.shape == (n, len(nodes)) and not np.allclose(R, R24)
 
 
 def test_rebuild_matches_the_committed_pack(rebuilt):
