@@ -222,7 +222,7 @@ METRIC_MARGIN = 0.01
 
 def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarray, take: np.ndarray,
                            segment_take: np.ndarray, weights: np.ndarray, rng: np.random.Generator,
-                           k: int = NEIGHBOURS, check: int = METRIC_CHECK_REFERENCES) -> float:
+                           counts=(NEIGHBOURS,), check: int = METRIC_CHECK_REFERENCES) -> dict:
     """How well music neighbours found under ``weights`` rank the library for a reference's music.
 
     For each checked reference ``r`` (all, or a seeded sample of ``check``): its ``k``
@@ -230,8 +230,9 @@ def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarr
     ``Dist_m`` to every library segment of another take than ``r``'s (the
     ``music_neighbours`` descriptor, :func:`neighbour_weights`), and the Spearman
     correlation of that with the library segments' true ``Dist_m`` to ``r``'s own
-    motion (:func:`dancekit.rating.row_spearman`). Returns the mean over the checked
-    references (NaN when none has two library segments of other takes).
+    motion (:func:`dancekit.rating.row_spearman`). Returns ``{k: mean over the checked
+    references}`` for each ``k`` of ``counts`` (NaN when no reference has two library
+    segments of other takes); the music distances are computed once for all counts.
 
     Parameters
     ----------
@@ -248,16 +249,21 @@ def neighbour_rank_quality(music_vectors: np.ndarray, motion_distances: np.ndarr
     st = np.asarray(segment_take)
     R = len(x)
     rows = np.arange(R) if R <= check else np.sort(rng.choice(R, size=check, replace=False))
-    nb = neighbour_weights(x[rows], x, k=k, exclude=t[rows][:, None] == t[None, :])
-    total, n = 0.0, 0
-    for tk in np.unique(t[rows]):  # a reference is ranked over the library segments of other takes
-        mine, other = np.flatnonzero(t[rows] == tk), np.flatnonzero(st != tk)
-        if len(other) < 2:
-            continue
-        truth = np.asarray(D[np.ix_(other, rows[mine])], dtype=float).T
-        total += row_spearman(neighbour_means(nb[mine], D, other), truth) * len(mine)
-        n += len(mine)
-    return total / n if n else float("nan")
+    d = euclidean_distances(x[rows], x)
+    d[t[rows][:, None] == t[None, :]] = np.inf  # neighbours of other takes only
+    out = {}
+    for k in counts:
+        nb = nearest_weights(d, int(k))
+        total, n = 0.0, 0
+        for tk in np.unique(t[rows]):  # a reference is ranked over the library segments of other takes
+            mine, other = np.flatnonzero(t[rows] == tk), np.flatnonzero(st != tk)
+            if len(other) < 2:
+                continue
+            truth = np.asarray(D[np.ix_(other, rows[mine])], dtype=float).T
+            total += row_spearman(neighbour_means(nb[mine], D, other), truth) * len(mine)
+            n += len(mine)
+        out[int(k)] = total / n if n else float("nan")
+    return out
 
 
 #: Numbers of music neighbours :func:`choose_music_metric` tries, under the chosen distance;
@@ -304,15 +310,14 @@ def choose_music_metric(music_vectors: np.ndarray, motion_distances: np.ndarray,
     fitted = music_metric(x, D[np.asarray(refs)], take, rng)
     flat = np.ones(x.shape[1])
 
-    def quality(w, k=NEIGHBOURS):
-        return neighbour_rank_quality(x, D, take, segment_take, w, np.random.default_rng(check_seed), k=k)
+    def quality(w, counts):
+        return neighbour_rank_quality(x, D, take, segment_take, w, np.random.default_rng(check_seed), counts=counts)
 
-    q_fit, q_flat = quality(fitted), quality(flat)
+    q_fit, q_flat = quality(fitted, (NEIGHBOURS,))[NEIGHBOURS], quality(flat, (NEIGHBOURS,))[NEIGHBOURS]
     keep_fit = not (q_flat > q_fit + margin)  # NaN keeps the fit
     weights = fitted if keep_fit else flat
-    by_k = {NEIGHBOURS: q_fit if keep_fit else q_flat}
-    for k in sorted(set(int(k) for k in neighbour_choices) - {NEIGHBOURS}):
-        by_k[k] = quality(weights, k)
+    by_k = {NEIGHBOURS: q_fit if keep_fit else q_flat,
+            **quality(weights, sorted(set(int(k) for k in neighbour_choices) - {NEIGHBOURS}))}
     better = [k for k, q in by_k.items() if q > by_k[NEIGHBOURS] + margin]  # NaN is never better
     k_chosen = max(better, key=lambda k: by_k[k]) if better else NEIGHBOURS
     return weights, {"fitted": q_fit, "euclidean": q_flat, "chosen": "fitted" if keep_fit else "euclidean",
@@ -349,6 +354,13 @@ def neighbour_weights(query: np.ndarray, references: np.ndarray, k: int = NEIGHB
     d = euclidean_distances(query, references)
     if exclude is not None:
         d[exclude] = np.inf
+    return nearest_weights(d, k)
+
+
+def nearest_weights(distances: np.ndarray, k: int) -> np.ndarray:
+    """``(n, R)`` averaging weights over each row's ``k`` smallest of ``distances (n, R)``
+    (``inf``: a reference the row may not use)."""
+    d = np.asarray(distances, dtype=float)
     k = int(min(k, d.shape[1]))
     idx = np.argpartition(d, k - 1, axis=1)[:, :k]
     W = np.zeros_like(d)

@@ -115,7 +115,6 @@ BALANCE_CHOICE_FIGURES = ("heldout_W_m", "bas", "bas_dancers", "bas_needed", "in
                           "intensity_corr_dancers")
 
 
-
 # -- metrics -------------------------------------------------------------------
 def foot_skating_ratio(foot_positions: np.ndarray, fps: float, height_m: float = CONTACT_HEIGHT_M,
                        vertical_mps: float = CONTACT_VERTICAL_MPS, slide_mps: float = SLIDE_MPS) -> float:
@@ -564,12 +563,12 @@ def evaluate_song(pack, analysis, methods, seed: int = 0, lam: float | None = No
     capture["bar_offset"] = (analysis.info.get("bar") or {}).get("offset")
     capture["music_meter"] = analysis.info.get("beats_per_bar") if analysis.info.get("unit") != "bar" \
         else (analysis.info.get("beats_per_bar") if analysis.info.get("bar_source") == "music" else None)
+    rating = pack.manifest.get("rating") or {}
     figures = {"song": analysis.name, "n_segments": int(len(bounds)), "library_segments": ctx.w,
                "capture": capture, "methods": {}, "balance": dict(ctx.balance),
-               "music_metric": (pack.manifest.get("rating") or {}).get("music_metric"),
+               "music_metric": rating.get("music_metric"),
                # what the pack's balance measured on its held-out takes when it chose (no table)
-               "balance_choice": {k: v for k, v in (((pack.manifest.get("rating") or {}).get("balance") or {}).items())
-                                  if k in BALANCE_CHOICE_FIGURES}}
+               "balance_choice": {k: v for k, v in (rating.get("balance") or {}).items() if k in BALANCE_CHOICE_FIGURES}}
     D = ctx.capture_distances
     pct = (np.argsort(np.argsort(D, axis=1), axis=1) / max(ctx.w - 1, 1)) * 100.0
 

@@ -491,6 +491,13 @@ def test_bvh_takes_with_their_music_beside_them_build_a_pack(tmp_path, monkeypat
                  "--genre", "starter", "--out", str(out2), "--json"]) == 0
     s2 = json.loads(capsys.readouterr().out)
     assert s2["music_takes"] == 2 and s2["motion_only_takes"] == ["tk0"]
+    # without --json build-pack says which music distance and how many music neighbours it chose
+    rating = json.loads((out2 / "pack.json").read_text())["rating"]
+    assert main(["build-pack", str(takes / "tk1.bvh"), str(takes / "tk2.bvh"), "--motion-only", str(takes / "tk0.bvh"),
+                 "--genre", "starter", "--out", str(tmp_path / "pack3")]) == 0
+    text = capsys.readouterr().out
+    assert f"music distance: {rating['music_metric']['chosen']}" in text
+    assert f"music neighbours: {rating['music_metric']['neighbours']} (" in text
 
     (takes / "tk1.ogg").write_bytes((takes / "tk1.wav").read_bytes())
     with pytest.raises(MotionFormatError, match="more than one music file beside it"):

@@ -159,12 +159,19 @@ def test_neighbour_rank_quality_sees_whether_the_music_tells_the_dance():
     x = rng.standard_normal((R, F))
     take = np.arange(R) % 4
     D = np.abs(x[:, None, 0] - x[None, :, 0]) + 0.5 * np.abs(x[:, None, 1] - x[None, :, 1])
-    told = neighbour_rank_quality(x, D, take, take, np.ones(F), np.random.default_rng(0), k=8)
-    mute = neighbour_rank_quality(rng.standard_normal((R, F)), D, take, take, np.ones(F), np.random.default_rng(0), k=8)
+    told = neighbour_rank_quality(x, D, take, take, np.ones(F), np.random.default_rng(0), counts=(8,))[8]
+    mute = neighbour_rank_quality(rng.standard_normal((R, F)), D, take, take, np.ones(F), np.random.default_rng(0),
+                                  counts=(8,))[8]
     assert told > 0.8 and told > mute + 0.3
     # a weight on the features that carry the dance ranks better than on those that do not
-    assert neighbour_rank_quality(x, D, take, take, np.r_[1.0, 1.0, np.zeros(F - 2)], np.random.default_rng(0), k=8) \
-        > neighbour_rank_quality(x, D, take, take, np.r_[0.0, 0.0, np.ones(F - 2)], np.random.default_rng(0), k=8) + 0.3
+    assert neighbour_rank_quality(x, D, take, take, np.r_[1.0, 1.0, np.zeros(F - 2)], np.random.default_rng(0),
+                                  counts=(8,))[8] \
+        > neighbour_rank_quality(x, D, take, take, np.r_[0.0, 0.0, np.ones(F - 2)], np.random.default_rng(0),
+                                 counts=(8,))[8] + 0.3
+    # several counts at once give what each gives alone
+    both = neighbour_rank_quality(x, D, take, take, np.ones(F), np.random.default_rng(0), counts=(4, 8))
+    assert both[8] == told and both[4] == neighbour_rank_quality(x, D, take, take, np.ones(F),
+                                                                 np.random.default_rng(0), counts=(4,))[4]
 
 
 def test_choose_music_metric_keeps_the_distance_whose_neighbours_rank_better():
